@@ -1,0 +1,1 @@
+"""The asyncio companion service: MAVLink link, control loops, mission executor, supervisor."""

@@ -1,0 +1,1 @@
+"""Device interfaces (``hardware.interfaces``) and their Raspberry Pi backend (``hardware.pi``)."""

@@ -1,0 +1,195 @@
+"""What the companion needs from the machine's devices, and nothing more.
+
+Each device is a small :class:`typing.Protocol`. Two backends implement them: ``hardware.pi``
+(gpiozero / pigpio / Adafruit libraries on the Raspberry Pi, imported lazily) and the simulated
+machine in ``sim_bridge`` (driven by its plant). Units are SI (DESIGN.md): angles in rad, positions
+in m, rates in rad/s and m/s, time in s.
+
+Angles of the joint servos are the **link angles** q_1, q_2 of the paper's equations in frame F_M
+(x forward, z down, measured from +x towards +z; MODEL-NOTES.md), not the servo horn angle of
+section VI (q_servo = π − q_link); the driver's calibration maps one to the other.
+
+Timestamps are seconds on the clock the backend was given (``time.monotonic`` on hardware, the
+simulation clock in sim), which is the clock of the service's event loop.
+
+Every device has ``close()``: it leaves the device safe (servos hold their last angle, slider motor
+off, brush off) and may be called more than once, also from ``finally`` blocks on cancellation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+from mission.errors import PanelsweepError
+
+__all__ = [
+    "Brush",
+    "DeviceFault",
+    "HardwareError",
+    "HardwareSet",
+    "HomingError",
+    "Imu",
+    "ImuSample",
+    "JointServo",
+    "Slider",
+    "SliderStatus",
+    "closing_all",
+]
+
+
+class HardwareError(PanelsweepError):
+    """A device cannot be used (missing library, bad pin map, no such bus)."""
+
+
+class DeviceFault(HardwareError):
+    """A device misbehaved while in use (encoder dropout, stall, unexpected limit switch)."""
+
+    def __init__(self, device: str, kind: str, detail: str = ""):
+        self.device = device
+        self.kind = kind
+        self.detail = detail
+        super().__init__(f"{device}: {kind}" + (f" ({detail})" if detail else ""))
+
+
+class HomingError(DeviceFault):
+    """Homing did not find the start switch in time."""
+
+
+@dataclass(frozen=True, slots=True)
+class ImuSample:
+    """Attitude and body rates. Angles rad (roll φ, pitch θ nose-up positive, yaw ψ from north,
+    clockwise), rates rad/s in the body frame (FRD), ``t`` seconds on the backend's clock."""
+
+    t: float
+    roll: float
+    pitch: float
+    yaw: float
+    roll_rate: float
+    pitch_rate: float
+    yaw_rate: float
+    calibrated: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class SliderStatus:
+    """One reading of the slider: counterweight position d_c (m, from the slider start, eq 1),
+    raw encoder count, limit switches, the duty last commanded."""
+
+    t: float
+    position_m: float
+    counts: int
+    at_start: bool
+    at_end: bool
+    duty: float
+    homed: bool
+
+
+@runtime_checkable
+class JointServo(Protocol):
+    """One active joint (q_1 or q_2)."""
+
+    name: str
+
+    def set_angle(self, q_rad: float) -> float:
+        """Command link angle q (rad); clamped to the joint range. Returns the angle commanded."""
+        ...
+
+    def set_speed_limit(self, rad_s: float) -> None:
+        """Limit how fast the commanded angle moves towards a new set-point (rad/s, > 0)."""
+        ...
+
+    def commanded_angle(self) -> float:
+        """The link angle (rad) currently commanded (servos report no position)."""
+        ...
+
+    def close(self) -> None: ...
+
+
+@runtime_checkable
+class Slider(Protocol):
+    """The counterweight slider: DC motor on an H-bridge, quadrature encoder, two limit switches."""
+
+    name: str
+
+    def drive(self, duty: float) -> None:
+        """Signed duty in [-1, 1]; positive moves the counterweight away from the start (d_c up).
+        A limit switch in the direction of motion forces the duty to 0."""
+        ...
+
+    def status(self) -> SliderStatus: ...
+
+    async def home(self, timeout_s: float = 60.0) -> None:
+        """Drive to the start switch, zero the encoder at d_c = L_c/2 (eq 4), back off.
+        Raises :class:`HomingError` on timeout; leaves the motor off whatever happens."""
+        ...
+
+    def close(self) -> None: ...
+
+
+@runtime_checkable
+class Imu(Protocol):
+    """Attitude source (the BNO055, or the autopilot's ATTITUDE message)."""
+
+    name: str
+
+    def read(self) -> ImuSample | None:
+        """The latest sample, or ``None`` if none has arrived yet."""
+        ...
+
+    def close(self) -> None: ...
+
+
+@runtime_checkable
+class Brush(Protocol):
+    """The spinning brush motor."""
+
+    name: str
+
+    def set_duty(self, duty: float) -> None:
+        """Duty in [0, 1] (a relay backend treats > 0 as on)."""
+        ...
+
+    def duty(self) -> float: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass
+class HardwareSet:
+    """The devices of one machine, as the companion uses them."""
+
+    servos: tuple[JointServo, JointServo]
+    slider: Slider
+    imu: Imu | None
+    brush: Brush
+
+    def devices(self) -> list[object]:
+        devs: list[object] = [*self.servos, self.slider, self.brush]
+        if self.imu is not None:
+            devs.append(self.imu)
+        return devs
+
+    def close(self) -> None:
+        """Make everything safe: brush off and slider motor off first, then the rest."""
+        errors: list[BaseException] = []
+        for dev in (self.brush, self.slider, *self.servos, self.imu):
+            if dev is None:
+                continue
+            try:
+                dev.close()
+            except Exception as exc:  # keep closing the others; report afterwards
+                errors.append(exc)
+        if errors:
+            raise HardwareError("; ".join(str(e) for e in errors))
+
+
+@contextmanager
+def closing_all(hw: HardwareSet) -> Iterator[HardwareSet]:
+    """``with closing_all(hw):`` closes every device on exit, exception or cancellation."""
+    try:
+        yield hw
+    finally:
+        hw.close()

@@ -1,0 +1,339 @@
+"""The airframe: every physical parameter of the machine, loaded from one TOML file.
+
+Table 2 of the paper gives the bench machine; what the paper leaves out (MODEL-NOTES.md, "What the
+paper leaves out") is chosen for the parts section II names and written, with its reasoning, beside
+each value in the preset files ``mission/presets/*.toml``. Keys carry their unit as a suffix
+(``_m``, ``_kg``, ``_deg``, ...); the model converts to SI radians once, in the properties below.
+
+Two presets ship: ``paper-bench`` (Table 2 exactly, the machine of the paper's experiment) and
+``f550`` (the flying build, the 0.5 kg flight battery as counterweight as in section II-F; the
+default).
+
+Frame F_M (MODEL-NOTES.md): origin at the manipulator-base CoG, x forward (towards the brush, away
+from the slider), z down, angles measured from +x towards +z.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from mission.errors import AirframeError, FieldProblem
+
+__all__ = [
+    "DEFAULT_AIRFRAME",
+    "PRESETS",
+    "Airframe",
+    "load_airframe",
+    "preset_path",
+]
+
+DEFAULT_AIRFRAME = "f550"
+PRESETS = ("paper-bench", "f550")
+
+Pos = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Base(_Section):
+    """Manipulator base, joints and its mounting under the hexacopter (Table 2)."""
+
+    m_M_kg: Pos = Field(description="manipulator base mass, Table 2")
+    m_M1_kg: Pos = Field(description="joint-1 servo mass (at joint 1), Table 2")
+    m_M2_kg: Pos = Field(description="joint-2 servo mass (at joint 2), Table 2")
+    x_M_m: float = Field(description="x of p_M^B: manipulator base relative to hexacopter centre")
+    h_M_m: float = Field(description="z (down) of p_M^B: base below the hexacopter CoG")
+    R1_m: Pos = Field(description="distance base CoG -> joint 1, Table 2")
+    R2_m: Pos = Field(description="distance base CoG -> joint 2, Table 2")
+    phi1_deg: float = Field(description="angle base CoG -> joint 1 in F_M, Table 2")
+    phi2_deg: float = Field(description="angle base CoG -> joint 2 in F_M, Table 2")
+    h1_m: Pos = Field(description="joint 1 to the lowest hexacopter point, Table 2, eq 3")
+    h2_m: Pos = Field(description="joint 2 to the lowest hexacopter point, Table 2, eq 3")
+
+
+class Arm(_Section):
+    """The five-bar links (Table 2)."""
+
+    L1_m: Pos
+    L2_m: Pos
+    L3_m: Pos
+    L4_m: Pos
+    m1_kg: Pos
+    m2_kg: Pos
+    m3_kg: Pos
+    m4_kg: Pos
+
+
+class Brush(_Section):
+    """Brush, rigid on link 4 (MODEL-NOTES.md: psi_n = q4 + alpha_n)."""
+
+    m_n_kg: Pos = Field(description="brush mass with its motor, Table 2")
+    d_n_m: Pos = Field(description="brush length, fitted to Table 3 (MODEL-NOTES.md)")
+    alpha_n_deg: float = Field(description="brush offset from link 4, fitted to Table 3")
+    width_m: Pos = Field(description="brush width W_b across the arm plane (default for missions)")
+    motor_power_w: NonNeg = Field(description="spinning-brush motor power at full duty")
+    contact_friction: NonNeg = Field(description="brush-panel Coulomb friction coefficient")
+    contact_force_n: NonNeg = Field(description="nominal brush normal force on the panel")
+    contact_stiffness_n_m: Pos = Field(description="bristle stiffness normal to the panel")
+
+
+class Slider(_Section):
+    """Counterweight slider and its belt drive (Table 2, section II-F, section IV-B)."""
+
+    m_s_kg: Pos = Field(description="slider rail, motor and pulleys (static), Table 2")
+    m_c_kg: Pos = Field(description="moving counterweight mass")
+    L_s_m: Pos = Field(description="slider length, Table 2")
+    L_c_m: Pos = Field(description="counterweight length along the rail, Table 2")
+    d_x_m: float = Field(description="x offset of the slider start behind joint 1, eq 1")
+    h_c_m: float = Field(description="z (down) of the counterweight CoG below joint 1, eq 1")
+    rail_cog_m: tuple[float, float] = Field(description="slider rail CoG (x, z) in F_M")
+    d_c_initial_m: NonNeg = Field(description="counterweight position at start (section VI)")
+    r_p_m: Pos = Field(description="pulley radius, section II-F")
+    mu_f: NonNeg = Field(description="platform-rail friction coefficient, section II-F")
+    stall_torque_nm: Pos = Field(description="motor stall torque at the output, section II-F")
+    no_load_speed_rpm: Pos = Field(description="motor no-load speed at the output, section II-F")
+    supply_voltage_v: Pos = Field(description="motor driver supply voltage")
+    R_m_ohm: Pos = Field(description="motor armature resistance")
+    L_m_h: Pos = Field(description="motor armature inductance")
+    gear_efficiency: Annotated[float, Field(gt=0, le=1)] = Field(
+        description="gearbox efficiency, section II-F's conservative 50 %")
+    I_p_kgm2: Pos = Field(description="pulley inertia incl. the motor rotor reflected at output")
+    belt_stiffness_n_m: tuple[Pos, Pos, Pos] = Field(description="belt segments k1, k2, k3")
+    b_c_ns_m: NonNeg = Field(description="viscous damping of the counterweight on its rails")
+    encoder_counts_per_rev: Annotated[int, Field(gt=0)] = Field(
+        description="quadrature counts per output-shaft revolution")
+
+    @property
+    def K_e(self) -> float:
+        """Back-emf constant at the output shaft, V·s/rad (no-load line of section II-F)."""
+        return self.supply_voltage_v / (self.no_load_speed_rpm * 2 * math.pi / 60)
+
+    @property
+    def K_t(self) -> float:
+        """Torque constant at the output shaft, N·m/A, so that stall = K_t V / R_m."""
+        return self.stall_torque_nm * self.R_m_ohm / self.supply_voltage_v
+
+    @property
+    def d_c_min_m(self) -> float:
+        """Lowest counterweight position, m (eq 4, corrected by MODEL-NOTES.md typo 2)."""
+        return self.L_c_m / 2
+
+    @property
+    def d_c_max_m(self) -> float:
+        """Highest counterweight position, m (eq 4)."""
+        return self.L_s_m - self.L_c_m / 2
+
+    @property
+    def max_speed_m_s(self) -> float:
+        """No-load slider speed r_p·ω0, m/s (about 13.4 mm/s for the paper's motor)."""
+        return self.r_p_m * self.no_load_speed_rpm * 2 * math.pi / 60
+
+    @property
+    def metres_per_count(self) -> float:
+        """Counterweight travel per encoder count, m."""
+        return 2 * math.pi * self.r_p_m / self.encoder_counts_per_rev
+
+
+class Servo(_Section):
+    """The two joint servos (30 kg·cm class, section II-E) and the joint range (A1)."""
+
+    q_r_deg: Pos = Field(description="servo rotation range q_r, section III-B")
+    q1_min_deg: float = Field(description="lowest link angle of joint 1 (q_01,min)")
+    q2_min_deg: float = Field(description="lowest link angle of joint 2 (q_02,min)")
+    stall_torque_nm: Pos = Field(description="servo stall torque (30 kg·cm)")
+    max_speed_deg_s: Pos = Field(description="servo speed under load")
+    max_accel_deg_s2: Pos = Field(description="acceleration the planner allows")
+    pulse_min_us: Pos = Field(description="pulse width at servo angle 0°")
+    pulse_max_us: Pos = Field(description="pulse width at servo angle q_r")
+    power_w: NonNeg = Field(description="electrical power per servo while holding under load")
+
+
+class CogBounds(_Section):
+    """Allowed horizontal CoG shift (A3, section III-B)."""
+
+    eps_lower_m: float
+    eps_upper_m: float
+
+    @model_validator(mode="after")
+    def _ordered(self) -> CogBounds:
+        if not self.eps_lower_m < self.eps_upper_m:
+            raise ValueError(f"eps_lower_m ({self.eps_lower_m}) must be below eps_upper_m "
+                             f"({self.eps_upper_m})")
+        return self
+
+
+class Hexacopter(_Section):
+    """The carrier (F550 class) without the manipulator system of Table 2."""
+
+    mass_kg: Pos = Field(description="frame, motors, ESCs, electronics (and battery if not m_c)")
+    Ixx_kgm2: Pos
+    Iyy_kgm2: Pos
+    Izz_kgm2: Pos
+    arm_length_m: Pos = Field(description="centre to rotor axis")
+    rotors: Annotated[int, Field(ge=4)] = 6
+    max_thrust_per_rotor_n: Pos
+    yaw_moment_per_thrust_m: Pos = Field(description="rotor drag torque / thrust")
+    motor_time_constant_s: Pos
+    drag_coefficient_n_s_m: NonNeg = Field(description="linear translational drag")
+    hover_power_w_per_kg: Pos = Field(description="electrical hover power per kg of mass")
+
+
+class Battery(_Section):
+    """Flight battery (LiPo)."""
+
+    cells: Annotated[int, Field(ge=1)]
+    capacity_mah: Pos
+    cell_full_v: Pos
+    cell_empty_v: Pos
+    internal_resistance_ohm: NonNeg
+
+
+class Bench(_Section):
+    """The hook test bench of section VI: the platform hangs free to pitch, rotors off."""
+
+    J_yy_kgm2: Pos = Field(description="pitch inertia of the fixed structure about the hook; the model adds the moving parts")
+    pivot_damping_nms: NonNeg = Field(description="viscous damping of the hook pivot")
+    hook_below_cog_m: float = Field(description="z (down) of the hook pivot from F_B's origin")
+
+
+class Airframe(_Section):
+    """All parameters of one machine, SI in the properties (degrees only in the file)."""
+
+    name: str
+    description: str = ""
+    base: Base
+    arm: Arm
+    brush: Brush
+    slider: Slider
+    servo: Servo
+    cog: CogBounds
+    hexacopter: Hexacopter
+    battery: Battery
+    bench: Bench
+    source: str = Field(default="", exclude=True)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Airframe:
+        s = self.slider
+        if not s.L_c_m < s.L_s_m:
+            raise ValueError(f"slider.L_c_m ({s.L_c_m}) must be shorter than slider.L_s_m "
+                             f"({s.L_s_m})")
+        if not s.d_c_min_m <= s.d_c_initial_m <= s.d_c_max_m:
+            raise ValueError(f"slider.d_c_initial_m ({s.d_c_initial_m}) must lie in "
+                             f"[{s.d_c_min_m}, {s.d_c_max_m}] (eq 4)")
+        if not self.servo.pulse_min_us < self.servo.pulse_max_us:
+            raise ValueError("servo.pulse_min_us must be below servo.pulse_max_us")
+        if not self.battery.cell_empty_v < self.battery.cell_full_v:
+            raise ValueError("battery.cell_empty_v must be below battery.cell_full_v")
+        return self
+
+    # ---- derived quantities (SI, radians) -------------------------------------------------
+    @property
+    def link_lengths(self) -> np.ndarray:
+        """(L1, L2, L3, L4), m."""
+        a = self.arm
+        return np.array([a.L1_m, a.L2_m, a.L3_m, a.L4_m])
+
+    @property
+    def joint_positions(self) -> np.ndarray:
+        """Joint 1 and 2 positions in F_M, shape (2, 2) rows (x, z), m: R_i (cos φ_i, sin φ_i)."""
+        b = self.base
+        phi = np.radians([b.phi1_deg, b.phi2_deg])
+        R = np.array([b.R1_m, b.R2_m])
+        return np.stack([R * np.cos(phi), R * np.sin(phi)], axis=1)
+
+    @property
+    def alpha_n(self) -> float:
+        """Brush offset α_n, rad."""
+        return math.radians(self.brush.alpha_n_deg)
+
+    @property
+    def q_min(self) -> np.ndarray:
+        """Lowest link angles (q_01,min, q_02,min), rad (A1)."""
+        return np.radians([self.servo.q1_min_deg, self.servo.q2_min_deg])
+
+    @property
+    def q_r(self) -> float:
+        """Servo range q_r, rad (A1)."""
+        return math.radians(self.servo.q_r_deg)
+
+    @property
+    def p_M_B(self) -> np.ndarray:
+        """p_M^B: manipulator base in F_B as (x, z), m."""
+        return np.array([self.base.x_M_m, self.base.h_M_m])
+
+    @cached_property
+    def m_T(self) -> float:
+        """Total mass of the manipulator system of Table 2 (the set K), kg (1285.3 g)."""
+        return (self.base.m_M_kg + self.base.m_M1_kg + self.base.m_M2_kg
+                + self.arm.m1_kg + self.arm.m2_kg + self.arm.m3_kg + self.arm.m4_kg
+                + self.brush.m_n_kg + self.slider.m_s_kg + self.slider.m_c_kg)
+
+    @property
+    def total_flight_mass_kg(self) -> float:
+        """Hexacopter plus manipulator system, kg."""
+        return self.hexacopter.mass_kg + self.m_T
+
+
+def preset_path(name: str) -> Path:
+    """Path of a shipped preset file by name (``paper-bench`` or ``f550``)."""
+    return Path(str(resources.files("mission") / "presets" / f"{name}.toml"))
+
+
+def _problems_from_validation(file: str, err: ValidationError) -> list[FieldProblem]:
+    out = []
+    for e in err.errors():
+        field = ".".join(str(p) for p in e["loc"]) or "(file)"
+        value: Any = e.get("input")
+        if isinstance(value, dict):
+            value = "{…}"
+        reason = e["msg"]
+        if e["type"] == "extra_forbidden":
+            reason = "unknown key"
+        elif e["type"] == "missing":
+            reason = "missing field"
+            value = None
+        out.append(FieldProblem(file=file, field=field, value=value, reason=reason))
+    return out
+
+
+def load_airframe(name_or_path: str | Path | None = None) -> Airframe:
+    """Load an airframe by preset name or TOML path; ``None`` gives the default preset.
+
+    Raises :class:`AirframeError` naming the file, field, value and reason of every problem.
+    """
+    if name_or_path is None:
+        name_or_path = DEFAULT_AIRFRAME
+    text_name = str(name_or_path)
+    if text_name in PRESETS:
+        path = preset_path(text_name)
+    else:
+        path = Path(text_name)
+        if not path.exists():
+            raise AirframeError([FieldProblem(
+                file=text_name, field="(airframe)", value=text_name,
+                reason=f"no such file, and not a preset name (presets: {', '.join(PRESETS)})")])
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise AirframeError([FieldProblem(file=str(path), field="(syntax)", value=None,
+                                          reason=f"not valid TOML: {exc}")]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise AirframeError([FieldProblem(file=str(path), field="(file)", value=None,
+                                          reason=f"cannot read: {exc}")]) from None
+    try:
+        af = Airframe.model_validate({**data, "source": str(path)})
+    except ValidationError as exc:
+        raise AirframeError(_problems_from_validation(str(path), exc)) from None
+    return af

@@ -1,0 +1,1 @@
+"""The simulated autopilot, plant, simulated hardware backend and the paper's hook test bench."""

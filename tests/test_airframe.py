@@ -1,0 +1,64 @@
+import math
+
+import pytest
+
+from mission.airframe import PRESETS, load_airframe
+from mission.errors import AirframeError
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_presets_load(name):
+    af = load_airframe(name)
+    assert af.name == name
+
+
+def test_table2_total_mass():
+    # Table 2: m_T = 1285.3 g is the sum of the listed masses (MODEL-NOTES typo 14)
+    af = load_airframe("paper-bench")
+    assert af.m_T == pytest.approx(1.2853, abs=1e-9)
+
+
+def test_joint_positions_and_lowest_point():
+    # MODEL-NOTES: joints at (-34.80, -42.07) and (65.30, 117.81) mm; lowest point -67.1 mm
+    af = load_airframe("paper-bench")
+    j = af.joint_positions * 1000
+    assert j[0] == pytest.approx([-34.80, -42.07], abs=0.02)
+    assert j[1] == pytest.approx([65.30, 117.81], abs=0.02)
+    assert j[0, 1] - af.base.h1_m * 1000 == pytest.approx(-67.1, abs=0.1)
+    assert j[1, 1] - af.base.h2_m * 1000 == pytest.approx(-67.1, abs=0.1)
+
+
+def test_slider_speed_from_motor_data():
+    af = load_airframe("paper-bench")
+    assert af.slider.max_speed_m_s == pytest.approx(2 * math.pi * 0.0064 * 20 / 60)
+    assert af.slider.max_speed_m_s * 1000 == pytest.approx(13.4, abs=0.05)
+    assert (af.slider.d_c_min_m, af.slider.d_c_max_m) == pytest.approx((0.02275, 0.37725))
+
+
+def test_f550_carries_the_battery_as_counterweight():
+    assert load_airframe("f550").slider.m_c_kg == pytest.approx(0.5)
+    assert load_airframe().name == "f550"
+
+
+def test_bad_file_names_field_value_reason(tmp_path):
+    src = load_airframe("paper-bench").source
+    text = open(src).read().replace("L1_m = 0.200", "L1_m = -0.2").replace(
+        "m_c_kg = 0.100", "m_c_kg = 0.100\ncolour = 'red'")
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(AirframeError) as ei:
+        load_airframe(p)
+    msg = str(ei.value)
+    assert str(p) in msg
+    assert "arm.L1_m" in msg and "-0.2" in msg and "greater than 0" in msg
+    assert "slider.colour" in msg and "unknown key" in msg
+    assert len(ei.value.problems) == 2
+
+
+def test_missing_file_and_syntax(tmp_path):
+    with pytest.raises(AirframeError, match="no such file"):
+        load_airframe(tmp_path / "nope.toml")
+    p = tmp_path / "broken.toml"
+    p.write_text("[arm\n")
+    with pytest.raises(AirframeError, match="not valid TOML"):
+        load_airframe(p)
