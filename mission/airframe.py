@@ -202,7 +202,8 @@ class Battery(_Section):
 class Bench(_Section):
     """The hook test bench of section VI: the platform hangs free to pitch, rotors off."""
 
-    J_yy_kgm2: Pos = Field(description="pitch inertia of the fixed structure about the hook; the model adds the moving parts")
+    J_yy_kgm2: Pos = Field(
+        description="pitch inertia of the fixed structure about the hook (moving parts added)")
     pivot_damping_nms: NonNeg = Field(description="viscous damping of the hook pivot")
     hook_below_cog_m: float = Field(description="z (down) of the hook pivot from F_B's origin")
 
