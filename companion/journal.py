@@ -1,0 +1,217 @@
+"""Mission progress journal: which strokes are done, which panels finished or were skipped.
+
+The executor writes the journal after every stroke. A write is atomic (temp file in the same
+directory, ``fsync``, ``os.replace``, ``fsync`` of the directory), so a service that is killed at
+any instant leaves either the old or the new journal on disk, never a torn one. A restarted
+service loads it and resumes with the first stroke not yet done: nothing is done twice, nothing is
+skipped.
+
+A journal belongs to one plan: it stores a digest of the plan's stroke structure, and a journal
+written for another plan is refused (:class:`JournalError`) rather than silently applied.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mission.errors import PanelsweepError
+
+__all__ = [
+    "Journal",
+    "JournalError",
+    "StrokeKey",
+    "atomic_write_text",
+    "iter_plan_strokes",
+    "plan_digest",
+]
+
+_VERSION = 1
+
+
+class JournalError(PanelsweepError):
+    """A journal file that cannot be used (corrupt, or written for another plan)."""
+
+
+@dataclass(frozen=True, slots=True, order=True)
+class StrokeKey:
+    """Identity of one stroke in a plan: panel id, segment index, stroke index (0-based)."""
+
+    panel_id: str
+    segment: int
+    stroke: int
+
+    def as_list(self) -> list[Any]:
+        return [self.panel_id, self.segment, self.stroke]
+
+    @classmethod
+    def from_list(cls, v: Iterable[Any]) -> StrokeKey:
+        p, s, k = list(v)
+        return cls(str(p), int(s), int(k))
+
+    def __str__(self) -> str:
+        return f"{self.panel_id}/{self.segment}/{self.stroke}"
+
+
+def iter_plan_strokes(plan: Any) -> Iterator[tuple[StrokeKey, Any, Any, Any]]:
+    """Every stroke of the feasible panels of ``plan`` in execution order.
+
+    Yields ``(key, panel_plan, segment, stroke)``; infeasible panels yield nothing.
+    """
+    for pp in plan.panels:
+        if not getattr(pp, "feasible", True):
+            continue
+        for si, seg in enumerate(pp.segments):
+            for ki, st in enumerate(seg.strokes):
+                yield StrokeKey(str(pp.id), si, ki), pp, seg, st
+
+
+def plan_digest(plan: Any) -> str:
+    """A short digest of the plan's structure: panel ids, feasibility, stroke counts, durations
+    (ms) and hover points (mm). Two plans with the same digest execute the same strokes."""
+    h = hashlib.sha256()
+    for pp in plan.panels:
+        h.update(f"P{pp.id}:{int(bool(getattr(pp, 'feasible', True)))};".encode())
+        if not getattr(pp, "feasible", True):
+            continue
+        for seg in pp.segments:
+            h.update(b"S")
+            for st in seg.strokes:
+                hov = ",".join(f"{round(float(v) * 1000)}" for v in st.hover_ned_m)
+                h.update(f"k{round(float(st.duration_s) * 1000)}@{hov};".encode())
+    return h.hexdigest()[:16]
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically and durably (temp + fsync + os.replace + dir fsync).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    try:  # make the rename itself durable
+        dfd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:  # some filesystems refuse fsync on a directory; the data is already safe
+        pass
+
+
+class Journal:
+    """Progress of one mission on disk.
+
+    ``done`` lists finished strokes in the order they finished; ``panels`` maps a panel id to
+    ``{"status": "cleaned"|"skipped"|"aborted", "reason": str}`` once the panel is over.
+    ``runs`` counts how many times a service started on this journal.
+    """
+
+    def __init__(self, path: str | Path, digest: str, mission_name: str = ""):
+        self.path = Path(path)
+        self.digest = digest
+        self.mission_name = mission_name
+        self.done: list[StrokeKey] = []
+        self._done_set: set[StrokeKey] = set()
+        self.panels: dict[str, dict[str, str]] = {}
+        self.runs = 0
+        self.complete = False
+
+    # ---- construction ------------------------------------------------------------------------
+    @classmethod
+    def open(cls, path: str | Path, plan: Any, mission_name: str = "",
+             fresh: bool = False) -> Journal:
+        """Open (or create) the journal at ``path`` for ``plan`` and count this run.
+
+        Raises :class:`JournalError` if the file exists, ``fresh`` is false and it is corrupt or
+        was written for a different plan.
+        """
+        j = cls(path, plan_digest(plan), mission_name)
+        if j.path.exists() and not fresh:
+            j._load()
+        j.runs += 1
+        j.save()
+        return j
+
+    def _load(self) -> None:
+        try:
+            data = json.loads(self.path.read_text(encoding="utf-8"))
+            version = data["version"]
+            digest = data["plan_digest"]
+            done = [StrokeKey.from_list(v) for v in data["done"]]
+            panels = {str(k): dict(v) for k, v in data["panels"].items()}
+            runs = int(data.get("runs", 0))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise JournalError(f"{self.path}: journal cannot be read ({exc}); "
+                               "remove it or start with --fresh") from None
+        if version != _VERSION:
+            raise JournalError(f"{self.path}: version = {version!r}: expected {_VERSION}")
+        if digest != self.digest:
+            raise JournalError(
+                f"{self.path}: plan_digest = {digest!r}: the journal belongs to another plan "
+                f"(this plan is {self.digest!r}); use another --journal or --fresh")
+        self.done = done
+        self._done_set = set(done)
+        self.panels = panels
+        self.runs = runs
+        self.complete = bool(data.get("complete", False))
+
+    # ---- queries -----------------------------------------------------------------------------
+    def is_done(self, key: StrokeKey) -> bool:
+        return key in self._done_set
+
+    def panel_over(self, panel_id: str) -> bool:
+        """True when the panel was finished (cleaned, skipped or aborted) in an earlier run."""
+        return str(panel_id) in self.panels
+
+    def remaining(self, plan: Any) -> list[StrokeKey]:
+        """Strokes of ``plan`` not done yet, of panels not over, in execution order."""
+        return [k for k, pp, _s, _t in iter_plan_strokes(plan)
+                if not self.is_done(k) and not self.panel_over(pp.id)]
+
+    # ---- updates (each one durable before it returns) ----------------------------------------
+    def mark_stroke_done(self, key: StrokeKey) -> None:
+        if key in self._done_set:
+            raise JournalError(f"{self.path}: stroke {key} is already journalled as done")
+        self.done.append(key)
+        self._done_set.add(key)
+        self.save()
+
+    def mark_panel(self, panel_id: str, status: str, reason: str = "") -> None:
+        self.panels[str(panel_id)] = {"status": status, "reason": reason}
+        self.save()
+
+    def mark_complete(self) -> None:
+        self.complete = True
+        self.save()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "version": _VERSION,
+            "mission": self.mission_name,
+            "plan_digest": self.digest,
+            "runs": self.runs,
+            "done": [k.as_list() for k in self.done],
+            "panels": self.panels,
+            "complete": self.complete,
+        }
+
+    def save(self) -> None:
+        atomic_write_text(self.path, json.dumps(self.to_dict(), indent=1) + "\n")
