@@ -1,0 +1,333 @@
+"""Flight logs and the flight summary.
+
+Per flight the service writes into its flight directory:
+
+* ``control.csv`` - one row per control tick (:data:`CONTROL_COLUMNS`, SI units);
+* ``events.jsonl`` - phase changes, stroke starts and ends, supervisor reactions;
+* ``contact.csv`` - the brush path in contact with each panel, in the panel frame F_S
+  (x_S across, y_S up the panel, m): from the simulated plant under ``--sim`` (the real brush
+  contact, not the plan), estimated from the commanded arm and the vehicle position otherwise;
+* ``summary.json`` - :func:`build_summary`;
+* ``flight.tlog`` - every MAVLink message (written by the link).
+
+The cleaned fraction of a panel is the share of its area swept by the brush footprint, a strip
+of the brush width W_b across the stroke (along x_S, the brush lies across the arm plane) and a
+short contact patch along it, rasterised on a fine grid.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+__all__ = [
+    "CONTACT_COLUMNS",
+    "CONTROL_COLUMNS",
+    "ControlLog",
+    "EventLog",
+    "PanelInfo",
+    "build_summary",
+    "coverage_grid",
+    "panel_metrics",
+    "read_contact_csv",
+    "read_control_csv",
+    "read_events",
+    "reference_length_x",
+]
+
+#: Columns of control.csv: time s; phase; panel id; stroke label; commanded link angles q1, q2
+#: rad; slider set-point and measured d_c m; slider duty; pitch, roll rad; pitch rate rad/s;
+#: pitch error rad; horizontal CoG shift m (eq 1 with the commanded q_a and measured d_c); brush
+#: duty; estimated position NED m; distance from the position target m; battery V and A;
+#: motor imbalance (max - min)/mean of the rotor outputs; slider law active (off/static/dynamic).
+CONTROL_COLUMNS = (
+    "t", "phase", "panel", "stroke", "q1", "q2", "d_c_sp", "d_c", "duty", "pitch", "roll",
+    "pitch_rate", "pitch_err", "cog_x", "brush", "n", "e", "d", "pos_err", "battery_v",
+    "battery_a", "motor_imbalance", "law",
+)
+_TEXT_COLUMNS = {"phase", "panel", "stroke", "law"}
+CONTACT_COLUMNS = ("t", "panel", "x_s", "y_s", "force")
+
+
+def reference_length_x(af: Any) -> float:
+    """L_x* = -R_1 cos φ_1 + L_1 + L_3 (m), the paper's horizontal reference length (section VI)
+    that CoG shifts are normalised by (58.48 cm for Table 2)."""
+    b, a = af.base, af.arm
+    return -b.R1_m * math.cos(math.radians(b.phi1_deg)) + a.L1_m + a.L3_m
+
+
+class ControlLog:
+    """CSV writer of control ticks; rows are buffered and flushed every ``flush_every`` rows."""
+
+    def __init__(self, path: str | Path, flush_every: int = 200):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f: IO[str] = open(self.path, "w", newline="", encoding="utf-8")
+        self._w = csv.writer(self._f)
+        self._w.writerow(CONTROL_COLUMNS)
+        self._buf: list[Sequence[Any]] = []
+        self.flush_every = flush_every
+        self.rows = 0
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        self._buf.append([_fmt(row.get(c, "")) for c in CONTROL_COLUMNS])
+        self.rows += 1
+        if len(self._buf) >= self.flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._buf:
+            self._w.writerows(self._buf)
+            self._buf.clear()
+        self._f.flush()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self.flush()
+            self._f.close()
+
+
+def _fmt(v: Any) -> Any:
+    if isinstance(v, float):
+        return "" if math.isnan(v) else f"{v:.6g}"
+    if v is None:
+        return ""
+    return v
+
+
+class EventLog:
+    """JSON-lines event log; each event is flushed at once (events are rare and precious)."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f: IO[str] = open(self.path, "a", encoding="utf-8")
+
+    def write(self, t: float, kind: str, **fields: Any) -> None:
+        self._f.write(json.dumps({"t": round(float(t), 4), "kind": kind, **fields},
+                                 default=str) + "\n")
+        self._f.flush()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.close()
+
+
+def read_events(path: str | Path) -> list[dict[str, Any]]:
+    """All events of an ``events.jsonl`` (a torn last line from a kill is ignored)."""
+    out = []
+    p = Path(path)
+    if not p.exists():
+        return out
+    for line in p.read_text(encoding="utf-8").splitlines():
+        try:
+            out.append(json.loads(line))
+        except ValueError:
+            continue
+    return out
+
+
+def read_control_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """control.csv as column arrays: floats (NaN where empty) and strings for the text columns."""
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise ValueError(f"{path}: empty control log")
+    head, body = rows[0], rows[1:]
+    body = [r for r in body if len(r) == len(head)]  # a torn last row from a kill
+    cols = list(zip(*body)) if body else [() for _ in head]
+    out: dict[str, np.ndarray] = {}
+    for name, col in zip(head, cols):
+        if name in _TEXT_COLUMNS:
+            out[name] = np.array(col, dtype=str)
+        else:
+            out[name] = np.array([float(v) if v != "" else np.nan for v in col], dtype=float)
+    return out
+
+
+def read_contact_csv(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
+    """contact.csv grouped by panel: ``{panel: {"t", "x_s", "y_s", "force"}}``."""
+    p = Path(path)
+    if not p.exists():
+        return {}
+    with open(p, newline="", encoding="utf-8") as f:
+        rows = [r for r in csv.reader(f)][1:]
+    groups: dict[str, list[list[float]]] = {}
+    for r in rows:
+        if len(r) != len(CONTACT_COLUMNS):
+            continue
+        groups.setdefault(r[1], []).append([float(r[0]), float(r[2]), float(r[3]), float(r[4])])
+    out = {}
+    for pid, vals in groups.items():
+        a = np.array(vals, dtype=float).reshape(-1, 4)
+        out[pid] = {"t": a[:, 0], "x_s": a[:, 1], "y_s": a[:, 2], "force": a[:, 3]}
+    return out
+
+
+@dataclass
+class PanelInfo:
+    """What the summary needs to know about one planned panel (sizes m)."""
+
+    id: str
+    width_m: float
+    length_m: float
+    brush_width_m: float
+    strokes_planned: int
+    feasible: bool = True
+    reason: str = ""
+    status: str = "pending"            # cleaned | skipped | aborted | partial | pending
+    strokes_done: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def panel_metrics(log: Mapping[str, np.ndarray], panel_id: str, lx_star_m: float
+                  ) -> dict[str, float]:
+    """Pitch error, CoG shift, time and energy over the ticks logged for ``panel_id``.
+
+    Pitch error in degrees (max |e_θ| and RMS), CoG shift in % of L_x* (max |.| and mean |.|),
+    ``duration_s`` the span of the panel's ticks, ``energy_j`` = ∫ V·I dt over them, motor
+    imbalance RMS. All NaN-safe; a panel without ticks gives zeros.
+    """
+    sel = log["panel"] == panel_id
+    if not np.any(sel):
+        return {"max_pitch_err_deg": 0.0, "rms_pitch_err_deg": 0.0, "max_cog_shift_pct": 0.0,
+                "mean_cog_shift_pct": 0.0, "duration_s": 0.0, "energy_j": 0.0,
+                "motor_imbalance_rms": 0.0}
+    t = log["t"][sel]
+    brushing = sel & (log["phase"] == "clean")
+    use = brushing if np.any(brushing) else sel
+    e = np.degrees(np.abs(log["pitch_err"][use]))
+    c = np.abs(log["cog_x"][use]) / lx_star_m * 100.0
+    mi = log["motor_imbalance"][use]
+    power = log["battery_v"][sel] * log["battery_a"][sel]
+    return {
+        "max_pitch_err_deg": _nanmax(e),
+        "rms_pitch_err_deg": _nanrms(e),
+        "max_cog_shift_pct": _nanmax(c),
+        "mean_cog_shift_pct": _nanmean(c),
+        "duration_s": float(t[-1] - t[0]) if t.size > 1 else 0.0,
+        "energy_j": _trapz_nan(power, t),
+        "motor_imbalance_rms": _nanrms(mi),
+    }
+
+
+def build_summary(*, mission: str, panels: Sequence[PanelInfo],
+                  log: Mapping[str, np.ndarray], contact: Mapping[str, Mapping[str, np.ndarray]],
+                  faults: Mapping[str, int], lx_star_m: float, contact_source: str,
+                  meta: Mapping[str, Any] | None = None,
+                  reactions: Iterable[Mapping[str, Any]] = ()) -> dict[str, Any]:
+    """The flight summary (JSON-ready): per panel the cleaned fraction from the brush contact
+    path, pitch and CoG metrics, time and energy; overall counts and faults."""
+    out_panels = []
+    for p in panels:
+        m = panel_metrics(log, p.id, lx_star_m)
+        ct = contact.get(p.id)
+        frac = 0.0
+        if ct is not None and ct["x_s"].size:
+            _, frac = coverage_grid(np.stack([ct["x_s"], ct["y_s"]], axis=1), ct["force"] > 0,
+                                    p.width_m, p.length_m, p.brush_width_m)
+        out_panels.append({"id": p.id, "status": p.status, "reason": p.reason,
+                           "cleaned_fraction": round(frac, 4),
+                           "strokes_done": p.strokes_done, "strokes_planned": p.strokes_planned,
+                           "width_m": p.width_m, "length_m": p.length_m,
+                           "brush_width_m": p.brush_width_m,
+                           **{k: round(v, 4) for k, v in m.items()}, **p.extra})
+    t = log["t"] if log["t"].size else np.zeros(1)
+    clean = log["phase"] == "clean"
+    e_all = np.degrees(np.abs(log["pitch_err"][clean])) if np.any(clean) else np.zeros(1)
+    mi_all = log["motor_imbalance"][clean] if np.any(clean) else np.zeros(1)
+    skipped = [p for p in out_panels if p["status"] != "cleaned"]
+    return {
+        "mission": mission,
+        **(dict(meta) if meta else {}),
+        "contact_source": contact_source,
+        "panels": out_panels,
+        "panels_cleaned": sum(p["status"] == "cleaned" for p in out_panels),
+        "panels_skipped": len(skipped),
+        "skipped": {p["id"]: p["reason"] or p["status"] for p in skipped},
+        "faults": dict(faults),
+        "reactions": list(reactions),
+        "flight_time_s": round(float(t[-1] - t[0]), 3),
+        "cleaning_time_s": round(float(np.sum(np.diff(t)[clean[:-1]])) if t.size > 1 else 0.0,
+                                 3),
+        "energy_j": round(_trapz_nan(log["battery_v"] * log["battery_a"], log["t"]), 1),
+        "rms_pitch_err_deg": round(_nanrms(e_all), 4),
+        "max_pitch_err_deg": round(_nanmax(e_all), 4),
+        "motor_imbalance_rms": round(_nanrms(mi_all), 5),
+    }
+
+
+# ---- pure numpy ------------------------------------------------------------------------------
+def coverage_grid(points_s: np.ndarray, in_contact: np.ndarray, width_m: float, length_m: float,
+                  brush_width_m: float, cell_m: float = 0.005, patch_m: float = 0.01,
+                  max_gap_m: float = 0.05) -> tuple[np.ndarray, float]:
+    """Rasterise the brush footprint swept along the contact path over the panel.
+
+    ``points_s`` (N, 2) brush contact points in F_S (x_S across, y_S along the panel, m),
+    ``in_contact`` (N,) bool. Consecutive contact samples closer than ``max_gap_m`` are joined
+    and the path densified to ``patch_m / 2``; each point marks the rectangle |x - x_p| ≤ W_b/2,
+    |y - y_p| ≤ ``patch_m``/2. Returns the (ny, nx) bool grid of cleaned cells (cell centres
+    inside the footprint) and the cleaned fraction of the panel area (0..1).
+    """
+    nx = max(1, round(width_m / cell_m))
+    ny = max(1, round(length_m / cell_m))
+    grid = np.zeros((ny, nx), dtype=bool)
+    p = np.asarray(points_s, dtype=float).reshape(-1, 2)
+    c = np.asarray(in_contact, dtype=bool).reshape(-1)
+    if p.shape[0] == 0 or not np.any(c):
+        return grid, 0.0
+    dense = _densify(p, c, step=patch_m / 2, max_gap=max_gap_m)
+    cx, cy = width_m / nx, length_m / ny
+    half_w, half_p = brush_width_m / 2, patch_m / 2
+    # index ranges of cells whose centre (i + 0.5) * cell lies inside each rectangle
+    x0 = np.clip(np.ceil((dense[:, 0] - half_w) / cx - 0.5), 0, nx).astype(int)
+    x1 = np.clip(np.floor((dense[:, 0] + half_w) / cx - 0.5) + 1, 0, nx).astype(int)
+    y0 = np.clip(np.ceil((dense[:, 1] - half_p) / cy - 0.5), 0, ny).astype(int)
+    y1 = np.clip(np.floor((dense[:, 1] + half_p) / cy - 0.5) + 1, 0, ny).astype(int)
+    for a, b, u, v in zip(y0, y1, x0, x1):  # tiny slices: a rasteriser, not a math loop
+        if b > a and v > u:
+            grid[a:b, u:v] = True
+    return grid, float(grid.mean())
+
+
+def _densify(p: np.ndarray, contact: np.ndarray, step: float, max_gap: float) -> np.ndarray:
+    """Points along the joined contact segments at most ``step`` apart (M, 2)."""
+    a, b = p[:-1], p[1:]
+    join = contact[:-1] & contact[1:] & (np.linalg.norm(b - a, axis=1) <= max_gap)
+    seg_a, seg_b = a[join], b[join]
+    n = np.maximum(1, np.ceil(np.linalg.norm(seg_b - seg_a, axis=1) / step).astype(int))
+    # parameter values 0, 1/n, ..., (n-1)/n for each segment, vectorised with repeat
+    idx = np.repeat(np.arange(n.size), n)
+    frac = (np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
+    pts = seg_a[idx] + (seg_b[idx] - seg_a[idx]) * frac[:, None]
+    return np.concatenate([pts, p[contact]], axis=0)
+
+
+def _nanmax(a: np.ndarray) -> float:
+    a = a[np.isfinite(a)]
+    return float(a.max()) if a.size else 0.0
+
+
+def _nanmean(a: np.ndarray) -> float:
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else 0.0
+
+
+def _nanrms(a: np.ndarray) -> float:
+    a = a[np.isfinite(a)]
+    return float(np.sqrt(np.mean(a * a))) if a.size else 0.0
+
+
+def _trapz_nan(y: np.ndarray, t: np.ndarray) -> float:
+    ok = np.isfinite(y) & np.isfinite(t)
+    if ok.sum() < 2:
+        return 0.0
+    y, t = y[ok], t[ok]
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))

@@ -1,0 +1,136 @@
+"""Coverage from the brush contact path, the summary, the plots and `panelsweep report`."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.summary import (
+    CONTACT_COLUMNS,
+    ControlLog,
+    PanelInfo,
+    build_summary,
+    coverage_grid,
+    read_contact_csv,
+    read_control_csv,
+    reference_length_x,
+)
+from mission.airframe import load_airframe
+
+
+def _strokes(width=0.6, length=1.0, brush=0.1, skip=(), y0=0.0, y1=None, n_pts=200):
+    """Boustrophedon contact path with strokes at x = brush/2 + k*brush."""
+    y1 = length if y1 is None else y1
+    pts, contact = [], []
+    k = 0
+    x = brush / 2
+    while x < width:
+        ys = np.linspace(y0, y1, n_pts) if k % 2 == 0 else np.linspace(y1, y0, n_pts)
+        pts.append(np.stack([np.full(n_pts, x), ys], axis=1))
+        contact.append(np.full(n_pts, k not in skip))
+        # lift-off between strokes: a non-contact sample in between
+        pts.append(np.array([[x + brush / 2, ys[-1]]]))
+        contact.append(np.array([False]))
+        k += 1
+        x += brush
+    return np.concatenate(pts), np.concatenate(contact)
+
+
+def test_lx_star_matches_paper():
+    # section VI: L_x* = 58.5 cm (MODEL-NOTES 14: 58.48 cm)
+    assert reference_length_x(load_airframe("paper-bench")) == pytest.approx(0.5848, abs=5e-4)
+
+
+def test_full_boustrophedon_covers_the_panel():
+    pts, c = _strokes()
+    grid, frac = coverage_grid(pts, c, 0.6, 1.0, 0.1)
+    assert grid.shape == (200, 120)
+    assert frac > 0.99
+
+
+def test_missing_stroke_and_contact_loss_reduce_coverage():
+    pts, c = _strokes(skip=(2,))
+    _, frac = coverage_grid(pts, c, 0.6, 1.0, 0.1)
+    assert frac == pytest.approx(5 / 6, abs=0.01)
+    pts, c = _strokes(y1=0.5)  # every stroke only reaches half way
+    _, frac = coverage_grid(pts, c, 0.6, 1.0, 0.1)
+    assert frac == pytest.approx(0.5, abs=0.01)
+
+
+def test_no_contact_no_coverage_and_gaps_not_bridged():
+    pts, c = _strokes()
+    _, frac = coverage_grid(pts, np.zeros_like(c), 0.6, 1.0, 0.1)
+    assert frac == 0.0
+    # two contact samples 0.5 m apart are not joined (the brush lifted in between)
+    _, frac = coverage_grid(np.array([[0.3, 0.0], [0.3, 0.5]]), np.array([True, True]),
+                            0.6, 1.0, 0.1)
+    assert frac < 0.01
+
+
+def _fake_flight(d: Path) -> None:
+    log = ControlLog(d / "control.csv")
+    t = np.arange(0, 20, 0.02)
+    for ti in t:
+        phase = "clean" if 5 <= ti < 15 else "transit"
+        log.write({"t": float(ti), "phase": phase, "panel": "A" if 4 <= ti < 16 else "",
+                   "stroke": "", "q1": 1.0, "q2": 1.1, "d_c_sp": 0.1, "d_c": 0.1, "duty": 0.0,
+                   "pitch": math.radians(2 * math.sin(ti)), "roll": 0.0, "pitch_rate": 0.0,
+                   "pitch_err": math.radians(2 * math.sin(ti)), "cog_x": 0.01, "brush": 1.0,
+                   "n": 0.0, "e": 0.0, "d": -2.0, "pos_err": 0.01, "battery_v": 16.0,
+                   "battery_a": 10.0, "motor_imbalance": 0.05, "law": "static"})
+    log.close()
+    pts, c = _strokes()
+    with open(d / "contact.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(CONTACT_COLUMNS)
+        for i, ((x, y), ci) in enumerate(zip(pts, c)):
+            w.writerow([i * 0.01, "A", x, y, 3.0 if ci else 0.0])
+
+
+def test_summary_keys_and_metrics(tmp_path: Path):
+    _fake_flight(tmp_path)
+    af = load_airframe("f550")
+    lx = reference_length_x(af)
+    log = read_control_csv(tmp_path / "control.csv")
+    contact = read_contact_csv(tmp_path / "contact.csv")
+    panels = [PanelInfo("A", 0.6, 1.0, 0.1, 6, status="cleaned", strokes_done=6),
+              PanelInfo("B", 0.6, 1.0, 0.1, 0, feasible=False, status="skipped",
+                        reason="unreachable")]
+    s = build_summary(mission="m", panels=panels, log=log, contact=contact,
+                      faults={"tilt": 1}, lx_star_m=lx, contact_source="sim")
+    pa = s["panels"][0]
+    for key in ("id", "status", "cleaned_fraction", "max_pitch_err_deg", "rms_pitch_err_deg",
+                "max_cog_shift_pct", "mean_cog_shift_pct", "duration_s", "energy_j"):
+        assert key in pa
+    assert pa["cleaned_fraction"] > 0.99
+    assert pa["max_pitch_err_deg"] == pytest.approx(2.0, abs=0.01)
+    assert pa["rms_pitch_err_deg"] == pytest.approx(2 / math.sqrt(2), rel=0.05)
+    assert pa["max_cog_shift_pct"] == pytest.approx(1 / lx, rel=1e-3)
+    assert pa["duration_s"] == pytest.approx(12.0, abs=0.05)
+    assert pa["energy_j"] == pytest.approx(160 * 12, rel=0.01)
+    assert s["panels_cleaned"] == 1 and s["panels_skipped"] == 1
+    assert s["skipped"] == {"B": "unreachable"}
+    assert s["faults"] == {"tilt": 1}
+    json.dumps(s)
+
+
+def test_report_cli_redraws_plots(tmp_path: Path):
+    from companion.cli import main
+
+    _fake_flight(tmp_path)
+    af = load_airframe("f550")
+    s = build_summary(mission="m", panels=[PanelInfo("A", 0.6, 1.0, 0.1, 6, status="cleaned")],
+                      log=read_control_csv(tmp_path / "control.csv"),
+                      contact=read_contact_csv(tmp_path / "contact.csv"), faults={},
+                      lx_star_m=reference_length_x(af), contact_source="sim")
+    (tmp_path / "summary.json").write_text(json.dumps(s))
+    assert main(["report", str(tmp_path)]) == 0
+    for name in ("timeseries.png", "brush_paths.png"):
+        p = tmp_path / name
+        assert p.exists() and p.stat().st_size > 10_000
+    assert main(["report", str(tmp_path / "nope")]) == 2
