@@ -1,0 +1,771 @@
+"""The hexacopter plant: a 3-D rigid body with six lagged rotors, drag, wind, a LiPo battery and an
+ArduCopter-style cascaded controller (position -> velocity -> attitude -> rate -> mixer).
+
+Frames: local NED (m) with the origin at home on the ground; body FRD with its origin at the
+hexacopter's own CoG (frame F_B of the paper, rotor plane at z_B = 0). The manipulator system
+(the arm, brush, slider and counterweight: mass m_T of eq 1) is a payload whose CoG
+``p̄_BM^B`` (eq 1) moves with the arm; the rigid body is integrated about the **composite** CoG,
+so a payload CoG offset makes the rotors' thrust produce a moment about it (the static moment
+m_T g x̄ a real copter feels), which the controller only sees as a disturbance: a transient
+attitude error, then a steady motor imbalance once the rate integrators have taken it up. Internal
+motion of the payload conserves momentum (moving the arm forward moves the body back) and its
+angular-momentum change (the five-bar's reaction, the terms Q1, Q2 of (22)) acts on the body as
+the torque :meth:`Hexacopter.set_payload_reaction` receives.
+
+The controller follows ArduCopter's structure and default gains (AC_PosControl, AC_AttitudeControl,
+AP_MotorsMatrix hexa-X with its motor order and yaw factors) in physical units: it uses the
+estimated position from the navigation source (the EKF of ``sim_bridge.sensors``), so GPS error
+moves the true vehicle, and the true attitude and rates (the IMU is good enough for that).
+
+Everything in the step is scalar Python math on floats (no numpy in the inner loop): with
+~10 µs per step the plant runs hundreds of times faster than real time at 400 Hz.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mission.airframe import Airframe
+from sim_bridge.contracts import PositionTarget, VehicleState
+
+__all__ = [
+    "HEXA_X_MOTORS",
+    "Battery",
+    "ControllerGains",
+    "Hexacopter",
+    "Wind",
+    "lipo_ocv",
+    "mixer_matrix",
+    "sqrt_controller",
+]
+
+G = 9.80665
+
+# ArduPilot AP_MotorsHexa X frame: (angle from forward, clockwise +, deg; yaw factor CW=-1 CCW=+1),
+# in ArduPilot's motor numbering (SERVO_OUTPUT_RAW servo1..servo6).
+HEXA_X_MOTORS: tuple[tuple[float, int], ...] = (
+    (90.0, -1), (-90.0, 1), (-30.0, -1), (150.0, 1), (30.0, 1), (-150.0, -1))
+
+# Normalised LiPo open-circuit curve (state of charge -> (V - V_empty) / (V_full - V_empty)).
+_LIPO_SOC = (0.0, 0.05, 0.10, 0.20, 0.40, 0.60, 0.80, 0.90, 1.0)
+_LIPO_V = (0.0, 0.143, 0.257, 0.343, 0.429, 0.529, 0.686, 0.814, 1.0)
+
+
+@dataclass
+class ControllerGains:
+    """Gains of the cascaded controller (ArduCopter defaults in physical units).
+
+    Position: PSC_POSXY_P / PSC_POSZ_P (1/s) through ArduPilot's sqrt controller with the
+    acceleration limits ``accel_xy`` / ``accel_z`` (m/s²). Velocity: PSC_VELXY_P/I (1/s, 1/s²),
+    PSC_VELZ_P (1/s) and the throttle integrator ``vel_z_i``. Attitude: ATC_ANG_*_P (1/s).
+    Rate: desired angular acceleration = P·e + I·∫e (+ D·ė) (1/s, 1/s², -), times the nominal
+    inertia; the integrator is limited to ``rate_imax`` of the mixer's torque authority
+    (ATC_RAT_*_IMAX). ``angle_max`` (rad, ANGLE_MAX), ``rate_max_rp``/``_y`` (rad/s).
+    """
+
+    pos_xy_p: float = 1.0
+    pos_z_p: float = 1.0
+    accel_xy: float = 2.5
+    accel_z: float = 2.5
+    vel_xy_p: float = 2.0
+    vel_xy_i: float = 1.0
+    vel_xy_imax: float = 2.0
+    vel_z_p: float = 5.0
+    vel_z_i: float = 2.0
+    vel_z_imax: float = 4.0
+    ang_rp_p: float = 4.5
+    ang_y_p: float = 4.5
+    rate_rp_p: float = 15.0
+    rate_rp_i: float = 15.0
+    rate_rp_d: float = 0.2
+    rate_y_p: float = 4.0
+    rate_y_i: float = 0.4
+    rate_imax: float = 0.5
+    angle_max: float = math.radians(30.0)
+    rate_max_rp: float = 3.5
+    rate_max_y: float = 1.5
+    rate_integrators: bool = True
+
+
+def lipo_ocv(soc: float, cell_empty_v: float, cell_full_v: float) -> float:
+    """Open-circuit voltage of one LiPo cell (V) at state of charge ``soc`` in [0, 1]."""
+    s = min(max(soc, 0.0), 1.0)
+    for i in range(1, len(_LIPO_SOC)):
+        if s <= _LIPO_SOC[i]:
+            s0, s1 = _LIPO_SOC[i - 1], _LIPO_SOC[i]
+            v0, v1 = _LIPO_V[i - 1], _LIPO_V[i]
+            frac = v0 + (v1 - v0) * (s - s0) / (s1 - s0)
+            return cell_empty_v + frac * (cell_full_v - cell_empty_v)
+    return cell_full_v
+
+
+class Battery:
+    """A LiPo pack: open-circuit voltage from the state of charge, sag I·R under load.
+
+    ``step(power_w, dt)`` draws electrical power P (W) for dt (s): the current solves
+    P = (E − I R) I, the terminal voltage is E − I R, charge and energy are integrated.
+    """
+
+    def __init__(self, af: Airframe, soc: float = 1.0) -> None:
+        b = af.battery
+        self.cells = b.cells
+        self.capacity_c = b.capacity_mah * 3.6  # coulomb
+        self.cell_full_v = b.cell_full_v
+        self.cell_empty_v = b.cell_empty_v
+        self.r_ohm = b.internal_resistance_ohm * b.cells
+        self.soc = float(soc)
+        self.current_a = 0.0
+        self.energy_j = 0.0
+        self.voltage_v = self.open_circuit_v()
+
+    def open_circuit_v(self) -> float:
+        """Pack open-circuit voltage (V)."""
+        return self.cells * lipo_ocv(self.soc, self.cell_empty_v, self.cell_full_v)
+
+    def set_soc(self, soc: float) -> None:
+        """Set the state of charge (0..1), e.g. for a low-battery fault."""
+        self.soc = min(max(float(soc), 0.0), 1.0)
+        self.voltage_v = self.open_circuit_v() - self.current_a * self.r_ohm
+
+    def step(self, power_w: float, dt: float) -> None:
+        """Draw ``power_w`` (W) for ``dt`` (s)."""
+        e = self.open_circuit_v()
+        p = max(power_w, 0.0)
+        if self.r_ohm > 0:
+            disc = e * e - 4.0 * self.r_ohm * p
+            # beyond the pack's maximum power the current is capped at E/(2R)
+            i = (e - math.sqrt(disc)) / (2 * self.r_ohm) if disc > 0 else e / (2 * self.r_ohm)
+        else:
+            i = p / e if e > 0 else 0.0
+        self.current_a = i
+        self.voltage_v = e - i * self.r_ohm
+        self.energy_j += self.voltage_v * i * dt
+        self.soc = max(self.soc - i * dt / self.capacity_c, 0.0)
+
+
+class Wind:
+    """Wind velocity (m/s, NED): a mean, first-order Gauss-Markov turbulence and timed gusts.
+
+    Turbulence per axis: dw = −w/τ dt + σ √(2/τ) dW (std σ = ``turbulence_m_s``, τ =
+    ``tau_s``), seeded. Gusts: ``add_gust(vel_ned, t_start, duration)`` adds a constant
+    velocity for the interval [t_start, t_start + duration).
+    """
+
+    def __init__(self, mean_ned: Sequence[float] = (0.0, 0.0, 0.0), turbulence_m_s: float = 0.0,
+                 tau_s: float = 2.0, seed: int = 0) -> None:
+        self.mean = tuple(float(v) for v in mean_ned)
+        if len(self.mean) != 3:
+            raise ValueError(f"wind mean_ned must have 3 components, got {mean_ned!r}")
+        self.sigma = float(turbulence_m_s)
+        self.tau = float(tau_s)
+        self._rng = random.Random(seed)
+        self._turb = [0.0, 0.0, 0.0]
+        self._gusts: list[tuple[float, float, tuple[float, float, float]]] = []
+        self.current = self.mean
+
+    def add_gust(self, vel_ned: Sequence[float], t_start: float, duration_s: float) -> None:
+        """Add a gust of ``vel_ned`` (m/s) from ``t_start`` for ``duration_s`` (s)."""
+        v = tuple(float(x) for x in vel_ned)
+        if len(v) != 3:
+            raise ValueError(f"gust vel_ned must have 3 components, got {vel_ned!r}")
+        self._gusts.append((t_start, t_start + duration_s, v))  # type: ignore[arg-type]
+
+    def step(self, t: float, dt: float) -> tuple[float, float, float]:
+        """Advance to time t (s) by dt (s); returns the wind velocity (m/s, NED)."""
+        wn, we, wd = self.mean
+        if self.sigma > 0:
+            a = dt / self.tau
+            s = self.sigma * math.sqrt(2 * a)
+            g = self._rng.gauss
+            tb = self._turb
+            tb[0] += -a * tb[0] + s * g(0.0, 1.0)
+            tb[1] += -a * tb[1] + s * g(0.0, 1.0)
+            tb[2] += -a * tb[2] + 0.5 * s * g(0.0, 1.0)
+            wn += tb[0]
+            we += tb[1]
+            wd += tb[2]
+        if self._gusts:
+            live = []
+            for t0, t1, v in self._gusts:
+                if t < t1:
+                    live.append((t0, t1, v))
+                    if t >= t0:
+                        wn += v[0]
+                        we += v[1]
+                        wd += v[2]
+            self._gusts = live
+        self.current = (wn, we, wd)
+        return self.current
+
+
+def sqrt_controller(error: float, p: float, accel_max: float) -> float:
+    """ArduPilot's sqrt controller: velocity (m/s) for a position error (m).
+
+    Linear (p·e) near the target and √(2 a (|e| − a/(2p²))) beyond e = a/p², so the vehicle
+    brakes at the acceleration limit ``accel_max`` (m/s²) and never overshoots from far away.
+    """
+    if accel_max <= 0 or p <= 0:
+        return error * p
+    lin = accel_max / (p * p)
+    if error > lin:
+        return math.sqrt(2.0 * accel_max * (error - lin / 2.0))
+    if error < -lin:
+        return -math.sqrt(2.0 * accel_max * (-error - lin / 2.0))
+    return error * p
+
+
+def mixer_matrix(arm_length_m: float, yaw_moment_per_thrust_m: float,
+                 motors: Sequence[tuple[float, int]] = HEXA_X_MOTORS) -> np.ndarray:
+    """Allocation matrix A (4, n): (T, τx, τy, τz) = A f for rotor thrusts f (N) about F_B's origin.
+
+    Rotor i at (L cos a_i, L sin a_i, 0) in FRD; its thrust −f_i ẑ gives τx = −y_i f_i,
+    τy = x_i f_i, and its drag torque τz = k_i c_m f_i (k_i = +1 for CCW props).
+    """
+    a = np.radians([m[0] for m in motors])
+    k = np.array([m[1] for m in motors], dtype=float)
+    x = arm_length_m * np.cos(a)
+    y = arm_length_m * np.sin(a)
+    return np.stack([np.ones_like(x), -y, x, k * yaw_moment_per_thrust_m])
+
+
+class Hexacopter:
+    """The multicopter with its cascaded controller; implements ``VehicleModel``.
+
+    ``af``: the airframe (``hexacopter`` and ``battery`` sections; the manipulator system's
+    mass m_T rides as payload). ``wind``: a :class:`Wind` (default calm). ``nav``: a callable
+    returning the navigation error (estimated − true position, m, NED) used by the position
+    loop; ``None`` = perfect navigation. ``avionics_power_w``: flight controller, GPS, radio
+    and companion computer (W). ``gains``: :class:`ControllerGains`.
+    """
+
+    def __init__(self, af: Airframe, *, wind: Wind | None = None,
+                 gains: ControllerGains | None = None,
+                 nav: Callable[[], tuple[float, float, float]] | None = None,
+                 avionics_power_w: float = 8.0, battery_soc: float = 1.0) -> None:
+        hx = af.hexacopter
+        if hx.rotors != len(HEXA_X_MOTORS):
+            raise ValueError(f"hexacopter.rotors = {hx.rotors}: only the 6-rotor hexa-X mixer "
+                             "is implemented")
+        self.af = af
+        self.gains = gains or ControllerGains()
+        self.wind = wind or Wind()
+        self.nav = nav
+        self.avionics_power_w = float(avionics_power_w)
+        self.battery = Battery(af, battery_soc)
+        self.m_hex = hx.mass_kg
+        self.m_pay = af.m_T
+        self.mass = self.m_hex + self.m_pay
+        self.f_max = hx.max_thrust_per_rotor_n
+        self.tau_motor = hx.motor_time_constant_s
+        self.drag = hx.drag_coefficient_n_s_m
+        self.I_hex = (hx.Ixx_kgm2, hx.Iyy_kgm2, hx.Izz_kgm2)
+        A = mixer_matrix(hx.arm_length_m, hx.yaw_moment_per_thrust_m)
+        self._rx = tuple(float(v) for v in A[2])       # rotor x (m)
+        self._ry = tuple(float(-v) for v in A[1])      # rotor y (m)
+        self._kyaw = tuple(float(v) for v in A[3])     # yaw moment per N of thrust (m)
+        P = np.linalg.pinv(A)                          # (6, 4) minimum-norm allocation
+        self._mix = tuple(tuple(float(v) for v in row) for row in P)
+        # torque authority (N·m) for the rate integrator limits
+        self._tau_max_rp = self.f_max * sum(abs(v) for v in self._rx) / 2
+        self._tau_max_y = self.f_max * sum(abs(v) for v in self._kyaw) / 2
+        # hover power constant: P_rotor = c Σ f^1.5 with c Σ (m g / 6)^1.5 = P_hover (momentum
+        # theory), P_hover = hover_power_w_per_kg · m
+        self._pw_c = hx.hover_power_w_per_kg * self.mass / (6 * (self.mass * G / 6) ** 1.5)
+        self.aux_power_w = 0.0
+        self._t = 0.0
+        self._armed = False
+        self._target: PositionTarget | None = None
+        self._hold: tuple[float, float, float] | None = None
+        self._yaw_hold: float | None = None
+        # payload (manipulator system) and external loads
+        self._pay_cog = (af.base.x_M_m, 0.0, af.base.h_M_m)
+        self._pay_I = (0.0, 0.0, 0.0, 0.0)
+        self._reaction = (0.0, 0.0, 0.0)
+        self._ext_f = (0.0, 0.0, 0.0)
+        self._ext_tau_b = (0.0, 0.0, 0.0)
+        self._ext_point_b = (0.0, 0.0, 0.0)
+        self._update_mass_props()
+        # rigid-body state about the composite CoG
+        r = self._r_cg
+        self._pc = [r[0], r[1], r[2]]  # body level, yaw 0, origin at (0,0,0) on the ground
+        self._vc = [0.0, 0.0, 0.0]
+        self._R = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+        self._w = [0.0, 0.0, 0.0]
+        self._acc = (0.0, 0.0, 0.0)
+        self._f = [0.0] * 6
+        self._f_cmd = [0.0] * 6
+        self._on_ground = True
+        self._renorm = 0
+        self._reset_integrators()
+        # controller outputs kept for inspection (rad): desired roll, pitch, yaw
+        self.att_target = (0.0, 0.0, 0.0)
+        self._state = VehicleState(motors=np.zeros(6))
+        self._publish()
+
+    # ---- payload coupling (called by the arm plant) ---------------------------------------
+    def set_payload(self, cog_body: Sequence[float],
+                    inertia_about_cog: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> None:
+        """Set the manipulator system's CoG p̄_BM^B (m, FRD, eq 1) and its inertia about that
+        CoG (Ixx, Iyy, Izz, Ixz) in kg·m². The composite CoG moves; the body moves the other
+        way so that the composite CoG stays put (momentum conservation)."""
+        old = self._r_cg
+        self._pay_cog = (float(cog_body[0]), float(cog_body[1]), float(cog_body[2]))
+        self._pay_I = tuple(float(v) for v in inertia_about_cog)  # type: ignore[assignment]
+        self._update_mass_props()
+        if self._on_ground:
+            # on the ground the skids hold the body: the composite CoG moves instead
+            R, r = self._R, self._r_cg
+            dx, dy, dz = r[0] - old[0], r[1] - old[1], r[2] - old[2]
+            self._pc[0] += R[0] * dx + R[1] * dy + R[2] * dz
+            self._pc[1] += R[3] * dx + R[4] * dy + R[5] * dz
+            self._pc[2] += R[6] * dx + R[7] * dy + R[8] * dz
+
+    def set_payload_reaction(self, torque_body: Sequence[float]) -> None:
+        """Reaction torque (N·m, FRD, about the composite CoG) of the payload's internal motion:
+        −d/dt of its angular momentum relative to the body (the Q1, Q2 terms of (22))."""
+        self._reaction = (float(torque_body[0]), float(torque_body[1]), float(torque_body[2]))
+
+    def set_external_force(self, force_ned: Sequence[float], point_body: Sequence[float]) -> None:
+        """An external force (N, NED) on the airframe at ``point_body`` (m, FRD from F_B's
+        origin), e.g. the panel's contact and friction force on the brush."""
+        self._ext_f = (float(force_ned[0]), float(force_ned[1]), float(force_ned[2]))
+        self._ext_point_b = (float(point_body[0]), float(point_body[1]), float(point_body[2]))
+
+    @property
+    def payload_cog_body(self) -> tuple[float, float, float]:
+        """The manipulator system's CoG in F_B (m, FRD)."""
+        return self._pay_cog
+
+    @property
+    def composite_cog_body(self) -> tuple[float, float, float]:
+        """The whole vehicle's CoG in F_B (m, FRD)."""
+        return self._r_cg
+
+    def _update_mass_props(self) -> None:
+        m, mp, pc = self.mass, self.m_pay, self._pay_cog
+        r = (mp * pc[0] / m, mp * pc[1] / m, mp * pc[2] / m)
+        self._r_cg = r
+        # inertia about the composite CoG: hexacopter (diag about F_B's origin, displaced by −r),
+        # payload (its own inertia about its CoG, displaced by pc − r)
+        hx, hy, hz = -r[0], -r[1], -r[2]
+        px, py, pz = pc[0] - r[0], pc[1] - r[1], pc[2] - r[2]
+        Ixx_p, Iyy_p, Izz_p, Ixz_p = self._pay_I
+        mh = self.m_hex
+        Ixx = self.I_hex[0] + mh * (hy * hy + hz * hz) + Ixx_p + mp * (py * py + pz * pz)
+        Iyy = self.I_hex[1] + mh * (hx * hx + hz * hz) + Iyy_p + mp * (px * px + pz * pz)
+        Izz = self.I_hex[2] + mh * (hx * hx + hy * hy) + Izz_p + mp * (px * px + py * py)
+        Ixz = -mh * hx * hz + Ixz_p - mp * px * pz
+        Ixy = -mh * hx * hy - mp * px * py
+        Iyz = -mh * hy * hz - mp * py * pz
+        J = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
+        Ji = np.linalg.inv(J)
+        self._J = tuple(float(v) for v in J.ravel())
+        self._Ji = tuple(float(v) for v in Ji.ravel())
+        if not hasattr(self, "_J_ctrl"):
+            # the controller's fixed nominal inertia (what the tuning was done with)
+            self._J_ctrl = (Ixx, Iyy, Izz)
+
+    # ---- VehicleModel ----------------------------------------------------------------------
+    @property
+    def state(self) -> VehicleState:
+        """Truth state (see :class:`VehicleState`), refreshed after every step."""
+        return self._state
+
+    @property
+    def t(self) -> float:
+        """Plant time (s)."""
+        return self._t
+
+    def set_armed(self, armed: bool) -> None:
+        """Arm (motors spin, the controller runs) or disarm (motors stop at once)."""
+        armed = bool(armed)
+        if armed and not self._armed:
+            self._reset_integrators()
+            self._target = None
+            self._hold = self._nav_pos()
+            self._yaw_hold = self._yaw()
+        self._armed = armed
+        self._publish()
+
+    def set_target(self, target: PositionTarget | None) -> None:
+        """Track ``target``; ``None`` holds the current (estimated) position and heading.
+
+        Per axis: a finite ``pos_ned`` component is tracked with ``vel_ned`` as feed-forward;
+        a NaN ``pos_ned`` component (or ``pos_ned`` None) makes that axis track the
+        ``vel_ned`` component (0 if not given). ``yaw`` None with ``yaw_rate`` None holds the
+        heading; ``yaw_rate`` alone turns at that rate.
+        """
+        self._target = target
+        if target is None:
+            self._hold = self._nav_pos()
+            self._yaw_hold = self._yaw()
+        else:
+            if target.pos_ned is not None and len(target.pos_ned) != 3:
+                raise ValueError(f"PositionTarget.pos_ned must have 3 components, got "
+                                 f"{target.pos_ned!r}")
+            if target.vel_ned is not None and len(target.vel_ned) != 3:
+                raise ValueError(f"PositionTarget.vel_ned must have 3 components, got "
+                                 f"{target.vel_ned!r}")
+            self._tgt_pos = (None if target.pos_ned is None
+                             else tuple(float(v) for v in target.pos_ned))
+            self._tgt_vel = (None if target.vel_ned is None
+                             else tuple(float(v) for v in target.vel_ned))
+            if target.yaw is not None:
+                self._yaw_hold = float(target.yaw)
+            elif self._yaw_hold is None:
+                self._yaw_hold = self._yaw()
+            if self._hold is None:
+                self._hold = self._nav_pos()
+
+    def step(self, dt: float) -> None:
+        """Advance the plant by ``dt`` (s): controller, mixer, motors, rigid body, battery."""
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0, got {dt!r}")
+        self._t += dt
+        wind = self.wind.step(self._t, dt)
+        if self._armed:
+            self._control(dt)
+        else:
+            for i in range(6):
+                self._f_cmd[i] = 0.0
+        # rotor lag (first order, exact for a constant command over the step)
+        a = 1.0 - math.exp(-dt / self.tau_motor)
+        f = self._f
+        fc = self._f_cmd
+        for i in range(6):
+            f[i] += (fc[i] - f[i]) * a
+        self._integrate(dt, wind)
+        # battery: rotors by momentum theory, plus avionics and the payload's loads
+        p_rot = 0.0
+        for fi in f:
+            if fi > 0:
+                p_rot += fi * math.sqrt(fi)
+        p_rot *= self._pw_c
+        self.battery.step(p_rot + self.avionics_power_w + self.aux_power_w, dt)
+        self._publish()
+
+    # ---- controller ------------------------------------------------------------------------
+    def _reset_integrators(self) -> None:
+        self._i_vel = [0.0, 0.0, 0.0]
+        self._i_rate = [0.0, 0.0, 0.0]
+        self._rate_err_prev = [0.0, 0.0, 0.0]
+
+    def _nav_pos(self) -> tuple[float, float, float]:
+        p = self._body_pos()
+        if self.nav is None:
+            return p
+        e = self.nav()
+        return (p[0] + e[0], p[1] + e[1], p[2] + e[2])
+
+    def _yaw(self) -> float:
+        R = self._R
+        return math.atan2(R[3], R[0])
+
+    def _control(self, dt: float) -> None:
+        g = self.gains
+        pos = self._nav_pos()
+        vel = self._body_vel()
+        tgt = self._target
+        # ---- position -> velocity (sqrt controller; xy on the error vector's norm) ----
+        tp = None if tgt is None else self._tgt_pos
+        tv = None if tgt is None else self._tgt_vel
+        if tgt is None or (tp is None and tv is None):
+            hold = self._hold or pos
+            pt: list[float | None] = [hold[0], hold[1], hold[2]]
+            ff = [0.0, 0.0, 0.0]
+        else:
+            pt = [None if tp is None or math.isnan(tp[k]) else tp[k] for k in range(3)]
+            ff = [0.0 if tv is None or math.isnan(tv[k]) else tv[k] for k in range(3)]
+        ex = 0.0 if pt[0] is None else pt[0] - pos[0]
+        ey = 0.0 if pt[1] is None else pt[1] - pos[1]
+        en = math.hypot(ex, ey)
+        vs = sqrt_controller(en, g.pos_xy_p, g.accel_xy) / en if en > 1e-9 else 0.0
+        vd = [ff[0] + vs * ex, ff[1] + vs * ey,
+              ff[2] + (0.0 if pt[2] is None
+                       else sqrt_controller(pt[2] - pos[2], g.pos_z_p, g.accel_z))]
+        vmax_xy = 5.0 if tgt is None else tgt.max_speed_xy
+        vmax_z = 1.5 if tgt is None else tgt.max_speed_z
+        vn = math.hypot(vd[0], vd[1])
+        if vn > vmax_xy > 0:
+            vd[0] *= vmax_xy / vn
+            vd[1] *= vmax_xy / vn
+        vd[2] = min(max(vd[2], -vmax_z), vmax_z)
+        # ---- velocity -> acceleration (PI, integrator clamped) ----
+        iv = self._i_vel
+        ax_ = [0.0, 0.0, 0.0]
+        for k in range(2):
+            e = vd[k] - vel[k]
+            iv[k] = min(max(iv[k] + g.vel_xy_i * e * dt, -g.vel_xy_imax), g.vel_xy_imax)
+            ax_[k] = g.vel_xy_p * e + iv[k]
+        ez = vd[2] - vel[2]
+        iv[2] = min(max(iv[2] + g.vel_z_i * ez * dt, -g.vel_z_imax), g.vel_z_imax)
+        ax_[2] = g.vel_z_p * ez + iv[2]
+        amax = G * math.tan(g.angle_max)
+        an = math.hypot(ax_[0], ax_[1])
+        if an > amax:
+            ax_[0] *= amax / an
+            ax_[1] *= amax / an
+        # ---- acceleration -> lean angles and thrust (ArduPilot accel_to_lean_angles) ----
+        yaw_t = self._yaw_hold if self._yaw_hold is not None else self._yaw()
+        if tgt is not None and tgt.yaw is None and tgt.yaw_rate is not None:
+            yaw_t = yaw_t + tgt.yaw_rate * dt
+            self._yaw_hold = yaw_t
+        cy, sy = math.cos(yaw_t), math.sin(yaw_t)
+        a_fwd = ax_[0] * cy + ax_[1] * sy
+        a_rgt = -ax_[0] * sy + ax_[1] * cy
+        az_up = G - ax_[2]  # required specific force upwards (m/s²)
+        az_up = max(az_up, 0.1 * G)
+        pitch_t = math.atan2(-a_fwd, az_up)
+        roll_t = math.atan2(a_rgt * math.cos(pitch_t), az_up)
+        am = g.angle_max
+        pitch_t = min(max(pitch_t, -am), am)
+        roll_t = min(max(roll_t, -am), am)
+        self.att_target = (roll_t, pitch_t, yaw_t)
+        R = self._R
+        roll = math.atan2(R[7], R[8])
+        pitch = -math.asin(max(-1.0, min(1.0, R[6])))
+        yaw = math.atan2(R[3], R[0])
+        tilt_c = max(math.cos(roll) * math.cos(pitch), 0.5)
+        thrust = self.mass * az_up / tilt_c
+        if self._on_ground and vd[2] > -0.1:
+            # not asked to climb: motors at spin-arm idle, the vehicle stays on its skids
+            thrust = 0.1 * self.mass * G
+        # ---- attitude -> body rates ----
+        er = roll_t - roll
+        ep = pitch_t - pitch
+        ey_ = (yaw_t - yaw + math.pi) % (2 * math.pi) - math.pi
+        dphi = g.ang_rp_p * er
+        dth = g.ang_rp_p * ep
+        dpsi = min(max(g.ang_y_p * ey_, -g.rate_max_y), g.rate_max_y)
+        sphi, cphi = math.sin(roll), math.cos(roll)
+        sth, cth = math.sin(pitch), math.cos(pitch)
+        rmax = g.rate_max_rp
+        w_t = (min(max(dphi - sth * dpsi, -rmax), rmax),
+               min(max(cphi * dth + sphi * cth * dpsi, -rmax), rmax),
+               -sphi * dth + cphi * cth * dpsi)
+        # ---- rate PID -> torques (nominal inertia) ----
+        w = self._w
+        ir = self._i_rate
+        prev = self._rate_err_prev
+        tau = [0.0, 0.0, 0.0]
+        for k in range(3):
+            e = w_t[k] - w[k]
+            if k < 2:
+                kp, ki, kd = g.rate_rp_p, g.rate_rp_i, g.rate_rp_d
+                lim = g.rate_imax * self._tau_max_rp / self._J_ctrl[k]
+            else:
+                kp, ki, kd = g.rate_y_p, g.rate_y_i, 0.0
+                lim = g.rate_imax * self._tau_max_y / self._J_ctrl[k]
+            if g.rate_integrators and not self._on_ground:
+                ir[k] = min(max(ir[k] + ki * e * dt, -lim), lim)
+            alpha = kp * e + ir[k] + kd * (e - prev[k]) / dt
+            prev[k] = e
+            tau[k] = self._J_ctrl[k] * alpha
+        if self._on_ground:
+            # ArduCopter's land detector relaxes the loops on the ground
+            for k in range(3):
+                ir[k] = 0.0
+            if thrust < self.mass * G:
+                iv[0] = iv[1] = 0.0
+                iv[2] = min(iv[2], 0.0)
+        self._mix_out(thrust, tau)
+
+    def _mix_out(self, thrust: float, tau: Sequence[float]) -> None:
+        """AP_MotorsMatrix-style allocation: roll/pitch first, then throttle, then yaw."""
+        fmax = self.f_max
+        mix = self._mix
+        rp = [mix[i][1] * tau[0] + mix[i][2] * tau[1] for i in range(6)]
+        yw = [mix[i][3] * tau[2] for i in range(6)]
+        lo, hi = min(rp), max(rp)
+        span = hi - lo
+        if span > fmax:
+            s = fmax / span
+            rp = [v * s for v in rp]
+            lo, hi = lo * s, hi * s
+        base = min(max(thrust / 6.0, -lo), fmax - hi)
+        sy = 1.0
+        for i in range(6):
+            room = fmax - base - rp[i] if yw[i] > 0 else base + rp[i]
+            need = abs(yw[i])
+            if need > 1e-12 and room < need:
+                sy = min(sy, max(room, 0.0) / need)
+        fc = self._f_cmd
+        for i in range(6):
+            fc[i] = min(max(base + rp[i] + sy * yw[i], 0.0), fmax)
+
+    # ---- rigid body ------------------------------------------------------------------------
+    def _body_pos(self) -> tuple[float, float, float]:
+        R, r, p = self._R, self._r_cg, self._pc
+        return (p[0] - (R[0] * r[0] + R[1] * r[1] + R[2] * r[2]),
+                p[1] - (R[3] * r[0] + R[4] * r[1] + R[5] * r[2]),
+                p[2] - (R[6] * r[0] + R[7] * r[1] + R[8] * r[2]))
+
+    def _body_vel(self) -> tuple[float, float, float]:
+        # v_origin = v_c + R (ω × (−r))
+        R, r, w, v = self._R, self._r_cg, self._w, self._vc
+        cx = -(w[1] * r[2] - w[2] * r[1])
+        cy = -(w[2] * r[0] - w[0] * r[2])
+        cz = -(w[0] * r[1] - w[1] * r[0])
+        return (v[0] + R[0] * cx + R[1] * cy + R[2] * cz,
+                v[1] + R[3] * cx + R[4] * cy + R[5] * cz,
+                v[2] + R[6] * cx + R[7] * cy + R[8] * cz)
+
+    def _integrate(self, dt: float, wind: tuple[float, float, float]) -> None:
+        R, w, r = self._R, self._w, self._r_cg
+        f = self._f
+        T = f[0] + f[1] + f[2] + f[3] + f[4] + f[5]
+        # forces (NED): thrust along −z_B, gravity, linear drag on the airspeed, external
+        v = self._vc
+        c = self.drag
+        ef = self._ext_f
+        Fx = -R[2] * T - c * (v[0] - wind[0]) + ef[0]
+        Fy = -R[5] * T - c * (v[1] - wind[1]) + ef[1]
+        Fz = -R[8] * T + self.mass * G - c * (v[2] - wind[2]) + ef[2]
+        # torques about the composite CoG (FRD): rotors at (x_i, y_i, 0) − r
+        rx, ry, ky = self._rx, self._ry, self._kyaw
+        tx = ty = tz = 0.0
+        for i in range(6):
+            tx -= (ry[i] - r[1]) * f[i]
+            ty += (rx[i] - r[0]) * f[i]
+            tz += ky[i] * f[i]
+        # external force at a body point: (p − r) × R^T F
+        fbx = R[0] * ef[0] + R[3] * ef[1] + R[6] * ef[2]
+        fby = R[1] * ef[0] + R[4] * ef[1] + R[7] * ef[2]
+        fbz = R[2] * ef[0] + R[5] * ef[1] + R[8] * ef[2]
+        pp = self._ext_point_b
+        dx, dy, dz = pp[0] - r[0], pp[1] - r[1], pp[2] - r[2]
+        rc = self._reaction
+        tx += dy * fbz - dz * fby + rc[0]
+        ty += dz * fbx - dx * fbz + rc[1]
+        tz += dx * fby - dy * fbx + rc[2]
+        m = self.mass
+        if self._on_ground:
+            # resting on the skids until the thrust lifts the weight
+            if -Fz > 0.0 and self._armed:
+                self._on_ground = False
+            else:
+                self._vc[0] = self._vc[1] = self._vc[2] = 0.0
+                w[0] = w[1] = w[2] = 0.0
+                self._acc = (0.0, 0.0, 0.0)
+                return
+        ax, ay, az = Fx / m, Fy / m, Fz / m
+        self._acc = (ax, ay, az)
+        v[0] += ax * dt
+        v[1] += ay * dt
+        v[2] += az * dt
+        p = self._pc
+        p[0] += v[0] * dt
+        p[1] += v[1] * dt
+        p[2] += v[2] * dt
+        # Euler's equation: J ω̇ = τ − ω × J ω
+        J = self._J
+        hx = J[0] * w[0] + J[1] * w[1] + J[2] * w[2]
+        hy = J[3] * w[0] + J[4] * w[1] + J[5] * w[2]
+        hz = J[6] * w[0] + J[7] * w[1] + J[8] * w[2]
+        bx = tx - (w[1] * hz - w[2] * hy)
+        by = ty - (w[2] * hx - w[0] * hz)
+        bz = tz - (w[0] * hy - w[1] * hx)
+        Ji = self._Ji
+        w[0] += (Ji[0] * bx + Ji[1] * by + Ji[2] * bz) * dt
+        w[1] += (Ji[3] * bx + Ji[4] * by + Ji[5] * bz) * dt
+        w[2] += (Ji[6] * bx + Ji[7] * by + Ji[8] * bz) * dt
+        # attitude: R ← R · exp([ω dt]×) (Rodrigues), re-orthonormalised now and then
+        ox, oy, oz = w[0] * dt, w[1] * dt, w[2] * dt
+        th2 = ox * ox + oy * oy + oz * oz
+        if th2 > 0:
+            th = math.sqrt(th2)
+            s = math.sin(th) / th
+            c1 = (1 - math.cos(th)) / th2
+            E = (1 - c1 * (oy * oy + oz * oz), -s * oz + c1 * ox * oy, s * oy + c1 * ox * oz,
+                 s * oz + c1 * ox * oy, 1 - c1 * (ox * ox + oz * oz), -s * ox + c1 * oy * oz,
+                 -s * oy + c1 * ox * oz, s * ox + c1 * oy * oz, 1 - c1 * (ox * ox + oy * oy))
+            self._R = R = [
+                R[0] * E[0] + R[1] * E[3] + R[2] * E[6], R[0] * E[1] + R[1] * E[4] + R[2] * E[7],
+                R[0] * E[2] + R[1] * E[5] + R[2] * E[8],
+                R[3] * E[0] + R[4] * E[3] + R[5] * E[6], R[3] * E[1] + R[4] * E[4] + R[5] * E[7],
+                R[3] * E[2] + R[4] * E[5] + R[5] * E[8],
+                R[6] * E[0] + R[7] * E[3] + R[8] * E[6], R[6] * E[1] + R[7] * E[4] + R[8] * E[7],
+                R[6] * E[2] + R[7] * E[5] + R[8] * E[8]]
+            self._renorm += 1
+            if self._renorm >= 50:
+                self._renorm = 0
+                U, _, Vt = np.linalg.svd(np.array(R).reshape(3, 3))
+                self._R = [float(x) for x in (U @ Vt).ravel()]
+        # ground: the body origin cannot go below z = 0 (home on the ground)
+        bz_pos = self._body_pos()[2]
+        if bz_pos >= 0.0 and v[2] >= 0.0:
+            yaw = self._yaw()
+            cy, sy = math.cos(yaw), math.sin(yaw)
+            self._R = [cy, -sy, 0.0, sy, cy, 0.0, 0.0, 0.0, 1.0]
+            self._pc[2] = self._r_cg[2]
+            bp = self._body_pos()
+            # keep the horizontal body position where it touched down
+            self._pc[0] += p[0] - (bp[0] + (self._R[0] * r[0] + self._R[1] * r[1]))
+            self._pc[1] += p[1] - (bp[1] + (self._R[3] * r[0] + self._R[4] * r[1]))
+            v[0] = v[1] = v[2] = 0.0
+            w[0] = w[1] = w[2] = 0.0
+            self._on_ground = True
+
+    def _publish(self) -> None:
+        R = self._R
+        st = self._state
+        st.t = self._t
+        st.pos_ned = np.array(self._body_pos())
+        st.vel_ned = np.array(self._body_vel())
+        st.acc_ned = np.array(self._acc)
+        st.rpy = np.array((math.atan2(R[7], R[8]),
+                           -math.asin(max(-1.0, min(1.0, R[6]))),
+                           math.atan2(R[3], R[0])))
+        st.omega_body = np.array(self._w)
+        st.motors = np.array(self._f) / self.f_max
+        b = self.battery
+        st.battery_v = b.voltage_v
+        st.battery_a = b.current_a
+        st.battery_remaining = b.soc
+        st.energy_j = b.energy_j
+        st.armed = self._armed
+        st.landed = self._on_ground
+
+    # ---- inspection helpers for tests and the autopilot --------------------------------------
+    @property
+    def rotor_thrusts(self) -> tuple[float, ...]:
+        """Actual rotor thrusts (N), ArduPilot motor order."""
+        return tuple(self._f)
+
+    @property
+    def rotor_positions(self) -> tuple[tuple[float, float], ...]:
+        """Rotor (x, y) positions in F_B (m), ArduPilot motor order."""
+        return tuple(zip(self._rx, self._ry))
+
+    @property
+    def hover_thrust_fraction(self) -> float:
+        """Thrust per rotor at hover over the rotor's maximum (MOT_THST_HOVER)."""
+        return self.mass * G / (6 * self.f_max)
+
+    def place(self, pos_ned: Sequence[float], yaw: float = 0.0, airborne: bool = False) -> None:
+        """Teleport the vehicle (tests, scenario set-up): body origin at ``pos_ned`` (m),
+        level, heading ``yaw`` (rad), at rest. ``airborne`` skips the ground contact state; an
+        armed airborne vehicle starts with the rotors at hover thrust."""
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        self._R = [cy, -sy, 0.0, sy, cy, 0.0, 0.0, 0.0, 1.0]
+        r = self._r_cg
+        self._pc = [float(pos_ned[0]) + cy * r[0] - sy * r[1],
+                    float(pos_ned[1]) + sy * r[0] + cy * r[1],
+                    float(pos_ned[2]) + r[2]]
+        self._vc = [0.0, 0.0, 0.0]
+        self._w = [0.0, 0.0, 0.0]
+        self._on_ground = not airborne
+        self._hold = self._nav_pos()
+        self._yaw_hold = yaw
+        if airborne:
+            self._armed = True
+            f = self.mass * G / 6
+            self._f = [f] * 6
+            self._f_cmd = [f] * 6
+            self._reset_integrators()
+        self._publish()
