@@ -1,0 +1,175 @@
+"""Slider PID (section V) and the slider set-point laws (2)+(4), (25)+(26)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.control import (
+    LAW_NAMES,
+    DynamicLaw,
+    OffLaw,
+    SliderPID,
+    StaticLaw,
+    make_law,
+)
+from mission import cog
+from mission.airframe import load_airframe
+from mission.errors import PanelsweepError
+from mission.kinematics import servo_to_link
+
+AF = load_airframe("paper-bench")
+FLIGHT = load_airframe("f550")
+Q0 = servo_to_link(np.radians([105.0, 115.0]))
+
+
+def _velocity_source_slider(pid: SliderPID, target: float, x0: float, steps: int,
+                            v_max: float = 0.0134, lo: float = 0.02275, hi: float = 0.37725):
+    """A slider that moves at duty·v_max, stopped by its end switches; returns the history."""
+    x, xs, us = x0, [], []
+    for _ in range(steps):
+        u = pid.update(target, x, at_start=x <= lo, at_end=x >= hi)
+        x = min(max(x + u * v_max * pid.dt, lo), hi)
+        xs.append(x)
+        us.append(u)
+    return np.array(xs), np.array(us)
+
+
+# ---- SliderPID -----------------------------------------------------------------------------
+def test_pid_is_the_papers_discrete_law_when_unsaturated():
+    # u[k] = kp e[k] + ki ΔT Σ e[j] (+ derivative on the measurement, zero for a still slider)
+    pid = SliderPID(kp=2.0, ki=3.0, kd=0.0, dt=0.01, tolerance_m=0.0)
+    errs = [0.05, 0.04, 0.03, 0.02]
+    for k, e in enumerate(errs):
+        u = pid.update(0.1, 0.1 - e)
+        assert u == pytest.approx(2.0 * e + 3.0 * 0.01 * sum(errs[:k + 1]))
+
+
+def test_pid_output_is_saturated_to_unit_duty():
+    pid = SliderPID.for_airframe(AF, rate_hz=100)
+    assert pid.update(0.30, 0.05) == 1.0
+    pid.reset()
+    assert pid.update(0.05, 0.30) == -1.0
+
+
+def test_pid_anti_windup_bounds_the_integral_and_avoids_overshoot():
+    pid = SliderPID.for_airframe(AF, rate_hz=100)
+    # a long saturated travel: 25 cm at 13.4 mm/s is ~19 s of full duty
+    xs, _us = _velocity_source_slider(pid, 0.30, 0.05, steps=4000)
+    assert abs(pid.ki * pid.integral) <= pid.integral_limit + 1e-12
+    assert np.max(xs) <= 0.30 + 1e-3  # no windup overshoot beyond a millimetre
+    assert abs(xs[-1] - 0.30) <= pid.tolerance_m + 1e-4
+    # without anti-windup (plain integral, same gains) the same travel overshoots clearly
+    x, integ, peak = 0.05, 0.0, 0.0
+    for _ in range(4000):
+        e = 0.30 - x
+        integ += e * pid.dt
+        u = float(np.clip(pid.kp * e + pid.ki * integ, -1, 1))
+        x += u * 0.0134 * pid.dt
+        peak = max(peak, x)
+    assert peak > 0.30 + 5e-3
+
+
+def test_pid_holds_inside_tolerance_and_respects_limit_switches():
+    pid = SliderPID.for_airframe(AF)
+    assert pid.update(0.1000, 0.1001) == 0.0
+    pid.reset()
+    # set-point beyond the end: the end switch forces zero duty and stops the integral
+    u = pid.update(0.50, 0.37725, at_end=True)
+    assert u == 0.0 and pid.integral == 0.0
+    # but driving back away from the closed switch is allowed
+    assert pid.update(0.30, 0.37725, at_end=True) < 0
+    pid.reset()
+    assert pid.update(0.0, 0.02275, at_start=True) == 0.0
+    assert pid.update(0.1, 0.02275, at_start=True) > 0
+
+
+def test_pid_settles_on_the_encoder_grid():
+    pid = SliderPID.for_airframe(AF, rate_hz=100)
+    res = AF.slider.metres_per_count
+    x = 0.075
+    for _ in range(3000):
+        meas = round(x / res) * res  # quantised encoder reading
+        u = pid.update(0.1234, meas)
+        x += u * 0.0134 * pid.dt
+    assert abs(x - 0.1234) < 1e-3
+
+
+def test_pid_rejects_bad_gains():
+    with pytest.raises(PanelsweepError, match="kp"):
+        SliderPID(kp=-1, ki=0, kd=0, dt=0.01)
+    with pytest.raises(PanelsweepError, match="dt"):
+        SliderPID(kp=1, ki=0, kd=0, dt=0)
+
+
+# ---- laws ------------------------------------------------------------------------------------
+def test_static_law_is_eq_2_and_4():
+    law = StaticLaw(AF)
+    q = servo_to_link(np.radians([109.0, 96.0]))
+    assert law.setpoint(q) == pytest.approx(float(cog.static_law(AF, q)))
+    # the t = 0 reference keeps the initial pose where it is and moves with the arm from there
+    hold = StaticLaw(AF, hold=(Q0, 0.075))
+    assert hold.setpoint(Q0) == pytest.approx(0.075, abs=1e-9)
+    d = hold.setpoint(q)
+    assert cog.system_cog(AF, q, d)[0] == pytest.approx(cog.system_cog(AF, Q0, 0.075)[0],
+                                                        abs=1e-9)
+
+
+def test_static_law_saturates_per_eq_4():
+    law = StaticLaw(AF)  # 100 g cannot hold the CoG under the hexacopter: pinned at the end
+    _, hi = cog.slider_limits(AF)
+    assert law.setpoint(Q0) == pytest.approx(hi)
+    assert law.unsaturated(Q0) > hi
+
+
+def test_dynamic_law_reduces_to_static_law_at_rest_level():
+    dyn = DynamicLaw(FLIGHT, omega=1.5)
+    stat = StaticLaw(FLIGHT)
+    for servo in ([105, 115], [109, 96], [118, 117], [123, 96]):
+        q = servo_to_link(np.radians(servo))
+        dyn.reset()
+        assert dyn.setpoint(q, 0.0, 0.0, 0.0) == pytest.approx(stat.setpoint(q), abs=1e-9)
+
+
+def test_dynamic_law_applies_the_outer_loop_through_eq_25():
+    from mission import dynamics
+
+    law = DynamicLaw(FLIGHT, omega=1.5, filter_hz=0.0)
+    k1, k2, _ = dynamics.outer_loop_gains(1.5)
+    q = servo_to_link(np.radians([109.0, 96.0]))
+    th, thd = math.radians(-2.0), math.radians(3.0)
+    got = law.setpoint(q, th, thd, 0.0)  # first call: x3 = 0
+    want = dynamics.dynamic_law(FLIGHT, q, th, thd, -(k1 * th + k2 * thd),
+                                d_c_inertia=None, model=law.model)
+    assert got == pytest.approx(float(cog.saturate_slider(FLIGHT, want)))
+    # a tilt changes the set-point (the law is closed on the measured pitch)
+    law.reset()
+    assert abs(law.setpoint(q, 0.0, 0.0, 0.0) - got) > 1e-3
+
+
+def test_dynamic_law_integrator_and_anti_windup():
+    law = DynamicLaw(FLIGHT, omega=1.0, filter_hz=0.0)
+    q = servo_to_link(np.radians([109.0, 96.0]))
+    for k in range(200):
+        law.setpoint(q, math.radians(-0.5), 0.0, 0.01 * k)
+    assert law.x3 == pytest.approx(math.radians(0.5) * 1.99, rel=1e-6)  # x3 = ∫ -θ dt
+    # pinned at the end stop by a large tilt, the integrator stops growing
+    sat = DynamicLaw(AF, omega=1.0, filter_hz=0.0)
+    for k in range(200):
+        d = sat.setpoint(Q0, math.radians(-10.0), 0.0, 0.01 * k)
+    assert d == pytest.approx(cog.slider_limits(AF)[1])
+    assert abs(sat.x3) < 0.02
+
+
+def test_make_law_names_and_errors():
+    assert set(LAW_NAMES) == {"dynamic", "static", "off"}
+    assert isinstance(make_law("off", AF), OffLaw)
+    assert isinstance(make_law("static", AF), StaticLaw)
+    assert isinstance(make_law("dynamic", AF, omega=2.0), DynamicLaw)
+    assert make_law("off", AF).setpoint(Q0, 0.3, 0.1, 5.0) == AF.slider.d_c_initial_m
+    with pytest.raises(PanelsweepError, match="unknown slider law"):
+        make_law("pid", AF)
+    with pytest.raises(PanelsweepError, match="q_a"):
+        StaticLaw(AF).setpoint(np.array([1.0, 2.0, 3.0]))
