@@ -30,6 +30,7 @@ __all__ = [
     "atomic_write_text",
     "iter_plan_strokes",
     "plan_digest",
+    "route_panels",
 ]
 
 _VERSION = 1
@@ -64,12 +65,24 @@ def iter_plan_strokes(plan: Any) -> Iterator[tuple[StrokeKey, Any, Any, Any]]:
 
     Yields ``(key, panel_plan, segment, stroke)``; infeasible panels yield nothing.
     """
-    for pp in plan.panels:
+    for pp in route_panels(plan):
         if not getattr(pp, "feasible", True):
             continue
         for si, seg in enumerate(pp.segments):
             for ki, st in enumerate(seg.strokes):
                 yield StrokeKey(str(pp.id), si, ki), pp, seg, st
+
+
+def route_panels(plan: Any) -> list[Any]:
+    """The plan's panels in flying order: the route (feasible panels) first, then the panels
+    the route leaves out (infeasible ones, reported but not flown)."""
+    route = list(getattr(plan, "route", []) or [])
+    if not route:
+        return list(plan.panels)
+    by_id = {str(p.id): p for p in plan.panels}
+    first = [by_id[str(i)] for i in route if str(i) in by_id]
+    seen = {str(p.id) for p in first}
+    return first + [p for p in plan.panels if str(p.id) not in seen]
 
 
 def plan_digest(plan: Any) -> str:

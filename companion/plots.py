@@ -82,12 +82,12 @@ def plot_brush_paths(panels: list[dict[str, Any]], contact: dict[str, dict[str, 
         ct = contact.get(p["id"])
         a.add_patch(plt.Rectangle((0, 0), w, length, fill=False, color="k", lw=1.2))
         if ct is not None and ct["x_s"].size:
-            pts = np.stack([ct["x_s"], ct["y_s"]], axis=1)
+            pts = np.stack([ct["x_s"], ct["u_s"]], axis=1)
             grid, _frac = coverage_grid(pts, ct["force"] > 0, w, length, float(p["brush_width_m"]))
             a.imshow(grid, origin="lower", extent=(0, w, 0, length), cmap="Greys", vmin=0,
                      vmax=2.5, alpha=0.9)
             on = ct["force"] > 0
-            a.plot(np.where(on, ct["x_s"], np.nan), np.where(on, ct["y_s"], np.nan), lw=0.7,
+            a.plot(np.where(on, ct["x_s"], np.nan), np.where(on, ct["u_s"], np.nan), lw=0.7,
                    color="C0")
         a.set_title(f"{p['id']}: {p.get('cleaned_fraction', 0) * 100:.1f}% ({p['status']})",
                     fontsize=9)

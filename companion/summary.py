@@ -53,7 +53,7 @@ CONTROL_COLUMNS = (
     "battery_a", "motor_imbalance", "law",
 )
 _TEXT_COLUMNS = {"phase", "panel", "stroke", "law"}
-CONTACT_COLUMNS = ("t", "panel", "x_s", "y_s", "force")
+CONTACT_COLUMNS = ("t", "panel", "x_s", "u_s", "force")
 
 
 def reference_length_x(af: Any) -> float:
@@ -153,7 +153,7 @@ def read_control_csv(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def read_contact_csv(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
-    """contact.csv grouped by panel: ``{panel: {"t", "x_s", "y_s", "force"}}``."""
+    """contact.csv grouped by panel: ``{panel: {"t", "x_s", "u_s", "force"}}``."""
     p = Path(path)
     if not p.exists():
         return {}
@@ -167,7 +167,7 @@ def read_contact_csv(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
     out = {}
     for pid, vals in groups.items():
         a = np.array(vals, dtype=float).reshape(-1, 4)
-        out[pid] = {"t": a[:, 0], "x_s": a[:, 1], "y_s": a[:, 2], "force": a[:, 3]}
+        out[pid] = {"t": a[:, 0], "x_s": a[:, 1], "u_s": a[:, 2], "force": a[:, 3]}
     return out
 
 
@@ -231,7 +231,7 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
         ct = contact.get(p.id)
         frac = 0.0
         if ct is not None and ct["x_s"].size:
-            _, frac = coverage_grid(np.stack([ct["x_s"], ct["y_s"]], axis=1), ct["force"] > 0,
+            _, frac = coverage_grid(np.stack([ct["x_s"], ct["u_s"]], axis=1), ct["force"] > 0,
                                     p.width_m, p.length_m, p.brush_width_m)
         out_panels.append({"id": p.id, "status": p.status, "reason": p.reason,
                            "cleaned_fraction": round(frac, 4),
@@ -270,11 +270,13 @@ def coverage_grid(points_s: np.ndarray, in_contact: np.ndarray, width_m: float, 
                   max_gap_m: float = 0.05) -> tuple[np.ndarray, float]:
     """Rasterise the brush footprint swept along the contact path over the panel.
 
-    ``points_s`` (N, 2) brush contact points in F_S (x_S across, y_S along the panel, m),
+    ``points_s`` (N, 2) brush contact points on the panel surface (x across the panel from its
+    bottom-left corner, u up the slope, m: F_S's X_S and the surface distance along Y_S),
     ``in_contact`` (N,) bool. Consecutive contact samples closer than ``max_gap_m`` are joined
-    and the path densified to ``patch_m / 2``; each point marks the rectangle |x - x_p| ≤ W_b/2,
-    |y - y_p| ≤ ``patch_m``/2. Returns the (ny, nx) bool grid of cleaned cells (cell centres
-    inside the footprint) and the cleaned fraction of the panel area (0..1).
+    and the path densified to ``patch_m / 2``. The brush lies across the stroke: each point
+    marks a rectangle ``brush_width_m`` wide across its segment's main direction and
+    ``patch_m`` long along it. Returns the (nu, nx) bool grid of cleaned cells (cell centres
+    inside the footprint) and the cleaned fraction of the panel area W_S·L_S (0..1).
     """
     nx = max(1, round(width_m / cell_m))
     ny = max(1, round(length_m / cell_m))
@@ -283,31 +285,42 @@ def coverage_grid(points_s: np.ndarray, in_contact: np.ndarray, width_m: float, 
     c = np.asarray(in_contact, dtype=bool).reshape(-1)
     if p.shape[0] == 0 or not np.any(c):
         return grid, 0.0
-    dense = _densify(p, c, step=patch_m / 2, max_gap=max_gap_m)
+    dense, along_x = _densify(p, c, step=patch_m / 2, max_gap=max_gap_m)
     cx, cy = width_m / nx, length_m / ny
     half_w, half_p = brush_width_m / 2, patch_m / 2
+    hx = np.where(along_x, half_p, half_w)
+    hy = np.where(along_x, half_w, half_p)
     # index ranges of cells whose centre (i + 0.5) * cell lies inside each rectangle
-    x0 = np.clip(np.ceil((dense[:, 0] - half_w) / cx - 0.5), 0, nx).astype(int)
-    x1 = np.clip(np.floor((dense[:, 0] + half_w) / cx - 0.5) + 1, 0, nx).astype(int)
-    y0 = np.clip(np.ceil((dense[:, 1] - half_p) / cy - 0.5), 0, ny).astype(int)
-    y1 = np.clip(np.floor((dense[:, 1] + half_p) / cy - 0.5) + 1, 0, ny).astype(int)
+    x0 = np.clip(np.ceil((dense[:, 0] - hx) / cx - 0.5), 0, nx).astype(int)
+    x1 = np.clip(np.floor((dense[:, 0] + hx) / cx - 0.5) + 1, 0, nx).astype(int)
+    y0 = np.clip(np.ceil((dense[:, 1] - hy) / cy - 0.5), 0, ny).astype(int)
+    y1 = np.clip(np.floor((dense[:, 1] + hy) / cy - 0.5) + 1, 0, ny).astype(int)
     for a, b, u, v in zip(y0, y1, x0, x1):  # tiny slices: a rasteriser, not a math loop
         if b > a and v > u:
             grid[a:b, u:v] = True
     return grid, float(grid.mean())
 
 
-def _densify(p: np.ndarray, contact: np.ndarray, step: float, max_gap: float) -> np.ndarray:
-    """Points along the joined contact segments at most ``step`` apart (M, 2)."""
+def _densify(p: np.ndarray, contact: np.ndarray, step: float, max_gap: float
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Points along the joined contact segments at most ``step`` apart (M, 2), and for each
+    whether its segment runs mainly along x (M,) bool (isolated points: along u)."""
     a, b = p[:-1], p[1:]
     join = contact[:-1] & contact[1:] & (np.linalg.norm(b - a, axis=1) <= max_gap)
     seg_a, seg_b = a[join], b[join]
-    n = np.maximum(1, np.ceil(np.linalg.norm(seg_b - seg_a, axis=1) / step).astype(int))
+    d = seg_b - seg_a
+    n = np.maximum(1, np.ceil(np.linalg.norm(d, axis=1) / step).astype(int))
     # parameter values 0, 1/n, ..., (n-1)/n for each segment, vectorised with repeat
     idx = np.repeat(np.arange(n.size), n)
     frac = (np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
-    pts = seg_a[idx] + (seg_b[idx] - seg_a[idx]) * frac[:, None]
-    return np.concatenate([pts, p[contact]], axis=0)
+    pts = seg_a[idx] + d[idx] * frac[:, None]
+    along_x = np.abs(d[idx, 0]) > np.abs(d[idx, 1])
+    # isolated contact points and segment ends take the direction of their neighbour if any
+    dp = np.diff(p, axis=0)
+    pt_dir = np.abs(dp[:, 0]) > np.abs(dp[:, 1])
+    pt_dir = np.concatenate([pt_dir, pt_dir[-1:]]) if pt_dir.size else np.zeros(1, dtype=bool)
+    lone, lone_dir = p[contact], pt_dir[contact]
+    return (np.concatenate([pts, lone], axis=0), np.concatenate([along_x, lone_dir]))
 
 
 def _nanmax(a: np.ndarray) -> float:

@@ -1,0 +1,567 @@
+"""The mission executor: one state machine per mission, from waiting for the vehicle to landing.
+
+Phases (``Phase``)::
+
+    WAIT_VEHICLE -> [TAKEOFF] -> for each panel, for each segment:
+        TRANSIT (hover xy at transit altitude) -> APPROACH (above the hover point, arm unfolded
+        to the first stroke's start, position accuracy checked: the supervisor refuses to clean
+        on coarse GPS) -> SETTLE (down to the stroke's hover point) -> CLEAN (brush on, servos
+        follow q_a(t), slider follows d_c(t): On-During) -> [REPOSITION -> CLEAN]... ->
+        RETRACT (up, arm stowed)
+    -> RETURN (RTL or LAND) -> DONE
+
+Interruptions come from the supervisor as :class:`companion.supervisor.Reaction` s on a queue and
+are handled where the executor waits (``_guard``): the pilot taking over or the link dropping
+(PAUSED: the control loop has already frozen the arm within one tick; the executor stows it and
+waits for control to come back and the operator, or ``auto_resume``, to allow), low battery
+(finish the stroke, stow, RTL), tilt or CoG out of bounds (HOLD: arm stopped, slider to the
+static-law position, resume the stroke where it stopped once clear, abort the panel after
+``hold_timeout_s``), slider faults (abort the panel, continue or land), position errors (back off
+upwards, retry once, else skip the panel).
+
+Every finished stroke is journalled (:mod:`companion.journal`) before the next one starts, so a
+restarted service resumes with the first stroke not done.
+
+Positions are NED in metres in the *autopilot's* local frame (the vehicle adapter maps the
+mission's frame into it); yaw in rad from north.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any, Protocol
+
+import numpy as np
+
+from companion.journal import Journal, StrokeKey, route_panels
+from companion.supervisor import Action, Fault, Reaction, Severity
+
+__all__ = [
+    "ArmIO",
+    "ExecutorConfig",
+    "MissionExecutor",
+    "MissionResult",
+    "PanelAborted",
+    "Phase",
+    "Status",
+    "VehicleIO",
+]
+
+
+class Phase(StrEnum):
+    WAIT_VEHICLE = "wait_vehicle"
+    TAKEOFF = "takeoff"
+    TRANSIT = "transit"
+    APPROACH = "approach"
+    SETTLE = "settle"
+    CLEAN = "clean"
+    REPOSITION = "reposition"
+    RETRACT = "retract"
+    PAUSED = "paused"
+    HOLD = "hold"
+    BACK_OFF = "back_off"
+    RETURN = "return"
+    DONE = "done"
+
+
+class VehicleIO(Protocol):
+    """What the executor needs from the autopilot (the service adapts the Autopilot facade)."""
+
+    link_ok: bool
+    in_control: bool          # mode is GUIDED (ArduCopter) / OFFBOARD (PX4) and link ok
+
+    async def wait_ready(self, timeout: float) -> None: ...
+    async def takeoff(self, alt_m: float, timeout: float) -> None: ...
+    async def goto(self, ned: np.ndarray, yaw: float) -> None: ...
+    async def rtl(self) -> None: ...
+    async def land(self) -> None: ...
+    def position(self) -> np.ndarray | None: ...          # estimated NED, m
+    def velocity(self) -> np.ndarray | None: ...          # NED, m/s
+    def position_accuracy(self) -> float | None: ...      # m (GPS eph / h_acc)
+    def to_local(self, mission_ned: np.ndarray) -> np.ndarray: ...
+
+
+class ArmIO(Protocol):
+    """What the executor needs from the control loop."""
+
+    async def move_to(self, q_a: np.ndarray, timeout: float) -> None: ...
+    async def stow(self, timeout: float) -> None: ...
+    async def follow(self, stroke: Any, offset_s: float = 0.0) -> float: ...
+    def freeze(self) -> float: ...                        # returns the stroke time reached, s
+    def set_brush(self, on: bool) -> None: ...
+    def set_context(self, phase: str, panel: str, stroke: str, over_panel: bool) -> None: ...
+    def force_static(self, on: bool) -> None: ...
+    def slider_enabled(self, on: bool) -> None: ...
+
+
+@dataclass
+class ExecutorConfig:
+    """Executor settings. Distances m, times s."""
+
+    takeoff_alt_m: float | None = None
+    auto_resume: bool = False
+    end_action: str = "rtl"               # rtl | land
+    on_device_fault: str = "continue"     # continue | land
+    approach_clearance_m: float = 0.6     # hover this far above the hover point first
+    back_off_m: float = 1.5               # climb this far above the hover point on BACK_OFF
+    position_tolerance_m: float = 0.04    # settled within this of the target ...
+    speed_tolerance_m_s: float = 0.05     # ... and this slow ...
+    settle_s: float = 1.0                 # ... for this long
+    transit_tolerance_m: float = 0.3
+    goto_timeout_s: float = 90.0
+    settle_timeout_s: float = 25.0
+    arm_timeout_s: float = 20.0
+    ready_timeout_s: float = 120.0
+    hold_timeout_s: float = 10.0
+    back_off_wait_s: float = 8.0          # wait this long for a position fault to clear
+    retries: int = 1                      # re-tries of a panel after a back-off
+    max_position_accuracy_m: float = 0.10
+    poll_s: float = 0.1
+
+
+@dataclass
+class Status:
+    """Live progress, read by the CLI display and the telemetry task."""
+
+    phase: str = Phase.WAIT_VEHICLE.value
+    panel: str = ""
+    panel_index: int = 0
+    panels_total: int = 0
+    stroke: str = ""
+    strokes_done: int = 0
+    strokes_total: int = 0
+    message: str = ""
+
+
+@dataclass
+class MissionResult:
+    panel_status: dict[str, dict[str, Any]] = field(default_factory=dict)
+    completed: bool = False
+    ended_by: str = ""
+
+
+class PanelAborted(Exception):
+    """The current panel cannot go on (reason in args[0]); ``status`` is aborted or skipped."""
+
+    def __init__(self, reason: str, status: str = "aborted", retry: bool = False,
+                 free: bool = False):
+        super().__init__(reason)
+        self.reason = reason
+        self.status = status
+        self.retry = retry
+        self.free = free  # a restart after a pause: does not use up a retry
+
+
+class _EndMission(Exception):
+    def __init__(self, how: str, reason: str):
+        super().__init__(reason)
+        self.how = how
+        self.reason = reason
+
+
+class MissionExecutor:
+    """Runs one plan on one vehicle with one arm. See the module docstring."""
+
+    def __init__(self, plan: Any, vehicle: VehicleIO, arm: ArmIO, journal: Journal,
+                 reactions: asyncio.Queue[Reaction], cfg: ExecutorConfig, *,
+                 notify: Callable[[str, Severity], Any] | None = None,
+                 event: Callable[..., Any] | None = None,
+                 resume_event: asyncio.Event | None = None,
+                 supervisor_active: Callable[[Fault], bool] | None = None):
+        self.plan = plan
+        self.v = vehicle
+        self.arm = arm
+        self.journal = journal
+        self.reactions = reactions
+        self.cfg = cfg
+        self._notify = notify or (lambda text, sev: None)
+        self._event = event or (lambda kind, **kw: None)
+        self.resume_event = resume_event or asyncio.Event()
+        self._sup_active = supervisor_active or (lambda f: False)
+        self.status = Status()
+        self.result = MissionResult()
+        self._low_battery = False
+        self._strokes_run: list[StrokeKey] = []
+
+    # ---- helpers -----------------------------------------------------------------------------
+    def _now(self) -> float:
+        return asyncio.get_running_loop().time()
+
+    def _phase(self, phase: Phase, msg: str = "", sev: Severity = Severity.INFO) -> None:
+        self.status.phase = phase.value
+        self.status.message = msg
+        self._event(self._now(), "phase", phase=phase.value, panel=self.status.panel,
+                    stroke=self.status.stroke, message=msg)
+        if msg:
+            self._notify(msg, sev)
+
+    def _ctx(self, phase: Phase, over_panel: bool) -> None:
+        self.arm.set_context(phase.value, self.status.panel, self.status.stroke, over_panel)
+
+    async def _guard(self, aw: Awaitable[Any], *, in_stroke: bool = False) -> Any:
+        """Await ``aw`` while handling supervisor reactions; returns its result.
+
+        Reactions that interrupt (pause, hold, abort, back off) cancel ``aw`` and are handled
+        here; a handler either resumes by raising :class:`_Retry` to the caller's loop or
+        raises :class:`PanelAborted` / :class:`_EndMission`.
+        """
+        task = asyncio.ensure_future(aw)
+        try:
+            while True:
+                getter = asyncio.ensure_future(self.reactions.get())
+                done, _ = await asyncio.wait({task, getter},
+                                             return_when=asyncio.FIRST_COMPLETED)
+                if getter in done:
+                    r = getter.result()
+                    await self._react(r, task, in_stroke)
+                else:
+                    getter.cancel()
+                if task.done():
+                    return task.result()
+        finally:
+            if not task.done():
+                task.cancel()
+                try:
+                    await task
+                except (asyncio.CancelledError, Exception):
+                    pass
+
+    async def _react(self, r: Reaction, task: asyncio.Future[Any], in_stroke: bool) -> None:
+        self._event(r.t, "reaction", fault=r.fault.value, action=r.action.value,
+                    severity=int(r.severity), message=r.message, cleared=r.cleared)
+        if r.cleared:
+            return
+        if r.action is Action.FINISH_STROKE_RTL:
+            self._low_battery = True      # acted on at the next stroke boundary
+            return
+        if r.action is Action.STOW_WAIT:
+            self.arm.freeze()
+            task.cancel()
+            raise _Interrupted(r)
+        if r.action is Action.HOLD_STATIC:
+            if in_stroke:
+                task.cancel()
+                raise _Interrupted(r)
+            return  # not moving the arm: nothing to stop; the control loop holds static anyway
+        if r.action is Action.ABORT_PANEL:
+            self.arm.slider_enabled(False)
+            self.arm.freeze()
+            task.cancel()
+            raise _Interrupted(r)
+        if r.action is Action.BACK_OFF:
+            if self.status.phase in (Phase.APPROACH, Phase.SETTLE, Phase.CLEAN,
+                                     Phase.REPOSITION):
+                self.arm.freeze()
+                task.cancel()
+                raise _Interrupted(r)
+
+    async def _reach(self, target: np.ndarray, yaw: float, tol: float, timeout: float,
+                     settle_s: float = 0.0) -> None:
+        """Send the set-point and wait until within ``tol`` m (and slow, for ``settle_s``)."""
+        await self.v.goto(target, yaw)
+        t_end = self._now() + timeout
+        since: float | None = None
+        while True:
+            p, vel = self.v.position(), self.v.velocity()
+            now = self._now()
+            ok = p is not None and float(np.linalg.norm(p - target)) <= tol
+            if ok and settle_s > 0:
+                ok = vel is None or float(np.linalg.norm(vel)) <= self.cfg.speed_tolerance_m_s
+            if ok:
+                since = now if since is None else since
+                if now - since >= settle_s:
+                    return
+            else:
+                since = None
+            if now > t_end:
+                err = math.inf if p is None else float(np.linalg.norm(p - target))
+                raise PanelAborted(f"did not reach the set-point ({err:.2f} m off after "
+                                   f"{timeout:.0f} s)", status="aborted", retry=True)
+            await asyncio.sleep(self.cfg.poll_s)
+
+    # ---- the mission -------------------------------------------------------------------------
+    async def run(self) -> MissionResult:
+        """Fly the whole plan. Returns per-panel status; the arm is stowed on every exit."""
+        panels = route_panels(self.plan)
+        self.status.panels_total = len(panels)
+        self.status.strokes_total = sum(len(s.strokes) for pp in panels if pp.feasible
+                                        for s in pp.segments)
+        self.status.strokes_done = len(self.journal.done)
+        for pp in panels:
+            if not pp.feasible:
+                self._set_panel(pp.id, "skipped", pp.reason or "infeasible", persist=False)
+            elif self.journal.panel_over(pp.id):
+                self.result.panel_status[str(pp.id)] = dict(self.journal.panels[str(pp.id)])
+        try:
+            await self._start()
+            for i, pp in enumerate(panels):
+                if not pp.feasible or self.journal.panel_over(pp.id):
+                    continue
+                self.status.panel_index = i + 1
+                if self._low_battery:
+                    self._set_panel(pp.id, "skipped", "low battery")
+                    continue
+                await self._panel(pp)
+            self.journal.mark_complete()
+            await self._finish(self.cfg.end_action, "mission complete")
+            self.result.completed = True
+        except _EndMission as e:
+            for pp in panels:
+                if str(pp.id) not in self.result.panel_status:
+                    self._set_panel(pp.id, "skipped", e.reason)
+            await self._finish(e.how, e.reason)
+        return self.result
+
+    def _set_panel(self, pid: Any, status: str, reason: str = "", persist: bool = True) -> None:
+        self.result.panel_status[str(pid)] = {"status": status, "reason": reason}
+        if persist:
+            self.journal.mark_panel(str(pid), status, reason)
+        self._event(self._now(), "panel", panel=str(pid), status=status, reason=reason)
+
+    async def _start(self) -> None:
+        self._phase(Phase.WAIT_VEHICLE, "PS waiting for vehicle")
+        await self._guard(self.arm.stow(self.cfg.arm_timeout_s))
+        await self.v.wait_ready(self.cfg.ready_timeout_s)
+        if self.cfg.takeoff_alt_m is not None:
+            self._phase(Phase.TAKEOFF, f"PS takeoff {self.cfg.takeoff_alt_m:.1f} m")
+            await self.v.takeoff(self.cfg.takeoff_alt_m, self.cfg.goto_timeout_s)
+        await self._wait_control()
+
+    async def _wait_control(self) -> None:
+        """Wait until the autopilot is in GUIDED/OFFBOARD with a live link."""
+        while not (self.v.link_ok and self.v.in_control):
+            await asyncio.sleep(self.cfg.poll_s)
+
+    async def _finish(self, how: str, reason: str) -> None:
+        self.arm.set_brush(False)
+        self._ctx(Phase.RETURN, False)
+        try:
+            await asyncio.wait_for(self.arm.stow(self.cfg.arm_timeout_s),
+                                   self.cfg.arm_timeout_s + 1)
+        except (TimeoutError, Exception):
+            pass
+        self._phase(Phase.RETURN, f"PS {how}: {reason}"[:50])
+        self.result.ended_by = how
+        if self.v.link_ok:
+            if how == "land":
+                await self.v.land()
+            else:
+                await self.v.rtl()
+        self._phase(Phase.DONE)
+        self._ctx(Phase.DONE, False)
+
+    async def _panel(self, pp: Any) -> None:
+        """Clean one panel: every segment, every stroke not journalled yet."""
+        self.status.panel = str(pp.id)
+        attempts = 0
+        while True:
+            try:
+                for si, seg in enumerate(pp.segments):
+                    keys = [StrokeKey(str(pp.id), si, k) for k in range(len(seg.strokes))]
+                    todo = [k for k in keys if not self.journal.is_done(k)]
+                    if todo:
+                        await self._segment(pp, si, seg, todo)
+                self._set_panel(pp.id, "cleaned")
+                return
+            except PanelAborted as e:
+                self.arm.set_brush(False)
+                await self._retract(pp)
+                self.arm.slider_enabled(True)
+                if e.retry and (e.free or attempts < self.cfg.retries):
+                    attempts += 0 if e.free else 1
+                    self._notify(f"PS {pp.id} retry: {e.reason}"[:50], Severity.WARNING)
+                    continue
+                self._set_panel(pp.id, e.status, e.reason)
+                if e.status == "aborted" and self._device_fault and \
+                        self.cfg.on_device_fault == "land":
+                    raise _EndMission("land", e.reason) from None
+                self._device_fault = False
+                return
+
+    _device_fault = False
+
+    async def _retract(self, pp: Any) -> None:
+        """Brush off, climb clear of the panel, stow. Never raises (best effort)."""
+        self.arm.set_brush(False)
+        self._phase(Phase.RETRACT)
+        self._ctx(Phase.RETRACT, False)
+        p = self.v.position()
+        if p is not None and self.v.in_control and self.v.link_ok:
+            up = p.copy()
+            up[2] -= self.cfg.approach_clearance_m
+            try:
+                await asyncio.wait_for(self._reach(up, self._yaw, self.cfg.transit_tolerance_m,
+                                                   15.0), 20.0)
+            except (PanelAborted, TimeoutError):
+                pass
+        try:
+            await asyncio.wait_for(self.arm.stow(self.cfg.arm_timeout_s),
+                                   self.cfg.arm_timeout_s + 1)
+        except TimeoutError:
+            pass
+
+    _yaw = 0.0
+
+    async def _segment(self, pp: Any, si: int, seg: Any, todo: list[StrokeKey]) -> None:
+        if self._low_battery:
+            await self._low_battery_end(pp)
+        yaw = float(seg.yaw_rad)
+        self._yaw = yaw
+        first = seg.strokes[todo[0].stroke]
+        hover0 = self.v.to_local(np.asarray(first.hover_ned_m, dtype=float))
+        transit = hover0.copy()
+        transit[2] = self.v.to_local(np.array([0.0, 0.0, -float(self.plan.transit_alt_m)]))[2]
+        above = hover0.copy()
+        above[2] -= self.cfg.approach_clearance_m
+        n_seg = len(pp.segments)
+        label = f"{pp.id}" + (f" seg {si + 1}/{n_seg}" if n_seg > 1 else "")
+        # TRANSIT at transit altitude (never lower than the approach point)
+        transit[2] = min(transit[2], above[2])
+        self.status.stroke = ""
+        self._phase(Phase.TRANSIT, f"PS transit to {label}")
+        self._ctx(Phase.TRANSIT, False)
+        await self._step(self._reach(transit, yaw, self.cfg.transit_tolerance_m,
+                                     self.cfg.goto_timeout_s))
+        # APPROACH: above the hover point, arm to the first stroke's start, accuracy check
+        self._phase(Phase.APPROACH, f"PS approach {label}")
+        self._ctx(Phase.APPROACH, True)
+        await self._step(self._reach(above, yaw, self.cfg.position_tolerance_m * 2,
+                                     self.cfg.goto_timeout_s, settle_s=self.cfg.settle_s))
+        acc = self.v.position_accuracy()
+        if acc is not None and acc > self.cfg.max_position_accuracy_m:
+            raise PanelAborted(f"position accuracy {acc:.2f} m > "
+                               f"{self.cfg.max_position_accuracy_m:.2f} m: refused to clean",
+                               status="skipped", retry=False)
+        await self._step(self.arm.move_to(np.asarray(first.q_a[0]), self.cfg.arm_timeout_s))
+        for n, key in enumerate(todo):
+            st = seg.strokes[key.stroke]
+            self.status.stroke = f"{key.stroke + 1}/{len(seg.strokes)}"
+            target = self.v.to_local(np.asarray(st.hover_ned_m, dtype=float))
+            phase = Phase.SETTLE if n == 0 else Phase.REPOSITION
+            self._phase(phase)
+            self._ctx(phase, True)
+            if n > 0:  # the next stroke starts where this one's plan says
+                await self._step(self.arm.move_to(np.asarray(st.q_a[0]), self.cfg.arm_timeout_s))
+            await self._step(self._reach(target, yaw, self.cfg.position_tolerance_m,
+                                         self.cfg.settle_timeout_s, settle_s=self.cfg.settle_s))
+            await self._stroke(pp, key, st, target, yaw)
+            if self._low_battery:
+                await self._low_battery_end(pp)
+        await self._retract(pp)
+
+    async def _low_battery_end(self, pp: Any) -> None:
+        """The stroke is finished: retract, stow, and end the mission with RTL."""
+        await self._retract(pp)
+        left = [k for k in self.journal.remaining(self.plan) if k.panel_id == str(pp.id)]
+        if left:
+            self._set_panel(pp.id, "partial", "low battery")
+        else:
+            self._set_panel(pp.id, "cleaned")
+        raise _EndMission("rtl", "low battery")
+
+    async def _step(self, aw: Awaitable[Any]) -> Any:
+        """A non-stroke step under the guard: an interruption is handled, then the step is
+        re-tried from the panel's approach (PanelAborted with retry) or resumed."""
+        try:
+            return await self._guard(aw)
+        except _Interrupted as i:
+            await self._handle_interruption(i.reaction, stroke=None)
+            raise PanelAborted(f"{i.reaction.fault.value}: approach restarted",
+                               status="aborted", retry=True,
+                               free=i.reaction.action is Action.STOW_WAIT) from None
+
+    async def _stroke(self, pp: Any, key: StrokeKey, st: Any, target: np.ndarray,
+                      yaw: float) -> None:
+        """Brush one stroke (On-During), resuming after a hold where it stopped."""
+        offset = 0.0
+        self._event(self._now(), "stroke_start", key=str(key))
+        self._notify(f"PS panel {pp.id} stroke {self.status.stroke}", Severity.INFO)
+        while True:
+            self.arm.set_brush(True)
+            self._phase(Phase.CLEAN)
+            self._ctx(Phase.CLEAN, True)
+            try:
+                await self._guard(self.arm.follow(st, offset), in_stroke=True)
+                break
+            except _Interrupted as i:
+                offset = self.arm.freeze()
+                resumed = await self._handle_interruption(i.reaction, stroke=st)
+                if not resumed:
+                    raise PanelAborted(f"{i.reaction.fault.value}", retry=True,
+                                       free=i.reaction.action is Action.STOW_WAIT) from None
+                # back where the stroke stopped: the arm is still at q_a(offset)
+        self.arm.set_brush(False)
+        self.journal.mark_stroke_done(key)
+        self._strokes_run.append(key)
+        self.status.strokes_done += 1
+        self._event(self._now(), "stroke_done", key=str(key))
+
+    async def _handle_interruption(self, r: Reaction, stroke: Any | None) -> bool:
+        """Carry out ``r``'s action. True: the stroke may resume in place (after a hold)."""
+        self.arm.set_brush(False)
+        if r.action is Action.HOLD_STATIC:
+            self._phase(Phase.HOLD, r.statustext(), r.severity)
+            self.arm.force_static(True)
+            t_end = self._now() + self.cfg.hold_timeout_s
+            try:
+                while self._sup_active(r.fault):
+                    if self._now() > t_end:
+                        raise PanelAborted(f"{r.fault.value} did not clear in "
+                                           f"{self.cfg.hold_timeout_s:.0f} s", retry=False)
+                    await asyncio.sleep(self.cfg.poll_s)
+            finally:
+                self.arm.force_static(False)
+            self._notify(f"PS {r.fault.value} cleared, resuming", Severity.NOTICE)
+            return True
+        if r.action is Action.STOW_WAIT:
+            self._phase(Phase.PAUSED, r.statustext(), r.severity)
+            self._ctx(Phase.PAUSED, False)
+            await self.arm.stow(self.cfg.arm_timeout_s)
+            self.resume_event.clear()
+            while True:
+                await self._wait_control()
+                if self.cfg.auto_resume or self.resume_event.is_set():
+                    break
+                await asyncio.sleep(self.cfg.poll_s)
+            self._notify("PS control back, resuming", Severity.NOTICE)
+            self._drain()
+            return False
+        if r.action is Action.ABORT_PANEL:
+            self._phase(Phase.RETRACT, r.statustext(), r.severity)
+            self._device_fault = True
+            raise PanelAborted(r.message, status="aborted", retry=False)
+        if r.action is Action.BACK_OFF:
+            self._phase(Phase.BACK_OFF, r.statustext(), r.severity)
+            self._ctx(Phase.BACK_OFF, False)
+            p = self.v.position()
+            await self.arm.stow(self.cfg.arm_timeout_s)
+            if p is not None and self.v.in_control:
+                up = p.copy()
+                up[2] -= self.cfg.back_off_m
+                await self.v.goto(up, self._yaw)
+            t_end = self._now() + self.cfg.back_off_wait_s
+            while self._sup_active(r.fault) and self._now() < t_end:
+                await asyncio.sleep(self.cfg.poll_s)
+            if self._sup_active(r.fault):
+                raise PanelAborted(r.message.split(":")[0], status="skipped", retry=False)
+            return False
+        return False
+
+    def _drain(self) -> None:
+        """Drop reactions that queued up while paused (they describe the pause itself)."""
+        while not self.reactions.empty():
+            r = self.reactions.get_nowait()
+            self._event(r.t, "reaction", fault=r.fault.value, action=r.action.value,
+                        severity=int(r.severity), message=r.message, cleared=r.cleared)
+            if r.action is Action.FINISH_STROKE_RTL and not r.cleared:
+                self._low_battery = True
+
+
+class _Interrupted(Exception):
+    def __init__(self, reaction: Reaction):
+        super().__init__(reaction.message)
+        self.reaction = reaction
