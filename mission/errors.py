@@ -11,6 +11,7 @@ from dataclasses import dataclass
 __all__ = [
     "AirframeError",
     "FieldProblem",
+    "HardwareConfigError",
     "KinematicsError",
     "MissionError",
     "PanelsweepError",
@@ -53,6 +54,10 @@ class AirframeError(_FileError):
 
 class MissionError(_FileError):
     """A mission file (YAML) that cannot be used."""
+
+
+class HardwareConfigError(_FileError):
+    """A hardware config file (TOML: pins, buses, addresses) that cannot be used."""
 
 
 class KinematicsError(PanelsweepError, ValueError):

@@ -1,0 +1,124 @@
+"""Build a :class:`hardware.interfaces.HardwareSet` from a hardware config and an airframe.
+
+``open_hardware(config, airframe, backend="pi")`` opens the Raspberry Pi drivers (pins, I2C bus,
+pigpiod) in a safe order: first the slider motor and the brush (both forced off), then the servos
+(no pulse until the first set-point), then the IMU. If anything fails, what was already opened is
+closed again before the error propagates. ``backend="sim"`` returns the simulated machine of
+``sim_bridge.sim_hw`` (driven by ``world`` if given, else its standalone arm/slider/brush plant).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Literal
+
+from hardware.config import HardwareConfig, load_hardware_config
+from hardware.interfaces import HardwareError, HardwareSet, Imu
+from mission.airframe import Airframe, load_airframe
+
+__all__ = ["open_hardware", "pi_libraries_needed"]
+
+
+def pi_libraries_needed(cfg: HardwareConfig) -> list[str]:
+    """Import names of the libraries the pi backend needs for this config."""
+    libs = ["gpiozero"]
+    if cfg.servos.backend == "pca9685":
+        libs.append("adafruit_pca9685")
+    else:
+        libs.append("pigpio")
+    if cfg.imu.source == "bno055":
+        libs.append("adafruit_bno055")
+    if cfg.uses_i2c():
+        libs.append("Adafruit_PureIO")
+    return libs
+
+
+def open_hardware(config: HardwareConfig | str | Path | None = None,
+                  airframe: Airframe | str | Path | None = None,
+                  backend: Literal["pi", "sim"] = "pi", *,
+                  pin_factory=None, i2c=None, pigpio_pi=None,
+                  clock: Callable[[], float] | None = None,
+                  world=None) -> HardwareSet:
+    """Open the devices of one machine.
+
+    ``config``: a loaded :class:`HardwareConfig`, a TOML path or preset name (None: pi-default).
+    ``airframe``: joint ranges (A1), servo pulse range, pulley radius and encoder counts.
+    Pi only: ``pin_factory`` (a gpiozero factory; default: gpiozero's own), ``i2c`` (a busio.I2C-
+    like bus; default ``/dev/i2c-<i2c.bus>``), ``pigpio_pi`` (a connected ``pigpio.pi``),
+    ``clock`` (seconds, the service loop's clock; default ``time.monotonic``).
+
+    Raises :class:`HardwareError` with what to install or wire when the pi backend cannot run.
+    """
+    af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
+    if backend == "sim":
+        from sim_bridge.sim_hw import sim_hardware, standalone_sim_hardware
+
+        return sim_hardware(world) if world is not None else standalone_sim_hardware(af)
+    if backend != "pi":
+        raise HardwareError(f"unknown hardware backend {backend!r} (pi or sim)")
+    cfg = config if isinstance(config, HardwareConfig) else load_hardware_config(config)
+    return _open_pi(cfg, af, pin_factory=pin_factory, i2c=i2c, pigpio_pi=pigpio_pi,
+                    clock=clock or time.monotonic)
+
+
+def _open_pi(cfg: HardwareConfig, af: Airframe, *, pin_factory, i2c, pigpio_pi,
+             clock: Callable[[], float]) -> HardwareSet:
+    from hardware.pi import pi_hardware_problems, require
+
+    require(*pi_libraries_needed(cfg))  # one error naming every missing library
+    if pin_factory is None:
+        problems = pi_hardware_problems(None, need_gpio=True)
+        if problems:
+            raise HardwareError("; ".join(problems))
+    from hardware.pi.brush import PiBrush
+    from hardware.pi.imu import AutopilotAttitudeImu, Bno055Imu
+    from hardware.pi.servos import Pca9685Board, PcaServo, PigpioLink, PigpioServo
+    from hardware.pi.slider import PiSlider
+
+    opened: list[object] = []
+    bus = None
+    try:
+        if cfg.uses_i2c():
+            if i2c is None:
+                from hardware.pi.i2c import LinuxI2C
+
+                i2c = LinuxI2C(cfg.i2c.bus)
+            bus = i2c
+        slider = PiSlider(cfg.slider, af, pin_factory=pin_factory, clock=clock)
+        opened.append(slider)
+        brush = PiBrush(cfg.brush, pin_factory=pin_factory)
+        opened.append(brush)
+        speed = math.radians(cfg.servos.default_speed_deg_s)
+        cals = (cfg.servos.q1, cfg.servos.q2)
+        if cfg.servos.backend == "pca9685":
+            board = Pca9685Board(_acquire(bus), cfg.servos)
+            servos = tuple(PcaServo(board, f"servo-q{i + 1}", i, af, cals[i], speed, clock)
+                           for i in range(2))
+        else:
+            link = PigpioLink(pi=pigpio_pi) if pigpio_pi is not None else PigpioLink()
+            servos = tuple(PigpioServo(link, f"servo-q{i + 1}", i, af, cals[i],
+                                       cfg.servos.frequency_hz, speed, clock) for i in range(2))
+        opened.extend(servos)
+        imu: Imu
+        if cfg.imu.source == "bno055":
+            imu = Bno055Imu(_acquire(bus), cfg.imu.address, cfg.imu.mounting,
+                            cfg.imu.min_system_calibration, clock=clock)
+        else:
+            imu = AutopilotAttitudeImu(clock=clock)
+        opened.append(imu)
+    except BaseException:
+        for dev in reversed(opened):
+            try:
+                dev.close()  # type: ignore[attr-defined]
+            except Exception:
+                pass
+        raise
+    return HardwareSet(servos=servos, slider=slider, imu=imu, brush=brush)  # type: ignore[arg-type]
+
+
+def _acquire(bus):
+    acq = getattr(bus, "acquire", None)
+    return acq() if acq is not None else bus
