@@ -221,6 +221,17 @@ class MissionExecutor:
                 else:
                     getter.cancel()
                 if task.done():
+                    exc = None if task.cancelled() else task.exception()
+                    if exc is not None and type(exc).__name__ == "ArmStopped":
+                        # the control loop stopped the arm (pilot/link): the supervisor's
+                        # reaction follows within its period; treat it as a pause meanwhile
+                        try:
+                            r = await asyncio.wait_for(self.reactions.get(), 2.0)
+                        except TimeoutError:
+                            r = Reaction(self._now(), Fault.PILOT_TAKEOVER, Action.STOW_WAIT,
+                                         Severity.WARNING, "control lost: stow_wait")
+                        await self._react(r, task, in_stroke)
+                        continue
                     return task.result()
         finally:
             if not task.done():

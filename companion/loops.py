@@ -1,0 +1,374 @@
+"""The fixed-rate control loop: servos along the plan, slider law + PID, logging.
+
+One :class:`ArmController` owns the machine's devices (``hardware.interfaces.HardwareSet``) while
+the service runs. Its :meth:`ArmController.run` task ticks at a fixed rate (absolute schedule on
+the event loop's clock, so it runs unchanged on the lockstep virtual-time loop):
+
+1. the servo set-points: the plan's q_a(t) while a stroke is followed (On-During), a rate-limited
+   move towards a target pose (unfold, stow), or held;
+2. the slider set-point from the law selected by ``--law``: the dynamic law (25) while hovering
+   over a panel (the state it was derived for), the static law (2)+(4) elsewhere, or ``off``
+   (slider held); pitch from the autopilot's ATTITUDE or the IMU;
+3. the slider PID (section V) on the encoder position, with the limit switches;
+4. one CSV row of the control signals and a :class:`Snapshot` for the supervisor and telemetry.
+
+The pilot is in charge: when the vehicle leaves GUIDED/OFFBOARD (or the link drops) the loop
+freezes a stroke or an unfold on the very next tick and switches the brush off; only a stow is
+still carried out. A device fault (``DeviceFault``) stops the slider and is reported in the
+snapshot. Cancelling the task leaves the devices safe: slider and brush off, servos holding.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from companion.control import DynamicLaw, OffLaw, SliderPID, StaticLaw
+from hardware.interfaces import DeviceFault, HardwareSet
+
+__all__ = ["ArmController", "ArmStopped", "Snapshot", "TickStats", "stow_pose"]
+
+
+class ArmStopped(Exception):
+    """A motion was stopped by the loop itself because the companion lost control."""
+
+
+def stow_pose(af: Any) -> np.ndarray:
+    """The stowed arm: the paper's initial configuration q_a = (105°, 115°) servo angles
+    (section VI), i.e. link angles (75°, 65°) rad, brush 45 cm forward and 5 cm above the base."""
+    from mission.kinematics import servo_to_link
+
+    return np.asarray(servo_to_link(np.radians([105.0, 115.0])), dtype=float)
+
+
+@dataclass
+class Snapshot:
+    """Latest state of the control loop (SI; read by the supervisor and telemetry)."""
+
+    t: float = 0.0
+    q_cmd: tuple[float, float] = (0.0, 0.0)
+    d_sp: float = 0.0
+    d_c: float = math.nan
+    duty: float = 0.0
+    pitch: float | None = None
+    roll: float | None = None
+    pitch_rate: float = 0.0
+    pitch_err: float = 0.0
+    cog_x: float = 0.0
+    at_start: bool = False
+    at_end: bool = False
+    device_fault: str | None = None
+    mode: str = "idle"
+    law: str = "static"
+    phase: str = ""
+    panel: str = ""
+    stroke: str = ""
+    over_panel: bool = False
+    brush: float = 0.0
+    ticks: int = 0
+
+
+@dataclass
+class TickStats:
+    """Timing of the loop: scheduled period, measured periods and CPU time per tick (s)."""
+
+    period_s: float
+    periods: list[float]
+    cpu_s: list[float]
+
+
+class _Motion:
+    def __init__(self, kind: str, fut: asyncio.Future[Any], *, target: np.ndarray | None = None,
+                 stroke: Any = None, t0: float = 0.0, uncontrolled_ok: bool = False):
+        self.kind = kind
+        self.fut = fut
+        self.target = target
+        self.stroke = stroke
+        self.t0 = t0
+        self.uncontrolled_ok = uncontrolled_ok
+
+
+class ArmController:
+    """The control loop task and the arm commands the executor awaits (see module docstring).
+
+    ``vehicle`` supplies ``in_control``, ``link_ok``, ``attitude()`` -> (roll, pitch, pitch_rate)
+    or None, ``position()``, ``target()``, ``battery()`` -> (V, A) and ``motor_imbalance()``;
+    ``log`` is a :class:`companion.summary.ControlLog` or None.
+    """
+
+    def __init__(self, af: Any, hw: HardwareSet, vehicle: Any, *, law: str = "dynamic",
+                 rate_hz: float = 50.0, log: Any = None, pitch_source: str = "attitude",
+                 dynamic_omega: float = 1.5, cpu_clock: Callable[[], float] | None = None):
+        from mission import cog
+
+        if law not in ("dynamic", "static", "off"):
+            raise ValueError(f"law = {law!r}: one of dynamic, static, off")
+        self.af = af
+        self.hw = hw
+        self.vehicle = vehicle
+        self.law_name = law
+        self.rate_hz = float(rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        self.log = log
+        self.pitch_source = pitch_source
+        self._cog = cog
+        self.static = StaticLaw(af)
+        self.dynamic = DynamicLaw(af, omega=dynamic_omega)
+        self.off = OffLaw(af)
+        self.pid = SliderPID.for_airframe(af, rate_hz=self.rate_hz)
+        self.snap = Snapshot(law="off" if law == "off" else "static")
+        self.q_cmd = stow_pose(af)
+        self.q_stow = stow_pose(af)
+        self.servo_speed = math.radians(af.servo.max_speed_deg_s) * 0.5  # gentle, loaded
+        self._motion: _Motion | None = None
+        self._tau = 0.0
+        self._stopped_tau = 0.0
+        self._brush_on = False
+        self._force_static = False
+        self._slider_enabled = True
+        self._prev_law = ""
+        self._ctx = ("", "", "", False)
+        self._cpu = cpu_clock
+        self.stats = TickStats(self.dt, [], [])
+        self.keep_stats = False
+        for s in hw.servos:
+            s.set_speed_limit(self.servo_speed)
+
+    # ---- commands from the executor ----------------------------------------------------------
+    def _new_motion(self, kind: str, **kw: Any) -> asyncio.Future[Any]:
+        loop = asyncio.get_running_loop()
+        if self._motion is not None and not self._motion.fut.done():
+            self._motion.fut.cancel()
+        fut = loop.create_future()
+        self._motion = _Motion(kind, fut, **kw)
+        return fut
+
+    async def _await_motion(self, fut: asyncio.Future[Any], timeout: float | None) -> Any:
+        try:
+            if timeout is None:
+                return await fut
+            return await asyncio.wait_for(asyncio.shield(fut), timeout)
+        finally:
+            if not fut.done():
+                fut.cancel()
+            if self._motion is not None and self._motion.fut is fut:
+                self._motion = None  # hold where we are
+
+    async def move_to(self, q_a: np.ndarray, timeout: float) -> None:
+        """Move the servos to link angles ``q_a`` (rad) at the servo speed limit."""
+        fut = self._new_motion("move", target=np.asarray(q_a, dtype=float).copy())
+        await self._await_motion(fut, timeout)
+
+    async def stow(self, timeout: float) -> None:
+        """Stow the arm (allowed also while the pilot has control); brush off."""
+        self._brush_on = False
+        fut = self._new_motion("move", target=self.q_stow.copy(), uncontrolled_ok=True)
+        await self._await_motion(fut, timeout)
+
+    async def follow(self, stroke: Any, offset_s: float = 0.0) -> float:
+        """Follow the stroke's q_a(t) from ``offset_s`` (s) to its end; returns its duration."""
+        loop = asyncio.get_running_loop()
+        if self.law_name == "dynamic":
+            self.dynamic.reset()
+        fut = self._new_motion("follow", stroke=stroke, t0=loop.time() - float(offset_s))
+        return await self._await_motion(fut, None)
+
+    def freeze(self) -> float:
+        """Stop the arm where it is now; returns how far (s) into the stroke it had got."""
+        m = self._motion
+        tau = self._tau if (m is not None and m.kind == "follow") else self._stopped_tau
+        self._stopped_tau = 0.0
+        if m is not None and not m.fut.done():
+            m.fut.cancel()
+        self._motion = None
+        return tau
+
+    def set_brush(self, on: bool) -> None:
+        self._brush_on = bool(on)
+
+    def set_context(self, phase: str, panel: str, stroke: str, over_panel: bool) -> None:
+        self._ctx = (phase, panel, stroke, bool(over_panel))
+
+    def force_static(self, on: bool) -> None:
+        self._force_static = bool(on)
+
+    def slider_enabled(self, on: bool) -> None:
+        """Stop (False) or re-enable (True, clearing a latched device fault) the slider motor."""
+        self._slider_enabled = bool(on)
+        if on:
+            clear = getattr(self.hw.slider, "clear_fault", None)
+            if callable(clear):
+                try:
+                    clear()
+                except Exception:  # a fault that will not clear shows up again at once
+                    pass
+            self.snap.device_fault = None
+        else:
+            self._safe_drive(0.0)
+
+    # ---- the loop ----------------------------------------------------------------------------
+    async def run(self) -> None:
+        """Tick at ``rate_hz`` until cancelled; devices are left safe on every exit."""
+        loop = asyncio.get_running_loop()
+        t_next = loop.time()
+        t_prev: float | None = None
+        try:
+            while True:
+                now = loop.time()
+                if self.keep_stats and t_prev is not None:
+                    self.stats.periods.append(now - t_prev)
+                t_prev = now
+                c0 = self._cpu() if self._cpu else 0.0
+                self.tick(now)
+                if self._cpu and self.keep_stats:
+                    self.stats.cpu_s.append(self._cpu() - c0)
+                t_next += self.dt
+                delay = t_next - loop.time()
+                if delay < -self.dt:  # overran by more than a period: drop ticks, keep phase
+                    t_next = loop.time()
+                    delay = 0.0
+                await asyncio.sleep(max(0.0, delay))
+        finally:
+            self.make_safe()
+
+    def make_safe(self) -> None:
+        """Slider motor off, brush off (servos hold their last angle)."""
+        self._brush_on = False
+        self._safe_drive(0.0)
+        try:
+            self.hw.brush.set_duty(0.0)
+        except Exception:
+            pass
+
+    def _safe_drive(self, duty: float) -> None:
+        try:
+            self.hw.slider.drive(duty)
+        except DeviceFault as exc:
+            self.snap.device_fault = exc.kind
+        except Exception:
+            pass
+
+    def _servo_targets(self, now: float, in_control: bool) -> None:
+        m = self._motion
+        if m is None:
+            return
+        if not in_control and not m.uncontrolled_ok:
+            # the pilot has the vehicle: stop right here, this tick
+            if m.kind == "follow":
+                self._stopped_tau = self._tau
+            self._motion = None
+            self._brush_on = False
+            if not m.fut.done():
+                m.fut.set_exception(ArmStopped("companion lost control"))
+            return
+        if m.kind == "follow":
+            st = m.stroke
+            tau = now - m.t0
+            t = np.asarray(st.t, dtype=float)
+            q = np.asarray(st.q_a, dtype=float)
+            tau_c = min(max(tau, float(t[0])), float(t[-1]))
+            self.q_cmd = np.array([np.interp(tau_c, t, q[:, 0]), np.interp(tau_c, t, q[:, 1])])
+            self._tau = tau_c
+            if tau >= float(t[-1]) and not m.fut.done():
+                m.fut.set_result(float(t[-1]))
+        else:
+            step = self.servo_speed * self.dt
+            d = m.target - self.q_cmd
+            n = float(np.max(np.abs(d)))
+            if n <= step:
+                self.q_cmd = m.target.copy()
+                if not m.fut.done():
+                    m.fut.set_result(None)
+            else:
+                self.q_cmd = self.q_cmd + d * (step / n)
+
+    def _pitch(self) -> tuple[float | None, float | None, float]:
+        if self.pitch_source == "imu" and self.hw.imu is not None:
+            s = self.hw.imu.read()
+            if s is not None:
+                return s.roll, s.pitch, s.pitch_rate
+        att = self.vehicle.attitude()
+        if att is not None:
+            return att
+        if self.hw.imu is not None:
+            s = self.hw.imu.read()
+            if s is not None:
+                return s.roll, s.pitch, s.pitch_rate
+        return None, None, 0.0
+
+    def tick(self, now: float) -> None:
+        """One control period (see the module docstring)."""
+        v = self.vehicle
+        in_control = bool(v.in_control and v.link_ok)
+        self._servo_targets(now, in_control)
+        q = self.q_cmd
+        for servo, qi in zip(self.hw.servos, q):
+            try:
+                servo.set_angle(float(qi))
+            except DeviceFault:
+                pass
+        roll, pitch, rate = self._pitch()
+        phase, panel, stroke, over = self._ctx
+        # law selection: dynamic only while hovering over a panel and not held static
+        if self.law_name == "off":
+            law, name = self.off, "off"
+        elif (self.law_name == "dynamic" and over and not self._force_static
+              and pitch is not None and in_control):
+            law, name = self.dynamic, "dynamic"
+        else:
+            law, name = self.static, "static"
+        if name == "dynamic" and self._prev_law != "dynamic":
+            self.dynamic.reset()
+        self._prev_law = name
+        d_sp = law.setpoint(q, pitch or 0.0, rate or 0.0, now)
+        # slider PID on the encoder
+        duty = 0.0
+        snap = self.snap
+        try:
+            st = self.hw.slider.status()
+            d_c = st.position_m
+            at_start, at_end = st.at_start, st.at_end
+            if self._slider_enabled and snap.device_fault is None:
+                duty = self.pid.update(d_sp, d_c, at_start=at_start, at_end=at_end)
+            self.hw.slider.drive(duty)
+        except DeviceFault as exc:
+            snap.device_fault = exc.kind
+            self._safe_drive(0.0)
+            d_c, at_start, at_end, duty = snap.d_c, snap.at_start, snap.at_end, 0.0
+        brush = 1.0 if (self._brush_on and in_control) else 0.0
+        try:
+            self.hw.brush.set_duty(brush)
+        except DeviceFault:
+            pass
+        cog_x = float(self._cog.cog_shift_x(self.af, q, d_c)) if math.isfinite(d_c) else math.nan
+        pitch_err = float(pitch) if pitch is not None else math.nan
+        snap.t, snap.q_cmd, snap.d_sp, snap.d_c, snap.duty = now, (q[0], q[1]), d_sp, d_c, duty
+        snap.pitch, snap.roll, snap.pitch_rate, snap.pitch_err = pitch, roll, rate or 0.0, \
+            pitch_err
+        snap.cog_x, snap.at_start, snap.at_end = cog_x, at_start, at_end
+        snap.mode = self._motion.kind if self._motion is not None else "hold"
+        snap.law, snap.phase, snap.panel, snap.stroke, snap.over_panel = name, phase, panel, \
+            stroke, over
+        snap.brush = brush
+        snap.ticks += 1
+        if self.log is not None:
+            pos = v.position()
+            tgt = v.target()
+            bat = v.battery() or (math.nan, math.nan)
+            pos_err = (float(np.linalg.norm(pos - tgt)) if pos is not None and tgt is not None
+                       else math.nan)
+            n, e, dd = (pos if pos is not None else (math.nan,) * 3)
+            self.log.write({
+                "t": now, "phase": phase, "panel": panel, "stroke": stroke, "q1": float(q[0]),
+                "q2": float(q[1]), "d_c_sp": float(d_sp), "d_c": float(d_c), "duty": duty,
+                "pitch": math.nan if pitch is None else float(pitch),
+                "roll": math.nan if roll is None else float(roll),
+                "pitch_rate": float(rate or 0.0), "pitch_err": pitch_err, "cog_x": cog_x,
+                "brush": brush, "n": float(n), "e": float(e), "d": float(dd),
+                "pos_err": pos_err, "battery_v": float(bat[0]), "battery_a": float(bat[1]),
+                "motor_imbalance": float(v.motor_imbalance()), "law": name})

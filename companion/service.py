@@ -1,0 +1,318 @@
+"""The companion service: the asyncio tasks of one flight, wired together.
+
+Tasks (one per concern; the link's reader and heartbeat tasks belong to ``companion.link``):
+
+* **control** - :class:`companion.loops.ArmController` at the fixed control rate;
+* **executor** - :class:`companion.executor.MissionExecutor`, the mission state machine;
+* **supervisor** - :func:`supervise`: builds an :class:`~companion.supervisor.Observation` from
+  the control snapshot and the vehicle each period, runs the rules, acts at once where a period
+  matters (slider stop, static hold) and queues the :class:`~companion.supervisor.Reaction` for
+  the executor; every reaction is logged and sent as STATUSTEXT with its severity;
+* **telemetry** - :func:`telemetry`: NAMED_VALUE_FLOAT of slider position, CoG offset and pitch
+  error at a modest rate;
+* **progress** - a callback for the CLI's live display.
+
+Typed messages join them: ``asyncio.Queue[Reaction]`` from the supervisor to the executor, the
+:class:`~companion.loops.Snapshot` the control loop publishes, the executor's
+:class:`~companion.executor.Status`.
+
+Cancellation (Ctrl-C, systemd stop) leaves the hardware safe: the control task's ``finally``
+stops the slider and brush, and the service closes every device (``HardwareSet.close``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from companion.executor import ExecutorConfig, MissionExecutor, MissionResult
+from companion.journal import Journal, iter_plan_strokes, route_panels
+from companion.loops import ArmController
+from companion.summary import (
+    ControlLog,
+    EventLog,
+    PanelInfo,
+    build_summary,
+    read_contact_csv,
+    read_control_csv,
+    reference_length_x,
+)
+from companion.supervisor import Fault, Limits, Observation, Reaction, Supervisor
+
+__all__ = [
+    "FlightResult",
+    "ServiceConfig",
+    "VehicleView",
+    "run_service",
+    "supervise",
+    "telemetry",
+]
+
+
+class VehicleView(Protocol):
+    """The autopilot as the service uses it (implemented over the MAVLink Autopilot facade)."""
+
+    link_ok: bool
+    in_control: bool
+
+    async def wait_ready(self, timeout: float) -> None: ...
+    async def takeoff(self, alt_m: float, timeout: float) -> None: ...
+    async def goto(self, ned: np.ndarray, yaw: float) -> None: ...
+    async def rtl(self) -> None: ...
+    async def land(self) -> None: ...
+    def position(self) -> np.ndarray | None: ...
+    def velocity(self) -> np.ndarray | None: ...
+    def target(self) -> np.ndarray | None: ...
+    def position_accuracy(self) -> float | None: ...
+    def to_local(self, mission_ned: np.ndarray) -> np.ndarray: ...
+    def attitude(self) -> tuple[float, float, float] | None: ...
+    def battery(self) -> tuple[float, float] | None: ...
+    def battery_remaining(self) -> float | None: ...
+    def motor_imbalance(self) -> float: ...
+    def statustext(self, text: str, severity: int) -> None: ...
+    def named_value(self, name: str, value: float) -> None: ...
+
+
+@dataclass
+class ServiceConfig:
+    """Settings of one run of the service (SI)."""
+
+    law: str = "dynamic"
+    rate_hz: float = 50.0
+    supervisor_hz: float = 20.0
+    telemetry_hz: float = 4.0
+    pitch_source: str = "attitude"
+    home_slider: bool = True
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+    limits: Limits | None = None
+
+
+@dataclass
+class FlightResult:
+    summary: dict[str, Any]
+    result: MissionResult
+    executor: MissionExecutor
+
+
+async def supervise(sup: Supervisor, arm: ArmController, vehicle: VehicleView,
+                    out: asyncio.Queue[Reaction], events: EventLog | None, period_s: float,
+                    check_cog: bool, executor_phase: Callable[[], str]) -> None:
+    """The supervisor task: observe, run the rules, act and report (module docstring)."""
+    af = arm.af
+    lo, hi = af.slider.L_c_m / 2, af.slider.L_s_m - af.slider.L_c_m / 2
+    while True:
+        s = arm.snap
+        pos, tgt = vehicle.position(), vehicle.target()
+        phase = executor_phase()
+        near = phase in ("approach", "settle", "clean", "reposition", "hold")
+        pos_err = None
+        if pos is not None and tgt is not None and phase in ("settle", "clean", "reposition",
+                                                              "hold"):
+            # only once the vehicle has been told to be at the hover point (settled)
+            pos_err = float(np.linalg.norm(pos - tgt))
+            if phase == "settle" and pos_err > sup.limits.max_position_error_m:
+                pos_err = None  # still descending onto the hover point: not an error yet
+        obs = Observation(
+            t=s.t, link_ok=vehicle.link_ok, in_control=vehicle.in_control,
+            battery_remaining=vehicle.battery_remaining(), pitch=s.pitch, roll=s.roll,
+            cog_shift_x=s.cog_x if math.isfinite(s.cog_x) else None,
+            slider_pos_m=s.d_c if math.isfinite(s.d_c) else None, slider_setpoint_m=s.d_sp,
+            slider_duty=s.duty, at_start=s.at_start, at_end=s.at_end, slider_min_m=lo,
+            slider_max_m=hi, device_fault=s.device_fault, pos_error_m=pos_err,
+            pos_accuracy_m=vehicle.position_accuracy(), near_panel=near,
+            arm_moving=s.mode == "follow", check_cog=check_cog)
+        for r in sup.check(obs):
+            if not r.cleared:
+                # actions that cannot wait for the executor's turn
+                if r.fault in (Fault.SLIDER_JAM, Fault.ENCODER_DROPOUT, Fault.LIMIT_SWITCH):
+                    arm.slider_enabled(False)
+                elif r.fault in (Fault.TILT, Fault.COG_BOUND) and s.mode == "follow":
+                    arm.force_static(True)
+            vehicle.statustext(r.statustext(), int(r.severity))
+            if events is not None:
+                events.write(r.t, "supervisor", fault=r.fault.value, action=r.action.value,
+                             severity=r.severity.name, message=r.message, cleared=r.cleared)
+            await out.put(r)
+        await asyncio.sleep(period_s)
+
+
+async def telemetry(arm: ArmController, vehicle: VehicleView, period_s: float) -> None:
+    """NAMED_VALUE_FLOAT of slider position (m), CoG offset (m), pitch error (rad)."""
+    while True:
+        s = arm.snap
+        vehicle.named_value("ps_slider", float(s.d_c) if math.isfinite(s.d_c) else 0.0)
+        vehicle.named_value("ps_cog_x", float(s.cog_x) if math.isfinite(s.cog_x) else 0.0)
+        vehicle.named_value("ps_pitch_e", float(s.pitch_err) if math.isfinite(s.pitch_err)
+                            else 0.0)
+        await asyncio.sleep(period_s)
+
+
+def _panel_infos(plan: Any, mission: Any, result: MissionResult, journal: Journal
+                 ) -> list[PanelInfo]:
+    by_id = {str(p.id): p for p in getattr(mission, "panels", [])}
+    brush_w = float(mission.cleaning.brush_width_m) if hasattr(mission, "cleaning") and \
+        hasattr(mission.cleaning, "brush_width_m") else float(mission.airframe.brush.width_m)
+    done_by_panel: dict[str, int] = {}
+    for k in journal.done:
+        done_by_panel[k.panel_id] = done_by_panel.get(k.panel_id, 0) + 1
+    out = []
+    for pp in route_panels(plan):
+        pid = str(pp.id)
+        mp = by_id.get(pid)
+        st = result.panel_status.get(pid) or journal.panels.get(pid) or \
+            {"status": "pending", "reason": ""}
+        n_planned = sum(len(s.strokes) for s in pp.segments) if pp.feasible else 0
+        out.append(PanelInfo(
+            id=pid, width_m=float(mp.width_m) if mp is not None else 0.0,
+            length_m=float(mp.length_m) if mp is not None else 0.0, brush_width_m=brush_w,
+            strokes_planned=n_planned, feasible=bool(pp.feasible),
+            reason=st.get("reason", ""), status=st.get("status", "pending"),
+            strokes_done=done_by_panel.get(pid, 0)))
+    return out
+
+
+async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
+                      journal: Journal, flight_dir: Path, cfg: ServiceConfig,
+                      contact_writer: Callable[[Path], Any] | None = None,
+                      contact_source: str = "estimate",
+                      meta: dict[str, Any] | None = None,
+                      progress: Callable[[MissionExecutor, ArmController], Any] | None = None,
+                      resume_event: asyncio.Event | None = None) -> FlightResult:
+    """Fly ``plan`` with the given vehicle and hardware; write logs; return the summary.
+
+    ``contact_writer(path)``, when given (the simulator's brush contact record), is started as
+    a task that writes ``contact.csv``; without it the contact path is estimated from the
+    commanded arm on the plan (``contact_source`` says which).
+    """
+    af = mission.airframe
+    flight_dir.mkdir(parents=True, exist_ok=True)
+    log = ControlLog(flight_dir / "control.csv")
+    events = EventLog(flight_dir / "events.jsonl")
+    limits = cfg.limits or Limits.for_airframe(af, max_position_accuracy_m=(
+        cfg.executor.max_position_accuracy_m))
+    sup = Supervisor(limits)
+    reactions: asyncio.Queue[Reaction] = asyncio.Queue()
+    arm = ArmController(af, hw, vehicle, law=cfg.law, rate_hz=cfg.rate_hz, log=log,
+                        pitch_source=cfg.pitch_source)
+    ex = MissionExecutor(plan, vehicle, arm, journal, reactions, cfg.executor,
+                         notify=lambda text, sev: vehicle.statustext(text, int(sev)),
+                         event=events.write, resume_event=resume_event,
+                         supervisor_active=sup.is_active)
+    loop = asyncio.get_running_loop()
+    events.write(loop.time(), "start", law=cfg.law, journal=str(journal.path),
+                 run=journal.runs, remaining=len(journal.remaining(plan)))
+    tasks: list[asyncio.Task[Any]] = []
+    try:
+        if cfg.home_slider:
+            await hw.slider.home()
+        tasks.append(asyncio.create_task(arm.run(), name="control"))
+        tasks.append(asyncio.create_task(
+            supervise(sup, arm, vehicle, reactions, events, 1.0 / cfg.supervisor_hz,
+                      check_cog=cfg.law != "off", executor_phase=lambda: ex.status.phase),
+            name="supervisor"))
+        tasks.append(asyncio.create_task(telemetry(arm, vehicle, 1.0 / cfg.telemetry_hz),
+                                         name="telemetry"))
+        if contact_writer is not None:
+            tasks.append(asyncio.create_task(contact_writer(flight_dir / "contact.csv"),
+                                             name="contact"))
+        if progress is not None:
+            tasks.append(asyncio.create_task(progress(ex, arm), name="progress"))
+        result = await ex.run()
+        # let the vehicle come home while the loop keeps logging (RTL / land)
+        await _wait_landed(vehicle, timeout=cfg.executor.goto_timeout_s * 2)
+    finally:
+        for t in tasks:
+            t.cancel()
+        for t in tasks:
+            try:
+                await t
+            except (asyncio.CancelledError, Exception):
+                pass
+        log.close()
+        try:
+            hw.close()
+        except Exception as exc:
+            events.write(loop.time(), "hardware_close_error", error=str(exc))
+        events.write(loop.time(), "stop")
+        events.close()
+    if contact_writer is None:
+        _estimate_contact(plan, flight_dir)
+        contact_source = "estimate"
+    summary = build_summary(
+        mission=str(getattr(mission, "name", plan.mission)),
+        panels=_panel_infos(plan, mission, result, journal),
+        log=read_control_csv(flight_dir / "control.csv"),
+        contact=read_contact_csv(flight_dir / "contact.csv"),
+        faults=dict(sup.counts), lx_star_m=reference_length_x(af),
+        contact_source=contact_source,
+        meta={**(meta or {}), "law": cfg.law, "lx_star_m": reference_length_x(af),
+              "completed": result.completed, "ended_by": result.ended_by,
+              "journal": str(journal.path), "run": journal.runs,
+              "strokes_this_run": [str(k) for k in ex._strokes_run],
+              "flight_dir": str(flight_dir)},
+        reactions=[{"t": round(r.t, 3), "fault": r.fault.value, "action": r.action.value,
+                    "severity": r.severity.name, "message": r.message}
+                   for r in sup.history if not r.cleared])
+    import json
+
+    from companion.journal import atomic_write_text
+
+    atomic_write_text(flight_dir / "summary.json", json.dumps(summary, indent=1) + "\n")
+    try:
+        from companion.plots import plot_flight
+
+        plot_flight(flight_dir)
+    except Exception as exc:  # plots are a convenience; never lose the summary over them
+        summary["plot_error"] = str(exc)
+    return FlightResult(summary, result, ex)
+
+
+async def _wait_landed(vehicle: VehicleView, timeout: float) -> None:
+    """Wait for the vehicle to disarm after RTL/land (bounded)."""
+    landed = getattr(vehicle, "landed", None)
+    if landed is None:
+        return
+    loop = asyncio.get_running_loop()
+    t_end = loop.time() + timeout
+    while loop.time() < t_end and vehicle.link_ok:
+        if landed():
+            return
+        await asyncio.sleep(0.2)
+
+
+def _estimate_contact(plan: Any, flight_dir: Path) -> None:
+    """Without a contact sensor: the planned brush path of the strokes journalled as done in
+    this flight's events, at the plan's samples (``contact_source = estimate``)."""
+    import csv
+
+    from companion.summary import CONTACT_COLUMNS, read_events
+
+    done = {e["key"] for e in read_events(flight_dir / "events.jsonl")
+            if e.get("kind") == "stroke_done"}
+    with open(flight_dir / "contact.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(CONTACT_COLUMNS)
+        for key, pp, _seg, st in iter_plan_strokes(plan):
+            if str(key) not in done:
+                continue
+            bp = np.asarray(st.brush_panel, dtype=float)
+            u = _surface_u(plan, pp, bp)
+            for ti, (x, uu) in zip(st.t, zip(bp[:, 0], u)):
+                w.writerow([f"{ti:.3f}", pp.id, f"{x:.4f}", f"{uu:.4f}", "1"])
+
+
+def _surface_u(plan: Any, pp: Any, bp: np.ndarray) -> np.ndarray:
+    """Distance up the slope u = y_S / cos α_S from the plan's horizontal y_S (mission/panels)."""
+    tilt = getattr(pp, "tilt_rad", None)
+    if tilt is None:
+        tilt = plan.settings.get("tilt_rad", {}).get(str(pp.id), 0.0) \
+            if isinstance(plan.settings, dict) else 0.0
+    return bp[:, 1] / max(math.cos(float(tilt)), 1e-6)
+
+
