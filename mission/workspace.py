@@ -25,7 +25,7 @@ from mission.airframe import Airframe
 from mission.cog import cog_shift_x, saturate_slider, static_slider_setpoint
 from mission.errors import KinematicsError
 from mission.jacobians import brush_jacobian
-from mission.kinematics import PAPER_BRANCH, forward_kinematics, link_to_servo
+from mission.kinematics import PAPER_BRANCH, forward_kinematics, link_to_servo, wrap_angle
 
 __all__ = [
     "FIG8_CASES",
@@ -209,7 +209,7 @@ def explain_infeasible(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BRANCH
     if not m.assembles:
         return ["the five-bar does not close for these angles"]
     if not m.A1:
-        s = np.degrees(link_to_servo(q_a))
+        s = np.degrees(wrap_angle(link_to_servo(q_a)))
         lo = np.degrees(link_to_servo(af.q_min + af.q_r))
         hi = np.degrees(link_to_servo(af.q_min))
         out.append(f"A1: servo angles ({s[0]:.1f}, {s[1]:.1f})° outside the servo range "
@@ -239,7 +239,7 @@ def explain_infeasible(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BRANCH
 
 def workspace_summary(af: Airframe, n: int = 600, slider_length: float | None = None,
                       x_M: float | None = None, eps: float | None = None, slider: bool = True,
-                      branch: int = PAPER_BRANCH, cell_m: float = 0.005,
+                      branch: int = PAPER_BRANCH, cell_m: float | None = None,
                       label: str = "", n_full: int | None = None,
                       w_area_m2: float | None = None) -> WorkspaceSummary:
     """Areas (m²) and forward reach (mm) of one case over an n × n grid of A1.
@@ -247,7 +247,11 @@ def workspace_summary(af: Airframe, n: int = 600, slider_length: float | None = 
     ``slider_length``, ``x_M``, ``eps`` (m) override the airframe; ``slider=False`` removes the
     compensation mechanism. W's area (``area_m2``) uses an ``n_full`` × ``n_full`` grid of
     Q_a = [0, 2π)² (default 2n, the same angular step) unless ``w_area_m2`` passes it in.
+    ``cell_m`` (raster cell) defaults to max(5 mm, π/(n−1) m): the brush moves up to about
+    1 m/rad, so each cell then holds at least one grid point and the area has no holes.
     """
+    if cell_m is None:
+        cell_m = max(0.005, math.pi / (n - 1))
     v = airframe_variant(af, slider_length, x_M, eps)
     q = config_grid(v, n)
     m = workspace_masks(v, q, branch, slider)
@@ -272,11 +276,14 @@ def workspace_summary(af: Airframe, n: int = 600, slider_length: float | None = 
 
 
 def fig8_comparison(af: Airframe, n: int = 600, eps: float | None = None,
-                    cell_m: float = 0.005, progress=None) -> list[WorkspaceSummary]:
+                    cell_m: float | None = None, progress=None) -> list[WorkspaceSummary]:
     """The six cases of Fig. 8 (:data:`FIG8_CASES`) for ``af``'s arm and masses.
 
-    ``progress`` (optional) is called with no argument after each case.
+    ``progress`` (optional) is called with no argument after each case; ``cell_m`` as in
+    :func:`workspace_summary`.
     """
+    if cell_m is None:
+        cell_m = max(0.005, math.pi / (n - 1))
     w_area = _full_area(af, 2 * n, PAPER_BRANCH, cell_m)   # W depends on neither L_s nor x_M
     out = []
     for label, L_s, x_M in FIG8_CASES:

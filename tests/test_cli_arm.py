@@ -1,0 +1,125 @@
+"""``panelsweep arm pose|ik`` and ``panelsweep workspace`` end to end (in-process CLI)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from companion.cli import main
+from mission.airframe import load_airframe
+from mission.cog import static_law
+from mission.kinematics import servo_to_link
+
+POSE_KEYS = {"q_deg", "brush_cm", "psi_n_deg", "cog_cm", "slider_cm", "in_workspace"}
+
+
+def _run(capsys, *argv):
+    rc = main(list(argv))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_arm_pose_json_paper_initial_configuration(capsys):
+    rc, out, _ = _run(capsys, "arm", "pose", "105", "115", "--airframe", "paper-bench", "--json")
+    assert rc == 0
+    rec = json.loads(out)
+    assert POSE_KEYS <= rec.keys()
+    assert rec["q_deg"][:2] == [105.0, 115.0]
+    assert rec["brush_cm"] == pytest.approx([45.05, -5.37], abs=0.05)   # F_M, z down
+    assert rec["q_link_deg"] == pytest.approx([75.0, 65.0, -17.8745, -59.2204], abs=1e-3)
+    assert rec["psi_n_deg"] == pytest.approx(-59.2204 + 15.1, abs=1e-3)
+    af = load_airframe("paper-bench")
+    d = float(static_law(af, servo_to_link(np.radians([105.0, 115.0]))))
+    assert rec["slider_cm"] == pytest.approx(d * 100, abs=1e-3)
+    # the 100 g bench counterweight saturates and cannot hold the CoG over the hexacopter
+    assert rec["slider_saturated"] and rec["in_workspace"] is False
+    assert rec["reasons"][0].startswith("A3:")
+
+
+def test_arm_pose_default_airframe_is_inside_wc_and_table_prints(capsys):
+    rc, out, _ = _run(capsys, "arm", "pose", "105", "115", "--json")
+    rec = json.loads(out)
+    assert rc == 0 and rec["airframe"] == "f550" and rec["in_workspace"] is True
+    assert rec["cog_cm"][0] == pytest.approx(-5.0, abs=1e-3)   # balanced over x_M = -50 mm
+    rc, out, _ = _run(capsys, "arm", "pose", "105", "115")
+    assert rc == 0 and "brush p_n" in out and "45.05" in out and "inside W_c" in out
+
+
+def test_arm_ik_lists_every_configuration_and_round_trips(capsys):
+    rc, out, _ = _run(capsys, "arm", "ik", "45.0497", "-5.3706", "--json")
+    assert rc == 0
+    recs = json.loads(out)
+    assert len(recs) == 4
+    for r in recs:
+        assert {"feasible", "reason", "config"} <= r.keys() and POSE_KEYS <= r.keys()
+        assert r["brush_cm"] == pytest.approx([45.0497, -5.3706], abs=1e-3)
+        assert r["feasible"] == (r["reason"] == "")
+    paper = recs[0]
+    assert paper["q_deg"][:2] == pytest.approx([105.0, 115.0], abs=1e-3) and paper["feasible"]
+    assert not all(r["feasible"] for r in recs)
+    # feeding an ik answer back into pose gives the same point
+    rc, out, _ = _run(capsys, "arm", "pose", *[str(v) for v in recs[1]["q_deg"][:2]],
+                      "--branch", str(recs[1]["branch"]), "--json")
+    assert json.loads(out)["brush_cm"] == pytest.approx([45.0497, -5.3706], abs=1e-3)
+
+
+def test_arm_ik_unreachable_and_pose_variant(capsys):
+    rc, out, _ = _run(capsys, "arm", "ik", "300", "0", "--json")
+    recs = json.loads(out)
+    assert rc == 0 and all(not r["feasible"] and "out of reach" in r["reason"] for r in recs)
+    rc, out, _ = _run(capsys, "arm", "ik", "45", "-5", "--psi-deg", "0", "--json")
+    recs = json.loads(out)
+    ok = [r for r in recs if "q_deg" in r]
+    assert ok and all(r["psi_n_deg"] == pytest.approx(0.0, abs=1e-6) for r in ok)
+    assert all("alpha_n_deg" in r for r in ok)
+    rc, out, _ = _run(capsys, "arm", "ik", "300", "0")
+    assert rc == 0 and "not feasible" in out and "out of reach" in out
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["arm", "pose", "nan", "3"], "Q1 must be finite"),
+    (["arm", "pose", "abc", "3"], "Q1 must be a number"),
+    (["arm", "pose", "1"], "required"),
+    (["arm", "pose", "1", "2", "--branch", "0"], "branch"),
+    (["arm", "pose", "1", "2", "--airframe", "nope"], "not a preset name"),
+    (["arm", "ik", "1"], "required"),
+    (["workspace", "--slider-length-mm", "-4"], "positive"),
+    (["workspace", "--slider-length-mm", "10"], "must exceed"),
+    (["workspace", "--no-slider", "--slider-length-mm", "400"], "not allowed"),
+    (["workspace", "--eps-mm", "0"], "positive"),
+    (["workspace", "--grid", "5"], "--grid"),
+    (["workspace", "--plot", "x.jpg"], ".png"),
+])
+def test_bad_arguments_one_line_exit_2(capsys, argv, needle):
+    try:
+        rc = main(argv)
+    except SystemExit as exc:
+        rc = exc.code
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and needle in err
+    assert "Traceback" not in err
+
+
+def test_workspace_default_prints_table(capsys):
+    rc, out, _ = _run(capsys, "workspace", "--grid", "150")
+    assert rc == 0
+    assert "W_c = A1 ∩ A2 ∩ A3" in out and "forward reach" in out and "f550" in out
+
+
+def test_workspace_json_and_plot(capsys, tmp_path):
+    png = tmp_path / "ws.png"
+    rc, out, _ = _run(capsys, "workspace", "--airframe", "paper-bench", "--grid", "120",
+                      "--x-m-mm", "0", "--slider-length-mm", "800", "--eps-mm", "20",
+                      "--plot", str(png), "--json", "--fig8")
+    assert rc == 0
+    res = json.loads(out)
+    assert {"area_m2", "constrained_area_m2", "forward_reach_mm"} <= res.keys()
+    assert res["slider_length_m"] == 0.8 and res["x_M_m"] == 0.0
+    assert 0 < res["constrained_area_m2"] < res["area_m2"]
+    assert len(res["fig8"]) == 6
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    rc, out, _ = _run(capsys, "workspace", "--no-slider", "--grid", "120", "--json")
+    bare = json.loads(out)
+    assert bare["slider_length_m"] is None
+    assert bare["forward_reach_mm"] < res["forward_reach_mm"]
