@@ -1,0 +1,246 @@
+"""Run the simulated vehicle (world + autopilot) on the current asyncio loop behind MAVLink
+endpoints that real clients connect to.
+
+Endpoint URLs (pymavlink's grammar; ``://`` after the scheme is accepted too):
+
+- ``udpout:HOST:PORT``: the vehicle sends to a client listening on HOST:PORT (as SITL's
+  ``--out``; QGroundControl and MAVProxy listen on 14550, MAVSDK's ``udpin://0.0.0.0:14540``).
+  Replies come back to the vehicle's ephemeral port.
+- ``udpin:HOST:PORT`` (or ``udp:``): the vehicle binds HOST:PORT; every client that sends to it
+  (pymavlink ``udpout:``, MAVSDK ``udpout://``) gets its own link.
+- ``tcpin:HOST:PORT`` (or ``tcp:``): TCP server; one link per accepted connection (SITL's 5760).
+
+Each client has its own link (parser, sequence numbers, message intervals), so one client asking
+for 50 Hz attitude does not flood another, and two clients never share a port. PORT 0 picks a free
+port; :attr:`Endpoint.address` tells which.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import AsyncIterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from sim_bridge.autopilot import Channel, LinkStats, SimAutopilot
+
+__all__ = [
+    "DEFAULT_ENDPOINTS",
+    "Endpoint",
+    "SimHandle",
+    "parse_endpoint",
+    "start_sim",
+]
+
+log = logging.getLogger(__name__)
+
+DEFAULT_ENDPOINTS = ("udpout:127.0.0.1:14550", "tcpin:127.0.0.1:5760")
+
+_KINDS = {"udpout": "udpout", "udpin": "udpin", "udp": "udpin", "tcpin": "tcpin",
+          "tcp": "tcpin"}
+_MAX_TCP_BUFFER = 1 << 20   # bytes queued for a client that stopped reading: drop beyond this
+
+
+def parse_endpoint(url: str) -> tuple[str, str, int]:
+    """``"udpout:127.0.0.1:14550"`` -> ("udpout", "127.0.0.1", 14550). Raises ValueError naming
+    the URL and what is wrong with it."""
+    text = url.strip()
+    scheme, sep, rest = text.partition(":")
+    if not sep:
+        raise ValueError(f"endpoint {url!r}: expected KIND:HOST:PORT (udpout, udpin, tcpin)")
+    rest = rest[2:] if rest.startswith("//") else rest
+    kind = _KINDS.get(scheme.lower())
+    if kind is None:
+        raise ValueError(f"endpoint {url!r}: unknown kind {scheme!r} (udpout, udpin, udp, "
+                         "tcpin, tcp)")
+    host, sep, port_s = rest.rpartition(":")
+    if not sep or not host:
+        raise ValueError(f"endpoint {url!r}: expected KIND:HOST:PORT")
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise ValueError(f"endpoint {url!r}: port {port_s!r} is not a number") from None
+    if not 0 <= port <= 65535:
+        raise ValueError(f"endpoint {url!r}: port {port} out of range 0..65535")
+    if kind == "udpout" and port == 0:
+        raise ValueError(f"endpoint {url!r}: udpout needs the client's port")
+    return kind, host, port
+
+
+@dataclass
+class Endpoint:
+    """One open endpoint: ``url`` as given, ``kind``, ``address`` (host, port) actually bound
+    (udpin/tcpin) or sent to (udpout)."""
+
+    url: str
+    kind: str
+    address: tuple[str, int]
+    _closers: list[Any] = field(default_factory=list, repr=False)
+
+    def close(self) -> None:
+        """Close the sockets of this endpoint."""
+        for c in self._closers:
+            with contextlib.suppress(Exception):
+                c.close()
+
+
+class _Udp(asyncio.DatagramProtocol):
+    def __init__(self, ap: SimAutopilot, url: str, remote: tuple[str, int] | None) -> None:
+        self.ap = ap
+        self.url = url
+        self.remote = remote
+        self.transport: asyncio.DatagramTransport | None = None
+        self.peers: dict[Any, Channel] = {}
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+        if self.remote is not None:
+            # udpout: one link to the client, created at once so heartbeats start flowing
+            self.peers[None] = self.ap.add_channel(self._sender(None), name=self.url,
+                                                   datagram=True)
+
+    def _sender(self, addr: Any) -> Any:
+        def send(data: bytes) -> None:
+            t = self.transport
+            if t is None or t.is_closing():
+                return
+            if addr is None:
+                t.sendto(data)
+            else:
+                t.sendto(data, addr)
+        return send
+
+    def datagram_received(self, data: bytes, addr: Any) -> None:
+        key = None if self.remote is not None else addr
+        ch = self.peers.get(key)
+        if ch is None:
+            ch = self.ap.add_channel(self._sender(addr), name=f"{self.url}<-{addr[0]}:{addr[1]}",
+                                     datagram=True)
+            self.peers[key] = ch
+        self.ap.feed(ch, data)
+
+    def error_received(self, exc: Exception) -> None:
+        # ICMP port unreachable while the client is not listening yet: harmless, keep sending
+        log.debug("%s: %s", self.url, exc)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        for ch in self.peers.values():
+            self.ap.remove_channel(ch)
+        self.peers.clear()
+
+
+async def _open(ap: SimAutopilot, url: str) -> Endpoint:
+    kind, host, port = parse_endpoint(url)
+    loop = asyncio.get_running_loop()
+    if kind == "udpout":
+        transport, _proto = await loop.create_datagram_endpoint(
+            lambda: _Udp(ap, url, (host, port)), remote_addr=(host, port))
+        return Endpoint(url, kind, (host, port), [transport])
+    if kind == "udpin":
+        transport, _proto = await loop.create_datagram_endpoint(
+            lambda: _Udp(ap, url, None), local_addr=(host, port))
+        addr = transport.get_extra_info("sockname")
+        return Endpoint(url, kind, (addr[0], addr[1]), [transport])
+
+    async def on_client(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        peer = writer.get_extra_info("peername")
+
+        def send(data: bytes) -> None:
+            if writer.is_closing():
+                return
+            if writer.transport.get_write_buffer_size() > _MAX_TCP_BUFFER:
+                ap.stats.dropped_tx += 1
+                return
+            writer.write(data)
+
+        ch = ap.add_channel(send, name=f"{url}<-{peer}", datagram=False)
+        try:
+            while True:
+                data = await reader.read(4096)
+                if not data:
+                    break
+                ap.feed(ch, data)
+        except (ConnectionError, OSError) as exc:
+            log.debug("%s: %s", ch.name, exc)
+        finally:
+            ap.remove_channel(ch)
+            with contextlib.suppress(Exception):
+                writer.close()
+
+    server = await asyncio.start_server(on_client, host, port)
+    addr = server.sockets[0].getsockname()
+    return Endpoint(url, kind, (addr[0], addr[1]), [server])
+
+
+@dataclass
+class SimHandle:
+    """What :func:`start_sim` yields: the running ``world``, its ``autopilot`` and the open
+    ``endpoints``."""
+
+    world: Any
+    autopilot: SimAutopilot
+    endpoints: list[Endpoint]
+
+    @property
+    def stats(self) -> LinkStats:
+        """The autopilot's link counters (malformed, unknown, dropped ...)."""
+        return self.autopilot.stats
+
+    def address(self, index: int = 0) -> tuple[str, int]:
+        """(host, port) of endpoint ``index``."""
+        return self.endpoints[index].address
+
+
+def _make_world(airframe: Any, mission: Any, world_kwargs: dict[str, Any]) -> Any:
+    from mission.airframe import load_airframe
+    from sim_bridge.world import World
+
+    if mission is not None:
+        kw = dict(world_kwargs)
+        kw.setdefault("panels", tuple(mission.panels))
+        kw.setdefault("origin", tuple(mission.origin))
+        return World(mission.airframe, **kw)
+    af = airframe if airframe is not None and not isinstance(airframe, str) else \
+        load_airframe(airframe)
+    return World(af, **world_kwargs)
+
+
+@contextlib.asynccontextmanager
+async def start_sim(flavor: str = "arducopter", endpoints: Sequence[str] = DEFAULT_ENDPOINTS,
+                    *, world: Any = None, airframe: Any = None, mission: Any = None,
+                    params: dict[str, float] | None = None, sysid: int = 1,
+                    **world_kwargs: Any) -> AsyncIterator[SimHandle]:
+    """Run a simulated vehicle on the current loop while the ``async with`` body runs.
+
+    ``flavor``: "arducopter" or "px4". ``endpoints``: URLs (module docstring). ``world``: a
+    ready world (``sim_bridge.world.World`` or anything with vehicle/sensors/faults/origin and
+    an async ``run()``); otherwise one is built from ``mission`` (a ``mission.loader.Mission``:
+    its airframe, panels and origin) or ``airframe`` (an Airframe, a preset name or a TOML
+    path; default preset), with ``world_kwargs`` passed to ``World``. ``params``: autopilot
+    parameter overrides. On exit the world and autopilot tasks are cancelled, sockets closed.
+    """
+    if world is None:
+        world = _make_world(airframe, mission, world_kwargs)
+    ap = SimAutopilot(world, flavor, sysid=sysid, params=params)
+    opened: list[Endpoint] = []
+    tasks: list[asyncio.Task[Any]] = []
+    try:
+        # the autopilot first, so its clock is running before any client can talk to it
+        tasks.append(asyncio.create_task(ap.run(), name="sim-autopilot"))
+        if hasattr(world, "run"):
+            tasks.append(asyncio.create_task(world.run(), name="sim-world"))
+        for url in endpoints:
+            opened.append(await _open(ap, url))
+        await asyncio.sleep(0)
+        yield SimHandle(world, ap, opened)
+    finally:
+        for ep in opened:
+            ep.close()
+        for t in tasks:
+            t.cancel()
+        results = await asyncio.gather(*tasks, return_exceptions=True)
+        for t, r in zip(tasks, results):
+            if isinstance(r, Exception) and not isinstance(r, asyncio.CancelledError):
+                log.error("%s ended with %r", t.get_name(), r)
