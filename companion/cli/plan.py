@@ -1,0 +1,190 @@
+"""``panelsweep plan MISSION.yaml [--json OUT] [--plot OUT.png] [--qgc OUT.plan]``.
+
+Validates the mission file (every problem on stderr, exit 2, nothing planned), plans it
+(mission.planner) and prints a table per panel: strokes, segments, hover offsets Δp_y/Δp_z,
+margin to W_c's boundary, predicted duration and max CoG shift (% of L_x*). ``--json`` writes
+the full plan (``-`` for stdout), ``--plot`` a picture (route, panel strokes, and the workspace
+with the brush path in the manipulator plane), ``--qgc`` a QGroundControl .plan of the route.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["plot_plan", "register"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "plan", help="check a mission file and plan it (hover points, strokes, timing, route)",
+        description="Validate MISSION.yaml, plan every panel (paper section IV-A4, eqs 15-19, "
+                    "with segments for long panels and slider-limited timing) and print a "
+                    "table per panel.")
+    p.add_argument("mission", metavar="MISSION.yaml")
+    p.add_argument("--json", metavar="OUT", help="write the plan as JSON ('-' for stdout)")
+    p.add_argument("--plot", metavar="OUT.png", help="write a picture of the plan")
+    p.add_argument("--qgc", metavar="OUT.plan", help="write a QGroundControl .plan of the route")
+    p.add_argument("--firmware", choices=("arducopter", "px4"), default="arducopter",
+                   help="firmware type written into the QGC file")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import sys
+
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    from mission.loader import load_mission
+    from mission.planner import plan_mission
+
+    mission = load_mission(args.mission)
+    to_stdout = args.json == "-"
+    console = Console(file=sys.stderr if to_stdout else sys.stdout)
+    n = len(mission.panels)
+    if n > 200:
+        with Progress(TextColumn("planning"), BarColumn(), MofNCompleteColumn(),
+                      console=Console(file=sys.stderr), transient=True) as prog:
+            task = prog.add_task("plan", total=n)
+            plan = plan_mission(mission, progress=lambda done, total: prog.update(
+                task, completed=done))
+    else:
+        plan = plan_mission(mission)
+    _table(console, mission, plan)
+    if args.json:
+        text = plan.to_json(indent=1)
+        if to_stdout:
+            sys.stdout.write(text + "\n")
+        else:
+            with open(args.json, "w", encoding="utf-8") as f:
+                f.write(text)
+            console.print(f"wrote {args.json}")
+    if args.qgc:
+        from mission.qgc import write_qgc
+
+        write_qgc(plan, args.qgc, args.firmware)
+        console.print(f"wrote {args.qgc}")
+    if args.plot:
+        plot_plan(mission, plan, args.plot)
+        console.print(f"wrote {args.plot}")
+    return 0
+
+
+def _table(console, mission, plan) -> None:
+    from rich.table import Table
+
+    t = Table(title=f"{mission.name}: {len(plan.route)}/{len(plan.panels)} panels planned, "
+                    f"airframe {plan.airframe}, predicted {plan.duration_s / 60:.1f} min")
+    for col in ("panel", "strokes", "segments", "Δp_y m", "Δp_z m", "margin mm", "brush tilt°",
+                "duration s", "max CoG shift %L_x*", "note"):
+        t.add_column(col, justify="left" if col in ("panel", "note") else "right")
+    shown = plan.panels if len(plan.panels) <= 60 else plan.panels[:60]
+    for p in shown:
+        if p.feasible:
+            dy, dz = p.segments[0].hover_offset_m
+            t.add_row(p.id, str(p.n_strokes), str(len(p.segments)), f"{dy:.3f}", f"{dz:.3f}",
+                      f"{p.margin_mm:.0f}", f"{p.max_tilt_error_deg:.1f}", f"{p.duration_s:.0f}",
+                      f"{p.max_cog_shift_pct:.2f}", "")
+        else:
+            t.add_row(p.id, "-", "-", "-", "-", "-", "-", "-", "-",
+                      f"[red]not cleanable: {p.reason}[/red]")
+    console.print(t)
+    if len(plan.panels) > len(shown):
+        bad = sum(not p.feasible for p in plan.panels)
+        console.print(f"... {len(plan.panels) - len(shown)} more panels not shown "
+                      f"({bad} not cleanable in all)")
+
+
+def plot_plan(mission, plan, path: str) -> None:
+    """Write a PNG: the route (top view), the first feasible panel's strokes in F_S, and W_c with
+    the brush path in the manipulator plane F_M (x forward, z down)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from mission.cog import hexacopter_centre
+    from mission.planner import workspace_field
+
+    fig, ax = plt.subplots(1, 3, figsize=(17, 5.5))
+    # route, top view (east right, north up)
+    a = ax[0]
+    for pnl in mission.panels:
+        from mission.panels import panel_surface_ned
+
+        c = panel_surface_ned(pnl.corner_ned_m, pnl.azimuth_rad, pnl.tilt_rad,
+                              np.array([0, pnl.width_m, pnl.width_m, 0, 0]),
+                              np.array([0, 0, pnl.length_m, pnl.length_m, 0]))
+        ok = plan.panel(pnl.id).feasible
+        a.fill(c[:, 1], c[:, 0], color="tab:blue" if ok else "tab:red", alpha=0.35)
+    if plan.waypoints:
+        w = np.stack([wp.ned_m for wp in plan.waypoints])
+        a.plot(w[:, 1], w[:, 0], "-", color="0.3", lw=0.8, label="route (transit)")
+        a.plot(0, 0, "k^", label="origin / home")
+    a.set_aspect("equal")
+    a.set_xlabel("east m")
+    a.set_ylabel("north m")
+    a.set_title("route (blue: planned, red: not cleanable)")
+    a.legend(loc="best", fontsize=8)
+    feas = [p for p in plan.panels if p.feasible]
+    if not feas:
+        ax[1].text(0.5, 0.5, "no panel cleanable", ha="center")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return
+    pp = feas[0]
+    pnl = next(p for p in mission.panels if p.id == pp.id)
+    # panel strokes in F_S (x along the width, u up the slope)
+    a = ax[1]
+    a.add_patch(plt.Rectangle((0, 0), pnl.width_m, pnl.length_m, fc="lightsteelblue",
+                              ec="k", alpha=0.5))
+    W_b = plan.settings["brush_width_m"]
+    ca = np.cos(pnl.tilt_rad)
+    for s in pp.strokes:
+        x, u = s.brush_panel[:, 0], s.brush_panel[:, 1] / ca
+        a.annotate("", xy=(x[-1], u[-1]), xytext=(x[0], u[0]),
+                   arrowprops={"arrowstyle": "->", "color": "tab:red" if s.direction == "up"
+                               else "tab:green"})
+        a.add_patch(plt.Rectangle((x[0] - W_b / 2, min(u[0], u[-1])), W_b, abs(u[-1] - u[0]),
+                                  fc="none", ec="0.5", lw=0.4, ls=":"))
+    a.set_xlim(-0.05, pnl.width_m + 0.05)
+    a.set_ylim(-0.05, pnl.length_m + 0.05)
+    a.set_aspect("equal")
+    a.set_xlabel("x_S m (along the bottom edge)")
+    a.set_ylabel("u m (up the slope)")
+    a.set_title(f"panel {pp.id}: {pp.n_strokes} strokes, {len(pp.segments)} segment(s)")
+    # manipulator plane: W_c of the kept configuration and the brush path
+    a = ax[2]
+    fld = workspace_field(mission.airframe, mission.cleaning.cog_bounds_m)
+    from mission.kinematics import IK_LABELS
+
+    slot = [IK_LABELS[k] for k in fld.configs].index(pp.ik_config)
+    pts = fld.points()
+    a.contourf(pts[..., 0], pts[..., 1], fld.sdf[slot] * 1000, levels=[0, 10, 25, 50, 100, 400],
+               cmap="Blues", alpha=0.8)
+    a.contour(pts[..., 0], pts[..., 1], fld.sdf[slot], levels=[0], colors="k", linewidths=0.8)
+    line = pp.arm_line_M
+    a.plot(line[:, 0], line[:, 1], "r-", lw=2.5, label="brush path (every stroke)")
+    s0 = pp.strokes[0]
+    from mission.kinematics import forward_kinematics
+
+    for q in s0.q_a[:: max(1, len(s0.q_a) // 4)]:
+        fk = forward_kinematics(mission.airframe, q)
+        J = mission.airframe.joint_positions
+        el = fk.elbows
+        a.plot([J[0, 0], el[0, 0], fk.tip[0], el[1, 0], J[1, 0]],
+               [J[0, 1], el[0, 1], fk.tip[1], el[1, 1], J[1, 1]], "-", color="0.4", lw=0.8)
+        a.plot([fk.tip[0], fk.brush[0]], [fk.tip[1], fk.brush[1]], "-", color="tab:orange", lw=2)
+    hc = hexacopter_centre(mission.airframe)
+    a.plot(hc[0], hc[1], "ks", label="hexacopter centre")
+    a.invert_yaxis()
+    a.set_aspect("equal")
+    a.set_xlabel("x_M m (forward)")
+    a.set_ylabel("z_M m (down)")
+    a.set_title(f"W_c (shade: margin mm), margin {pp.margin_mm:.0f} mm, "
+                f"brush tilt ≤ {pp.max_tilt_error_deg:.0f}°")
+    a.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,380 @@
+"""Load a mission file (YAML) into a validated :class:`Mission` in SI units and mission-local NED.
+
+Every mistake of a file is reported at once, in one :class:`mission.errors.MissionError` whose
+``problems`` are :class:`mission.errors.FieldProblem` s naming the file, the YAML line (from
+PyYAML's composed node marks), the field, the value and the reason. Nothing is planned on error.
+
+Checks: YAML syntax; duplicate keys (PyYAML would keep the last silently); unknown keys; missing
+fields; types and ranges (tilt 0-75°, positive sizes, latitude/longitude ranges, ...); a corner
+given in neither or both forms; duplicate panel ids; a panel farther than
+:data:`mission.schema.MAX_PANEL_DISTANCE_M` from the origin; a brush wider than a panel; a panel
+shorter than the brush (no stroke (17) exists); a transit altitude below a panel top plus
+:data:`TRANSIT_CLEARANCE_M`; an airframe file that does not load.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from pydantic import ValidationError
+
+from mission.airframe import PRESETS, Airframe, load_airframe
+from mission.errors import AirframeError, FieldProblem, MissionError
+from mission.geodesy import Geodetic, geodetic_to_ned
+from mission.schema import MAX_PANEL_DISTANCE_M, CleaningSpec, MissionSpec, PanelSpec
+
+__all__ = [
+    "PROP_RADIUS_M",
+    "TRANSIT_CLEARANCE_M",
+    "Cleaning",
+    "Mission",
+    "Panel",
+    "load_mission",
+    "mission_from_dict",
+]
+
+TRANSIT_CLEARANCE_M = 2.0
+"""The transit altitude must clear the highest panel top by this much, m."""
+
+PROP_RADIUS_M = 0.127
+"""Radius of the F550's 10-inch propellers (airframe comment: 920 KV + 10×4.5 prop), m; the
+rotor footprint is the airframe's arm length plus this unless the mission sets rotor_radius_m."""
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One panel in SI and mission-local NED.
+
+    ``corner_ned_m``: bottom-left corner (origin of F_S), m. ``azimuth_rad``: compass bearing the
+    panel faces (down-slope), clockwise from north. ``tilt_rad``: α_S. ``width_m``: W_S along
+    X_S. ``length_m``: L_S along the slope. ``line``: the YAML line of the panel (0 if built in
+    code).
+    """
+
+    id: str
+    corner_ned_m: np.ndarray
+    azimuth_rad: float
+    tilt_rad: float
+    width_m: float
+    length_m: float
+    line: int = 0
+
+    @property
+    def psi_S_rad(self) -> float:
+        """The paper's ψ_S (eq 16): angle of X_S in an east-north-up F_E, counter-clockwise."""
+        return math.pi - self.azimuth_rad
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Panel):
+            return NotImplemented
+        return (self.id, self.azimuth_rad, self.tilt_rad, self.width_m, self.length_m) == (
+            other.id, other.azimuth_rad, other.tilt_rad, other.width_m, other.length_m) and \
+            bool(np.array_equal(self.corner_ned_m, other.corner_ned_m))
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+@dataclass(frozen=True)
+class Cleaning:
+    """Cleaning settings in SI. ``None`` means ``auto`` (hover offsets) or ``max`` (speed)."""
+
+    brush_width_m: float
+    passes: int = 1
+    stroke_speed_m_s: float | None = None
+    hover_offset_y_m: float | None = None
+    hover_offset_z_m: float | None = None
+    transit_alt_m: float = 10.0
+    cog_bounds_m: tuple[float, float] = (-0.02, 0.02)
+    max_brush_tilt_rad: float = math.radians(25.0)
+    min_margin_m: float = 0.008
+    slider_speed_fraction: float = 0.8
+    slider_lag_s: float = 0.3
+    rotor_clearance_m: float = 0.10
+    rotor_radius_m: float = 0.402
+    lateral_speed_m_s: float = 0.2
+    transit_speed_m_s: float = 2.0
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A validated mission: origin (lat deg, lon deg, alt m AMSL), airframe, cleaning, panels."""
+
+    name: str
+    origin: Geodetic
+    airframe: Airframe
+    cleaning: Cleaning
+    panels: list[Panel] = field(default_factory=list)
+    source: str = "<memory>"
+
+
+# ---- YAML with line numbers ---------------------------------------------------------------------
+
+Path_ = tuple[Any, ...]
+
+
+def _index_nodes(node: yaml.Node, path: Path_, lines: dict[Path_, int],
+                 dup: list[tuple[Path_, int]]) -> None:
+    """Record the 1-based line of every value (and key) under ``path``; collect duplicate keys."""
+    lines.setdefault(path, node.start_mark.line + 1)
+    if isinstance(node, yaml.MappingNode):
+        seen: set[Any] = set()
+        for k, v in node.value:
+            key = k.value if isinstance(k, yaml.ScalarNode) else str(k.start_mark)
+            if key in seen:
+                dup.append(((*path, key), k.start_mark.line + 1))
+            seen.add(key)
+            lines[(*path, key, "<key>")] = k.start_mark.line + 1
+            _index_nodes(v, (*path, key), lines, dup)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            _index_nodes(v, (*path, i), lines, dup)
+
+
+def _line_of(lines: dict[Path_, int], loc: Path_, key_line: bool = False) -> int | None:
+    if key_line and (*loc, "<key>") in lines:
+        return lines[(*loc, "<key>")]
+    for n in range(len(loc), -1, -1):
+        if loc[:n] in lines:
+            return lines[loc[:n]]
+    return None
+
+
+def _field_name(loc: Path_) -> str:
+    out = ""
+    for p in loc:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out or "(file)"
+
+
+def _short(value: Any) -> Any:
+    if isinstance(value, dict):
+        return "{…}"
+    if isinstance(value, list):
+        return "[…]" if len(value) > 4 else value
+    return value
+
+
+def _problems(file: str, err: ValidationError, prefix: Path_,
+              lines: dict[Path_, int]) -> list[FieldProblem]:
+    out = []
+    for e in err.errors():
+        loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p in
+                                                 ("float", "int", "str", "literal['max']",
+                                                  "literal['auto']", "tuple[float, float]")))
+        loc = (*prefix, *loc)
+        value: Any = _short(e.get("input"))
+        reason = e["msg"].removeprefix("Value error, ")
+        key_line = False
+        if e["type"] == "extra_forbidden":
+            reason, key_line = "unknown key", True
+        elif e["type"] == "missing":
+            reason, value = "missing field", None
+        out.append(FieldProblem(file=file, field=_field_name(loc), value=value, reason=reason,
+                                line=_line_of(lines, loc, key_line)))
+    return out
+
+
+def _dedupe(problems: list[FieldProblem]) -> list[FieldProblem]:
+    # pydantic reports a union field once per member ("not a float", "not 'auto'"); keep one
+    seen: dict[tuple[str, int | None], FieldProblem] = {}
+    for p in problems:
+        k = (p.field, p.line)
+        if k in seen:
+            if p.reason not in seen[k].reason:
+                seen[k] = FieldProblem(p.file, p.field, seen[k].value,
+                                       f"{seen[k].reason}; or {p.reason}", p.line)
+        else:
+            seen[k] = p
+    return list(seen.values())
+
+
+# ---- public API ---------------------------------------------------------------------------------
+
+def load_mission(path: str | Path) -> Mission:
+    """Load and validate a mission file; raise :class:`MissionError` listing every problem."""
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionError([FieldProblem(file=file, field="(file)", value=file,
+                                         reason=f"cannot read: {exc}")]) from None
+    try:
+        ldr = yaml.SafeLoader(text)
+        try:
+            node = ldr.get_single_node()
+            data = ldr.construct_document(node) if node is not None else None
+        finally:
+            ldr.dispose()
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else None
+        reason = " ".join(str(getattr(exc, "problem", None) or exc).split())
+        raise MissionError([FieldProblem(file=file, field="(syntax)", value=None,
+                                         reason=f"not valid YAML: {reason}", line=line)]) from None
+    lines: dict[Path_, int] = {}
+    dups: list[tuple[Path_, int]] = []
+    if node is not None:
+        _index_nodes(node, (), lines, dups)
+    pre = [FieldProblem(file=file, field=_field_name(p), value=None,
+                        reason="duplicate key (YAML would silently keep the last one)", line=ln)
+           for p, ln in dups]
+    return mission_from_dict(data, source=file, lines=lines, base_dir=Path(path).parent,
+                             problems=pre)
+
+
+def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, int] | None = None,
+                      base_dir: Path | None = None,
+                      problems: list[FieldProblem] | None = None) -> Mission:
+    """Validate a mission given as plain data (what the YAML file holds); see :func:`load_mission`.
+
+    ``lines`` maps a key path to its 1-based YAML line (``load_mission`` fills it in).
+    """
+    lines = lines or {}
+    probs: list[FieldProblem] = list(problems or [])
+    f = source
+    if not isinstance(data, dict):
+        probs.append(FieldProblem(f, "(file)", _short(data),
+                                  "a mission file is a mapping with name, origin, panels", 1))
+        raise MissionError(probs)
+    # Validate section by section so that one bad panel does not hide the others' problems,
+    # and so that cross-field checks still run on everything that did validate.
+    known = set(MissionSpec.model_fields)
+    for k in data:
+        if k not in known:
+            probs.append(FieldProblem(f, str(k), _short(data[k]), "unknown key",
+                                      _line_of(lines, (k,), key_line=True)))
+    for k in ("name", "origin", "panels"):
+        if k not in data:
+            probs.append(FieldProblem(f, k, None, "missing field", 1))
+    head = {k: data[k] for k in ("name", "origin", "airframe", "cleaning") if k in data}
+    head_spec = None
+    try:
+        head_spec = MissionSpec.model_validate({**head, "panels": [_DUMMY_PANEL],
+                                                "name": head.get("name", "x"),
+                                                "origin": head.get("origin", _DUMMY_ORIGIN)})
+    except ValidationError as exc:
+        probs.extend(_problems(f, exc, (), lines))
+
+    raw_panels = data.get("panels")
+    panel_specs: list[tuple[int, PanelSpec]] = []
+    if "panels" in data:
+        if not isinstance(raw_panels, list) or not raw_panels:
+            probs.append(FieldProblem(f, "panels", _short(raw_panels),
+                                      "must be a non-empty list of panels",
+                                      _line_of(lines, ("panels",))))
+        else:
+            for i, rp in enumerate(raw_panels):
+                try:
+                    panel_specs.append((i, PanelSpec.model_validate(rp)))
+                except ValidationError as exc:
+                    probs.extend(_problems(f, exc, ("panels", i), lines))
+
+    af: Airframe | None = None
+    if head_spec is not None:
+        af_name = head_spec.airframe
+        if af_name not in PRESETS and base_dir is not None and not Path(af_name).is_absolute():
+            af_name = str(base_dir / af_name)
+        try:
+            af = load_airframe(af_name)
+        except AirframeError as exc:
+            ln = _line_of(lines, ("airframe",))
+            for p in exc.problems:
+                if p.field == "(airframe)":
+                    probs.append(FieldProblem(f, "airframe", head_spec.airframe, p.reason, ln))
+                else:
+                    probs.append(FieldProblem(f, f"airframe ({p.file}: {p.field})", p.value,
+                                              p.reason, ln))
+
+    mission = None
+    if head_spec is not None and af is not None:
+        cleaning = _cleaning(head_spec.cleaning, af)
+        origin = (head_spec.origin.lat, head_spec.origin.lon, head_spec.origin.alt_m)
+        panels = []
+        first_line: dict[str, int] = {}
+        for i, ps in panel_specs:
+            pl = _line_of(lines, ("panels", i)) or 0
+            panel = _panel(ps, origin, pl)
+            bad = _panel_checks(f, i, ps, panel, cleaning, af, lines)
+            if ps.id in first_line:
+                bad.append(FieldProblem(f, f"panels[{i}].id", ps.id,
+                                        f"duplicate id (first used at line {first_line[ps.id]})",
+                                        _line_of(lines, ("panels", i, "id"))))
+            else:
+                first_line[ps.id] = _line_of(lines, ("panels", i, "id")) or 0
+            probs.extend(bad)
+            panels.append(panel)
+        if panels and len(panel_specs) == len(raw_panels or []):
+            top = max(panels, key=lambda p: -p.corner_ned_m[2] + p.length_m * math.sin(p.tilt_rad))
+            top_up = -top.corner_ned_m[2] + top.length_m * math.sin(top.tilt_rad)
+            if cleaning.transit_alt_m < top_up + TRANSIT_CLEARANCE_M:
+                probs.append(FieldProblem(
+                    f, "cleaning.transit_alt_m", cleaning.transit_alt_m,
+                    f"must clear the top of panel {top.id!r} ({top_up:.2f} m above the origin) "
+                    f"by {TRANSIT_CLEARANCE_M:g} m",
+                    _line_of(lines, ("cleaning", "transit_alt_m"))))
+        mission = Mission(name=head_spec.name, origin=origin, airframe=af, cleaning=cleaning,
+                          panels=panels, source=source)
+    if probs:
+        raise MissionError(_dedupe(probs))
+    assert mission is not None
+    return mission
+
+
+_DUMMY_PANEL = {"id": "x", "corner": {"east_m": 0, "north_m": 0, "up_m": 0}, "azimuth_deg": 0,
+                "tilt_deg": 0, "width_m": 1, "length_m": 1}
+_DUMMY_ORIGIN = {"lat": 0, "lon": 0, "alt_m": 0}
+
+
+def _cleaning(c: CleaningSpec, af: Airframe) -> Cleaning:
+    bounds = ((c.cog_bounds_mm[0] / 1000, c.cog_bounds_mm[1] / 1000) if c.cog_bounds_mm
+              else (af.cog.eps_lower_m, af.cog.eps_upper_m))
+    return Cleaning(
+        brush_width_m=c.brush_width_m if c.brush_width_m is not None else af.brush.width_m,
+        passes=c.passes,
+        stroke_speed_m_s=None if c.stroke_speed_m_s == "max" else float(c.stroke_speed_m_s),
+        hover_offset_y_m=None if c.hover_offset_y_m == "auto" else float(c.hover_offset_y_m),
+        hover_offset_z_m=None if c.hover_offset_z_m == "auto" else float(c.hover_offset_z_m),
+        transit_alt_m=c.transit_alt_m, cog_bounds_m=bounds,
+        max_brush_tilt_rad=math.radians(c.max_brush_tilt_deg), min_margin_m=c.min_margin_mm / 1000,
+        slider_speed_fraction=c.slider_speed_fraction, slider_lag_s=c.slider_lag_s,
+        rotor_clearance_m=c.rotor_clearance_m,
+        rotor_radius_m=(c.rotor_radius_m if c.rotor_radius_m is not None
+                        else af.hexacopter.arm_length_m + PROP_RADIUS_M),
+        lateral_speed_m_s=c.lateral_speed_m_s,
+        transit_speed_m_s=c.transit_speed_m_s)
+
+
+def _panel(ps: PanelSpec, origin: Geodetic, line: int) -> Panel:
+    c = ps.corner
+    if c.is_geodetic:
+        ned = geodetic_to_ned(c.lat, c.lon, c.alt_m, origin)
+    else:
+        ned = np.array([c.north_m, c.east_m, -c.up_m], float)
+    return Panel(id=ps.id, corner_ned_m=np.asarray(ned, float).reshape(3),
+                 azimuth_rad=math.radians(ps.azimuth_deg), tilt_rad=math.radians(ps.tilt_deg),
+                 width_m=ps.width_m, length_m=ps.length_m, line=line)
+
+
+def _panel_checks(f: str, i: int, ps: PanelSpec, p: Panel, cl: Cleaning, af: Airframe,
+                  lines: dict[Path_, int]) -> list[FieldProblem]:
+    out = []
+    dist = float(np.hypot(p.corner_ned_m[0], p.corner_ned_m[1]))
+    if dist > MAX_PANEL_DISTANCE_M or abs(p.corner_ned_m[2]) > MAX_PANEL_DISTANCE_M:
+        out.append(FieldProblem(
+            f, f"panels[{i}].corner", ps.corner.model_dump(exclude_none=True),
+            f"{dist / 1000:.1f} km from the origin (limit {MAX_PANEL_DISTANCE_M / 1000:g} km): "
+            "check the coordinates", _line_of(lines, ("panels", i, "corner"))))
+    if cl.brush_width_m > ps.width_m:
+        out.append(FieldProblem(f, f"panels[{i}].width_m", ps.width_m,
+                                f"panel narrower than the brush (W_b = {cl.brush_width_m:g} m)",
+                                _line_of(lines, ("panels", i, "width_m"))))
+    if ps.length_m <= af.brush.d_n_m:
+        out.append(FieldProblem(f, f"panels[{i}].length_m", ps.length_m,
+                                f"panel not longer than the brush (d_n = {af.brush.d_n_m:g} m): "
+                                "eq 17 has no stroke", _line_of(lines, ("panels", i, "length_m"))))
+    return out

@@ -1,0 +1,171 @@
+"""Panel frames and cleaning strokes (paper section IV-A4, eqs 15-19, Fig. 10).
+
+Frames (all SI):
+
+- F_S, the panel frame (Fig. 10): origin at the panel's bottom-left corner, X_S along the bottom
+  edge (the width W_S), Y_S horizontal and up-slope, Z_S up. A point on the panel surface at
+  distance ``u`` up the slope from the bottom edge and ``x`` along it is
+  (x, u cos α_S, u sin α_S) in F_S.
+- mission-local NED (:mod:`mission.geodesy`). With the panel facing compass bearing A (the file's
+  ``azimuth_deg``, the down-slope direction), X_S points at bearing A − 90°, Y_S at A − 180°.
+  The paper's ψ_S (angle of X_S counter-clockwise from east in an east-north-up F_E, eq 16) is
+  π − A, and the heading over the panel ψ = ψ_S + π/2 (Fig. 10) is, as a NED yaw (clockwise from
+  north), A − π: the hexacopter faces up the slope, its arm reaching forward and down.
+- F_B / F_M: the hexacopter body and manipulator frames, x forward, z down. The arm plane is the
+  vertical plane through Y_S at the stroke's x_S (constraint (a) of (19): y^M = 0).
+
+The typos of (16)/(18) (MODEL-NOTES 13) are fixed here once: the translation of T_M^E is
+p_B^E + R p_M^B, so the brush in F_M is (its body-frame position) − p_B^M with p_B^M the
+hexacopter centre in F_M (``mission.cog.hexacopter_centre``); the approach vector a_S is the
+*downward* panel normal (0, −s_α, c_α)·(−1), the negative of (18)'s third column; and with (5)'s
+convention (angles from +x towards +z, z down) the brush along the slope has ψ_n = −α_S, not α_S.
+``tests/test_mission_panels.py`` checks that the brush lies on the panel along every stroke.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "brush_on_panel_error",
+    "brush_orientation_S",
+    "hover_offsets_from_brush",
+    "panel_axes_ned",
+    "panel_surface_ned",
+    "panel_to_ned",
+    "stroke_count",
+    "stroke_u",
+    "stroke_x",
+    "target_psi_n",
+    "yaw_over_panel",
+]
+
+
+def stroke_count(width_m: float, brush_width_m: float) -> int:
+    """n of (17): the smallest n with n·W_b ≥ W_S (W_S/W_b = n − 1 + (W_b − W_e)/W_b)."""
+    if brush_width_m <= 0 or width_m <= 0:
+        raise ValueError("widths must be positive")
+    return max(1, math.ceil(width_m / brush_width_m - 1e-9))
+
+
+def stroke_x(width_m: float, brush_width_m: float) -> np.ndarray:
+    """x_i of (17), m in F_S: x_i = W_b/2 + (i − 1)(W_b − W_e/(n − 1)), i = 1..n.
+
+    The overlap W_e = n W_b − W_S is spread evenly over the n − 1 gaps, so the first stroke's
+    brush edge is on x = 0 and the last one's on x = W_S.
+    """
+    n = stroke_count(width_m, brush_width_m)
+    if n == 1:
+        return np.array([width_m / 2])
+    w_e = n * brush_width_m - width_m
+    return brush_width_m / 2 + np.arange(n) * (brush_width_m - w_e / (n - 1))
+
+
+def stroke_u(length_m: float, d_n: float, s: np.ndarray, up: bool = True) -> np.ndarray:
+    """Distance up the slope of the brush point along a stroke, m (eq 17 before the cos α_S).
+
+    Odd strokes (``up``): u = d_n/2 + (L_S − d_n) s; even: u = d_n/2 s + (L_S − d_n/2)(1 − s).
+    (17)'s y_i(s) is u cos α_S and z_i(s) = tan α_S y_i(s) = u sin α_S.
+    """
+    s = np.asarray(s, float)
+    if up:
+        return d_n / 2 + (length_m - d_n) * s
+    return d_n / 2 * s + (length_m - d_n / 2) * (1 - s)
+
+
+def brush_orientation_S(tilt_rad: float) -> np.ndarray:
+    """(R_i)_n^S of (18), corrected (MODEL-NOTES 13): columns (n, s, a) of the brush frame in F_S.
+
+    n = (0, c_α, s_α): the brush axis along the slope (up); a = (0, s_α, −c_α): the approach
+    vector, the *downward* panel normal (the negative of (18)'s printed third column);
+    s = a × n = (−1, 0, 0) keeps the frame right-handed.
+    """
+    c, s = math.cos(tilt_rad), math.sin(tilt_rad)
+    n = np.array([0.0, c, s])
+    a = np.array([0.0, s, -c])
+    return np.stack([n, np.cross(a, n), a], axis=1)
+
+
+def target_psi_n(tilt_rad) -> np.ndarray:
+    """The brush angle ψ_n in F_M that lays the brush along the slope: −α_S, rad (MODEL-NOTES 13).
+
+    F_M has z down and angles from +x towards +z, so the up-slope direction (c_α, −s_α) has angle
+    −α_S; the paper's ψ_n = α_S is its z-up reading.
+    """
+    return -np.asarray(tilt_rad, float)
+
+
+def panel_axes_ned(azimuth_rad) -> np.ndarray:
+    """Unit vectors of F_S in mission NED, shape (..., 3, 3): rows X_S, Y_S, Z_S.
+
+    ``azimuth_rad``: compass bearing the panel faces (clockwise from north). X_S (bottom edge,
+    left to right seen from the front) is at bearing A − π/2, Y_S (horizontal, up-slope) at A − π,
+    Z_S up.
+    """
+    a = np.asarray(azimuth_rad, float)
+    sa, ca = np.sin(a), np.cos(a)
+    z = np.zeros_like(a)
+    x_s = np.stack([sa, -ca, z], axis=-1)
+    y_s = np.stack([-ca, -sa, z], axis=-1)
+    z_s = np.stack([z, z, z - 1.0], axis=-1)
+    return np.stack([x_s, y_s, z_s], axis=-2)
+
+
+def panel_to_ned(corner_ned_m, azimuth_rad, p_S) -> np.ndarray:
+    """Points of F_S (..., 3) (x_S, y_S, z_S) m to mission NED (..., 3): T_S^E of (16)."""
+    R = panel_axes_ned(azimuth_rad)
+    return np.asarray(corner_ned_m, float) + np.einsum("...i,...ij->...j",
+                                                       np.asarray(p_S, float), R)
+
+
+def panel_surface_ned(corner_ned_m, azimuth_rad, tilt_rad, x_m, u_m) -> np.ndarray:
+    """The panel-surface point ``x`` along the bottom edge and ``u`` up the slope, NED (..., 3)."""
+    u = np.asarray(u_m, float)
+    x = np.broadcast_to(np.asarray(x_m, float), u.shape)
+    p_S = np.stack([x, u * math.cos(tilt_rad) if np.ndim(tilt_rad) == 0
+                    else u * np.cos(tilt_rad), u * np.sin(tilt_rad)], axis=-1)
+    return panel_to_ned(corner_ned_m, azimuth_rad, p_S)
+
+
+def yaw_over_panel(azimuth_rad) -> np.ndarray:
+    """Hexacopter yaw over a panel as a NED yaw (clockwise from north), rad in (−π, π].
+
+    The paper's ψ = ψ_S + π/2 (Fig. 10) with ψ_S = π − A in east-north-up: facing up the slope,
+    bearing A − π.
+    """
+    y = np.asarray(azimuth_rad, float) - math.pi
+    return math.pi - np.mod(math.pi - y, 2 * math.pi)
+
+
+def hover_offsets_from_brush(p_brush_M, u_m, tilt_rad, hexacopter_centre_M) -> np.ndarray:
+    """Δp = (Δp_y, Δp_z) of (19) in F_S that puts the brush point p_n^M (..., 2) on the slope at u.
+
+    ``p_brush_M`` (x, z) in F_M (z down), ``hexacopter_centre_M`` p_B^M (2,) the hexacopter centre
+    in F_M. The brush in F_B is p^M − p_B^M (MODEL-NOTES 13); the drone at (Δp_y, Δp_z) in the
+    vertical plane of the stroke (Y_S horizontal, Z_S up) puts the brush at
+    (Δp_y + x^B, Δp_z − z^B) = (u c_α, u s_α), so Δp_y = u c_α − x^B and Δp_z = u s_α + z^B.
+    This is (19) solved for Δp, with F_S-aligned offsets (the paper's sec/tan ψ_S terms are the
+    same offsets expressed in F_E axes, and Δp_x = x_i in F_S).
+    """
+    pB = np.asarray(p_brush_M, float) - np.asarray(hexacopter_centre_M, float)
+    u = np.asarray(u_m, float)
+    t = np.asarray(tilt_rad, float)
+    return np.stack([u * np.cos(t) - pB[..., 0], u * np.sin(t) + pB[..., 1]], axis=-1)
+
+
+def brush_on_panel_error(hover_S, p_brush_M, tilt_rad, hexacopter_centre_M) -> tuple[
+        np.ndarray, np.ndarray]:
+    """Signed distance of the brush point from the panel plane, m, and its slope coordinate u, m.
+
+    ``hover_S`` (..., 2): the drone's (y_S, z_S) in the stroke plane; ``p_brush_M`` (..., 2) the
+    brush point in F_M. Inverse of :func:`hover_offsets_from_brush`, used by the tests (the
+    brush must lie on the surface along every stroke) and by the simulator's contact model.
+    """
+    pB = np.asarray(p_brush_M, float) - np.asarray(hexacopter_centre_M, float)
+    h = np.asarray(hover_S, float)
+    y = h[..., 0] + pB[..., 0]
+    z = h[..., 1] - pB[..., 1]
+    c, s = np.cos(tilt_rad), np.sin(tilt_rad)
+    return z * c - y * s, y * c + z * s

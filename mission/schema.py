@@ -1,0 +1,162 @@
+"""The mission file's schema (YAML, written by hand), validated with pydantic.
+
+The file's units are in its key names (``_m``, ``_deg``, ``_mm``, ``_m_s``); :mod:`mission.loader`
+converts once to SI radians and to the mission-local NED frame. These models describe only the
+*shape* of the file and the checks one field can make on its own (ranges, types); checks that need
+several fields or the airframe (duplicate ids, distance from the origin, a brush wider than a
+panel, a panel shorter than the brush, the transit altitude) live in the loader so that every
+problem of a file is reported at once.
+
+Conventions (see examples/README.md):
+
+- ``origin``: latitude/longitude in degrees and altitude AMSL in metres; it defines the
+  mission-local frame (NED about the origin, flat within :data:`MAX_PANEL_DISTANCE_M`).
+- a panel's ``corner`` is its bottom-left corner (origin of the paper's F_S, Fig. 10): the low
+  corner on the left when you stand in front of the panel and look at its face. Either
+  ``lat``/``lon``/``alt_m`` (AMSL) or ``east_m``/``north_m``/``up_m`` from the origin.
+- ``azimuth_deg``: the compass bearing (clockwise from true north) the panel *faces*, i.e. the
+  horizontal direction of its down-slope, the usual PV convention (180 = south-facing). The
+  paper's ψ_S (angle of X_S in an east-north-up F_E, counter-clockwise) is π − azimuth.
+- ``tilt_deg``: α_S, the panel's slope from horizontal, 0-75°.
+- ``width_m`` W_S along X_S (the bottom edge), ``length_m`` L_S along the slope.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+__all__ = [
+    "MAX_PANEL_DISTANCE_M",
+    "MAX_TILT_DEG",
+    "CleaningSpec",
+    "CornerSpec",
+    "MissionSpec",
+    "OriginSpec",
+    "PanelSpec",
+]
+
+MAX_TILT_DEG = 75.0
+"""Steepest panel the planner accepts (issue 3): beyond, the brush cannot lie on the surface."""
+
+MAX_PANEL_DISTANCE_M = 5000.0
+"""Farthest a panel may lie from the mission origin (horizontal), m. The mission-local frame is
+a tangent plane; at 5 km the flat-earth error of a NED offset is below 2 m of height, so the
+loader converts every point through pymap3d anyway, but a panel farther than this is almost
+always a typo in the coordinates (a swapped lat/lon, a missing digit)."""
+
+Pos = Annotated[float, Field(gt=0)]
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class OriginSpec(_Spec):
+    """The mission origin: defines the mission-local frame (not the autopilot's origin)."""
+
+    lat: Annotated[float, Field(ge=-90, le=90)] = Field(description="latitude, deg")
+    lon: Annotated[float, Field(ge=-180, le=180)] = Field(description="longitude, deg")
+    alt_m: float = Field(description="altitude AMSL, m")
+
+
+class CornerSpec(_Spec):
+    """A panel's bottom-left corner: geodetic or east/north/up metres from the origin."""
+
+    lat: Annotated[float, Field(ge=-90, le=90)] | None = None
+    lon: Annotated[float, Field(ge=-180, le=180)] | None = None
+    alt_m: float | None = None
+    east_m: float | None = None
+    north_m: float | None = None
+    up_m: float | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> CornerSpec:
+        geo = (self.lat, self.lon, self.alt_m)
+        enu = (self.east_m, self.north_m, self.up_m)
+        geo_full, enu_full = all(v is not None for v in geo), all(v is not None for v in enu)
+        geo_any, enu_any = any(v is not None for v in geo), any(v is not None for v in enu)
+        if geo_any and enu_any:
+            raise ValueError("give either lat/lon/alt_m or east_m/north_m/up_m, not both")
+        if not (geo_full or enu_full):
+            raise ValueError("needs all of lat, lon, alt_m or all of east_m, north_m, up_m")
+        return self
+
+    @property
+    def is_geodetic(self) -> bool:
+        """True when given as lat/lon/alt_m."""
+        return self.lat is not None
+
+
+class CleaningSpec(_Spec):
+    """Cleaning settings shared by all panels of a mission."""
+
+    brush_width_m: Pos | None = Field(
+        default=None, description="W_b; default the airframe's brush.width_m")
+    passes: Annotated[int, Field(ge=1, le=20)] = Field(
+        default=1, description="how many times every panel is swept")
+    stroke_speed_m_s: Pos | Literal["max"] = Field(
+        default="max", description="brush speed along a stroke, or 'max' = fastest the slider, "
+        "servos and CoG bound allow")
+    hover_offset_y_m: float | Literal["auto"] = Field(
+        default="auto", description="Δp_y of (19) in the panel frame (horizontal, up-slope)")
+    hover_offset_z_m: float | Literal["auto"] = Field(
+        default="auto", description="Δp_z of (19): hover height above the panel corner")
+    transit_alt_m: Pos = Field(default=10.0, description="transit height above the origin, m")
+    cog_bounds_mm: tuple[float, float] | None = Field(
+        default=None, description="(ε_l, ε_u) of A3 in mm; default the airframe's")
+    max_brush_tilt_deg: Annotated[float, Field(gt=0, le=45)] = Field(
+        default=25.0, description="largest angle between brush and panel slope along a stroke")
+    min_margin_mm: Annotated[float, Field(ge=0, le=100)] = Field(
+        default=8.0, description="smallest distance every brush point keeps from W_c's boundary")
+    slider_speed_fraction: Annotated[float, Field(gt=0, le=1)] = Field(
+        default=0.8, description="share of the slider's no-load top speed a plan may use "
+        "(the motor is slower under load, section II-F)")
+    slider_lag_s: Annotated[float, Field(ge=0, le=5)] = Field(
+        default=0.3, description="how far the slider's position loop lags its set-point, s: the "
+        "CoG shift this lag causes must stay inside the bounds during a stroke")
+    rotor_clearance_m: Annotated[float, Field(ge=0, le=2)] = Field(
+        default=0.10, description="height the rotor discs keep above the panel plane, m")
+    rotor_radius_m: Pos | None = Field(
+        default=None, description="radius of the rotor footprint around the hexacopter centre, "
+        "m; default the airframe's arm length plus a 10-inch propeller's radius")
+    lateral_speed_m_s: Pos = Field(
+        default=0.2, description="drone speed when it steps sideways between strokes")
+    transit_speed_m_s: Pos = Field(default=2.0, description="drone speed between panels")
+
+    @field_validator("cog_bounds_mm")
+    @classmethod
+    def _bounds_ordered(cls, v: tuple[float, float] | None) -> tuple[float, float] | None:
+        if v is not None and not v[0] < 0 < v[1]:
+            raise ValueError("needs lower < 0 < upper (mm)")
+        return v
+
+
+class PanelSpec(_Spec):
+    """One panel (Fig. 10): its bottom-left corner, orientation and size."""
+
+    id: Annotated[str, Field(min_length=1, max_length=64)]
+    corner: CornerSpec
+    azimuth_deg: Annotated[float, Field(ge=0, lt=360)] = Field(
+        description="compass bearing the panel faces (down-slope), deg")
+    tilt_deg: Annotated[float, Field(ge=0, le=MAX_TILT_DEG)] = Field(description="α_S, deg")
+    width_m: Pos = Field(description="W_S along X_S, m")
+    length_m: Pos = Field(description="L_S along the slope, m")
+
+    @field_validator("id", mode="before")
+    @classmethod
+    def _id_text(cls, v: object) -> object:
+        # YAML reads `id: 3` as an int; accept it as the text the person wrote
+        return str(v) if isinstance(v, int) and not isinstance(v, bool) else v
+
+
+class MissionSpec(_Spec):
+    """The whole file."""
+
+    name: Annotated[str, Field(min_length=1)]
+    origin: OriginSpec
+    airframe: str = Field(default="f550", description="preset name or TOML path (relative to "
+                          "the mission file)")
+    cleaning: CleaningSpec = CleaningSpec()
+    panels: Annotated[list[PanelSpec], Field(min_length=1)]
