@@ -24,7 +24,7 @@ import numpy as np
 
 from mission.airframe import Airframe
 from mission.errors import KinematicsError
-from mission.kinematics import PAPER_BRANCH, forward_kinematics
+from mission.kinematics import FK, PAPER_BRANCH, forward_kinematics
 
 __all__ = [
     "COMPONENTS",
@@ -37,7 +37,9 @@ __all__ = [
     "component_cogs",
     "component_masses",
     "hexacopter_centre",
+    "moment_without_counterweight",
     "saturate_slider",
+    "setpoint_and_shift",
     "slider_limits",
     "static_law",
     "static_slider_setpoint",
@@ -139,6 +141,44 @@ def cog_shift_x(af: Airframe, q_a: np.ndarray, d_c: np.ndarray | float,
                 branch: int = PAPER_BRANCH, compensator: bool = True) -> np.ndarray:
     """Horizontal CoG offset p̄_x − x_M (...), m: what A3 bounds by [ε_l, ε_u] (section III-B1)."""
     return system_cog(af, q_a, d_c, branch, compensator)[..., 0] - cog_reference(af)
+
+
+def moment_without_counterweight(af: Airframe, fk: FK, compensator: bool = True) -> np.ndarray:
+    """Σ_{K*} m_k p̄_k (..., 2), kg·m in F_M, from a computed FK (K* = K minus the counterweight;
+    the rail is included when ``compensator``). The fast path of (1)/(2) for grids: no (…, K, 2)
+    stack is built."""
+    L = af.link_lengths
+    J = af.joint_positions
+    q = fk.q
+    a, b = af.arm, af.base
+    c = np.cos(q)
+    s_ = np.sin(q)
+    e = [np.stack([c[..., i], s_[..., i]], axis=-1) for i in range(4)]
+    el1, el2 = fk.elbows[..., 0, :], fk.elbows[..., 1, :]
+    M = (b.m_M1_kg * J[0] + b.m_M2_kg * J[1]
+         + a.m1_kg * (J[0] + 0.5 * L[0] * e[0]) + a.m2_kg * (J[1] + 0.5 * L[1] * e[1])
+         + a.m3_kg * (el1 + 0.5 * L[2] * e[2]) + a.m4_kg * (el2 + 0.5 * L[3] * e[3])
+         + af.brush.m_n_kg * fk.brush_cog)
+    if compensator:
+        M = M + af.slider.m_s_kg * np.asarray(af.slider.rail_cog_m, dtype=float)
+    return M
+
+
+def setpoint_and_shift(af: Airframe, fk: FK, compensator: bool = True,
+                       reference_x: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """From a computed FK: (d_c, p̄_x − x_ref), m — the saturated static law (2)+(4) and the CoG
+    offset it leaves (with ``compensator=False``: NaN and the bare arm's offset)."""
+    ref = cog_reference(af) if reference_x is None else float(reference_x)
+    Mx = moment_without_counterweight(af, fk, compensator)[..., 0]
+    m_T = total_mass(af, compensator)
+    if not compensator:
+        return np.full(Mx.shape, np.nan), Mx / m_T - ref
+    m_c = af.slider.m_c_kg
+    x0 = af.joint_positions[0, 0] - af.slider.d_x_m        # p̄_c,x at d_c = 0
+    d_star = x0 - (m_T * ref - Mx) / m_c
+    lo, hi = slider_limits(af)
+    d_c = np.clip(d_star, lo, hi)
+    return d_c, (Mx + m_c * (x0 - d_c)) / m_T - ref
 
 
 def static_slider_setpoint(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BRANCH,

@@ -22,10 +22,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from mission.airframe import Airframe
-from mission.cog import cog_shift_x, saturate_slider, static_slider_setpoint
+from mission.cog import setpoint_and_shift
 from mission.errors import KinematicsError
-from mission.jacobians import brush_jacobian
-from mission.kinematics import PAPER_BRANCH, forward_kinematics, link_to_servo, wrap_angle
+from mission.jacobians import _brush_jacobian, brush_jacobian
+from mission.kinematics import PAPER_BRANCH, forward_kinematics, link_to_servo
 
 __all__ = [
     "FIG8_CASES",
@@ -38,6 +38,7 @@ __all__ = [
     "fig8_comparison",
     "joint_torques",
     "raster_area",
+    "servo_degrees",
     "servo_range_mask",
     "workspace_masks",
     "workspace_summary",
@@ -125,6 +126,14 @@ def airframe_variant(af: Airframe, slider_length_m: float | None = None,
     return af.model_copy(update=upd) if upd else af
 
 
+def servo_degrees(af: Airframe, q: np.ndarray) -> np.ndarray:
+    """Link angles q (rad, any shape) as servo angles in degrees, 180° − q, wrapped to within
+    ±180° of the middle of the servo range (so 190° reads 190°, not −170°)."""
+    mid = math.degrees(float(np.mean(link_to_servo(af.q_min + af.q_r / 2))))
+    s = np.degrees(link_to_servo(np.asarray(q, dtype=float)))
+    return mid + 180.0 - np.mod(mid + 180.0 - s, 360.0)
+
+
 def servo_range_mask(af: Airframe, q_a: np.ndarray) -> np.ndarray:
     """A1 (...) bool: q_i ∈ [q_0i,min, q_0i,min + q_r] (mod 2π), link angles rad (III-B1)."""
     q = np.asarray(q_a, dtype=float)
@@ -163,21 +172,17 @@ def workspace_masks(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BRANCH,
     torque.
     """
     q_a = np.asarray(q_a, dtype=float)
-    fk = forward_kinematics(af, q_a, branch)
+    fk = forward_kinematics(af, q_a, branch)      # once: CoG, law and Jacobian reuse it
     ok = fk.ok
     a1 = servo_range_mask(af, q_a)
     a2 = _clear(af, fk.q) & ok
-    if slider:
-        d_star = static_slider_setpoint(af, q_a, branch)
-        d_c = saturate_slider(af, np.where(ok, d_star, 0.0))
-        d_c = np.where(ok, d_c, np.nan)
-        shift = cog_shift_x(af, q_a, np.where(ok, d_c, 0.0), branch)
-    else:
-        d_c = np.full(q_a.shape[:-1], np.nan)
-        shift = cog_shift_x(af, q_a, 0.0, branch, compensator=False)
+    d_c, shift = setpoint_and_shift(af, fk, compensator=slider)
     with np.errstate(invalid="ignore"):
         a3 = ok & (shift >= af.cog.eps_lower_m) & (shift <= af.cog.eps_upper_m)
-    tau = joint_torques(af, q_a, force_F_M, branch)
+    if force_F_M is None:
+        force_F_M = np.array([0.0, -af.brush.contact_force_n])
+    Jp = _brush_jacobian(af.link_lengths, fk.q, af.alpha_n, af.brush.d_n_m)[..., :2, :]
+    tau = np.einsum("...ij,...i->...j", Jp, np.asarray(force_F_M, dtype=float))
     limit = af.servo.stall_torque_nm if torque_limit_nm is None else torque_limit_nm
     with np.errstate(invalid="ignore"):
         high = ok & ~np.all(np.abs(tau) <= limit, axis=-1)
@@ -209,7 +214,7 @@ def explain_infeasible(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BRANCH
     if not m.assembles:
         return ["the five-bar does not close for these angles"]
     if not m.A1:
-        s = np.degrees(wrap_angle(link_to_servo(q_a)))
+        s = servo_degrees(af, q_a)
         lo = np.degrees(link_to_servo(af.q_min + af.q_r))
         hi = np.degrees(link_to_servo(af.q_min))
         out.append(f"A1: servo angles ({s[0]:.1f}, {s[1]:.1f})° outside the servo range "

@@ -97,3 +97,22 @@ def test_saturation_third_interval_corrected():
 def test_slider_moves_cog_backwards_by_mc_over_mT():
     dp = system_cog(AF, Q0, 0.2) - system_cog(AF, Q0, 0.1)
     assert dp == pytest.approx([-0.1 * 0.1 / 1.2853, 0.0])
+
+
+def test_fast_grid_path_matches_component_sum():
+    from mission.cog import moment_without_counterweight, setpoint_and_shift
+
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-math.pi, math.pi, size=(300, 2))
+    for af in (AF, load_airframe("f550")):
+        fk = forward_kinematics(af, q)
+        m, p, names = component_cogs(af, q, 0.0)
+        keep = [n != "counterweight" for n in names]
+        M = np.einsum("k,...kd->...d", m[keep], p[..., keep, :])
+        assert moment_without_counterweight(af, fk) == pytest.approx(M, abs=1e-14)
+        d_c, shift = setpoint_and_shift(af, fk)
+        assert d_c == pytest.approx(static_law(af, q), abs=1e-14)
+        assert shift == pytest.approx(cog_shift_x(af, q, d_c), abs=1e-14)
+        d_none, bare = setpoint_and_shift(af, fk, compensator=False)
+        assert np.all(np.isnan(d_none))
+        assert bare == pytest.approx(cog_shift_x(af, q, 0.0, compensator=False), abs=1e-14)

@@ -184,3 +184,10 @@ def test_summary_defaults_to_the_airframe():
     assert s.slider_length_m == 0.4 and s.x_M_m == -0.05 and s.eps_m == (-0.02, 0.02)
     assert s.to_dict()["forward_reach_mm"] == s.forward_reach_mm
     assert 0 < s.config_fraction < 1
+
+
+def test_servo_degrees_wrap_around_the_range_middle():
+    from mission.workspace import servo_degrees
+
+    q = servo_to_link(np.radians([190.0, -67.0, 0.0, 180.0, 269.0]))
+    assert servo_degrees(AF, q) == pytest.approx([190.0, -67.0, 0.0, 180.0, 269.0])

@@ -72,7 +72,7 @@ def pose_record(af, q_link, branch: int = 1) -> dict:
 
     from mission.cog import saturate_slider, static_slider_setpoint, system_cog
     from mission.kinematics import forward_kinematics
-    from mission.workspace import explain_infeasible, joint_torques
+    from mission.workspace import explain_infeasible, joint_torques, servo_degrees
 
     q_link = np.asarray(q_link, dtype=float)
     fk = forward_kinematics(af, q_link, branch)
@@ -82,7 +82,7 @@ def pose_record(af, q_link, branch: int = 1) -> dict:
     reasons = explain_infeasible(af, q_link, branch)
     tau = joint_torques(af, q_link, None, branch)
     q_deg = np.degrees(fk.q)
-    servo = 180.0 - np.mod(q_deg, 360.0)    # 180° − q, wrapped to (−180°, 180°]
+    servo = servo_degrees(af, fk.q)
     return {
         "q_deg": [round(float(v), 4) for v in servo],
         "q_link_deg": [round(float(v), 4) for v in q_deg],
