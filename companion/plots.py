@@ -83,7 +83,9 @@ def plot_brush_paths(panels: list[dict[str, Any]], contact: dict[str, dict[str, 
         a.add_patch(plt.Rectangle((0, 0), w, length, fill=False, color="k", lw=1.2))
         if ct is not None and ct["x_s"].size:
             pts = np.stack([ct["x_s"], ct["u_s"]], axis=1)
-            grid, _frac = coverage_grid(pts, ct["force"] > 0, w, length, float(p["brush_width_m"]))
+            grid, _frac = coverage_grid(pts, ct["force"] > 0, w, length,
+                                        float(p["brush_width_m"]),
+                                        patch_m=float(p.get("brush_length_m", 0.01)))
             a.imshow(grid, origin="lower", extent=(0, w, 0, length), cmap="Greys", vmin=0,
                      vmax=2.5, alpha=0.9)
             on = ct["force"] > 0

@@ -12,7 +12,8 @@ Per flight the service writes into its flight directory:
 
 The cleaned fraction of a panel is the share of its area swept by the brush footprint, a strip
 of the brush width W_b across the stroke (along x_S, the brush lies across the arm plane) and a
-short contact patch along it, rasterised on a fine grid.
+contact patch along it (the brush's length d_n: the brush lies on the panel along the slope,
+centred on the brush point, as the planner assumes), rasterised on a fine grid.
 """
 
 from __future__ import annotations
@@ -181,6 +182,7 @@ class PanelInfo:
     brush_width_m: float
     strokes_planned: int
     feasible: bool = True
+    brush_length_m: float = 0.01       # contact length along the stroke (the brush's d_n)
     reason: str = ""
     status: str = "pending"            # cleaned | skipped | aborted | partial | pending
     strokes_done: int = 0
@@ -232,12 +234,14 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
         frac = 0.0
         if ct is not None and ct["x_s"].size:
             _, frac = coverage_grid(np.stack([ct["x_s"], ct["u_s"]], axis=1), ct["force"] > 0,
-                                    p.width_m, p.length_m, p.brush_width_m)
+                                    p.width_m, p.length_m, p.brush_width_m,
+                                    patch_m=p.brush_length_m)
         out_panels.append({"id": p.id, "status": p.status, "reason": p.reason,
                            "cleaned_fraction": round(frac, 4),
                            "strokes_done": p.strokes_done, "strokes_planned": p.strokes_planned,
                            "width_m": p.width_m, "length_m": p.length_m,
                            "brush_width_m": p.brush_width_m,
+                           "brush_length_m": p.brush_length_m,
                            **{k: round(v, 4) for k, v in m.items()}, **p.extra})
     t = log["t"] if log["t"].size else np.zeros(1)
     clean = log["phase"] == "clean"
