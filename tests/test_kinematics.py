@@ -164,3 +164,15 @@ def test_bad_input_is_a_kinematics_error():
         forward_kinematics(AF, np.zeros(2), branch=0)
     with pytest.raises(KinematicsError, match="one point"):
         solve_ik(AF, np.zeros((2, 2)))
+
+
+def test_ik_chain1_reason_when_only_the_tip_is_out_of_reach():
+    ik = inverse_kinematics(AF, np.array([0.52, -0.46]))
+    bad = [k for k in range(4) if "chain 1" in ik.reason[k]]
+    assert bad and all(not ik.ok[k] and np.all(np.isnan(ik.q[k])) for k in bad)
+    assert "> 550.0 mm" in ik.reason[bad[0]]        # L1 + L3
+    # the reasons of a grid are strings everywhere, '' exactly where ok
+    g = np.stack(np.meshgrid(np.linspace(-0.8, 0.8, 21), np.linspace(-0.8, 0.8, 21)), -1)
+    grid = inverse_kinematics(AF, g)
+    assert np.array_equal(grid.reason == "", grid.ok)
+    assert np.array_equal(np.isfinite(grid.q).all(axis=-1), grid.ok)
