@@ -283,7 +283,9 @@ class Hexacopter:
         self._hold: tuple[float, float, float] | None = None
         self._yaw_hold: float | None = None
         # payload (manipulator system) and external loads
-        self._pay_cog = (af.base.x_M_m, 0.0, af.base.h_M_m)
+        # until an arm plant says otherwise: the payload CoG at the manipulator base, which is
+        # at −p_B^M = (−x_M, h_M) from the hexacopter centre (mission.cog.hexacopter_centre)
+        self._pay_cog = (-af.base.x_M_m, 0.0, af.base.h_M_m)
         self._pay_I = (0.0, 0.0, 0.0, 0.0)
         self._reaction = (0.0, 0.0, 0.0)
         self._ext_f = (0.0, 0.0, 0.0)
@@ -370,10 +372,20 @@ class Hexacopter:
             # the controller's fixed nominal inertia (what the tuning was done with)
             self._J_ctrl = (Ixx, Iyy, Izz)
 
+    def retune(self) -> None:
+        """Take the current inertia as the controller's nominal one: the autopilot is tuned for
+        the vehicle as it flies (arm in its initial pose), not for the bare frame."""
+        J = self._J
+        self._J_ctrl = (J[0], J[4], J[8])
+
     # ---- VehicleModel ----------------------------------------------------------------------
     @property
     def state(self) -> VehicleState:
-        """Truth state (see :class:`VehicleState`), refreshed after every step."""
+        """Truth state (see :class:`VehicleState`) after the latest step. The same object is
+        refreshed in place, on demand (building numpy arrays every step would cost more than the
+        physics)."""
+        if self._dirty:
+            self._publish()
         return self._state
 
     @property
@@ -447,7 +459,7 @@ class Hexacopter:
                 p_rot += fi * math.sqrt(fi)
         p_rot *= self._pw_c
         self.battery.step(p_rot + self.avionics_power_w + self.aux_power_w, dt)
-        self._publish()
+        self._dirty = True
 
     # ---- controller ------------------------------------------------------------------------
     def _reset_integrators(self) -> None:
@@ -712,6 +724,7 @@ class Hexacopter:
             self._on_ground = True
 
     def _publish(self) -> None:
+        self._dirty = False
         R = self._R
         st = self._state
         st.t = self._t
@@ -732,6 +745,21 @@ class Hexacopter:
         st.landed = self._on_ground
 
     # ---- inspection helpers for tests and the autopilot --------------------------------------
+    @property
+    def rotation(self) -> tuple[float, ...]:
+        """Body-to-NED rotation matrix R_B^E, row-major 9-tuple."""
+        return tuple(self._R)
+
+    @property
+    def body_position(self) -> tuple[float, float, float]:
+        """F_B origin (hexacopter centre) in NED, m (the same as ``state.pos_ned``)."""
+        return self._body_pos()
+
+    @property
+    def acceleration_ned(self) -> tuple[float, float, float]:
+        """Acceleration of the composite CoG, m/s², NED (zero while on the ground)."""
+        return self._acc
+
     @property
     def rotor_thrusts(self) -> tuple[float, ...]:
         """Actual rotor thrusts (N), ArduPilot motor order."""

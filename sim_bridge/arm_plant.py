@@ -1,0 +1,585 @@
+"""The arm, the slider and the brush as a plant coupled to the hexacopter body.
+
+- Joint servos: each link angle follows its command through the servo's own position loop (first
+  order, ``servo_tau_s``) at most at the servo's speed (airframe ``servo.max_speed_deg_s``),
+  inside the joint range A1; a stalled servo holds its angle.
+- The five-bar's geometry comes from engineer A's model: ``mission.cog.component_cogs`` (eq 1)
+  for every component's CoG and ``mission.kinematics.forward_kinematics`` (eqs 5-8) for the brush
+  point. They are evaluated at ``kinematics_hz`` while the joints move (cached when they do not).
+  The payload CoG p̄_BM^B (eq 1) and its inertia go to the vehicle; the change of the payload's
+  angular momentum relative to the body is the five-bar's (and counterweight's) reaction torque on
+  the body (the Q1, Q2 terms of (22)).
+- The slider: the counterweight on a rigid belt (stretch neglected as in (22)-(23)), driven by the
+  DC motor of section IV-B, L_m di/dt = −R_m i − K_e ω + V_m with ω = ḋ_c / r_p (MODEL-NOTES typo
+  10), τ = η K_t i at the pulley (section II-F's 50 % efficiency), the counterweight and pulley
+  inertia (m_c r_p² + I_p) ω̇ = τ − b_c r_p² ω + r_p (F_g − F_f) as in (23), F_g the effective
+  gravity along the rail (body pitch and acceleration), F_f the rails' Coulomb friction μ_f m_c g
+  (section II-F). The linear (i, ω) part is integrated exactly (matrix exponential per step), so
+  the 0.25 ms electrical and ~4 ms mechanical time constants are stable at any physics rate;
+  friction sticks and slips. Hard end stops lie 2 mm beyond the two limit switches, which close at
+  d_c = L_c/2 and L_s − L_c/2 (eq 4). The quadrature encoder counts pulley revolutions from
+  power-on (``slider.encoder_counts_per_rev`` per revolution).
+- The brush: its motor draws ``brush.motor_power_w`` × duty. In contact with a panel surface the
+  bristles push back with k δ + c δ̇ (``brush.contact_stiffness_n_m``, penetration δ along the
+  panel normal) and Coulomb friction μ F_n against the sliding direction
+  (``brush.contact_friction``); the force acts on the airframe at the brush point. The contact
+  path on each panel is recorded in the panel frame F_S (x along the bottom edge, y up the slope)
+  for :func:`coverage_fraction`.
+
+Faults (through ``sim_bridge.faults``): ``slider.jammed``, ``slider.encoder_dead``,
+``slider.stuck[which]``, ``servos[i].stalled``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from scipy.linalg import expm
+
+from mission.airframe import Airframe
+from mission.cog import component_cogs, hexacopter_centre
+from mission.kinematics import forward_kinematics, servo_to_link
+
+__all__ = [
+    "INITIAL_SERVO_DEG",
+    "ArmPlant",
+    "ContactSample",
+    "ServoPlant",
+    "SliderPlant",
+    "coverage_fraction",
+    "coverage_grid_mask",
+]
+
+G = 9.80665
+INITIAL_SERVO_DEG = (105.0, 115.0)
+"""Section VI's initial servo angles (deg); link angles q = π − q_servo."""
+
+ContactSample = tuple[float, float, float, float, float]
+"""(t s, x_S m, y_S m, normal force N, brush duty) of one recorded contact point."""
+
+
+class ServoPlant:
+    """One joint servo: link angle q (rad) tracking its command at most at ``v_max`` (rad/s)."""
+
+    def __init__(self, name: str, q0: float, q_lo: float, q_hi: float, v_max: float,
+                 tau_s: float = 0.03) -> None:
+        self.name = name
+        self.q_lo, self.q_hi = float(q_lo), float(q_hi)
+        self.q = min(max(float(q0), self.q_lo), self.q_hi)
+        self.cmd = self.q
+        self.qd = 0.0
+        self.v_max = float(v_max)
+        self.tau = float(tau_s)
+        self.stalled = False
+
+    def command(self, q: float) -> float:
+        """Command link angle q (rad), clamped to the joint range; returns what was commanded."""
+        self.cmd = min(max(float(q), self.q_lo), self.q_hi)
+        return self.cmd
+
+    def step(self, dt: float) -> None:
+        """Advance by dt (s)."""
+        if self.stalled:
+            self.qd = 0.0
+            return
+        e = self.cmd - self.q
+        v = e / max(self.tau, dt)
+        v = min(max(v, -self.v_max), self.v_max)
+        q_new = self.q + v * dt
+        if (self.cmd - q_new) * e < 0:
+            q_new = self.cmd
+        self.qd = (q_new - self.q) / dt
+        self.q = q_new
+
+
+class SliderPlant:
+    """Counterweight, belt, pulley and DC motor (section IV-B), limit switches and encoder.
+
+    State: ``d`` counterweight position d_c (m, eq 1), ``v`` = ḋ_c (m/s), ``i`` motor current (A).
+    ``duty`` in [−1, 1] sets V_m = duty · V_supply (positive moves d_c up).
+    """
+
+    STOP_MARGIN_M = 0.002
+
+    def __init__(self, af: Airframe, d0: float | None = None) -> None:
+        s = af.slider
+        self.af = af
+        self.r_p = s.r_p_m
+        self.m_c = s.m_c_kg
+        self.J = s.I_p_kgm2 + s.m_c_kg * s.r_p_m ** 2
+        self.b = s.b_c_ns_m * s.r_p_m ** 2
+        self.R = s.R_m_ohm
+        self.L = s.L_m_h
+        self.K_e = s.K_e
+        self.K_t = s.K_t
+        self.eta = s.gear_efficiency
+        self.mu = s.mu_f
+        self.v_supply = s.supply_voltage_v
+        self.d_min = s.d_c_min_m
+        self.d_max = s.d_c_max_m
+        self.stop_lo = self.d_min - self.STOP_MARGIN_M
+        self.stop_hi = self.d_max + self.STOP_MARGIN_M
+        self.m_per_count = s.metres_per_count
+        self.d = float(s.d_c_initial_m if d0 is None else d0)
+        if not self.stop_lo <= self.d <= self.stop_hi:
+            raise ValueError(f"slider start d_c = {self.d} m outside the rail "
+                             f"[{self.stop_lo}, {self.stop_hi}]")
+        self.v = 0.0
+        self.i = 0.0
+        self.duty = 0.0
+        self._d_ref = self.d           # encoder zero at power-on
+        self._counts_frozen: int | None = None
+        self.jammed = False
+        self.encoder_dead = False
+        self.stuck: dict[str, bool | None] = {"start": None, "end": None}
+        self._disc: dict[float, tuple[float, ...]] = {}
+
+    # ---- sensors -----------------------------------------------------------------------------
+    def counts(self) -> int:
+        """Quadrature encoder count since power-on (freezes on an encoder dropout)."""
+        c = math.floor((self.d - self._d_ref) / self.m_per_count + 0.5)
+        if self.encoder_dead:
+            if self._counts_frozen is None:
+                self._counts_frozen = self._last_counts
+            return self._counts_frozen
+        self._counts_frozen = None
+        self._last_counts = c
+        return c
+
+    _last_counts = 0
+
+    def at_start(self) -> bool:
+        """Start limit switch (closes at d_c ≤ L_c/2, eq 4), unless stuck."""
+        st = self.stuck["start"]
+        return st if st is not None else self.d <= self.d_min
+
+    def at_end(self) -> bool:
+        """End limit switch (closes at d_c ≥ L_s − L_c/2), unless stuck."""
+        st = self.stuck["end"]
+        return st if st is not None else self.d >= self.d_max
+
+    @property
+    def electrical_power_w(self) -> float:
+        """Power drawn from the motor driver's supply, W (≥ 0)."""
+        return max(self.duty * self.v_supply * self.i, 0.0)
+
+    # ---- dynamics ------------------------------------------------------------------------------
+    def _discretise(self, dt: float) -> tuple[float, ...]:
+        A = np.array([[-self.R / self.L, -self.K_e / self.L],
+                      [self.eta * self.K_t / self.J, -self.b / self.J]])
+        B = np.array([[1.0 / self.L, 0.0], [0.0, 1.0 / self.J]])
+        M = np.zeros((4, 4))
+        M[:2, :2] = A * dt
+        M[:2, 2:] = B * dt
+        E = expm(M)
+        Phi, Gam = E[:2, :2], E[:2, 2:]
+        out = (*Phi.ravel(), *Gam.ravel(), math.exp(-self.R * dt / self.L))
+        self._disc[dt] = tuple(float(x) for x in out)
+        return self._disc[dt]
+
+    def step(self, dt: float, g_along: float = 0.0, g_normal: float = G) -> None:
+        """Advance by dt (s). ``g_along``: effective gravity along +d_c (m/s², body frame, from
+        pitch and acceleration); ``g_normal``: its magnitude normal to the rail (friction)."""
+        p = self._disc.get(dt) or self._discretise(dt)
+        V = min(max(self.duty, -1.0), 1.0) * self.v_supply
+        w = self.v / self.r_p
+        i = self.i
+        tau_g = self.m_c * g_along * self.r_p
+        tau_f = self.mu * self.m_c * abs(g_normal) * self.r_p
+        if self.jammed:
+            self.v = 0.0
+            i_ss = V / self.R
+            self.i = i_ss + (i - i_ss) * p[8]
+            return
+        moving = abs(w) > 1e-9
+        if not moving:
+            # stuck: does the drive (stall torque at this voltage) plus gravity beat stiction?
+            drive = self.eta * self.K_t * V / self.R + tau_g
+            if abs(drive) <= tau_f:
+                i_ss = V / self.R
+                self.i = i_ss + (i - i_ss) * p[8]
+                self.v = 0.0
+                return
+            sgn = 1.0 if drive > 0 else -1.0
+        else:
+            sgn = 1.0 if w > 0 else -1.0
+        tau_ext = tau_g - sgn * tau_f
+        i_new = p[0] * i + p[1] * w + p[4] * V + p[5] * tau_ext
+        w_new = p[2] * i + p[3] * w + p[6] * V + p[7] * tau_ext
+        if w_new * sgn < 0:
+            w_new = 0.0  # friction stops it within the step
+        d_new = self.d + 0.5 * (w + w_new) * self.r_p * dt
+        if d_new <= self.stop_lo:
+            d_new, w_new = self.stop_lo, max(w_new, 0.0)
+        elif d_new >= self.stop_hi:
+            d_new, w_new = self.stop_hi, min(w_new, 0.0)
+        self.d = d_new
+        self.v = w_new * self.r_p
+        self.i = i_new
+
+    def zero_encoder_here(self, d_value: float) -> None:
+        """Re-zero the encoder so that the current position reads ``d_value`` (homing)."""
+        self._d_ref = self.d - d_value
+        self._counts_frozen = None
+
+
+class ArmPlant:
+    """Servos, five-bar, slider and brush coupled to a vehicle (or standing alone).
+
+    ``vehicle``: a :class:`~sim_bridge.vehicle.Hexacopter` to couple to, or ``None`` (the base
+    is then fixed in the world at ``base_pose``, tilted by :meth:`set_attitude`). ``panels``:
+    panel surfaces (``sim_bridge.world.Panel``). ``q_a0``: initial link angles (rad, default
+    section VI's servo (105°, 115°)); ``d_c0``: initial counterweight position (m, default
+    ``slider.d_c_initial_m``). ``contact_damping_ns_m``: bristle damping normal to the panel.
+    """
+
+    def __init__(self, af: Airframe, *, vehicle: Any = None, panels: Sequence[Any] = (),
+                 q_a0: Sequence[float] | None = None, d_c0: float | None = None,
+                 kinematics_hz: float = 100.0, servo_tau_s: float = 0.03,
+                 contact_damping_ns_m: float = 5.0, record_spacing_m: float = 0.002) -> None:
+        if not kinematics_hz > 0:
+            raise ValueError(f"kinematics_hz must be > 0, got {kinematics_hz!r}")
+        self.af = af
+        self.vehicle = vehicle
+        self.panels = list(panels)
+        q0 = (servo_to_link(np.radians(INITIAL_SERVO_DEG)) if q_a0 is None
+              else np.asarray(q_a0, dtype=float))
+        lo, hi = af.q_min, af.q_min + af.q_r
+        vmax = math.radians(af.servo.max_speed_deg_s)
+        self.servos = (ServoPlant("q1", float(q0[0]), lo[0], hi[0], vmax, servo_tau_s),
+                       ServoPlant("q2", float(q0[1]), lo[1], hi[1], vmax, servo_tau_s))
+        self.slider = SliderPlant(af, d_c0)
+        self.brush_duty = 0.0
+        self.t = 0.0
+        self._kin_period = 1.0 / kinematics_hz
+        self._kin_next = 0.0
+        self._hc = tuple(float(v) for v in hexacopter_centre(af))  # p_B^M in F_M
+        self._m_T = af.m_T
+        self._k_c = af.brush.contact_stiffness_n_m
+        self._c_c = float(contact_damping_ns_m)
+        self._mu_c = af.brush.contact_friction
+        self._half_w = af.brush.width_m / 2
+        self._rec_sp = float(record_spacing_m)
+        self._attitude = (0.0, 0.0, 0.0)
+        self.base_pose: tuple[tuple[float, float, float], tuple[float, ...]] = (
+            (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0))
+        # kinematic cache
+        self._q_kin: tuple[float, float] | None = None
+        self._comp: list[tuple[float, float]] = []
+        self._masses: tuple[float, ...] = ()
+        self._cw_index = -1
+        self._d_kin = self.slider.d
+        self._d_last = math.nan
+        self.brush_M = (0.0, 0.0)
+        self.brush_body = (0.0, 0.0, 0.0)
+        self._brush_body_v = (0.0, 0.0)
+        self.psi_n = 0.0
+        self.cog_body = (0.0, 0.0, 0.0)
+        self._h_prev: float | None = None
+        self._r_prev: list[tuple[float, float]] | None = None
+        self.reaction_torque_y = 0.0
+        # contact
+        self.in_contact = False
+        self.contact_panel: str | None = None
+        self.normal_force = 0.0
+        self.contact_force_ned = (0.0, 0.0, 0.0)
+        self._brush_w_prev: tuple[float, float, float] | None = None
+        self.brush_ned = (0.0, 0.0, 0.0)
+        self._paths: dict[str, list[ContactSample]] = {}
+        self._force_applied = False
+        self._update_kinematics(0.0, first=True)
+
+    # ---- inputs ------------------------------------------------------------------------------
+    @property
+    def q_a(self) -> tuple[float, float]:
+        """Actual link angles (q1, q2), rad."""
+        return (self.servos[0].q, self.servos[1].q)
+
+    @property
+    def d_c(self) -> float:
+        """Actual counterweight position d_c, m."""
+        return self.slider.d
+
+    def set_attitude(self, roll: float, pitch: float, yaw: float = 0.0) -> None:
+        """Attitude of the base (rad) when no vehicle is coupled: pitch from whatever autopilot
+        is connected (the standalone backend), for the slider's gravity load."""
+        self._attitude = (float(roll), float(pitch), float(yaw))
+        cr, sr = math.cos(roll), math.sin(roll)
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        R = (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+             sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+             -sp, cp * sr, cp * cr)
+        self.base_pose = (self.base_pose[0], R)
+
+    def add_panel(self, panel: Any) -> None:
+        """Add a panel surface the brush can touch."""
+        self.panels.append(panel)
+
+    # ---- stepping ------------------------------------------------------------------------------
+    def step(self, t: float, dt: float) -> None:
+        """Advance the arm plant to time t (s) by dt (s) and load the vehicle with it."""
+        self.t = t
+        for s in self.servos:
+            s.step(dt)
+        if t + 1e-12 >= self._kin_next:
+            self._update_kinematics(t)
+        # pose of the body
+        if self.vehicle is not None:
+            R = self.vehicle.rotation
+            pos = self.vehicle.body_position
+            acc = self.vehicle.acceleration_ned
+        else:
+            pos, R = self.base_pose
+            acc = (0.0, 0.0, 0.0)
+        # effective gravity (g − a) in the body frame; the rail runs along −x_B as d_c grows
+        gx, gy, gz = -acc[0], -acc[1], G - acc[2]
+        gbx = R[0] * gx + R[3] * gy + R[6] * gz
+        gbz = R[2] * gx + R[5] * gy + R[8] * gz
+        self.slider.step(dt, g_along=-gbx, g_normal=gbz)
+        # brush point: kinematic sample plus its velocity since then (first-order hold)
+        tk = t - self._t_kin
+        bx = self.brush_body[0] + self._brush_body_v[0] * tk
+        bz = self.brush_body[2] + self._brush_body_v[1] * tk
+        bw = (pos[0] + R[0] * bx + R[2] * bz, pos[1] + R[3] * bx + R[5] * bz,
+              pos[2] + R[6] * bx + R[8] * bz)
+        prev = self._brush_w_prev
+        vel = (0.0, 0.0, 0.0) if prev is None else (
+            (bw[0] - prev[0]) / dt, (bw[1] - prev[1]) / dt, (bw[2] - prev[2]) / dt)
+        self._brush_w_prev = bw
+        self.brush_ned = bw
+        self._contact(t, bw, vel, (bx, 0.0, bz))
+        if self.vehicle is not None:
+            self.vehicle.aux_power_w = self.electrical_power_w
+
+    @property
+    def electrical_power_w(self) -> float:
+        """Servos (holding), slider motor and brush motor, W."""
+        return (2 * self.af.servo.power_w + self.slider.electrical_power_w
+                + self.brush_duty * self.af.brush.motor_power_w)
+
+    def _update_kinematics(self, t: float, first: bool = False) -> None:
+        q = self.q_a
+        if (not first and q == self._q_kin and self.slider.d == self._d_last
+                and self.reaction_torque_y == 0.0):
+            # nothing moved since the last sample: the payload is as it was
+            self._t_kin = t
+            self._kin_next = t + self._kin_period
+            self._brush_body_v = (0.0, 0.0)
+            self._r_prev = None
+            self._h_prev = None
+            return
+        self._d_last = self.slider.d
+        if self._q_kin is None or abs(q[0] - self._q_kin[0]) > 1e-9 or \
+                abs(q[1] - self._q_kin[1]) > 1e-9:
+            qa = np.array(q)
+            fk = forward_kinematics(self.af, qa)
+            if bool(fk.ok) or self._q_kin is None:
+                masses, pos, names = component_cogs(self.af, qa, self.slider.d)
+                self._masses = tuple(float(m) for m in masses)
+                self._comp = [(float(p[0]), float(p[1])) for p in pos]
+                self._cw_index = names.index("counterweight")
+                self._d_kin = self.slider.d
+                self._q_kin = q
+                self.brush_M = (float(fk.brush[0]), float(fk.brush[1]))
+                self.psi_n = float(fk.psi_n)
+        # counterweight moves along −x of F_M as d_c grows (eq 1), between FK evaluations too
+        cw = self._comp[self._cw_index]
+        shift = self.slider.d - self._d_kin
+        comp = list(self._comp)
+        comp[self._cw_index] = (cw[0] - shift, cw[1])
+        hx, hz = self._hc
+        r = [(x - hx, z - hz) for x, z in comp]   # component CoGs in F_B (x, z)
+        m = self._masses
+        mT = self._m_T
+        cx = sum(mi * ri[0] for mi, ri in zip(m, r)) / mT
+        cz = sum(mi * ri[1] for mi, ri in zip(m, r)) / mT
+        Ixx = sum(mi * (ri[1] - cz) ** 2 for mi, ri in zip(m, r))
+        Izz = sum(mi * (ri[0] - cx) ** 2 for mi, ri in zip(m, r))
+        Ixz = -sum(mi * (ri[0] - cx) * (ri[1] - cz) for mi, ri in zip(m, r))
+        self.cog_body = (cx, 0.0, cz)
+        # brush point in F_B and its rate since the last sample
+        b_new = (self.brush_M[0] - hx, 0.0, self.brush_M[1] - hz)
+        dtk = t - getattr(self, "_t_kin", t)
+        if dtk > 0:
+            self._brush_body_v = ((b_new[0] - self.brush_body[0]) / dtk,
+                                  (b_new[2] - self.brush_body[2]) / dtk)
+        else:
+            self._brush_body_v = (0.0, 0.0)
+        self.brush_body = b_new
+        # reaction torque: −dh/dt, h_y = Σ m (z ẋ − x ż) − M (z_c ẋ_c − x_c ż_c) about the
+        # composite CoG (the hexacopter itself sits at F_B's origin, at rest in F_B)
+        if self._r_prev is not None and dtk > 0:
+            h = 0.0
+            for mi, ri, rp in zip(m, r, self._r_prev):
+                vx, vz = (ri[0] - rp[0]) / dtk, (ri[1] - rp[1]) / dtk
+                h += mi * (ri[1] * vx - ri[0] * vz)
+            M = mT + (self.vehicle.m_hex if self.vehicle is not None else 0.0)
+            rcx, rcz = mT * cx / M, mT * cz / M
+            pcx = sum(mi * rp[0] for mi, rp in zip(m, self._r_prev)) / M
+            pcz = sum(mi * rp[1] for mi, rp in zip(m, self._r_prev)) / M
+            h -= M * (rcz * (rcx - pcx) / dtk - rcx * (rcz - pcz) / dtk)
+            if self._h_prev is not None:
+                self.reaction_torque_y = -(h - self._h_prev) / dtk
+            self._h_prev = h
+        self._r_prev = r
+        self._t_kin = t
+        self._kin_next = t + self._kin_period
+        if self.vehicle is not None:
+            self.vehicle.set_payload(self.cog_body, (Ixx, Ixx + Izz, Izz, Ixz))
+            self.vehicle.set_payload_reaction((0.0, self.reaction_torque_y, 0.0))
+
+    def _contact(self, t: float, bw: tuple[float, float, float],
+                 vel: tuple[float, float, float], b_body: tuple[float, float, float]) -> None:
+        fn_total = 0.0
+        F = [0.0, 0.0, 0.0]
+        hit: str | None = None
+        for pan in self.panels:
+            x, u, h = pan.local(bw)
+            if h >= 0.0 or h < -pan.max_depth_m:
+                continue
+            if not (-self._half_w <= x <= pan.width_m + self._half_w and 0.0 <= u <= pan.length_m):
+                continue
+            n = pan.normal_ned
+            vn = vel[0] * n[0] + vel[1] * n[1] + vel[2] * n[2]
+            fn = max(self._k_c * (-h) - self._c_c * vn, 0.0)
+            vt = (vel[0] - vn * n[0], vel[1] - vn * n[1], vel[2] - vn * n[2])
+            vtn = math.sqrt(vt[0] ** 2 + vt[1] ** 2 + vt[2] ** 2)
+            ff = self._mu_c * fn / max(vtn, 0.02)  # regularised Coulomb friction
+            for k in range(3):
+                F[k] += fn * n[k] - ff * vt[k]
+            fn_total += fn
+            hit = pan.id
+            if fn > 0:
+                self._record(pan.id, t, x, u, fn)
+        was = self.in_contact
+        self.in_contact = fn_total > 0
+        if was and not self.in_contact and self.contact_panel is not None:
+            # a zero-force sample closes the contact segment
+            path = self._paths.get(self.contact_panel)
+            if path:
+                last = path[-1]
+                path.append((t, last[1], last[2], 0.0, self.brush_duty))
+        self.contact_panel = hit if self.in_contact else None
+        self.normal_force = fn_total
+        self.contact_force_ned = (F[0], F[1], F[2])
+        if self.vehicle is not None and (self.in_contact or self._force_applied):
+            self.vehicle.set_external_force(self.contact_force_ned, b_body)
+            self._force_applied = self.in_contact
+
+    def _record(self, pid: str, t: float, x: float, u: float, fn: float) -> None:
+        path = self._paths.setdefault(pid, [])
+        if path:
+            last = path[-1]
+            if (last[3] > 0 and (x - last[1]) ** 2 + (u - last[2]) ** 2 < self._rec_sp ** 2
+                    and t - last[0] < 0.1 and last[4] == self.brush_duty):
+                return
+        path.append((t, x, u, fn, self.brush_duty))
+
+    # ---- outputs ------------------------------------------------------------------------------
+    def contact_path(self, panel_id: str) -> dict[str, np.ndarray]:
+        """The recorded brush contact path on one panel: arrays ``t`` (s), ``x_s`` (m along the
+        bottom edge), ``y_s`` (m up the slope), ``force`` (N, 0 closes a segment), ``duty``."""
+        rows = self._paths.get(panel_id, [])
+        a = np.array(rows, dtype=float).reshape(-1, 5)
+        return {"t": a[:, 0], "x_s": a[:, 1], "y_s": a[:, 2], "force": a[:, 3],
+                "duty": a[:, 4]}
+
+    def contact_panels(self) -> list[str]:
+        """Ids of the panels the brush has touched."""
+        return sorted(self._paths)
+
+    def coverage(self, panel_id: str, brush_width_m: float | None = None,
+                 require_brush_on: bool = True) -> float:
+        """Cleaned fraction (0..1) of panel ``panel_id`` from the recorded contact path
+        (:func:`coverage_fraction`); only samples with the brush spinning count by default."""
+        pan = next((p for p in self.panels if p.id == panel_id), None)
+        if pan is None:
+            raise KeyError(f"no panel {panel_id!r} in this plant")
+        cp = self.contact_path(panel_id)
+        ok = cp["force"] > 0
+        if require_brush_on:
+            ok &= cp["duty"] > 0
+        return coverage_fraction(np.stack([cp["x_s"], cp["y_s"]], axis=-1), ok, pan.width_m,
+                                 pan.length_m, brush_width_m or self.af.brush.width_m)
+
+    def joint_torques(self) -> tuple[float, float]:
+        """Static servo torques (N·m) the current contact force needs (mission.workspace)."""
+        from mission.workspace import joint_torques
+
+        F = self.contact_force_ned
+        if self.vehicle is not None:
+            R = self.vehicle.rotation
+        else:
+            R = self.base_pose[1]
+        fbx = R[0] * F[0] + R[3] * F[1] + R[6] * F[2]
+        fbz = R[2] * F[0] + R[5] * F[1] + R[8] * F[2]
+        tau = joint_torques(self.af, np.array(self.q_a), np.array([fbx, fbz]))
+        return float(tau[0]), float(tau[1])
+
+
+# ---- pure numpy ------------------------------------------------------------------------------
+def coverage_grid_mask(points_s: np.ndarray, in_contact: np.ndarray, width_m: float,
+                       length_m: float, brush_width_m: float, cell_m: float = 0.005,
+                       max_gap_m: float = 0.05) -> np.ndarray:
+    """Cells (ny, nx) of a panel swept by the brush, as a bool grid.
+
+    ``points_s`` (N, 2): brush contact points (x_S along the bottom edge, y_S up the slope, m)
+    in time order; ``in_contact`` (N,) bool. Consecutive contact points less than ``max_gap_m``
+    apart are joined by the brush footprint swept between them: the brush lies across the arm
+    plane, so it covers |x − x_path(y)| ≤ W_b/2 (``brush_width_m``) along the path, a capsule
+    of radius W_b/2 around each segment. Cell centres inside any capsule count.
+    """
+    nx = max(1, round(width_m / cell_m))
+    ny = max(1, round(length_m / cell_m))
+    p = np.asarray(points_s, dtype=float).reshape(-1, 2)
+    c = np.asarray(in_contact, dtype=bool).reshape(-1)
+    if p.shape[0] != c.shape[0]:
+        raise ValueError(f"points_s has {p.shape[0]} rows but in_contact {c.shape[0]}")
+    mask = np.zeros((ny, nx), dtype=bool)
+    if not c.any():
+        return mask
+    a, b = p[:-1], p[1:]
+    join = c[:-1] & c[1:] & (np.linalg.norm(b - a, axis=1) <= max_gap_m)
+    seg_a = np.concatenate([a[join], p[c]])      # joined segments plus every contact point
+    seg_b = np.concatenate([b[join], p[c]])
+    xc = (np.arange(nx) + 0.5) * (width_m / nx)
+    yc = (np.arange(ny) + 0.5) * (length_m / ny)
+    r = brush_width_m / 2
+    r2 = r * r
+    # per segment only its bounding box of cells; chunks keep the arrays small
+    for k in range(0, seg_a.shape[0], 256):
+        A, B = seg_a[k:k + 256], seg_b[k:k + 256]
+        lo = np.minimum(A, B) - r
+        hi = np.maximum(A, B) + r
+        i0 = np.searchsorted(xc, lo[:, 0])
+        i1 = np.searchsorted(xc, hi[:, 0], side="right")
+        j0 = np.searchsorted(yc, lo[:, 1])
+        j1 = np.searchsorted(yc, hi[:, 1], side="right")
+        for s in range(A.shape[0]):
+            if i1[s] <= i0[s] or j1[s] <= j0[s]:
+                continue
+            X, Y = np.meshgrid(xc[i0[s]:i1[s]], yc[j0[s]:j1[s]])
+            d = B[s] - A[s]
+            L2 = float(d @ d)
+            if L2 > 0:
+                tt = np.clip(((X - A[s, 0]) * d[0] + (Y - A[s, 1]) * d[1]) / L2, 0.0, 1.0)
+            else:
+                tt = np.zeros_like(X)
+            dx = X - (A[s, 0] + tt * d[0])
+            dy = Y - (A[s, 1] + tt * d[1])
+            mask[j0[s]:j1[s], i0[s]:i1[s]] |= dx * dx + dy * dy <= r2
+    return mask
+
+
+def coverage_fraction(points_s: np.ndarray, in_contact: np.ndarray, width_m: float,
+                      length_m: float, brush_width_m: float, cell_m: float = 0.005,
+                      max_gap_m: float = 0.05) -> float:
+    """Cleaned fraction (0..1) of a W_S × L_S panel (m) from its brush contact path
+    (see :func:`coverage_grid_mask`)."""
+    return float(coverage_grid_mask(points_s, in_contact, width_m, length_m, brush_width_m,
+                                    cell_m, max_gap_m).mean())
+
