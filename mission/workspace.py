@@ -17,6 +17,7 @@ Areas are measured by rasterising the brush points of a dense grid of q_a onto s
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -281,7 +282,8 @@ def workspace_summary(af: Airframe, n: int = 600, slider_length: float | None = 
 
 
 def fig8_comparison(af: Airframe, n: int = 600, eps: float | None = None,
-                    cell_m: float | None = None, progress=None) -> list[WorkspaceSummary]:
+                    cell_m: float | None = None,
+                    progress: Callable[[], None] | None = None) -> list[WorkspaceSummary]:
     """The six cases of Fig. 8 (:data:`FIG8_CASES`) for ``af``'s arm and masses.
 
     ``progress`` (optional) is called with no argument after each case; ``cell_m`` as in

@@ -12,6 +12,12 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # heavy imports only for type checkers: --help stays fast
+    import numpy as np
+
+    from mission.airframe import Airframe
 
 __all__ = ["pose_record", "register"]
 
@@ -66,7 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ik.set_defaults(func=_cmd_ik)
 
 
-def pose_record(af, q_link, branch: int = 1) -> dict:
+def pose_record(af: Airframe, q_link: np.ndarray, branch: int = 1) -> dict:
     """JSON-ready description of one configuration (link angles q_link (2,) rad)."""
     import numpy as np
 

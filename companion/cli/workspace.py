@@ -10,6 +10,13 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # heavy imports only for type checkers: --help stays fast
+    import numpy as np
+
+    from mission.airframe import Airframe
+    from mission.workspace import WorkspaceMasks, WorkspaceSummary
 
 __all__ = ["plot_workspace", "register"]
 
@@ -118,7 +125,8 @@ def _mm(v: float | None) -> str:
     return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.0f} mm"
 
 
-def _print_tables(con, name, s, fig8, plot) -> None:
+def _print_tables(con, name: str, s: WorkspaceSummary, fig8: list[WorkspaceSummary] | None,
+                  plot: str | None) -> None:
     from rich.table import Table
 
     slider = "none (no compensation)" if s.slider_length_m is None else \
@@ -152,7 +160,8 @@ def _print_tables(con, name, s, fig8, plot) -> None:
         con.print(f"plot written to {plot}")
 
 
-def plot_workspace(af, q, masks, path: str, label: str = "", slider: bool = True) -> None:
+def plot_workspace(af: Airframe, q: np.ndarray, masks: WorkspaceMasks, path: str,
+                   label: str = "", slider: bool = True) -> None:
     """Write a Fig. 8/9-style PNG: the workspace in F_M (left) and the configuration space in
     servo angles (right). Grey: A1 ∩ A2 only; blue: W_c; red: high torque inside W_c."""
     import matplotlib
