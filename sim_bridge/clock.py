@@ -20,6 +20,7 @@ Both clocks start at 0.0 s, so the same scenario sees the same timestamps in bot
 from __future__ import annotations
 
 import asyncio
+import math
 import selectors
 import time
 from collections.abc import Callable, Coroutine
@@ -86,6 +87,23 @@ class VirtualTimeLoop(_ClockMixin, asyncio.SelectorEventLoop):
     def time(self) -> float:
         """Virtual time in s."""
         return self._vtime
+
+    def quiet_until(self) -> float:
+        """Loop time (s) until which nothing else can run: now if a callback is ready, an fd is
+        ready or executor work is pending, else the next timer's deadline (inf if none).
+
+        A task that owns a periodic computation (the world's physics) may do all its periods
+        up to this time in one go: no other callback could have run in between anyway."""
+        if self._ready or self._executor_pending:  # type: ignore[attr-defined]
+            return self._vtime
+        scheduled = self._scheduled  # type: ignore[attr-defined]
+        while scheduled and scheduled[0]._cancelled:
+            # cancelled heads are dropped lazily by the loop: look past them
+            return min((h._when for h in scheduled if not h._cancelled), default=math.inf)
+        when = scheduled[0]._when if scheduled else math.inf
+        if self._selector._inner.select(0):  # type: ignore[attr-defined]
+            return self._vtime
+        return when
 
     def _clock_select(self, inner: selectors.BaseSelector, timeout: float | None
                       ) -> list[tuple[selectors.SelectorKey, int]]:

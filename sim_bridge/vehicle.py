@@ -463,6 +463,10 @@ class Hexacopter:
 
     # ---- controller ------------------------------------------------------------------------
     def _reset_integrators(self) -> None:
+        self._next_outer = -math.inf
+        self._t_outer: float | None = None
+        self._az_up = G
+        self._climb = False
         self._i_vel = [0.0, 0.0, 0.0]
         self._i_rate = [0.0, 0.0, 0.0]
         self._rate_err_prev = [0.0, 0.0, 0.0]
@@ -478,7 +482,19 @@ class Hexacopter:
         R = self._R
         return math.atan2(R[3], R[0])
 
+    OUTER_HZ = 100.0
+    """Rate of the position/velocity loops (ArduCopter runs them at 50-400 Hz); the attitude
+    and rate loops and the mixer run at every physics step."""
+
     def _control(self, dt: float) -> None:
+        if self._t + 1e-12 >= self._next_outer:
+            h = self._t - self._t_outer if self._t_outer is not None else dt
+            self._t_outer = self._t
+            self._next_outer = self._t + 1.0 / self.OUTER_HZ
+            self._outer(max(h, dt))
+        self._inner(dt)
+
+    def _outer(self, dt: float) -> None:
         g = self.gains
         pos = self._nav_pos()
         vel = self._body_vel()
@@ -538,13 +554,21 @@ class Hexacopter:
         pitch_t = min(max(pitch_t, -am), am)
         roll_t = min(max(roll_t, -am), am)
         self.att_target = (roll_t, pitch_t, yaw_t)
+        self._az_up = az_up
+        self._climb = vd[2] <= -0.1
+
+    def _inner(self, dt: float) -> None:
+        g = self.gains
+        roll_t, pitch_t, yaw_t = self.att_target
+        az_up = self._az_up
+        iv = self._i_vel
         R = self._R
         roll = math.atan2(R[7], R[8])
         pitch = -math.asin(max(-1.0, min(1.0, R[6])))
         yaw = math.atan2(R[3], R[0])
         tilt_c = max(math.cos(roll) * math.cos(pitch), 0.5)
         thrust = self.mass * az_up / tilt_c
-        if self._on_ground and vd[2] > -0.1:
+        if self._on_ground and not self._climb:
             # not asked to climb: motors at spin-arm idle, the vehicle stays on its skids
             thrust = 0.1 * self.mass * G
         # ---- attitude -> body rates ----
@@ -706,8 +730,7 @@ class Hexacopter:
             self._renorm += 1
             if self._renorm >= 50:
                 self._renorm = 0
-                U, _, Vt = np.linalg.svd(np.array(R).reshape(3, 3))
-                self._R = [float(x) for x in (U @ Vt).ravel()]
+                self._R = R = _orthonormalise(R)
         # ground: the body origin cannot go below z = 0 (home on the ground)
         bz_pos = self._body_pos()[2]
         if bz_pos >= 0.0 and v[2] >= 0.0:
@@ -797,3 +820,17 @@ class Hexacopter:
             self._f_cmd = [f] * 6
             self._reset_integrators()
         self._publish()
+
+
+def _orthonormalise(R: Sequence[float]) -> list[float]:
+    """Gram-Schmidt on the columns of a row-major 3×3 rotation (removes integration drift)."""
+    x = [R[0], R[3], R[6]]
+    n = math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+    x = [v / n for v in x]
+    y = [R[1], R[4], R[7]]
+    d = x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+    y = [y[k] - d * x[k] for k in range(3)]
+    n = math.sqrt(y[0] ** 2 + y[1] ** 2 + y[2] ** 2)
+    y = [v / n for v in y]
+    z = [x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]]
+    return [x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2]]

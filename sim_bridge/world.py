@@ -226,10 +226,19 @@ class World:
         loop = asyncio.get_running_loop()
         t0 = loop.time() - self.t
         max_burst = max(1, int(max_catchup_s * self.physics_hz))
+        # lockstep: steps up to the next foreign event run in one go (nothing else could run
+        # between them), which saves an event-loop round trip per physics step
+        quiet = getattr(loop, "quiet_until", None)
         self.running = True
         try:
             while until is None or self.t < until - 1e-9:
                 now = loop.time() - t0
+                if quiet is not None:
+                    horizon = min(quiet() - t0, now + max_catchup_s)
+                    while (self.t + self.dt <= horizon - 0.5 * self.dt
+                           and (until is None or self.t < until - 1e-9)):
+                        self.step()
+                    now = max(now, self.t)
                 n = 0
                 while self.t + 0.5 * self.dt <= now and (until is None or self.t < until - 1e-9):
                     self.step()
