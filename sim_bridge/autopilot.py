@@ -248,6 +248,8 @@ class SimAutopilot:
         af = getattr(world, "airframe", None)
         cells = int(getattr(getattr(af, "battery", None), "cells", 4) or 4)
         cap = float(getattr(getattr(af, "battery", None), "capacity_mah", 5000.0) or 5000.0)
+        self._batt_r = cells * float(getattr(getattr(af, "battery", None),
+                                             "internal_resistance_ohm", 0.0) or 0.0)
         table = (px4_params if self.px4 else arducopter_params)(
             battery_cells=cells, capacity_mah=cap, sysid=self.sysid)
         self.params = ParamStore(table, bytewise=self.px4)
@@ -903,7 +905,7 @@ class SimAutopilot:
         low_v = self._param("BATT_LOW_VOLT", 0.0)
         if arm_v > 0 and est.battery_v < arm_v:
             fails.append("PreArm: Battery 1 below minimum arming voltage")
-        if "battery" in self.failsafe or (low_v > 0 and est.battery_v < low_v):
+        if "battery" in self.failsafe or (low_v > 0 and self._batt_volts(est) < low_v):
             fails.append("PreArm: Battery 1 low voltage failsafe")
         cap = self._param("BATT_CAPACITY", 0.0)
         arm_mah = self._param("BATT_ARM_MAH", 0.0)
@@ -993,7 +995,7 @@ class SimAutopilot:
         low_v = self._param("BATT_LOW_VOLT", 0.0)
         low_mah = self._param("BATT_LOW_MAH", 0.0)
         cap = self._param("BATT_CAPACITY", 0.0)
-        low = (low_v > 0 and est.battery_v < low_v) or \
+        low = (low_v > 0 and self._batt_volts(est) < low_v) or \
             (low_mah > 0 and cap - self._consumed_mah < low_mah)
         if not low:
             self._batt_low_since = None
@@ -1017,6 +1019,13 @@ class SimAutopilot:
             self._force_mode("LAND")
         elif act == 5:
             self._disarm("battery failsafe", force=True)
+
+    def _batt_volts(self, est: VehicleState) -> float:
+        """Voltage the battery failsafe compares (V): raw, or with BATT_FS_VOLTSRC = 1 the
+        resting estimate V + I·R (AP_BattMonitor's sag compensation, R of the airframe)."""
+        if int(self._param("BATT_FS_VOLTSRC", 0)) == 1:
+            return float(est.battery_v + max(est.battery_a, 0.0) * self._batt_r)
+        return float(est.battery_v)
 
     def _on_heartbeat(self, ch: Channel, msg: Any) -> None:
         hb_sys = msg.get_srcSystem()

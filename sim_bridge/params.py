@@ -190,8 +190,11 @@ def arducopter_params(*, battery_cells: int = 4, capacity_mah: float = 5000.0,
         Param("BATT_CAPACITY", int(capacity_mah), I32),
         Param("BATT_ARM_VOLT", 0, F),
         Param("BATT_ARM_MAH", 0, I32),
-        Param("BATT_LOW_VOLT", round(3.5 * cells, 2), F),
-        Param("BATT_CRT_VOLT", round(3.3 * cells, 2), F),
+        # configured for the pack as an integrator would (factory: 10.5 V for 3S, source raw):
+        # resting-voltage estimate (sag-compensated), 3.7 / 3.5 V per cell
+        Param("BATT_FS_VOLTSRC", 1, I8),
+        Param("BATT_LOW_VOLT", round(3.7 * cells, 2), F),
+        Param("BATT_CRT_VOLT", round(3.5 * cells, 2), F),
         Param("BATT_LOW_MAH", 0, F),
         Param("BATT_CRT_MAH", 0, F),
         Param("BATT_LOW_TIMER", 10, I8),

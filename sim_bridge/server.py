@@ -198,10 +198,8 @@ def _make_world(airframe: Any, mission: Any, world_kwargs: dict[str, Any]) -> An
     from sim_bridge.world import World
 
     if mission is not None:
-        kw = dict(world_kwargs)
-        kw.setdefault("panels", tuple(mission.panels))
-        kw.setdefault("origin", tuple(mission.origin))
-        return World(mission.airframe, **kw)
+        # the mission's airframe, its origin as home, its panels in the world
+        return World.from_mission(mission, **world_kwargs)
     af = airframe if airframe is not None and not isinstance(airframe, str) else \
         load_airframe(airframe)
     return World(af, **world_kwargs)
