@@ -52,7 +52,8 @@ class Base(_Section):
     m_M_kg: Pos = Field(description="manipulator base mass, Table 2")
     m_M1_kg: Pos = Field(description="joint-1 servo mass (at joint 1), Table 2")
     m_M2_kg: Pos = Field(description="joint-2 servo mass (at joint 2), Table 2")
-    x_M_m: float = Field(description="x of p_M^B: manipulator base relative to hexacopter centre")
+    x_M_m: float = Field(
+        description="x of the hexacopter centre in F_M (p_B^M,x; Table 2 x_M = -50 mm)")
     h_M_m: float = Field(description="z (down) of p_M^B: base below the hexacopter CoG")
     R1_m: Pos = Field(description="distance base CoG -> joint 1, Table 2")
     R2_m: Pos = Field(description="distance base CoG -> joint 2, Table 2")
@@ -271,8 +272,11 @@ class Airframe(_Section):
 
     @property
     def p_M_B(self) -> np.ndarray:
-        """p_M^B: manipulator base in F_B as (x, z), m."""
-        return np.array([self.base.x_M_m, self.base.h_M_m])
+        """p_M^B: manipulator base in F_B as (x, z), m (z down).
+
+        Table 2's x_M is the hexacopter centre's x in F_M (MODEL-NOTES.md), so p_M^B,x = -x_M;
+        h_M is how far the base hangs below the hexacopter CoG."""
+        return np.array([-self.base.x_M_m, self.base.h_M_m])
 
     @cached_property
     def m_T(self) -> float:

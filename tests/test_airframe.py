@@ -62,3 +62,10 @@ def test_missing_file_and_syntax(tmp_path):
     p.write_text("[arm\n")
     with pytest.raises(AirframeError, match="not valid TOML"):
         load_airframe(p)
+
+
+def test_base_sits_ahead_of_hexacopter_centre():
+    # Table 2 x_M = -50 mm is the hexacopter centre in F_M: the base is 50 mm ahead of it
+    af = load_airframe("paper-bench")
+    assert af.p_M_B[0] == pytest.approx(0.050)
+    assert af.p_M_B[1] == pytest.approx(af.base.h_M_m)
