@@ -252,7 +252,8 @@ class SliderRig:
 
     Speed = duty × ``v_full`` (m/s), the counterweight stops at hard stops 1 mm beyond the
     switches; the start switch is pressed for d_c ≤ d_c_min, the end switch for d_c ≥ d_c_max.
-    ``jam`` freezes the counterweight (a jammed belt); ``encoder_dead`` stops the edges.
+    ``jam`` freezes the counterweight (a jammed belt); ``encoder_dead`` stops the edges;
+    ``end_stuck`` holds the end switch closed.
     """
 
     def __init__(self, factory: MockFactory, cfg, af, pos_m: float, v_full: float = 0.3):
@@ -263,6 +264,7 @@ class SliderRig:
         self.v_full = v_full
         self.jam = False
         self.encoder_dead = False
+        self.end_stuck = False
         self.reverse_wiring = False
         self.m_per_count = af.slider.metres_per_count
         self.lo, self.hi = af.slider.d_c_min_m, af.slider.d_c_max_m
@@ -305,7 +307,7 @@ class SliderRig:
             self.emit(target - self.count)
         self.count = target if not self.encoder_dead else self.count
         self._press(self.start, self.pos <= self.lo)
-        self._press(self.end, self.pos >= self.hi)
+        self._press(self.end, self.end_stuck or self.pos >= self.hi)
 
     async def run(self, dt: float = 0.0005) -> None:
         while True:

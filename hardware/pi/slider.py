@@ -15,6 +15,8 @@ encoder gives its position d_c (eq 1) and limit switches stop it at both ends of
   pins, so it could not be tested; a timestamp debounce behaves the same on both).
 - Homing (async): drive to the start switch, zero the encoder there at d_c = L_c/2 (eq 4,
   MODEL-NOTES typo 2), back off by ``homing_backoff_mm``.
+- Homing also refuses an encoder that counts against the drive (a motor or encoder wired the
+  other way round than ``invert_motor`` / ``invert_encoder`` say) after ``WRONG_WAY_M``.
 - Stall detector: driven at ``|duty| ≥ stall_min_duty`` and no encoder count for
   ``stall_timeout_ms`` → the motor is cut and a :class:`DeviceFault` latched; ``drive`` with a
   non-zero duty raises it until :meth:`PiSlider.clear_fault` or a new :meth:`PiSlider.home`.
@@ -40,6 +42,7 @@ from mission.airframe import Airframe
 
 __all__ = [
     "HOMING_POLL_S",
+    "WRONG_WAY_M",
     "LimitSwitch",
     "PiSlider",
     "QuadratureDecoder",
@@ -49,6 +52,8 @@ __all__ = [
 
 #: Poll period of the homing loop, s.
 HOMING_POLL_S = 0.002
+#: Travel against the commanded direction after which homing calls the wiring wrong, m.
+WRONG_WAY_M = 0.002
 
 # Gray-code index of the channel levels (A, B); moving forward A leads B: 00 → 10 → 11 → 01.
 _GRAY = {(0, 0): 0, (1, 0): 1, (1, 1): 2, (0, 1): 3}
@@ -311,12 +316,18 @@ class PiSlider:
     async def _run_until(self, done: Callable[[], bool], duty: float, deadline: float,
                          timeout_s: float, what: str) -> None:
         loop = asyncio.get_running_loop()
+        c0 = self._enc.counts
+        wrong_way = max(10, round(WRONG_WAY_M / self._m_per_count))
         while not done():
             with self._lock:
                 self._check_stall()
                 if self._fault is not None:
                     f = self._fault
                     raise HomingError(self.name, "stalled while homing", f.detail)
+                if (self._enc.counts - c0) * math.copysign(1, duty) < -wrong_way:
+                    raise HomingError(self.name, "encoder counts against the drive",
+                                      f"{self._enc.counts - c0:+d} counts at duty {duty:+.2f}: "
+                                      "set slider.invert_encoder or slider.invert_motor")
                 # re-apply each poll: a switch bounce may have cut the motor
                 self._apply(self._allowed(duty))
             if loop.time() > deadline:
