@@ -33,7 +33,7 @@ Faults (through ``sim_bridge.faults``): ``slider.jammed``, ``slider.encoder_dead
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -136,6 +136,7 @@ class SliderPlant:
         self.encoder_dead = False
         self.stuck: dict[str, bool | None] = {"start": None, "end": None}
         self._disc: dict[float, tuple[float, ...]] = {}
+        self.guard: Callable[[], None] | None = None
 
     # ---- sensors -----------------------------------------------------------------------------
     def counts(self) -> int:
@@ -182,7 +183,13 @@ class SliderPlant:
 
     def step(self, dt: float, g_along: float = 0.0, g_normal: float = G) -> None:
         """Advance by dt (s). ``g_along``: effective gravity along +d_c (m/s², body frame, from
-        pitch and acceleration); ``g_normal``: its magnitude normal to the rail (friction)."""
+        pitch and acceleration); ``g_normal``: its magnitude normal to the rail (friction).
+        Then runs ``guard()`` (the motor driver's limit-switch cut-off) if one is installed."""
+        self._step(dt, g_along, g_normal)
+        if self.guard is not None:
+            self.guard()
+
+    def _step(self, dt: float, g_along: float, g_normal: float) -> None:
         p = self._disc.get(dt) or self._discretise(dt)
         V = min(max(self.duty, -1.0), 1.0) * self.v_supply
         w = self.v / self.r_p

@@ -1,0 +1,420 @@
+"""The simulated hardware backend: the ``hardware.interfaces`` devices wired to the arm plant.
+
+The companion drives the simulated machine through the same interfaces, with the same semantics,
+as the Raspberry Pi backend (``hardware.pi``):
+
+- :class:`SimJointServo`: ``set_angle`` clamps to the joint range (A1) and moves the commanded
+  angle towards the set-point by at most speed limit × time since the last call; the plant's servo
+  then follows at its own speed. ``commanded_angle`` is NaN before the first set-point.
+- :class:`SimSlider`: signed duty on the plant's motor; a limit switch in the direction of motion
+  cuts the motor at once (checked at every physics step, like the Pi's pin callback); encoder
+  counts since the homing zero, d_c = L_c/2 + counts · 2π r_p / counts_per_rev; async ``home``;
+  the Pi driver's stall detector (driven, no encoder count for ``stall_timeout_s``: motor cut,
+  :class:`DeviceFault` latched and raised by ``drive``). Its defaults are the Pi driver's
+  (``hardware.config.SliderConfig``).
+- :class:`SimImu`: the simulated IMU (attitude and rates with noise) of the world's sensors.
+- :class:`SimBrush`: the brush motor duty.
+
+:func:`sim_hardware` wires these to a :class:`~sim_bridge.world.World` (the world steps the
+plant); :func:`standalone_sim_hardware` builds an arm plant of its own for flying another
+autopilot (ArduPilot or PX4 SITL) with a simulated arm: no vehicle, the base pitched by
+:meth:`StandaloneArm.set_attitude`, the plant advanced lazily to the clock on every device call.
+Faults injected into the plant (slider jam, encoder dropout, limit switch stuck, servo stall)
+reach the companion through these devices, as the real faults would.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from hardware.config import ServosConfig, SliderConfig
+from hardware.interfaces import (
+    DeviceFault,
+    HardwareError,
+    HardwareSet,
+    HomingError,
+    ImuSample,
+    SliderStatus,
+)
+from mission.airframe import Airframe, load_airframe
+from sim_bridge.arm_plant import ArmPlant, ServoPlant, SliderPlant
+from sim_bridge.faults import FaultInjector
+
+__all__ = [
+    "HOMING_POLL_S",
+    "SimBrush",
+    "SimImu",
+    "SimJointServo",
+    "SimSlider",
+    "StandaloneArm",
+    "sim_hardware",
+    "standalone_sim_hardware",
+]
+
+HOMING_POLL_S = 0.002
+"""Poll period of the homing loop, s (as the Pi driver)."""
+MAX_STEP_DT_S = 0.1
+"""Longest gap between two set-points the servo rate limit integrates over, s."""
+
+
+def _default(model: Any, name: str) -> Any:
+    return model.model_fields[name].default
+
+
+def _loop_or_monotonic() -> float:
+    try:
+        return asyncio.get_running_loop().time()
+    except RuntimeError:
+        return time.monotonic()
+
+
+class SimJointServo:
+    """A joint servo of the simulated machine (``hardware.interfaces.JointServo``)."""
+
+    def __init__(self, name: str, plant: ServoPlant, clock: Callable[[], float],
+                 sync: Callable[[], None], speed_rad_s: float) -> None:
+        self.name = name
+        self.plant = plant
+        self._clock = clock
+        self._sync = sync
+        self._speed = float(speed_rad_s)
+        self._cmd: float | None = None
+        self._t_cmd = 0.0
+        self._closed = False
+
+    def set_angle(self, q_rad: float) -> float:
+        """Command link angle q (rad); clamped to A1, rate limited. Returns the angle commanded."""
+        if self._closed:
+            raise HardwareError(f"{self.name}: set_angle after close()")
+        q = float(q_rad)
+        if not math.isfinite(q):
+            raise HardwareError(f"{self.name}: set-point {q_rad!r} is not a finite angle")
+        self._sync()
+        target = min(max(q, self.plant.q_lo), self.plant.q_hi)
+        now = self._clock()
+        if self._cmd is None:
+            new = target
+        else:
+            step = self._speed * min(max(now - self._t_cmd, 0.0), MAX_STEP_DT_S)
+            new = self._cmd + min(max(target - self._cmd, -step), step)
+        self._cmd, self._t_cmd = new, now
+        self.plant.command(new)
+        return new
+
+    def set_speed_limit(self, rad_s: float) -> None:
+        """Limit how fast the commanded angle moves towards a new set-point (rad/s, > 0)."""
+        r = float(rad_s)
+        if not (math.isfinite(r) and r > 0):
+            raise HardwareError(f"{self.name}: speed limit {rad_s!r} rad/s must be > 0")
+        self._speed = r
+
+    def commanded_angle(self) -> float:
+        """The link angle (rad) currently commanded; before the first set-point, NaN."""
+        return math.nan if self._cmd is None else self._cmd
+
+    def close(self) -> None:
+        """Stop accepting set-points; the servo holds its last angle."""
+        self._closed = True
+
+
+class SimSlider:
+    """The counterweight slider of the simulated machine (``hardware.interfaces.Slider``)."""
+
+    def __init__(self, plant: SliderPlant, af: Airframe, clock: Callable[[], float],
+                 sync: Callable[[], None], *, name: str = "slider",
+                 homing_duty: float | None = None, homing_backoff_m: float | None = None,
+                 stall_timeout_s: float | None = None, stall_min_duty: float | None = None,
+                 prehomed: bool = False) -> None:
+        self.name = name
+        self.plant = plant
+        self._clock = clock
+        self._sync = sync
+        self._m_per_count = af.slider.metres_per_count
+        self._d_min = af.slider.d_c_min_m
+        self.homing_duty = homing_duty or _default(SliderConfig, "homing_duty")
+        self.homing_backoff_m = (homing_backoff_m if homing_backoff_m is not None
+                                 else _default(SliderConfig, "homing_backoff_mm") / 1000)
+        self.stall_timeout_s = (stall_timeout_s if stall_timeout_s is not None
+                                else _default(SliderConfig, "stall_timeout_ms") / 1000)
+        self.stall_min_duty = stall_min_duty or _default(SliderConfig, "stall_min_duty")
+        self._duty = 0.0
+        self._zero = 0
+        self._homed = False
+        self._fault: DeviceFault | None = None
+        self._closed = False
+        self._last_counts = plant.counts()
+        self._t_last_count = -math.inf
+        self._t_drive = -math.inf
+        plant.guard = self._guard
+        if prehomed:
+            # as if homed at boot: the encoder zero put where the start stop would read L_c/2
+            self._zero = plant.counts() - round((plant.d - self._d_min) / self._m_per_count)
+            self._homed = True
+
+    # ---- the Slider interface ----------------------------------------------------------------
+    def drive(self, duty: float) -> None:
+        """Signed duty in [-1, 1]; positive moves the counterweight away from the start (d_c up).
+        A limit switch in the direction of motion forces 0. Raises the latched stall fault."""
+        if self._closed:
+            raise HardwareError(f"{self.name}: drive after close()")
+        d = float(duty)
+        if not math.isfinite(d):
+            raise HardwareError(f"{self.name}: duty {duty!r} is not finite")
+        d = min(max(d, -1.0), 1.0)
+        self._sync()
+        self._check_stall()
+        if self._fault is not None:
+            self._apply(0.0)
+            if d != 0.0:
+                f = self._fault
+                raise DeviceFault(f.device, f.kind, f.detail)
+            return
+        self._apply(self._allowed(d))
+
+    def status(self) -> SliderStatus:
+        """Position d_c (m; L_c/2 at the start switch once homed), counts since the homing
+        zero, the switches, the duty applied. Runs the stall detector."""
+        self._sync()
+        if not self._closed:
+            self._check_stall()
+        counts = self.plant.counts() - self._zero
+        return SliderStatus(t=self._clock(), position_m=self._d_min + counts * self._m_per_count,
+                            counts=counts, at_start=self.plant.at_start(),
+                            at_end=self.plant.at_end(), duty=self._duty, homed=self._homed)
+
+    async def home(self, timeout_s: float = 60.0) -> None:
+        """Drive to the start switch, zero the encoder at d_c = L_c/2 (eq 4), back off.
+
+        Raises :class:`HomingError` on timeout or a stall; the motor is off afterwards whatever
+        happens (also on cancellation).
+        """
+        if self._closed:
+            raise HardwareError(f"{self.name}: home after close()")
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        self._fault = None
+        self._homed = False
+        try:
+            await self._run_until(self.plant.at_start, -self.homing_duty, deadline, timeout_s,
+                                  "start switch not reached")
+            self._apply(0.0)
+            self._zero = self.plant.counts()
+            self._homed = True
+            target = self._d_min + self.homing_backoff_m
+            await self._run_until(
+                lambda: (not self.plant.at_start()) and self.status().position_m >= target,
+                +self.homing_duty, deadline, timeout_s, "could not back off the start switch")
+        finally:
+            self._apply(0.0)
+
+    def close(self) -> None:
+        """Motor off. Safe to call more than once."""
+        if not self._closed:
+            self._apply(0.0)
+            self._closed = True
+
+    # ---- extras ---------------------------------------------------------------------------------
+    @property
+    def fault(self) -> DeviceFault | None:
+        """The latched stall fault, if any."""
+        return self._fault
+
+    def clear_fault(self) -> None:
+        """Forget a latched stall (after the operator freed the slider)."""
+        self._fault = None
+        self._t_drive = self._clock()
+
+    # ---- internals ------------------------------------------------------------------------------
+    async def _run_until(self, done: Callable[[], bool], duty: float, deadline: float,
+                         timeout_s: float, what: str) -> None:
+        loop = asyncio.get_running_loop()
+        while True:
+            self._sync()
+            if done():
+                return
+            self._check_stall()
+            if self._fault is not None:
+                raise HomingError(self.name, "stalled while homing", self._fault.detail)
+            self._apply(self._allowed(duty))
+            if loop.time() > deadline:
+                raise HomingError(self.name, "homing timeout", f"{what} in {timeout_s:g} s")
+            await asyncio.sleep(HOMING_POLL_S)
+
+    def _allowed(self, d: float) -> float:
+        if d > 0 and self.plant.at_end():
+            return 0.0
+        if d < 0 and self.plant.at_start():
+            return 0.0
+        return d
+
+    def _apply(self, d: float) -> None:
+        prev = self._duty
+        moving_before = abs(prev) >= self.stall_min_duty
+        moving_now = abs(d) >= self.stall_min_duty
+        if moving_now and (not moving_before or math.copysign(1, d) != math.copysign(1, prev)):
+            self._t_drive = self._clock()  # stall timing starts when motion is asked for
+        self._duty = d
+        self.plant.duty = d
+
+    def _guard(self) -> None:
+        """Run by the plant after every physics step: the switch cut-off and the count clock."""
+        c = self.plant.counts()
+        if c != self._last_counts:
+            self._last_counts = c
+            self._t_last_count = self._clock()
+        if (self._duty > 0 and self.plant.at_end()) or (self._duty < 0 and self.plant.at_start()):
+            self._apply(0.0)
+
+    def _check_stall(self) -> None:
+        if self._fault is not None or abs(self._duty) < self.stall_min_duty:
+            return
+        since = self._clock() - max(self._t_last_count, self._t_drive)
+        if since > self.stall_timeout_s:
+            self._fault = DeviceFault(
+                self.name, "stall", f"no encoder count for {since * 1000:.0f} ms at duty "
+                                    f"{self._duty:+.2f} (jammed belt, dead motor or encoder)")
+            self._apply(0.0)
+
+
+class SimImu:
+    """The simulated IMU (``hardware.interfaces.Imu``): the world's sensors, with noise."""
+
+    def __init__(self, sensors: Any, clock: Callable[[], float], name: str = "imu") -> None:
+        self.name = name
+        self._sensors = sensors
+        self._clock = clock
+        self._closed = False
+
+    def read(self) -> ImuSample | None:
+        """The latest sample (attitude rad, rates rad/s FRD), or None after close()."""
+        if self._closed:
+            return None
+        r, p, y, wx, wy, wz = self._sensors.imu()
+        return ImuSample(t=self._clock(), roll=r, pitch=p, yaw=y, roll_rate=wx, pitch_rate=wy,
+                         yaw_rate=wz, calibrated=True)
+
+    def close(self) -> None:
+        """Stop reading."""
+        self._closed = True
+
+
+class SimBrush:
+    """The brush motor (``hardware.interfaces.Brush``)."""
+
+    def __init__(self, arm: ArmPlant, sync: Callable[[], None], name: str = "brush") -> None:
+        self.name = name
+        self._arm = arm
+        self._sync = sync
+        self._closed = False
+
+    def set_duty(self, duty: float) -> None:
+        """Duty in [0, 1]."""
+        if self._closed:
+            raise HardwareError(f"{self.name}: set_duty after close()")
+        d = float(duty)
+        if not math.isfinite(d):
+            raise HardwareError(f"{self.name}: duty {duty!r} is not finite")
+        self._sync()
+        self._arm.brush_duty = min(max(d, 0.0), 1.0)
+
+    def duty(self) -> float:
+        """The duty applied, 0..1."""
+        return self._arm.brush_duty
+
+    def close(self) -> None:
+        """Brush off. Safe to call more than once."""
+        self._arm.brush_duty = 0.0
+        self._closed = True
+
+
+class StandaloneArm:
+    """An arm plant on its own clock (no vehicle): advanced lazily to ``clock()``.
+
+    ``arm``: the :class:`ArmPlant`; ``faults``: a :class:`FaultInjector` for its faults.
+    """
+
+    def __init__(self, af: Airframe, clock: Callable[[], float], physics_hz: float = 400.0,
+                 panels: Sequence[Any] = (), **arm_kwargs: Any) -> None:
+        if not physics_hz > 0:
+            raise ValueError(f"physics_hz must be > 0, got {physics_hz!r}")
+        self.clock = clock
+        self.dt = 1.0 / physics_hz
+        self.arm = ArmPlant(af, vehicle=None, panels=panels, **arm_kwargs)
+        self._t0: float | None = None
+        self._steps = 0
+        self.faults = FaultInjector(clock=lambda: self.arm.t, arm=self.arm)
+
+    def sync(self) -> None:
+        """Step the plant up to the clock's time (at most 10 s of catch-up per call)."""
+        now = self.clock()
+        if self._t0 is None:
+            self._t0 = now
+            self.arm.t = now
+        n = min(int((now - self._t0) / self.dt + 1e-9) - self._steps,
+                int(10.0 / self.dt))
+        for _ in range(max(n, 0)):
+            self._steps += 1
+            self.arm.step(self._t0 + self._steps * self.dt, self.dt)
+
+    def set_attitude(self, roll: float, pitch: float, yaw: float = 0.0) -> None:
+        """Attitude of the base (rad), e.g. from the connected autopilot's ATTITUDE message."""
+        self.sync()
+        self.arm.set_attitude(roll, pitch, yaw)
+
+
+def _servo_speed(af: Airframe, speed: float | None) -> float:
+    if speed is not None:
+        return float(speed)
+    return math.radians(_default(ServosConfig, "default_speed_deg_s"))
+
+
+def sim_hardware(world: Any, *, servo_speed_rad_s: float | None = None,
+                 prehomed: bool = False) -> HardwareSet:
+    """The simulated machine's devices, driving ``world``'s arm plant (the world steps it).
+
+    ``servo_speed_rad_s``: the servos' initial rate limit (default the Pi config's
+    ``default_speed_deg_s``). ``prehomed``: start with the slider's encoder zeroed as if homed.
+    Timestamps are world time (s).
+    """
+    arm: ArmPlant = world.arm
+    clock = lambda: world.t  # noqa: E731 - the world's clock, read at call time
+    sync = _no_sync
+    speed = _servo_speed(world.airframe, servo_speed_rad_s)
+    servos = (SimJointServo("q1", arm.servos[0], clock, sync, speed),
+              SimJointServo("q2", arm.servos[1], clock, sync, speed))
+    slider = SimSlider(arm.slider, world.airframe, clock, sync, prehomed=prehomed)
+    return HardwareSet(servos=servos, slider=slider, imu=SimImu(world.sensors, clock),
+                       brush=SimBrush(arm, sync))
+
+
+def standalone_sim_hardware(airframe: Airframe | str | None = None, *,
+                            clock: Callable[[], float] | None = None, physics_hz: float = 400.0,
+                            panels: Sequence[Any] = (), servo_speed_rad_s: float | None = None,
+                            prehomed: bool = False, **arm_kwargs: Any) -> HardwareSet:
+    """Arm, slider and brush simulated on their own (no simulated autopilot): for flying
+    another autopilot (ArduPilot / PX4 SITL) with a simulated arm.
+
+    ``clock``: seconds (default: the running event loop's time, else ``time.monotonic``).
+    ``imu`` is None: attitude comes from the connected autopilot; feed its pitch to the plant
+    with ``hw.slider.standalone.set_attitude(roll, pitch)`` so the slider feels the tilt. The
+    plant (``hw.slider.standalone.arm``) and its faults (``hw.slider.standalone.faults``) hang
+    off every device as ``.standalone``.
+    """
+    af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
+    sa = StandaloneArm(af, clock or _loop_or_monotonic, physics_hz, panels, **arm_kwargs)
+    speed = _servo_speed(af, servo_speed_rad_s)
+    servos = (SimJointServo("q1", sa.arm.servos[0], sa.clock, sa.sync, speed),
+              SimJointServo("q2", sa.arm.servos[1], sa.clock, sa.sync, speed))
+    slider = SimSlider(sa.arm.slider, af, sa.clock, sa.sync, prehomed=prehomed)
+    brush = SimBrush(sa.arm, sa.sync)
+    for dev in (*servos, slider, brush):
+        dev.standalone = sa  # type: ignore[attr-defined]
+    return HardwareSet(servos=servos, slider=slider, imu=None, brush=brush)
+
+
+def _no_sync() -> None:
+    """The world steps the plant: nothing to catch up."""
