@@ -166,6 +166,10 @@ class LimitSwitch:
                 self._stable = self._raw
             return self._stable
 
+    def last(self) -> bool:
+        """The debounced state last reported (readable after close)."""
+        return self._stable
+
     def close(self) -> None:
         self._dev.when_activated = None
         self._dev.when_deactivated = None
@@ -243,11 +247,17 @@ class PiSlider:
 
     def status(self) -> SliderStatus:
         """Position d_c (m; L_c/2 at the start stop once homed), counts since the homing zero,
-        debounced switches, the duty applied. Runs the stall detector."""
+        debounced switches, the duty applied. Runs the stall detector. After close: the last
+        reading with duty 0."""
         with self._lock:
-            if not self._closed:
-                self._check_stall()
             counts = self._enc.counts - self._zero
+            if self._closed:  # pins released: the last reading, motor off
+                return SliderStatus(
+                    t=self._clock(), position_m=float(counts_to_position_m(
+                        counts, self._m_per_count, self._d_min)),
+                    counts=counts, at_start=self._start.last(), at_end=self._end.last(),
+                    duty=0.0, homed=self._homed)
+            self._check_stall()
             return SliderStatus(
                 t=self._clock(), position_m=float(counts_to_position_m(
                     counts, self._m_per_count, self._d_min)),
