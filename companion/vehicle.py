@@ -389,6 +389,7 @@ class Autopilot:
         self.heartbeat_t: float | None = None
         self.statustexts: collections.deque[StatusText] = collections.deque(maxlen=200)
         self.interval_results: dict[str, str] = {}
+        self.interval_rounds = 0  # how many times the intervals were (re)requested
         self._chunks: dict[int, list[str]] = {}
         self._state_subs: list[Subscription] = []
         self._state_callbacks: list[Callable[[StateChange], Any]] = []
@@ -451,6 +452,7 @@ class Autopilot:
         interval is reported, never fatal (the autopilot may still stream it by its own
         stream-rate parameters).
         """
+        self.interval_rounds += 1
         for name, hz in self.rates_hz.items():
             if hz <= 0 or (name in _ARDUPILOT_ONLY and self.flavor is not Flavor.ARDUCOPTER):
                 continue

@@ -752,3 +752,113 @@ async def test_serial_open_errors_are_clear(tmp_path: Path):
     f.write_bytes(b"")
     with pytest.raises(PanelsweepError, match="is not a serial port"):
         await MavLink.connect(f"serial://{f}:57600")
+
+
+# ------------------------------------------------------------------------------------------
+# telemetry to the ground station (companion.telemetry), received by a pymavlink GCS
+# ------------------------------------------------------------------------------------------
+def test_statustext_chunking():
+    from companion.telemetry import chunk_statustext, phase_text
+    assert chunk_statustext("panel A3 stroke 4/8") == [b"panel A3 stroke 4/8"]
+    assert phase_text("A3", 4, 8) == "panel A3 stroke 4/8"
+    assert phase_text("B1", phase="approach") == "panel B1 approach"
+    text = "x" * 120
+    assert [len(c) for c in chunk_statustext(text)] == [50, 50, 20]
+    assert [len(c) for c in chunk_statustext("y" * 100)] == [50, 50, 0]  # terminator chunk
+    assert [len(c) for c in chunk_statustext("z" * 50)] == [50]  # fits one frame
+    utf = "é" * 40  # 80 bytes, 2 per character
+    chunks = chunk_statustext(utf)
+    assert all(len(c) <= 50 for c in chunks)
+    assert "".join(c.decode("utf-8") for c in chunks) == utf  # never split inside a char
+
+
+@lockstep
+async def test_ground_station_statustext_named_values_and_onboard_status():
+    from companion.telemetry import GroundStation
+    link, peer = await connected_pair()
+    gcs = GroundStation(link, values_hz=4.0, status_hz=1.0)
+    n = len(peer.received)
+    assert gcs.phase("A3", 4, 8) == "panel A3 stroke 4/8"
+    long = ("Supervisor: slider jam on panel A3 stroke 4/8; stopping the slider, stowing "
+            "the arm and skipping the panel")
+    assert gcs.statustext(long, mavlink2.MAV_SEVERITY_CRITICAL) == 3
+    await asyncio.sleep(0.05)
+    texts = [m for m in peer.received[n:] if m.get_type() == "STATUSTEXT"]
+    assert texts[0].text == "panel A3 stroke 4/8" and texts[0].id == 0
+    assert texts[0].severity == mavlink2.MAV_SEVERITY_INFO
+    chunks = texts[1:]
+    assert [c.chunk_seq for c in chunks] == [0, 1, 2]
+    assert len({c.id for c in chunks}) == 1 and chunks[0].id != 0
+    assert all(c.severity == mavlink2.MAV_SEVERITY_CRITICAL for c in chunks)
+    assert "".join(c.text for c in chunks) == long
+    with pytest.raises(ValueError, match="severity"):
+        gcs.statustext("x", 9)
+
+    gcs.named_value("ps_slider", 0.012)
+    gcs.named_value("ps_cog_x", -0.003)
+    with pytest.raises(ValueError, match=r"1\.\.10"):
+        gcs.named_value("much_too_long_name", 1.0)
+    n = len(peer.received)
+    gcs.start()
+    for i in range(20):  # the service updates at 10x the send rate: only the latest is sent
+        gcs.named_value("ps_pitch_e", 0.001 * i)
+        await asyncio.sleep(0.1)
+    await gcs.close()
+    nv = [m for m in peer.received[n:] if m.get_type() == "NAMED_VALUE_FLOAT"]
+    names = [m.name for m in nv]
+    assert 8 <= names.count("ps_slider") <= 9  # 4 Hz over 2 s
+    assert names.count("ps_pitch_e") == names.count("ps_slider")
+    assert [m.value for m in nv if m.name == "ps_cog_x"][-1] == pytest.approx(-0.003)
+    assert [m.value for m in nv if m.name == "ps_pitch_e"][-1] == pytest.approx(0.019, abs=2e-3)
+
+    st = [m for m in peer.received[n:] if m.get_type() == "ONBOARD_COMPUTER_STATUS"]
+    assert 2 <= len(st) <= 3  # 1 Hz
+    s = st[-1]
+    assert s.get_srcComponent() == 191
+    meminfo = dict(ln.split(":", 1) for ln in Path("/proc/meminfo").read_text().splitlines())
+    assert s.ram_total == int(meminfo["MemTotal"].split()[0]) // 1024
+    assert 0 < s.ram_usage < s.ram_total
+    uptime = float(Path("/proc/uptime").read_text().split()[0])
+    assert abs(s.uptime / 1000 - uptime) < 60
+    ncpu = min(os.cpu_count() or 1, 8)
+    assert all(0 <= c <= 100 for c in s.cpu_cores[:ncpu])
+    assert list(s.cpu_cores[ncpu:]) == [255] * (8 - ncpu)  # unused per the spec
+    vfs = os.statvfs("/")
+    assert s.storage_total[0] == vfs.f_blocks * vfs.f_frsize // 2**20
+    assert list(s.fan_speed) == [32767] * 4
+    # and on request
+    n = len(peer.received)
+    peer.mav.command_long_send(1, 191, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0,
+                               mavlink2.MAVLINK_MSG_ID_ONBOARD_COMPUTER_STATUS, 0, 0, 0, 0, 0, 0)
+    ack = await peer.wait("COMMAND_ACK", 0.5, start=n)
+    assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
+    await peer.wait("ONBOARD_COMPUTER_STATUS", 0.5, start=n)
+    peer.close()
+    await link.close()
+
+
+def test_read_system_parses_proc_and_cpu_deltas(tmp_path: Path):
+    from companion.telemetry import _CpuMeter, read_system
+    proc = tmp_path / "proc"
+    proc.mkdir()
+    (proc / "uptime").write_text("12345.67 999.0\n")
+    (proc / "meminfo").write_text("MemTotal:  1024000 kB\nMemFree: 100 kB\n"
+                                  "MemAvailable:  512000 kB\n")
+    stat = proc / "stat"
+    # cpu lines: user nice system idle iowait irq softirq
+    stat.write_text("cpu  10 0 10 80 0 0 0\ncpu0 5 0 5 40 0 0 0\ncpu1 5 0 5 40 0 0 0\n")
+    thermal = tmp_path / "sys" / "class" / "thermal" / "thermal_zone0"
+    thermal.mkdir(parents=True)
+    (thermal / "temp").write_text("48312\n")
+    cpu = _CpuMeter(proc)
+    first = read_system(proc, tmp_path / "sys", cpu=cpu)
+    assert first.cpu_percent == (0.0, 0.0)  # no delta yet
+    # core 0: +75 busy of +100; core 1: +0 busy of +100
+    stat.write_text("cpu  95 0 10 180 0 0 0\ncpu0 80 0 5 65 0 0 0\ncpu1 5 0 5 140 0 0 0\n")
+    s = read_system(proc, tmp_path / "sys", cpu=cpu)
+    assert s.cpu_percent == pytest.approx((75.0, 0.0))
+    assert s.uptime_s == pytest.approx(12345.67)
+    assert (s.ram_total_mib, s.ram_used_mib) == (1000, 500)
+    assert s.cpu_temp_c == pytest.approx(48.312)
+    empty = read_system(tmp_path / "nothing", tmp_path / "nothing")
+    assert math.isnan(empty.uptime_s) and empty.ram_total_mib is None and empty.cpu_temp_c is None
