@@ -153,7 +153,9 @@ def _field_name(loc: Path_) -> str:
 
 def _short(value: Any) -> Any:
     if isinstance(value, dict):
-        return "{…}"
+        small = len(value) <= 6 and all(isinstance(v, (int, float, str, type(None)))
+                                        for v in value.values())
+        return dict(value) if small else "{…}"
     if isinstance(value, list):
         return "[…]" if len(value) > 4 else value
     return value
@@ -163,9 +165,9 @@ def _problems(file: str, err: ValidationError, prefix: Path_,
               lines: dict[Path_, int]) -> list[FieldProblem]:
     out = []
     for e in err.errors():
-        loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p in
-                                                 ("float", "int", "str", "literal['max']",
-                                                  "literal['auto']", "tuple[float, float]")))
+        # drop pydantic's union-member tags ('constrained-float', "literal['max']", ...)
+        loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and (
+            p in ("float", "int", "str", "bool") or "[" in p or "-" in p)))
         loc = (*prefix, *loc)
         value: Any = _short(e.get("input"))
         reason = e["msg"].removeprefix("Value error, ")
@@ -275,8 +277,9 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
                     probs.extend(_problems(f, exc, ("panels", i), lines))
 
     af: Airframe | None = None
-    if head_spec is not None:
-        af_name = head_spec.airframe
+    af_raw = data.get("airframe", "f550")
+    if isinstance(af_raw, str):
+        af_name = af_raw
         if af_name not in PRESETS and base_dir is not None and not Path(af_name).is_absolute():
             af_name = str(base_dir / af_name)
         try:
@@ -285,29 +288,38 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
             ln = _line_of(lines, ("airframe",))
             for p in exc.problems:
                 if p.field == "(airframe)":
-                    probs.append(FieldProblem(f, "airframe", head_spec.airframe, p.reason, ln))
+                    probs.append(FieldProblem(f, "airframe", af_raw, p.reason, ln))
                 else:
                     probs.append(FieldProblem(f, f"airframe ({p.file}: {p.field})", p.value,
                                               p.reason, ln))
 
+    # cross-field checks run on the raw values too, so that a panel with one bad field still
+    # gets its other problems (duplicate id, distance, size against the brush) reported
+    cleaning = _cleaning(head_spec.cleaning, af) if head_spec is not None and af else None
+    origin = ((head_spec.origin.lat, head_spec.origin.lon, head_spec.origin.alt_m)
+              if head_spec is not None else None)
+    brush_w = cleaning.brush_width_m if cleaning else _raw_brush_width(data, af)
+    first_line: dict[str, int] = {}
+    if isinstance(raw_panels, list):
+        for i, rp in enumerate(raw_panels):
+            if not isinstance(rp, dict):
+                continue
+            probs.extend(_raw_panel_checks(f, i, rp, origin, brush_w, af, lines))
+            pid = rp.get("id")
+            if isinstance(pid, (str, int)) and not isinstance(pid, bool):
+                pid = str(pid)
+                ln = _line_of(lines, ("panels", i, "id"))
+                if pid in first_line:
+                    probs.append(FieldProblem(f, f"panels[{i}].id", pid,
+                                              f"duplicate id (first used at line "
+                                              f"{first_line[pid]})", ln))
+                else:
+                    first_line[pid] = ln or 0
+
     mission = None
-    if head_spec is not None and af is not None:
-        cleaning = _cleaning(head_spec.cleaning, af)
-        origin = (head_spec.origin.lat, head_spec.origin.lon, head_spec.origin.alt_m)
-        panels = []
-        first_line: dict[str, int] = {}
-        for i, ps in panel_specs:
-            pl = _line_of(lines, ("panels", i)) or 0
-            panel = _panel(ps, origin, pl)
-            bad = _panel_checks(f, i, ps, panel, cleaning, af, lines)
-            if ps.id in first_line:
-                bad.append(FieldProblem(f, f"panels[{i}].id", ps.id,
-                                        f"duplicate id (first used at line {first_line[ps.id]})",
-                                        _line_of(lines, ("panels", i, "id"))))
-            else:
-                first_line[ps.id] = _line_of(lines, ("panels", i, "id")) or 0
-            probs.extend(bad)
-            panels.append(panel)
+    if head_spec is not None and cleaning is not None and origin is not None and af is not None:
+        panels = [_panel(ps, origin, _line_of(lines, ("panels", i)) or 0)
+                  for i, ps in panel_specs]
         if panels and len(panel_specs) == len(raw_panels or []):
             top = max(panels, key=lambda p: -p.corner_ned_m[2] + p.length_m * math.sin(p.tilt_rad))
             top_up = -top.corner_ned_m[2] + top.length_m * math.sin(top.tilt_rad)
@@ -320,9 +332,51 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
         mission = Mission(name=head_spec.name, origin=origin, airframe=af, cleaning=cleaning,
                           panels=panels, source=source)
     if probs:
-        raise MissionError(_dedupe(probs))
+        raise MissionError(sorted(_dedupe(probs), key=lambda p: (p.line or 0)))
     assert mission is not None
     return mission
+
+
+def _num(v: Any) -> float | None:
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def _raw_brush_width(data: dict, af: Airframe | None) -> float | None:
+    c = data.get("cleaning")
+    if isinstance(c, dict) and _num(c.get("brush_width_m")) is not None:
+        return _num(c.get("brush_width_m"))
+    return af.brush.width_m if af is not None else None
+
+
+def _raw_panel_checks(f: str, i: int, rp: dict, origin: Geodetic | None, brush_w: float | None,
+                      af: Airframe | None, lines: dict[Path_, int]) -> list[FieldProblem]:
+    out = []
+    c = rp.get("corner")
+    dist = None
+    if isinstance(c, dict):
+        e, n = _num(c.get("east_m")), _num(c.get("north_m"))
+        la, lo = _num(c.get("lat")), _num(c.get("lon"))
+        if e is not None and n is not None:
+            dist = math.hypot(e, n)
+        elif la is not None and lo is not None and origin is not None and abs(la) <= 90:
+            ned = geodetic_to_ned(la, lo, origin[2], origin)
+            dist = float(np.hypot(ned[0], ned[1]))
+    if dist is not None and dist > MAX_PANEL_DISTANCE_M:
+        out.append(FieldProblem(
+            f, f"panels[{i}].corner", _short(c),
+            f"{dist / 1000:.1f} km from the origin (limit {MAX_PANEL_DISTANCE_M / 1000:g} km): "
+            "check the coordinates", _line_of(lines, ("panels", i, "corner"))))
+    w = _num(rp.get("width_m"))
+    if w is not None and w > 0 and brush_w is not None and brush_w > w:
+        out.append(FieldProblem(f, f"panels[{i}].width_m", w,
+                                f"panel narrower than the brush (W_b = {brush_w:g} m)",
+                                _line_of(lines, ("panels", i, "width_m"))))
+    L = _num(rp.get("length_m"))
+    if L is not None and L > 0 and af is not None and L <= af.brush.d_n_m:
+        out.append(FieldProblem(f, f"panels[{i}].length_m", L,
+                                f"panel not longer than the brush (d_n = {af.brush.d_n_m:g} m): "
+                                "eq 17 has no stroke", _line_of(lines, ("panels", i, "length_m"))))
+    return out
 
 
 _DUMMY_PANEL = {"id": "x", "corner": {"east_m": 0, "north_m": 0, "up_m": 0}, "azimuth_deg": 0,
@@ -358,23 +412,3 @@ def _panel(ps: PanelSpec, origin: Geodetic, line: int) -> Panel:
     return Panel(id=ps.id, corner_ned_m=np.asarray(ned, float).reshape(3),
                  azimuth_rad=math.radians(ps.azimuth_deg), tilt_rad=math.radians(ps.tilt_deg),
                  width_m=ps.width_m, length_m=ps.length_m, line=line)
-
-
-def _panel_checks(f: str, i: int, ps: PanelSpec, p: Panel, cl: Cleaning, af: Airframe,
-                  lines: dict[Path_, int]) -> list[FieldProblem]:
-    out = []
-    dist = float(np.hypot(p.corner_ned_m[0], p.corner_ned_m[1]))
-    if dist > MAX_PANEL_DISTANCE_M or abs(p.corner_ned_m[2]) > MAX_PANEL_DISTANCE_M:
-        out.append(FieldProblem(
-            f, f"panels[{i}].corner", ps.corner.model_dump(exclude_none=True),
-            f"{dist / 1000:.1f} km from the origin (limit {MAX_PANEL_DISTANCE_M / 1000:g} km): "
-            "check the coordinates", _line_of(lines, ("panels", i, "corner"))))
-    if cl.brush_width_m > ps.width_m:
-        out.append(FieldProblem(f, f"panels[{i}].width_m", ps.width_m,
-                                f"panel narrower than the brush (W_b = {cl.brush_width_m:g} m)",
-                                _line_of(lines, ("panels", i, "width_m"))))
-    if ps.length_m <= af.brush.d_n_m:
-        out.append(FieldProblem(f, f"panels[{i}].length_m", ps.length_m,
-                                f"panel not longer than the brush (d_n = {af.brush.d_n_m:g} m): "
-                                "eq 17 has no stroke", _line_of(lines, ("panels", i, "length_m"))))
-    return out

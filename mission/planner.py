@@ -401,18 +401,28 @@ def time_scale(du: np.ndarray, q: np.ndarray, d: np.ndarray, room: np.ndarray,
     from rest to rest.
     """
     P, N = d.shape
-    dq = np.gradient(q, axis=1) / du[:, None, None]
-    dd = np.gradient(d, axis=1) / du[:, None]
+    # per-segment slopes (one-sided: a slider that saturates has a kink the central difference
+    # would smooth away); a sample's speed is bounded by both of its segments, so the mean speed
+    # over every segment respects the bound as well
+    dq = np.diff(q, axis=1) / du[:, None, None]                     # (P, N-1, 2)
+    dd = np.diff(d, axis=1) / du[:, None]                           # (P, N-1)
     big = 1e9
     with np.errstate(divide="ignore", invalid="ignore"):
         qn = np.abs(dq).max(axis=-1)
-        v = np.where(qn > 0, omega_max / qn, big)
-        v = np.minimum(v, np.where(np.abs(dd) > 0, v_slider / np.abs(dd), big))
-        lag = np.abs(dshift_dd * dd) * lag_s
-        v = np.minimum(v, np.where(lag > 0, np.maximum(room, 1e-6) / lag, big))
-        acc = np.where(qn > 0, alpha_max / qn, big)
+        seg = np.where(qn > 0, omega_max / qn, big)
+        seg = np.minimum(seg, np.where(np.abs(dd) > 0, v_slider / np.abs(dd), big))
+        room_seg = np.maximum(np.minimum(room[:, 1:], room[:, :-1]), 1e-6)
+        k_seg = np.maximum(np.abs(dshift_dd[:, 1:]), np.abs(dshift_dd[:, :-1]))
+        lag = k_seg * np.abs(dd) * lag_s
+        seg = np.minimum(seg, np.where(lag > 0, room_seg / lag, big))
+        acc_seg = np.where(qn > 0, alpha_max / qn, big)
     if v_stroke is not None:
-        v = np.minimum(v, v_stroke)
+        seg = np.minimum(seg, v_stroke)
+    v = np.empty((P, N))
+    v[:, 1:-1] = np.minimum(seg[:, 1:], seg[:, :-1])
+    acc = np.empty((P, N))
+    acc[:, 1:-1] = np.minimum(acc_seg[:, 1:], acc_seg[:, :-1])
+    acc[:, 0], acc[:, -1] = acc_seg[:, 0], acc_seg[:, -1]
     v[:, 0] = 0.0
     v[:, -1] = 0.0
     # forward (accelerate) and backward (brake) passes: v_{j+1}² ≤ v_j² + 2 a Δu

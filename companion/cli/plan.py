@@ -40,7 +40,9 @@ def _run(args: argparse.Namespace) -> int:
 
     mission = load_mission(args.mission)
     to_stdout = args.json == "-"
-    console = Console(file=sys.stderr if to_stdout else sys.stdout)
+    out = sys.stderr if to_stdout else sys.stdout
+    # a pipe or file gets a wide table rather than rich's 80-column default
+    console = Console(file=out, width=None if out.isatty() else 130)
     n = len(mission.panels)
     if n > 200:
         with Progress(TextColumn("planning"), BarColumn(), MofNCompleteColumn(),
@@ -75,9 +77,10 @@ def _table(console, mission, plan) -> None:
 
     t = Table(title=f"{mission.name}: {len(plan.route)}/{len(plan.panels)} panels planned, "
                     f"airframe {plan.airframe}, predicted {plan.duration_s / 60:.1f} min")
-    for col in ("panel", "strokes", "segments", "Δp_y m", "Δp_z m", "margin mm", "brush tilt°",
-                "duration s", "max CoG shift %L_x*", "note"):
-        t.add_column(col, justify="left" if col in ("panel", "note") else "right")
+    for col in ("panel", "strokes", "segs", "Δp_y m", "Δp_z m", "margin mm", "tilt err°",
+                "time s", "CoG %L_x*", "note"):
+        t.add_column(col, justify="left" if col in ("panel", "note") else "right",
+                     no_wrap=col != "note")
     shown = plan.panels if len(plan.panels) <= 60 else plan.panels[:60]
     for p in shown:
         if p.feasible:
