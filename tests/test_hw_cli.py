@@ -128,7 +128,6 @@ def test_cli_bad_config_exits_2_one_line(tmp_path):
 
 
 def test_cli_sim_backend_runs_the_same_self_test():
-    pytest.importorskip("sim_bridge.sim_hw")  # B2's sim backend; remove once it has landed
     r = subprocess.run([sys.executable, "-m", "companion", "hw", "check", "--hardware", "sim"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -2,8 +2,9 @@
 
 - ``pi``: the Raspberry Pi drivers on gpiozero mock pins and fake I2C chips, the slider rig
   moving at the paper's 13.4 mm/s no-load speed;
-- ``sim``: ``sim_bridge.sim_hw.standalone_sim_hardware`` (engineer B2), skipped while that module
-  does not exist yet.
+- ``sim``: ``sim_bridge.sim_hw.standalone_sim_hardware`` (engineer B2), the arm plant on its own;
+- ``sim-world``: ``sim_bridge.sim_hw.sim_hardware`` on a running ``World`` (plant and sensors
+  stepped by the world, IMU included).
 
 Everything runs on the lockstep virtual-time loop, the backends take their time from it.
 """
@@ -41,13 +42,18 @@ from hardware.interfaces import (
 )
 from mission.airframe import load_airframe
 from sim_bridge.clock import run_lockstep
+from sim_bridge.sim_hw import sim_hardware, standalone_sim_hardware
+from sim_bridge.world import World
 
 AF = load_airframe("f550")
 D_MIN, D_MAX = AF.slider.d_c_min_m, AF.slider.d_c_max_m
 V_MAX = AF.slider.max_speed_m_s
 
 
-async def _open_pi() -> tuple[HardwareSet, Callable[[], None]]:
+Opened = tuple[HardwareSet, Callable[[], None], Callable[[], float]]
+
+
+async def _open_pi() -> Opened:
     loop = asyncio.get_running_loop()
     f = mock_factory()
     cfg = load_hardware_config()
@@ -57,16 +63,22 @@ async def _open_pi() -> tuple[HardwareSet, Callable[[], None]]:
                        clock=loop.time)
     rig = SliderRig(f, cfg, AF, AF.slider.d_c_initial_m, v_full=V_MAX)
     task = asyncio.create_task(rig.run(0.002))
-    return hw, task.cancel
+    return hw, task.cancel, loop.time
 
 
-async def _open_sim() -> tuple[HardwareSet, Callable[[], None]]:
-    sim_hw = pytest.importorskip("sim_bridge.sim_hw")  # B2's backend, once it has landed
-    hw = sim_hw.standalone_sim_hardware(AF)
-    return hw, lambda: None
+async def _open_sim() -> Opened:
+    return standalone_sim_hardware(AF), lambda: None, asyncio.get_running_loop().time
 
 
-BACKENDS = {"pi": _open_pi, "sim": _open_sim}
+async def _open_sim_world() -> Opened:
+    world = World(AF, seed=1)
+    task = asyncio.create_task(world.run())
+    await asyncio.sleep(0)
+    # the world's clock runs in physics batches: rate limits hold on it, not on loop.time()
+    return sim_hardware(world), task.cancel, lambda: world.t
+
+
+BACKENDS = {"pi": _open_pi, "sim": _open_sim, "sim-world": _open_sim_world}
 
 
 @pytest.fixture(params=sorted(BACKENDS))
@@ -77,7 +89,8 @@ def backend(request) -> Callable[[Callable[[HardwareSet], Awaitable[None]]], Non
 
     def run(body):
         async def main():
-            hw, stop = await opener()
+            hw, stop, clock = await opener()
+            CLOCK[0] = clock
             try:
                 with closing_all(hw):
                     await body(hw)
@@ -89,12 +102,17 @@ def backend(request) -> Callable[[Callable[[HardwareSet], Awaitable[None]]], Non
     return run
 
 
+CLOCK: list[Callable[[], float]] = [lambda: 0.0]  # the running backend's clock
+
+
 async def stream(servo, q: float, seconds: float, dt: float = 0.02) -> list[tuple[float, float]]:
+    """Stream set-points for ``seconds``; (backend clock, returned angle) pairs."""
     loop = asyncio.get_running_loop()
     out = []
     end = loop.time() + seconds
     while loop.time() < end:
-        out.append((loop.time(), servo.set_angle(q)))
+        q_cmd = servo.set_angle(q)
+        out.append((CLOCK[0](), q_cmd))
         await asyncio.sleep(dt)
     return out
 
@@ -188,7 +206,7 @@ def test_imu_samples_are_timestamped_on_the_loop_clock(backend):
         s = hw.imu.read()
         loop = asyncio.get_running_loop()
         assert isinstance(s, ImuSample)
-        assert 0.0 <= loop.time() - s.t <= 0.1
+        assert abs(loop.time() - s.t) <= 0.01
         assert all(math.isfinite(v) for v in (s.roll, s.pitch, s.yaw))
 
     backend(body)
