@@ -401,6 +401,7 @@ class Autopilot:
         self._sub: Subscription | None = None
         self._first_hb = asyncio.Event()
         self._started = False
+        self._closed = False
 
     # ---- lifecycle ---------------------------------------------------------------------
     async def start(self, timeout: float = 10.0) -> None:
@@ -428,6 +429,8 @@ class Autopilot:
 
     async def close(self) -> None:
         """Stop the facade's tasks (the link itself stays open)."""
+        self._closed = True
+        self._target = None
         for t in self._tasks:
             t.cancel()
         for t in self._tasks:
@@ -477,7 +480,7 @@ class Autopilot:
             return False
 
     def _on_link_change(self, ev: LinkEvent) -> Any:
-        if ev.state is LinkState.REGAINED:
+        if ev.state is LinkState.REGAINED and not self._closed:
             # an autopilot that rebooted forgot our intervals: ask again
             return self._rerequest()
         return None
@@ -605,6 +608,15 @@ class Autopilot:
         if self.flavor is None:
             raise VehicleError("autopilot flavour unknown: call await start() first")
         return self.flavor
+
+    @property
+    def target(self) -> tuple[np.ndarray, float, np.ndarray | None] | None:
+        """The position target being streamed: (pos_ned m, yaw rad, vel_ned m/s or None),
+        or None (no target: takeoff, land, RTL, or not flying)."""
+        if self._target is None:
+            return None
+        pos, yaw, vel = self._target
+        return pos.copy(), yaw, None if vel is None else vel.copy()
 
     def position_ned(self) -> np.ndarray:
         """Latest local NED position (m); raises if none received yet."""

@@ -342,3 +342,38 @@ async def test_link_loss_then_intervals_are_requested_again():
         with f.link.subscribe("ATTITUDE", maxsize=200) as sub:
             await asyncio.sleep(1.0)
             assert sub.qsize() >= 45
+
+
+@lockstep
+async def test_chunked_statustext_from_the_autopilot_is_reassembled():
+    from companion.telemetry import chunk_statustext
+    async with Flight("arducopter") as f:
+        ap = await f.start(ready=False)
+        text = ("PreArm: Compass not calibrated; PreArm: Gyros inconsistent by 5 deg/s; "
+                "PreArm: Hardware safety switch")
+        chunks = chunk_statustext(text)
+        assert len(chunks) == 3
+        for i, c in enumerate(chunks):  # as ArduPilot 4.x sends long texts (id, chunk_seq)
+            f.sim.autopilot._broadcast(mavlink2.MAVLink_statustext_message(
+                mavlink2.MAV_SEVERITY_CRITICAL, c, 7, i))
+        f.sim.autopilot.statustext(mavlink2.MAV_SEVERITY_INFO, "short one")
+        await asyncio.sleep(0.1)
+        texts = [s.text for s in ap.statustexts]
+        assert text in texts and "short one" in texts
+        assert not any(t == chunks[0].decode() for t in texts)  # no partial text leaked
+
+
+@lockstep
+async def test_target_property_and_close_stops_streaming():
+    async with Flight("px4") as f:
+        ap = await f.fly_to_hover()
+        pos, yaw, vel = ap.target
+        assert np.allclose(pos, ap.position_ned(), atol=0.3) and vel is None
+        assert yaw == pytest.approx(ap.yaw(), abs=0.05)
+        await ap.close()
+        n = ap.setpoints_sent
+        await asyncio.sleep(1.0)
+        assert ap.setpoints_sent == n and ap.target is None
+        # without the stream PX4 leaves OFFBOARD by its own failsafe (COM_OF_LOSS_T)
+        await asyncio.sleep(2.0)
+        assert f.sim.autopilot.mode != "OFFBOARD"
