@@ -467,6 +467,7 @@ class Hexacopter:
         self._t_outer: float | None = None
         self._az_up = G
         self._climb = False
+        self._vd_prev: tuple[float, float, float] | None = None
         self._i_vel = [0.0, 0.0, 0.0]
         self._i_rate = [0.0, 0.0, 0.0]
         self._rate_err_prev = [0.0, 0.0, 0.0]
@@ -523,16 +524,21 @@ class Hexacopter:
             vd[0] *= vmax_xy / vn
             vd[1] *= vmax_xy / vn
         vd[2] = min(max(vd[2], -vmax_z), vmax_z)
-        # ---- velocity -> acceleration (PI, integrator clamped) ----
+        # ---- velocity -> acceleration (PI, integrator clamped, plus the desired velocity's
+        # rate as acceleration feed-forward, as AC_PosControl does) ----
         iv = self._i_vel
+        vp = self._vd_prev
         ax_ = [0.0, 0.0, 0.0]
         for k in range(2):
             e = vd[k] - vel[k]
             iv[k] = min(max(iv[k] + g.vel_xy_i * e * dt, -g.vel_xy_imax), g.vel_xy_imax)
-            ax_[k] = g.vel_xy_p * e + iv[k]
+            aff = 0.0 if vp is None else min(max((vd[k] - vp[k]) / dt, -g.accel_xy), g.accel_xy)
+            ax_[k] = g.vel_xy_p * e + iv[k] + aff
         ez = vd[2] - vel[2]
         iv[2] = min(max(iv[2] + g.vel_z_i * ez * dt, -g.vel_z_imax), g.vel_z_imax)
-        ax_[2] = g.vel_z_p * ez + iv[2]
+        aff = 0.0 if vp is None else min(max((vd[2] - vp[2]) / dt, -g.accel_z), g.accel_z)
+        ax_[2] = g.vel_z_p * ez + iv[2] + aff
+        self._vd_prev = (vd[0], vd[1], vd[2])
         amax = G * math.tan(g.angle_max)
         an = math.hypot(ax_[0], ax_[1])
         if an > amax:

@@ -1,0 +1,255 @@
+"""The hexacopter plant (sim_bridge.vehicle): hover, steps, CoG offset vs a static moment balance,
+wind, battery sag, ground contact, determinism."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mission.airframe import load_airframe
+from sim_bridge.contracts import PositionTarget, VehicleModel
+from sim_bridge.vehicle import (
+    HEXA_X_MOTORS,
+    ControllerGains,
+    G,
+    Hexacopter,
+    Wind,
+    lipo_ocv,
+    mixer_matrix,
+    sqrt_controller,
+)
+
+DT = 1 / 400
+
+
+@pytest.fixture(scope="module")
+def af():
+    return load_airframe("f550")
+
+
+def fly(v: Hexacopter, seconds: float) -> None:
+    for _ in range(round(seconds / DT)):
+        v.step(DT)
+
+
+def hovering(af, cog=(0.0, 0.0, 0.05), **kw) -> Hexacopter:
+    v = Hexacopter(af, **kw)
+    v.set_payload(cog)
+    v.retune()
+    v.place((0.0, 0.0, -5.0), airborne=True)
+    return v
+
+
+def test_implements_the_contract(af) -> None:
+    v: VehicleModel = Hexacopter(af)
+    st = v.state
+    assert st.motors.shape == (6,) and not st.armed and st.landed
+    assert st.battery_v == pytest.approx(af.battery.cells * af.battery.cell_full_v, rel=1e-6)
+
+
+def test_mixer_matrix_is_the_arducopter_hexa_x(af) -> None:
+    A = mixer_matrix(0.275, 0.016)
+    # motor 1 at 90° (right), CW: pushes the right side up (−roll), yaw factor −1
+    assert A[:, 0] == pytest.approx([1.0, -0.275, 0.0, -0.016], abs=1e-12)
+    # motor 3 at −30° (front left): nose up, left side up
+    assert A[1, 2] > 0 and A[2, 2] > 0
+    # equal thrusts: no net torque
+    assert A[1:] @ np.ones(6) == pytest.approx(np.zeros(3), abs=1e-12)
+    assert [m[1] for m in HEXA_X_MOTORS] == [-1, 1, -1, 1, 1, -1]
+
+
+def test_sqrt_controller_is_linear_near_and_braking_far() -> None:
+    assert sqrt_controller(0.1, 1.0, 2.5) == pytest.approx(0.1)
+    # far away: the speed from which the accel limit stops it in the remaining distance
+    v = sqrt_controller(10.0, 1.0, 2.5)
+    assert v == pytest.approx(math.sqrt(2 * 2.5 * (10.0 - 2.5 / 2)))
+    assert sqrt_controller(-10.0, 1.0, 2.5) == -v
+
+
+def test_hover_holds_position_and_attitude(af) -> None:
+    v = hovering(af)
+    v.set_target(None)
+    fly(v, 10.0)
+    st = v.state
+    assert np.linalg.norm(st.pos_ned - [0, 0, -5]) < 0.03
+    assert np.all(np.abs(st.rpy[:2]) < math.radians(0.5))
+    # hover thrust: the rotors carry the weight
+    assert sum(v.rotor_thrusts) == pytest.approx(v.mass * G, rel=0.01)
+    assert not st.landed and st.armed
+
+
+def test_step_in_position_target_is_reached(af) -> None:
+    v = hovering(af)
+    v.set_target(PositionTarget(pos_ned=np.array([5.0, -3.0, -8.0]), yaw=math.radians(60)))
+    peak = 0.0
+    for _ in range(round(12 / DT)):
+        v.step(DT)
+        peak = max(peak, v.state.pos_ned[0])
+    st = v.state
+    assert np.linalg.norm(st.pos_ned - [5.0, -3.0, -8.0]) < 0.1
+    assert st.rpy[2] == pytest.approx(math.radians(60), abs=math.radians(1))
+    assert peak < 5.3  # the sqrt controller brakes: small overshoot only
+    # speed limits honoured on the way
+    v.set_target(PositionTarget(pos_ned=np.array([25.0, -3.0, -8.0]), max_speed_xy=2.0))
+    fly(v, 6.0)
+    assert np.linalg.norm(v.state.vel_ned[:2]) == pytest.approx(2.0, abs=0.15)
+
+
+def test_velocity_target_and_nan_axes(af) -> None:
+    v = hovering(af)
+    v.set_target(PositionTarget(pos_ned=np.array([np.nan, np.nan, -5.0]),
+                                vel_ned=np.array([1.0, 0.5, 0.0])))
+    fly(v, 8.0)
+    st = v.state
+    assert st.vel_ned[:2] == pytest.approx([1.0, 0.5], abs=0.05)
+    assert st.pos_ned[2] == pytest.approx(-5.0, abs=0.05)
+
+
+def _composite_offset(v: Hexacopter) -> float:
+    return v.composite_cog_body[0]
+
+
+def test_cog_offset_motor_imbalance_matches_static_moment_balance(af) -> None:
+    x_pay = 0.10  # payload CoG 10 cm ahead of the hexacopter centre
+    v = hovering(af, cog=(0.0, 0.0, 0.05))
+    fly(v, 2.0)
+    v.set_payload((x_pay, 0.0, 0.05))
+    r_x = _composite_offset(v)
+    assert r_x == pytest.approx(af.m_T * x_pay / v.mass)
+    pitch_min = 0.0
+    for _ in range(round(1.0 / DT)):
+        v.step(DT)
+        pitch_min = min(pitch_min, v.state.rpy[1])
+    # the CoG jumped forward: the nose drops first (the attitude error a real copter shows)
+    assert pitch_min < -math.radians(1.0)
+    fly(v, 15.0)
+    f = np.array(v.rotor_thrusts)
+    x = np.array([p[0] for p in v.rotor_positions])
+    # static moment balance about the composite CoG: Σ x_i f_i = r_x Σ f_i = r_x m g
+    assert float(x @ f) == pytest.approx(r_x * v.mass * G, rel=0.02)
+    front = f[x > 0.1].mean()
+    rear = f[x < -0.1].mean()
+    assert front > rear
+    # the integrators have taken the moment: level again, on station
+    assert abs(v.state.rpy[1]) < math.radians(0.3)
+    assert np.linalg.norm(v.state.pos_ned - [0, 0, -5]) < 0.1
+
+
+def test_cog_offset_attitude_error_without_integrators(af) -> None:
+    """With the rate integrators off, the moment m g r_x must be held by the proportional
+    loops: attitude error e = m g r_x / (J Kp_rate Kp_angle)."""
+    gains = ControllerGains(rate_integrators=False)
+    v = hovering(af, cog=(0.0, 0.0, 0.05), gains=gains)
+    v.set_payload((0.06, 0.0, 0.05))
+    fly(v, 15.0)
+    r_x = _composite_offset(v)
+    J = v._J_ctrl[1]
+    expect = v.mass * G * r_x / (J * gains.rate_rp_p * gains.ang_rp_p)
+    err = v.att_target[1] - v.state.rpy[1]
+    assert err == pytest.approx(expect, rel=0.05)
+    assert err > 0  # the controller asks for more nose-up than it gets
+
+
+def test_steady_wind_is_held_by_leaning_into_it(af) -> None:
+    wind_e = 4.0
+    v = hovering(af, wind=Wind(mean_ned=(0.0, wind_e, 0.0)))
+    fly(v, 20.0)
+    st = v.state
+    assert np.linalg.norm(st.pos_ned - [0, 0, -5]) < 0.1
+    # drag c·w to the east must be balanced by thrust tilted west: roll left
+    expect = -math.atan(af.hexacopter.drag_coefficient_n_s_m * wind_e / (v.mass * G))
+    assert st.rpy[0] == pytest.approx(expect, rel=0.1)
+
+
+def test_gust_pushes_then_recovers(af) -> None:
+    w = Wind()
+    v = hovering(af, wind=w)
+    w.add_gust((8.0, 0.0, 0.0), t_start=v.t + 1.0, duration_s=3.0)
+    dmax = 0.0
+    for _ in range(round(5 / DT)):
+        v.step(DT)
+        dmax = max(dmax, v.state.pos_ned[0])
+    assert dmax > 0.05
+    fly(v, 10.0)
+    assert abs(v.state.pos_ned[0]) < 0.05
+
+
+def test_turbulence_is_seeded(af) -> None:
+    def run(seed: int) -> np.ndarray:
+        v = hovering(af, wind=Wind(turbulence_m_s=1.0, seed=seed))
+        fly(v, 3.0)
+        return v.state.pos_ned.copy()
+
+    a, b, c = run(1), run(1), run(2)
+    assert np.array_equal(a, b)
+    assert not np.allclose(a, c, atol=1e-6)
+
+
+def test_battery_sags_with_power_and_integrates_energy(af) -> None:
+    v = hovering(af)
+    fly(v, 5.0)
+    b = v.battery
+    e_oc = b.open_circuit_v()
+    st = v.state
+    # (E is taken before the step's charge is drawn: a few µV of difference)
+    assert st.battery_v == pytest.approx(e_oc - st.battery_a * b.r_ohm, rel=1e-5)
+    p_hover = af.hexacopter.hover_power_w_per_kg * v.mass + v.avionics_power_w
+    assert st.battery_v * st.battery_a == pytest.approx(p_hover, rel=0.03)
+    # energy so far ≈ hover power × time
+    assert st.energy_j == pytest.approx(p_hover * 5.0, rel=0.05)
+    # a hard climb draws more and sags more
+    v.set_target(PositionTarget(pos_ned=np.array([0.0, 0.0, -30.0]), max_speed_z=3.0))
+    v_before = st.battery_v
+    sag = 0.0
+    for _ in range(round(1.0 / DT)):
+        v.step(DT)
+        sag = max(sag, v_before - v.state.battery_v)
+    assert sag > 0.1
+    assert v.state.battery_remaining < 1.0
+    assert lipo_ocv(0.0, 3.5, 4.2) == 3.5 and lipo_ocv(1.0, 3.5, 4.2) == 4.2
+
+
+def test_take_off_from_the_ground_and_land(af) -> None:
+    v = Hexacopter(af)
+    v.set_armed(True)
+    fly(v, 1.0)
+    assert v.state.landed and v.state.pos_ned[2] == pytest.approx(0.0, abs=1e-9)
+    v.set_target(PositionTarget(pos_ned=np.array([0.0, 0.0, -3.0])))
+    fly(v, 8.0)
+    assert not v.state.landed
+    assert v.state.pos_ned[2] == pytest.approx(-3.0, abs=0.1)
+    # land: descend at 0.7 m/s holding xy
+    v.set_target(PositionTarget(pos_ned=np.array([0.0, 0.0, np.nan]),
+                                vel_ned=np.array([0.0, 0.0, 0.7])))
+    fly(v, 8.0)
+    assert v.state.landed
+    assert v.state.pos_ned[2] == pytest.approx(0.0, abs=1e-6)
+    assert np.abs(v.state.pos_ned[:2]).max() < 0.3
+    v.set_armed(False)
+    fly(v, 0.5)
+    assert np.all(v.state.motors < 0.01)
+
+
+def test_motor_commands_stay_within_limits(af) -> None:
+    v = hovering(af)
+    v.set_target(PositionTarget(pos_ned=np.array([50.0, 50.0, -40.0]), max_speed_xy=15,
+                                max_speed_z=5))
+    lo, hi = 1.0, 0.0
+    for _ in range(round(4 / DT)):
+        v.step(DT)
+        m = v.state.motors
+        lo, hi = min(lo, m.min()), max(hi, m.max())
+    assert lo >= 0.0 and hi <= 1.0 + 1e-12
+    assert abs(v.state.rpy[1]) <= v.gains.angle_max + math.radians(5)
+
+
+def test_bad_inputs_are_refused(af) -> None:
+    v = Hexacopter(af)
+    with pytest.raises(ValueError, match="dt"):
+        v.step(0.0)
+    with pytest.raises(ValueError, match="pos_ned"):
+        v.set_target(PositionTarget(pos_ned=np.array([1.0, 2.0])))
+    with pytest.raises(ValueError, match="mean_ned"):
+        Wind(mean_ned=(1.0, 2.0))
