@@ -22,8 +22,9 @@ from mission.airframe import Airframe, load_airframe
 __all__ = ["open_hardware", "pi_libraries_needed"]
 
 
-def pi_libraries_needed(cfg: HardwareConfig) -> list[str]:
-    """Import names of the libraries the pi backend needs for this config."""
+def pi_libraries_needed(cfg: HardwareConfig, own_i2c: bool = True) -> list[str]:
+    """Import names of the libraries the pi backend needs for this config (``own_i2c``: the
+    backend opens ``/dev/i2c-N`` itself)."""
     libs = ["gpiozero"]
     if cfg.servos.backend == "pca9685":
         libs.append("adafruit_pca9685")
@@ -31,7 +32,7 @@ def pi_libraries_needed(cfg: HardwareConfig) -> list[str]:
         libs.append("pigpio")
     if cfg.imu.source == "bno055":
         libs.append("adafruit_bno055")
-    if cfg.uses_i2c():
+    if cfg.uses_i2c() and own_i2c:
         libs.append("Adafruit_PureIO")
     return libs
 
@@ -68,7 +69,7 @@ def _open_pi(cfg: HardwareConfig, af: Airframe, *, pin_factory, i2c, pigpio_pi,
              clock: Callable[[], float]) -> HardwareSet:
     from hardware.pi import pi_hardware_problems, require
 
-    require(*pi_libraries_needed(cfg))  # one error naming every missing library
+    require(*pi_libraries_needed(cfg, own_i2c=i2c is None))  # one error naming every missing one
     if pin_factory is None:
         problems = pi_hardware_problems(None, need_gpio=True)
         if problems:
@@ -80,12 +81,13 @@ def _open_pi(cfg: HardwareConfig, af: Airframe, *, pin_factory, i2c, pigpio_pi,
 
     opened: list[object] = []
     bus = None
+    own_bus = None
     try:
         if cfg.uses_i2c():
             if i2c is None:
                 from hardware.pi.i2c import LinuxI2C
 
-                i2c = LinuxI2C(cfg.i2c.bus)
+                i2c = own_bus = LinuxI2C(cfg.i2c.bus)
             bus = i2c
         slider = PiSlider(cfg.slider, af, pin_factory=pin_factory, clock=clock)
         opened.append(slider)
@@ -115,6 +117,8 @@ def _open_pi(cfg: HardwareConfig, af: Airframe, *, pin_factory, i2c, pigpio_pi,
                 dev.close()  # type: ignore[attr-defined]
             except Exception:
                 pass
+        if own_bus is not None:
+            own_bus.deinit()
         raise
     return HardwareSet(servos=servos, slider=slider, imu=imu, brush=brush)  # type: ignore[arg-type]
 

@@ -37,37 +37,46 @@ class LinuxI2C:
         self._users = 0
 
     def acquire(self) -> LinuxI2C:
+        """Register one more driver using the bus; returns the bus."""
         self._users += 1
         return self
 
     def release(self) -> None:
+        """One driver is done with the bus; the last one closes the file."""
         self._users -= 1
         if self._users <= 0:
             self.deinit()
 
     def try_lock(self) -> bool:
+        """Take the bus for one transaction (non-blocking, as busio)."""
         return self._lock.acquire(blocking=False)
 
     def unlock(self) -> None:
+        """Give the bus back."""
         self._lock.release()
 
     def scan(self) -> list[int]:
+        """7-bit addresses that answer (0x08-0x77)."""
         return self._bus.scan()
 
     def writeto(self, address: int, buffer, *, start: int = 0, end: int | None = None) -> None:
+        """Write ``buffer[start:end]`` to ``address``."""
         self._bus.writeto(address, buffer, start=start, end=end)
 
     def readfrom_into(self, address: int, buffer, *, start: int = 0,
                       end: int | None = None) -> None:
+        """Read ``len(buffer[start:end])`` bytes from ``address``."""
         self._bus.readfrom_into(address, buffer, start=start, end=end)
 
     def writeto_then_readfrom(self, address: int, buffer_out, buffer_in, *, out_start: int = 0,
                               out_end: int | None = None, in_start: int = 0,
                               in_end: int | None = None) -> None:
+        """Write then read in one transaction (repeated start): a register read."""
         self._bus.writeto_then_readfrom(address, buffer_out, buffer_in, out_start=out_start,
                                         out_end=out_end, in_start=in_start, in_end=in_end)
 
     def deinit(self) -> None:
+        """Close ``/dev/i2c-N`` (idempotent)."""
         bus = getattr(self._bus, "_i2c_bus", None)
         if bus is not None:
             bus.close()

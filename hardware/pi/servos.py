@@ -160,10 +160,12 @@ class Pca9685Board:
         self.pca.channels[channel].duty_cycle = counts << 4
 
     def acquire(self) -> Pca9685Board:
+        """One more servo on this board."""
         self._users += 1
         return self
 
     def release(self) -> None:
+        """A servo is done; the last one lets go of the I2C bus (the chip keeps pulsing)."""
         self._users -= 1
         if self._users <= 0 and hasattr(self._i2c, "release"):
             self._i2c.release()
@@ -202,10 +204,12 @@ class PigpioLink:
         self._users = 0
 
     def acquire(self) -> PigpioLink:
+        """One more servo on this daemon connection."""
         self._users += 1
         return self
 
     def release(self) -> None:
+        """A servo is done; the last one closes the socket."""
         self._users -= 1
         if self._users <= 0:
             self.pi.stop()  # pigpiod keeps the hardware PWM running: the servos hold
