@@ -395,6 +395,8 @@ class SimAutopilot:
 
     # ------------------------------------------------------------------ output
     def _send(self, ch: Channel, msg: Any) -> None:
+        if msg is None:
+            return
         if self._link_down:
             self.stats.dropped_tx += 1
             return
@@ -433,9 +435,15 @@ class SimAutopilot:
 
     def _ekf_ok(self) -> bool:
         try:
-            return bool(self.world.sensors.ekf_position_ok())
+            ok = bool(self.world.sensors.ekf_position_ok())
         except Exception:
             return False
+        if ok and not self._origin_set:
+            # the EKF origin (and home) is set the moment the EKF has a position, so no
+            # client can see "position ok" before GPS_GLOBAL_ORIGIN / HOME_POSITION exist
+            self._origin_set = True
+            self._set_home(self._est().pos_ned)
+        return ok
 
     def ned_to_global(self, ned: np.ndarray) -> tuple[float, float, float]:
         """Local NED (m) about the EKF origin -> (lat deg, lon deg, alt m AMSL)."""
@@ -574,9 +582,7 @@ class SimAutopilot:
         self._now = now
         self._poll_faults(now)
         est = self._est()
-        if not self._origin_set and self._ekf_ok():
-            self._origin_set = True
-            self._set_home(est.pos_ned)
+        self._ekf_ok()
         self._consumed_mah += max(est.battery_a, 0.0) * dt / 3.6
         self._battery_failsafe(now, est)
         self._gcs_failsafe(now)
@@ -935,8 +941,8 @@ class SimAutopilot:
         self._was_airborne = not self.landed
         self.world.vehicle.set_armed(True)
         self._applied_target = "unset"
-        if self.landed:
-            # ArduPilot moves home to where the vehicle is armed
+        if self.landed and self._origin_set:
+            # ArduPilot moves home to where the vehicle is armed (once it has a position)
             self._set_home(self._est().pos_ned)
         _, kind, _ = self.modes[self.mode]
         self._enter(kind)
