@@ -168,7 +168,7 @@ def run(coro):
 # ---------------------------------------------------------------------------------------------
 def test_heartbeat_identity_rate_and_nothing_streamed_unasked():
     async def main():
-        async with session() as (sim, cl):
+        async with session() as (_sim, cl):
             loop = asyncio.get_running_loop()
             hb = await cl.recv("HEARTBEAT", 2)
             assert hb is not None
@@ -219,7 +219,7 @@ def test_message_intervals_rates_and_content():
             assert sys_status.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
             gps = cl.latest("GPS_RAW_INT")
             assert gps.fix_type == M.GPS_FIX_TYPE_RTK_FIXED     # 2 cm error: RTK grade
-            lat0, lon0, alt0 = sim.world.origin
+            lat0, lon0, _alt0 = sim.world.origin
             origin = cl.latest("GPS_GLOBAL_ORIGIN")
             assert (origin.latitude, origin.longitude) == (round(lat0 * 1e7), round(lon0 * 1e7))
             gpi = cl.latest("GLOBAL_POSITION_INT")
@@ -340,7 +340,7 @@ def test_prearm_checks_takeoff_refused_without_position_and_auto_disarm():
 
 def test_type_mask_velocity_timeout_yaw_ignore_and_body_frame():
     async def main():
-        async with session() as (sim, cl):
+        async with session() as (_sim, cl):
             loop = asyncio.get_running_loop()
             await airborne(cl, 4.0)
             # velocity only: the x=100 position must be ignored; 1 m/s north
@@ -528,7 +528,7 @@ def test_mission_protocol_empty_mission():
 @pytest.mark.parametrize("flavor", ["arducopter", "px4"])
 def test_mode_encodings_in_heartbeat(flavor):
     async def main():
-        async with session(flavor) as (sim, cl):
+        async with session(flavor) as (_sim, cl):
             await wait_ekf(cl)
             hb = await hb_where(cl, lambda m: True)
             if flavor == "arducopter":
@@ -625,7 +625,7 @@ def test_pilot_mode_change_and_link_loss_gcs_failsafe():
 
 def test_px4_takeoff_nan_params_offboard_stream_and_ping():
     async def main():
-        async with session("px4", params={"MIS_TAKEOFF_ALT": 3.0}) as (sim, cl):
+        async with session("px4", params={"MIS_TAKEOFF_ALT": 3.0}) as (_sim, cl):
             loop = asyncio.get_running_loop()
             await wait_ekf(cl)
             await cl.interval(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 10)
