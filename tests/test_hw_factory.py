@@ -105,3 +105,13 @@ def test_package_imports_without_the_libraries_and_says_what_to_install():
     assert len(msg.splitlines()) == 1
     assert "gpiozero" in msg and "adafruit-circuitpython-pca9685" in msg
     assert "adafruit-circuitpython-bno055" in msg and "pip install 'panelsweep[pi]'" in msg
+
+
+def test_linux_i2c_without_the_device_file_says_how_to_enable_it():
+    from hardware.pi import pi_hardware_problems
+    from hardware.pi.i2c import LinuxI2C
+
+    with pytest.raises(HardwareError, match=r"no /dev/i2c-29: enable I2C"):
+        LinuxI2C(29)
+    assert any("/dev/i2c-29" in p for p in pi_hardware_problems(29, need_gpio=False))
+    assert pi_hardware_problems(None, need_gpio=False) == []
