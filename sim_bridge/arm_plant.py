@@ -285,7 +285,7 @@ class ArmPlant:
         self._brush_body_v = (0.0, 0.0)
         self.psi_n = 0.0
         self.cog_body = (0.0, 0.0, 0.0)
-        self._h_prev: float | None = None
+        self._h_prev: float | None = 0.0
         self._r_prev: list[tuple[float, float]] | None = None
         self.reaction_torque_y = 0.0
         # contact
@@ -376,8 +376,7 @@ class ArmPlant:
             self._t_kin = t
             self._kin_next = t + self._kin_period
             self._brush_body_v = (0.0, 0.0)
-            self._r_prev = None
-            self._h_prev = None
+            self._h_prev = 0.0  # nothing moves relative to the body: no angular momentum
             return
         self._d_last = self.slider.d
         if self._q_kin is None or abs(q[0] - self._q_kin[0]) > 1e-9 or \
