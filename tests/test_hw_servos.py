@@ -112,7 +112,7 @@ def test_clamped_to_joint_range_A1():
     assert m.pulse_us(1) == pytest.approx(500, abs=TICK_US)
     af = AF.model_copy(update={"servo": AF.servo.model_copy(update={"q1_min_deg": 20.0,
                                                                      "q_r_deg": 150.0})})
-    s3 = servo(b, 0, af=af)
+    s3 = servo(board()[0], 0, af=af)
     assert s3.limits == pytest.approx((math.radians(20), math.radians(170)))
     assert s3.set_angle(0.0) == pytest.approx(math.radians(20))
     with pytest.raises(HardwareError, match="not a finite"):
@@ -244,3 +244,31 @@ def test_pigpio_without_daemon_says_how_to_start_it():
 
     with pytest.raises(HardwareError, match="pigpiod"):
         PigpioLink(pi=NotConnected())
+
+
+def test_restart_resumes_from_the_pulse_the_board_still_outputs():
+    """A restarted companion finds the PCA9685 still pulsing: no jump on the first set-point."""
+    m = Pca9685Model()
+    b1, _ = board(m)
+    clk = Clock()
+    first = servo(b1, 0, clock=clk, direction=-1, offset_deg=3.0)
+    first.set_angle(math.radians(70))
+    first.close()
+    b2, _ = board(m)  # the new process opens the board again
+    again = servo(b2, 0, clock=clk, direction=-1, offset_deg=3.0)
+    assert again.commanded_angle() == pytest.approx(math.radians(70), abs=math.radians(0.5))
+    clk.t += 0.05
+    q = again.set_angle(math.radians(120))  # rate limited from 70°, not a jump
+    assert q == pytest.approx(again.commanded_angle())
+    assert q - math.radians(70) == pytest.approx(0.05, abs=math.radians(0.5))
+    fresh = servo(b2, 1)
+    assert math.isnan(fresh.commanded_angle())  # channel 1 never pulsed
+
+
+def test_pulse_to_link_inverts_the_calibration():
+    from hardware.pi.servos import pulse_us_to_link
+
+    q = np.radians([10, 75, 160])
+    for direction, off in ((1, 0.0), (-1, 0.1), (1, -0.05)):
+        us = link_to_pulse_us(q, np.pi, 500, 2500, direction, off)
+        np.testing.assert_allclose(pulse_us_to_link(us, np.pi, 500, 2500, direction, off), q)

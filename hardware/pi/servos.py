@@ -10,7 +10,8 @@ Rate limiting works on the set-point stream: each :meth:`set_angle` moves the co
 towards the target by at most ``speed · Δt`` (Δt since the previous call, capped at
 ``MAX_STEP_DT_S`` so that a late call cannot jump). The companion streams set-points at its loop
 rate; between calls the pulse holds. The very first set-point goes straight out (the servo's own
-controller moves there; servos report no position).
+controller moves there; servos report no position) — unless the PCA9685 is still pulsing from a
+previous run of the companion: its registers give the last angle, and the ramp starts there.
 
 ``close()`` leaves the pulse running: the servos hold their last angle (the PCA9685 keeps
 generating on its own, pigpiod keeps its hardware PWM after the client disconnects).
@@ -39,6 +40,7 @@ __all__ = [
     "joint_limits",
     "link_to_pulse_us",
     "pca9685_actual_frequency",
+    "pulse_us_to_link",
     "pulse_us_to_pca_counts",
     "rate_limit_step",
 ]
@@ -153,6 +155,17 @@ class Pca9685Board:
         self.reference_clock_hz = cfg.pca9685_reference_clock_hz
         self._users = 0
 
+    def channel_read_us(self, channel: int) -> float | None:
+        """The pulse (µs) ``channel`` outputs now, or None when it is off. The chip keeps its
+        registers across a restart of the companion, so this is the last angle commanded."""
+        try:
+            on, off = self.pca.pwm_regs[channel]
+        except OSError:
+            return None
+        if off & 0x1000 or on & 0x1000 or off == 0:
+            return None
+        return ((off - on) % 4096) / 4096.0 / self.frequency_hz * 1e6
+
     def channel_write(self, channel: int, us: float) -> None:
         """Output a pulse of ``us`` µs on ``channel`` (12-bit OFF count, ON at 0)."""
         counts = int(pulse_us_to_pca_counts(us, self.frequency_hz))
@@ -182,6 +195,14 @@ class PcaServo(RateLimitedServo):
         super().__init__(name, index, af, cal, speed_rad_s, clock)
         self._board = board.acquire()
         self._channel = cal.channel
+        us = board.channel_read_us(cal.channel)
+        if us is not None:
+            # still pulsing from a previous run: rate-limit from there instead of jumping
+            q = float(pulse_us_to_link(us, self._q_r, self._pmin, self._pmax, self._direction,
+                                       self._offset))
+            self._cmd = min(max(q, self._q_lo), self._q_hi)
+            self._t_cmd = clock()
+            self._pulse_us = us
 
     def _write_pulse_us(self, us: float) -> None:
         self._board.channel_write(self._channel, us)
@@ -270,6 +291,18 @@ def link_to_pulse_us(q_link: np.ndarray | float, q_r: float, pulse_min_us: float
     s = s + offset_rad
     us = pulse_min_us + s / q_r * (pulse_max_us - pulse_min_us)
     return np.clip(us, pulse_min_us, pulse_max_us)
+
+
+def pulse_us_to_link(us: np.ndarray | float, q_r: float, pulse_min_us: float,
+                     pulse_max_us: float, direction: int = 1,
+                     offset_rad: float = 0.0) -> np.ndarray:
+    """Inverse of :func:`link_to_pulse_us` (inside the pulse range): link angle q (rad, F_M)
+    that a pulse of ``us`` µs commands."""
+    s = (np.asarray(us, dtype=float) - pulse_min_us) / (pulse_max_us - pulse_min_us) * q_r
+    s = s - offset_rad
+    if direction < 0:
+        s = q_r - s
+    return np.pi - s
 
 
 def pca9685_actual_frequency(freq_hz: float, reference_clock_hz: float = 25e6) -> float:
