@@ -1144,9 +1144,13 @@ class MavLink:
 
     @property
     def local_address(self) -> tuple[Any, ...] | None:
-        """Local socket address of a UDP transport (useful with port 0 in tests)."""
+        """Local address of a UDP socket or TCP server (useful with port 0 in tests)."""
         t = self._transport
-        return t.local_address if isinstance(t, _UdpTransport) else None
+        if isinstance(t, _UdpTransport):
+            return t.local_address
+        if isinstance(t, _TcpServerTransport) and t.server is not None:
+            return t.server.getsockname()
+        return None
 
     def time(self) -> float:
         """Seconds since the link started, on the loop clock."""

@@ -862,3 +862,47 @@ def test_read_system_parses_proc_and_cpu_deltas(tmp_path: Path):
     assert s.cpu_temp_c == pytest.approx(48.312)
     empty = read_system(tmp_path / "nothing", tmp_path / "nothing")
     assert math.isnan(empty.uptime_s) and empty.ram_total_mib is None and empty.cpu_temp_c is None
+
+
+@lockstep
+async def test_tcpin_server_transport_takes_the_newest_client():
+    link = await MavLink.connect("tcpin://127.0.0.1:0")
+    port = link.local_address[1]
+    peer = Peer(f"tcp:127.0.0.1:{port}")
+    peer.start_heartbeats()
+    await link.wait_connected(2.0)
+    hb = await peer.wait("HEARTBEAT", 2.0, cond=lambda m: m.get_srcComponent() == 191)
+    assert hb.autopilot == mavlink2.MAV_AUTOPILOT_INVALID
+    peer.auto_ack[mavlink2.MAV_CMD_NAV_LAND] = 0
+    assert (await link.command_long(mavlink2.MAV_CMD_NAV_LAND)).result == 0
+    peer.close()
+    peer2 = Peer(f"tcp:127.0.0.1:{port}")
+    peer2.auto_ack[mavlink2.MAV_CMD_NAV_LAND] = 0
+    peer2.start_heartbeats()
+    await asyncio.sleep(1.5)
+    assert (await link.command_long(mavlink2.MAV_CMD_NAV_LAND)).attempts == 1
+    peer2.close()
+    await link.close()
+
+
+@lockstep
+async def test_same_command_concurrently_is_serialised_different_ones_are_not():
+    loop = asyncio.get_running_loop()
+    link, peer = await connected_pair(command_timeout_s=0.5, command_retries=0)
+    a = loop.create_task(link.command_long(mavlink2.MAV_CMD_NAV_LAND))
+    b = loop.create_task(link.command_long(mavlink2.MAV_CMD_NAV_LAND))
+    c = loop.create_task(link.command_long(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, [1]))
+    await asyncio.sleep(0.01)
+    sent = [m.command for m in peer.of_type("COMMAND_LONG")]
+    # one LAND in flight (its ACK could not be told from the other's), ARM alongside it
+    assert sorted(sent) == sorted([mavlink2.MAV_CMD_NAV_LAND,
+                                   mavlink2.MAV_CMD_COMPONENT_ARM_DISARM])
+    for m in peer.of_type("COMMAND_LONG"):
+        peer.ack(m, 0)
+    assert (await a).result == 0 and (await c).result == 0
+    await asyncio.sleep(0.01)
+    assert [m.command for m in peer.of_type("COMMAND_LONG")].count(mavlink2.MAV_CMD_NAV_LAND) == 2
+    peer.ack(peer.of_type("COMMAND_LONG")[-1], 0)
+    assert (await b).result == 0
+    peer.close()
+    await link.close()
