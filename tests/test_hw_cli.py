@@ -132,3 +132,19 @@ def test_cli_sim_backend_runs_the_same_self_test():
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "PASS" in r.stdout and "FAIL" not in r.stdout
+
+
+def test_hw_pins_prints_the_map_and_refuses_a_bad_one(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "companion", "hw", "pins"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "slider.encoder_a_pin" in r.stdout and "GPIO 5" in r.stdout and "29" in r.stdout
+    bad = tmp_path / "hw.toml"
+    from hardware.config import hardware_preset_path
+
+    bad.write_text(hardware_preset_path("pi-default").read_text()
+                   .replace("encoder_b_pin = 6", "encoder_b_pin = 30"))
+    r = subprocess.run([sys.executable, "-m", "companion", "hw", "pins", "--config", str(bad)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "slider.encoder_b_pin = 30: not a GPIO on the 40-pin header" in r.stderr

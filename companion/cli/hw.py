@@ -8,6 +8,8 @@ passed, 1 if any failed, 2 if the machine has no such hardware (or a config is w
 
 ``--hardware sim`` runs the same self-test against the standalone simulated machine
 (``sim_bridge.sim_hw``) on the lockstep clock, so the self-test itself runs in CI.
+
+``panelsweep hw pins [--config FILE]`` validates a hardware config and prints its pin map.
 """
 
 from __future__ import annotations
@@ -58,6 +60,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--yes", action="store_true", help="do not ask before moving the arm")
     c.add_argument("--plot", default=None, help="write a PNG of the slider and servo traces")
     c.set_defaults(func=_cmd_check)
+    pins = sub.add_parser("pins", help="validate a hardware config and print its pin map")
+    pins.add_argument("--config", default=None, help="hardware config TOML; default pi-default")
+    pins.set_defaults(func=_cmd_pins)
+
+
+def _cmd_pins(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from hardware.config import BCM_TO_HEADER, load_hardware_config
+
+    cfg = load_hardware_config(args.config)  # every problem, with file/field/value/reason
+    table = Table(title=f"pin map {cfg.name} ({cfg.source})")
+    for col in ("config key", "BCM", "header pin"):
+        table.add_column(col)
+    rows = sorted(cfg.gpio_pins().items(), key=lambda kv: BCM_TO_HEADER[kv[1]])
+    for key, pin in rows:
+        table.add_row(key, f"GPIO {pin}", str(BCM_TO_HEADER[pin]))
+    if cfg.uses_i2c():
+        table.add_row(f"i2c.bus {cfg.i2c.bus}", "GPIO 2/3" if cfg.i2c.bus == 1 else "-",
+                      "3/5" if cfg.i2c.bus == 1 else "-")
+    if cfg.servos.backend == "pca9685":
+        table.add_row("servos.pca9685_address", f"{cfg.servos.pca9685_address:#04x}",
+                      f"channels {cfg.servos.q1.channel}, {cfg.servos.q2.channel}")
+    if cfg.imu.source == "bno055":
+        table.add_row("imu.address", f"{cfg.imu.address:#04x}", "BNO055")
+    if cfg.telem2_uart:
+        table.add_row("telem2_uart", "GPIO 14/15", "8/10")
+    Console().print(table)
+    return 0
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
