@@ -238,7 +238,10 @@ class DynamicLaw:
     not given, by finite differences of successive ``q_a`` on ``t`` (the plan is a known function
     of time). The measured pitch and rate pass a first-order low-pass of ``filter_hz`` (the IMU's
     noise would otherwise reach the slider through the gravity terms; 0 turns it off). The output
-    is saturated per (4); the integrator does not wind up while the output is saturated.
+    is saturated per (4) and rate-limited to ``max_rate_m_s`` (default: the slider's no-load
+    speed r_p ω_0; 0 disables): a set-point the slider cannot follow would only wind up the
+    integrator and the slider PID. The integrator x3 does not grow while the output is held by
+    either limit (anti-windup).
 
     ``fixed_inertia`` is the pitch inertia of the parts (22) does not list (kg·m²): the
     hexacopter's I_yy in flight (the default), the bench structure on the hook. ``pivot`` is the
@@ -250,7 +253,8 @@ class DynamicLaw:
 
     def __init__(self, af: Airframe, omega: float = 1.5, *, pitch_ref: float = 0.0,
                  fixed_inertia: float | None = None, filter_hz: float = 4.0,
-                 pivot: tuple[float, float] = (0.0, 0.0)) -> None:
+                 pivot: tuple[float, float] = (0.0, 0.0),
+                 max_rate_m_s: float | None = None) -> None:
         from mission import cog, dynamics
 
         self.af = af
@@ -264,6 +268,12 @@ class DynamicLaw:
         if filter_hz < 0 or not math.isfinite(filter_hz):
             raise PanelsweepError(f"DynamicLaw: filter_hz = {filter_hz!r}: must be >= 0")
         self.filter_hz = float(filter_hz)
+        rate = af.slider.max_speed_m_s if max_rate_m_s is None else float(max_rate_m_s)
+        if rate < 0 or not math.isfinite(rate):
+            raise PanelsweepError(f"DynamicLaw: max_rate_m_s = {max_rate_m_s!r}: must be >= 0")
+        self.max_rate_m_s = rate
+        self._arm_key: tuple[float, ...] | None = None
+        self._arm = None
         self._s = _DynState()
 
     def reset(self) -> None:
@@ -310,16 +320,25 @@ class DynamicLaw:
         x3_new = s.x3 - err * dt
         v = -(self.k1 * err + self.k2 * rf + self.k3 * x3_new)
         dci = slider_position if slider_position is not None else s.last
+        key = (*q.tolist(), *np.ravel(qd).tolist(), *np.ravel(qdd).tolist())
+        if key != self._arm_key:  # the arm holds still most of the time: reuse its terms
+            self._arm = self._dyn.arm_terms(self.af, q, qd, qdd, pivot=self.model.pivot)
+            self._arm_key = key
         d_raw = self._dyn.dynamic_law(self.af, q, pf, rf, v, v_c=slider_velocity,
-                                      q_a_dot=qd, q_a_ddot=qdd, model=self.model,
-                                      d_c_inertia=dci)
+                                      model=self.model, arm=self._arm, d_c_inertia=dci)
         d_raw = float(d_raw)
         if not math.isfinite(d_raw):  # singular (|θ| near 90°): hold the last good output
             d = s.last if s.last is not None else float(self.af.slider.d_c_initial_m)
         else:
             d = float(self._cog.saturate_slider(self.af, d_raw))
-            # anti-windup: keep x3 only if the output is not pinned at a stop by it
-            if d == d_raw or abs(x3_new) < abs(s.x3):
+            if self.max_rate_m_s > 0 and s.last is not None:
+                step = self.max_rate_m_s * dt
+                d = min(max(d, s.last - step), s.last + step)
+            # conditional-integration anti-windup: d_raw grows with x3 (∂u/∂x3 = −J k3/(m_c g)
+            # > 0), so x3 may not move further in the direction in which a limit holds d
+            push = x3_new - s.x3
+            held_up, held_down = d < d_raw, d > d_raw
+            if not ((held_up and push > 0) or (held_down and push < 0)):
                 s.x3 = x3_new
         s.pitch_f, s.rate_f = pf, rf
         s.t_prev, s.q_prev, s.qd_prev, s.last = float(t), q, qd, d

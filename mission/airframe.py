@@ -110,6 +110,9 @@ class Slider(_Section):
     gear_efficiency: Annotated[float, Field(gt=0, le=1)] = Field(
         description="gearbox efficiency, section II-F's conservative 50 %")
     I_p_kgm2: Pos = Field(description="pulley inertia incl. the motor rotor reflected at output")
+    I_p_body_kgm2: NonNeg | None = Field(
+        default=None, description="pulley inertia the body feels in the pitch coupling of (22): "
+        "N·I_rotor + I_pulley behind an N:1 gearbox (default: I_p_kgm2, the paper's one I_py)")
     belt_stiffness_n_m: tuple[Pos, Pos, Pos] = Field(description="belt segments k1, k2, k3")
     b_c_ns_m: NonNeg = Field(description="viscous damping of the counterweight on its rails")
     encoder_counts_per_rev: Annotated[int, Field(gt=0)] = Field(

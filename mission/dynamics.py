@@ -39,6 +39,7 @@ __all__ = [
     "ArmTerms",
     "ReducedModel",
     "accelerations",
+    "accelerations_scalar",
     "arm_terms",
     "closed_loop_matrix",
     "dynamic_law",
@@ -46,6 +47,7 @@ __all__ = [
     "gravity_torque",
     "motor_current_step",
     "outer_loop_gains",
+    "pitch_acceleration_24",
     "rod_inertias",
 ]
 
@@ -62,6 +64,10 @@ class ReducedModel:
     ``pivot`` is the pitch axis in F_B (x, z down) relative to the hexacopter centre, m.
     ``X0``, ``z_c``: the counterweight CoG at d_c = 0 relative to the pivot (x_c = X0 − d_c).
     ``J_fix``: pitch inertia of what (22) does not list (hexacopter, bench structure), kg·m².
+    ``I_pc``: the pulley inertia in the pitch-slider coupling b = I_pc/r_p − m_c z_c. The paper
+    uses its I_py in both places, right for a bare pulley; behind a gearbox of ratio N the
+    slider sees the reflected N² I_rotor (``I_p``) but the body only N I_rotor (the rotor's own
+    angular momentum), so a geared build may pass a smaller ``coupling_inertia``.
     """
 
     m_c: float
@@ -81,13 +87,16 @@ class ReducedModel:
     d_min: float
     d_max: float
     pivot: tuple[float, float]
+    I_pc: float
 
     @classmethod
     def from_airframe(cls, af: Airframe, *, pivot: tuple[float, float] = (0.0, 0.0),
                       fixed_inertia: float | None = None,
-                      pivot_damping: float | None = None) -> ReducedModel:
+                      pivot_damping: float | None = None,
+                      coupling_inertia: float | None = None) -> ReducedModel:
         """Model constants from the airframe; ``fixed_inertia`` defaults to the hexacopter's
-        I_yy (flight), ``pivot_damping`` (N·m·s) to 0; the bench passes its own."""
+        I_yy (flight), ``pivot_damping`` (N·m·s) to 0, ``coupling_inertia`` to the airframe's
+        ``slider.I_p_body_kgm2`` (or I_p when the file leaves it out: the paper's model)."""
         s = af.slider
         J = af.joint_positions[0]
         pc = np.array([J[0] - s.d_x_m, J[1] + s.h_c_m]) - hexacopter_centre(af) - np.asarray(pivot)
@@ -97,7 +106,9 @@ class ReducedModel:
             b_pivot=float(0.0 if pivot_damping is None else pivot_damping),
             X0=float(pc[0]), z_c=float(pc[1]), K_t=s.K_t, K_e=s.K_e, R_m=s.R_m_ohm,
             L_m=s.L_m_h, V_supply=s.supply_voltage_v, d_min=s.d_c_min_m, d_max=s.d_c_max_m,
-            pivot=(float(pivot[0]), float(pivot[1])))
+            pivot=(float(pivot[0]), float(pivot[1])),
+            I_pc=float(coupling_inertia if coupling_inertia is not None
+                       else s.I_p_kgm2 if s.I_p_body_kgm2 is None else s.I_p_body_kgm2))
 
 
 @dataclass(frozen=True)
@@ -177,8 +188,8 @@ def accelerations(model: ReducedModel, arm: ArmTerms, theta: np.ndarray, theta_d
     g = GRAVITY
     st, ct = np.sin(theta), np.cos(theta)
     xc = M.X0 - d_c
-    J = M.J_fix + M.I_p + arm.S2 + M.m_c * (xc * xc + M.z_c * M.z_c)
-    b = M.I_p / M.r_p - M.m_c * M.z_c
+    J = M.J_fix + M.I_pc + arm.S2 + M.m_c * (xc * xc + M.z_c * M.z_c)
+    b = M.I_pc / M.r_p - M.m_c * M.z_c
     m_eff = M.m_c + M.I_p / M.r_p ** 2
     grav = g * ((arm.Mx + M.m_c * xc) * ct + (arm.Mz + M.m_c * M.z_c) * st)
     f1 = (-arm.Q1 - (arm.Q2 - 2.0 * M.m_c * xc * d_c_dot) * theta_dot - grav
@@ -188,6 +199,44 @@ def accelerations(model: ReducedModel, arm: ArmTerms, theta: np.ndarray, theta_d
           + M.m_c * g * st - friction)
     det = J * m_eff - b * b
     return (m_eff * f1 - b * f2) / det, (J * f2 - b * f1) / det
+
+
+def accelerations_scalar(model: ReducedModel, Mx: float, Mz: float, S2: float, Q1: float,
+                         Q2: float, theta: float, theta_dot: float, d_c: float, d_c_dot: float,
+                         tau_m: float, tau_ext: float = 0.0, friction_v_eps: float = 1e-3
+                         ) -> tuple[float, float]:
+    """:func:`accelerations` for one state in plain floats (the same equations (22)-(23)): the
+    integrator's inner loop calls it four times per step, where numpy scalars would cost ten
+    times more. ``Mx`` .. ``Q2`` are the fields of :class:`ArmTerms` at this instant."""
+    M = model
+    g = GRAVITY
+    st, ct = math.sin(theta), math.cos(theta)
+    xc = M.X0 - d_c
+    mc = M.m_c
+    J = M.J_fix + M.I_pc + S2 + mc * (xc * xc + M.z_c * M.z_c)
+    b = M.I_pc / M.r_p - mc * M.z_c
+    m_eff = mc + M.I_p / (M.r_p * M.r_p)
+    grav = g * ((Mx + mc * xc) * ct + (Mz + mc * M.z_c) * st)
+    f1 = -Q1 - (Q2 - 2.0 * mc * xc * d_c_dot) * theta_dot - grav - M.b_pivot * theta_dot + tau_ext
+    f2 = (tau_m / M.r_p - M.b_c * d_c_dot - mc * xc * theta_dot * theta_dot + mc * g * st
+          - M.mu_f * mc * g * math.tanh(d_c_dot / friction_v_eps))
+    det = J * m_eff - b * b
+    return (m_eff * f1 - b * f2) / det, (J * f2 - b * f1) / det
+
+
+def pitch_acceleration_24(model: ReducedModel, arm: ArmTerms, theta: np.ndarray,
+                          theta_dot: np.ndarray, d_c: np.ndarray, v_c: np.ndarray
+                          ) -> np.ndarray:
+    """θ̈ (rad/s²) of (24): the pitch equation (22) with the slider at constant speed
+    (d̈_c = 0, ḋ_c = v_c m/s), pivot damping included. This is the plant the dynamic law (25)
+    linearises."""
+    M = model
+    xc = M.X0 - d_c
+    J = M.J_fix + M.I_pc + arm.S2 + M.m_c * (xc * xc + M.z_c * M.z_c)
+    grav = GRAVITY * ((arm.Mx + M.m_c * xc) * np.cos(theta)
+                      + (arm.Mz + M.m_c * M.z_c) * np.sin(theta))
+    return (-arm.Q1 - (arm.Q2 - 2.0 * M.m_c * xc * v_c) * theta_dot - grav
+            - M.b_pivot * theta_dot) / J
 
 
 def motor_current_step(model: ReducedModel, i_m: float, V_m: float, d_c_dot: float,
@@ -245,7 +294,7 @@ def dynamic_law(af: Airframe, q_a: np.ndarray, theta: float, theta_dot: float, v
         return math.nan
     dci = float(af.slider.d_c_initial_m if d_c_inertia is None else d_c_inertia)
     xc = model.X0 - dci
-    J = model.J_fix + model.I_p + float(arm.S2) + model.m_c * (xc * xc + model.z_c ** 2)
+    J = model.J_fix + model.I_pc + float(arm.S2) + model.m_c * (xc * xc + model.z_c ** 2)
     bracket = (J * v + g * (float(arm.Mx) * math.cos(theta) + float(arm.Mz) * math.sin(theta))
                + float(arm.Q1) + float(arm.Q2) * theta_dot)
     return model.X0 + model.z_c * g * math.sin(theta) / den + bracket / (model.m_c * den)

@@ -150,7 +150,7 @@ def test_dynamic_law_applies_the_outer_loop_through_eq_25():
 
 
 def test_dynamic_law_integrator_and_anti_windup():
-    law = DynamicLaw(FLIGHT, omega=1.0, filter_hz=0.0)
+    law = DynamicLaw(FLIGHT, omega=1.0, filter_hz=0.0, max_rate_m_s=0.0)
     q = servo_to_link(np.radians([109.0, 96.0]))
     for k in range(200):
         law.setpoint(q, math.radians(-0.5), 0.0, 0.01 * k)
@@ -161,6 +161,18 @@ def test_dynamic_law_integrator_and_anti_windup():
         d = sat.setpoint(Q0, math.radians(-10.0), 0.0, 0.01 * k)
     assert d == pytest.approx(cog.slider_limits(AF)[1])
     assert abs(sat.x3) < 0.02
+
+
+def test_dynamic_law_output_is_rate_limited_to_the_slider_speed():
+    pivot = (float(cog.cog_in_body(AF, Q0, 0.075)[0]), 0.0)  # the bench hook: level at start
+    law = DynamicLaw(AF, omega=1.0, filter_hz=0.0, pivot=pivot)
+    assert law.max_rate_m_s == pytest.approx(AF.slider.max_speed_m_s)
+    d = [law.setpoint(Q0, 0.0, 0.0, 0.0)]
+    for k in range(1, 50):  # a sudden tilt asks for a big move: it comes at ≤ r_p ω_0
+        d.append(law.setpoint(Q0, math.radians(3.0), 0.0, 0.01 * k))
+    steps = np.abs(np.diff(d))
+    assert steps.max() <= AF.slider.max_speed_m_s * 0.01 + 1e-12
+    assert steps.max() > 0.5 * AF.slider.max_speed_m_s * 0.01
 
 
 def test_make_law_names_and_errors():
