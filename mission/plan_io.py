@@ -38,7 +38,7 @@ def _hover_dict(ned: np.ndarray, lla: tuple[float, float, float]) -> dict[str, A
             "alt_m": float(lla[2])}
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class Stroke:
     """One brush sweep along the slope (eq 17) while the drone holds ``hover_ned_m``."""
 
@@ -50,9 +50,15 @@ class Stroke:
     t: np.ndarray                  # (N,) s
     q_a: np.ndarray                # (N, 2) rad
     d_c: np.ndarray                # (N,) m
-    brush_panel: np.ndarray        # (N, 2) (x_S, y_S) m
+    y_S_m: np.ndarray              # (N,) brush y_S (horizontal, up-slope) in F_S, m
     cog_shift_m: np.ndarray        # (N,) m
     duration_s: float
+
+    @property
+    def brush_panel(self) -> np.ndarray:
+        """(N, 2) brush point (x_S, y_S) in the panel frame, m (x_S is constant on a stroke;
+        stored as x_S_m and y_S_m so that a farm's strokes share their arrays)."""
+        return np.column_stack([np.full(len(self.y_S_m), self.x_S_m), self.y_S_m])
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (SI)."""
@@ -69,7 +75,7 @@ class Stroke:
         return cls(index=d["index"], direction=d["direction"], x_S_m=d["x_S_m"],
                    hover_ned_m=_arr(h["ned_m"]), hover_lla=(h["lat"], h["lon"], h["alt_m"]),
                    t=_arr(d["t_s"]), q_a=_arr(d["q_a_rad"]).reshape(-1, 2), d_c=_arr(d["d_c_m"]),
-                   brush_panel=_arr(d["brush_panel_m"]).reshape(-1, 2),
+                   y_S_m=_arr(d["brush_panel_m"]).reshape(-1, 2)[:, 1],
                    cog_shift_m=_arr(d["cog_shift_m"]), duration_s=d["duration_s"])
 
 

@@ -39,7 +39,6 @@ panels); :func:`plan_mission` accepts a progress callback ``progress(done, total
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -458,21 +457,26 @@ def route_order(points: np.ndarray, start: np.ndarray | None = None,
         order[k], left[i] = i, False
         cur = pts[i]
     tour = np.vstack([s, pts[order], s])
+    X, Y = tour[:, 0].copy(), tour[:, 1].copy()
     idx = np.concatenate([[-1], order, [-1]])
-    window = M if M <= 2000 else 400
+    window = M if M <= 2000 else 300
+    n = len(X)
     for _ in range(max_sweeps):
         improved = False
-        for i in range(1, len(tour) - 2):
-            hi = min(len(tour) - 1, i + window)
-            j = np.arange(i + 1, hi)
-            a, b = tour[i - 1], tour[i]
-            c, e = tour[j], tour[j + 1]
-            gain = (np.hypot(*(a - b)) + np.hypot(*(c - e).T)
-                    - np.hypot(*(a - c).T) - np.hypot(*(b - e).T))
+        for i in range(1, n - 2):
+            hi = min(n - 1, i + window)
+            # reverse tour[i..j]: edges (i-1, i) + (j, j+1) -> (i-1, j) + (i, j+1)
+            cx, cy, ex, ey = X[i + 1:hi], Y[i + 1:hi], X[i + 2:hi + 1], Y[i + 2:hi + 1]
+            ax_, ay_, bx, by = X[i - 1], Y[i - 1], X[i], Y[i]
+            gain = (math.hypot(ax_ - bx, ay_ - by) + np.hypot(cx - ex, cy - ey)
+                    - np.hypot(ax_ - cx, ay_ - cy) - np.hypot(bx - ex, by - ey))
+            if gain.size == 0:
+                continue
             k = int(np.argmax(gain))
             if gain[k] > 1e-9:
-                jj = j[k]
-                tour[i:jj + 1] = tour[i:jj + 1][::-1].copy()
+                jj = i + 1 + k
+                X[i:jj + 1] = X[i:jj + 1][::-1].copy()
+                Y[i:jj + 1] = Y[i:jj + 1][::-1].copy()
                 idx[i:jj + 1] = idx[i:jj + 1][::-1].copy()
                 improved = True
         if not improved:
@@ -568,10 +572,14 @@ def _plan_feasible(mission, fld, panels, choices, result, where) -> None:
     ddot = np.gradient(d_c, axis=1) / np.maximum(np.gradient(t, axis=1), 1e-12)
     shift_dyn = shift0 + k_shift * cl.slider_lag_s * ddot
     psi_err = np.abs(qk[..., 3] + af.alpha_n + tilt[:, None])
-    margin = np.stack([fld.sample(line[i], choices[i].slot) for i in range(P)])
+    slots = np.array([c.slot for c in choices])
+    margin = np.empty((P, N))
+    for c in np.unique(slots):
+        margin[slots == c] = fld.sample(line[slots == c], int(c))
     Lx = L_x_star(af)
     centre = hexacopter_centre(af)
     d_n = af.brush.d_n_m
+    specs = []
     for i, (panel, ch) in enumerate(zip(panels, choices)):
         if not inside[i].all():
             j = int(np.argmin(inside[i]))
@@ -588,65 +596,82 @@ def _plan_feasible(mission, fld, panels, choices, result, where) -> None:
                 f"IK configuration {IK_LABELS[cfg[i]]} jumps {math.degrees(step[i]):.0f}° "
                 "between set-points along the stroke"))
             continue
-        result[where[i]] = _assemble(mission, panel, ch, t[i], qa[i], d_c[i], shift_dyn[i],
-                                     float(psi_err[i].max()), float(margin[i].min()),
-                                     line[i], centre, d_n, Lx, IK_LABELS[cfg[i]])
+        specs.append((i, _layout(mission, panel, ch, line[i], centre, d_n)))
+    # one geodetic conversion for every hover point of the chunk
+    if specs:
+        allned = np.concatenate([sp["hov_ned"] for _, sp in specs])
+        lat, lon, alt = ned_to_geodetic(allned, mission.origin)
+        lla = np.stack([lat, lon, alt], axis=-1).tolist()
+        k0 = 0
+        for i, sp in specs:
+            n_s = len(sp["hov_ned"])
+            result[where[i]] = _assemble(panels[i], choices[i], sp, lla[k0:k0 + n_s], t[i], qa[i],
+                                         d_c[i], shift_dyn[i], float(psi_err[i].max()),
+                                         float(margin[i].min()), line[i], Lx,
+                                         IK_LABELS[cfg[i]], mission.cleaning)
+            k0 += n_s
 
 
-def _assemble(mission, panel, ch, t, qa, d_c, shift, tilt_err, margin, line, centre, d_n, Lx,
-              label) -> PanelPlan:
+def _layout(mission, panel, ch, line, centre, d_n) -> dict:
+    """Stroke order, hover points (NED) and brush paths in F_S of one panel (vectorised)."""
     cl = mission.cleaning
     K, ell = ch.K, ch.ell
     xs = stroke_x(panel.width_m, cl.brush_width_m)
     ca, sa = math.cos(panel.tilt_rad), math.sin(panel.tilt_rad)
     u_seg0 = d_n / 2
     dp0 = hover_offsets_from_brush(line[0], u_seg0, panel.tilt_rad, centre)   # (Δp_y, Δp_z)
-    axes = panel_axes_ned(panel.azimuth_rad)
+    # serpentine across the width, segment after segment up the slope; each stroke line is
+    # brushed `passes` times; directions alternate over the whole panel (odd up, even down)
+    seg = np.repeat(np.arange(K), len(xs) * cl.passes)
+    xo = np.concatenate([(xs if k % 2 == 0 else xs[::-1]) for k in range(K)])
+    x = np.repeat(xo, cl.passes)
+    is_up = np.arange(len(x)) % 2 == 0
+    shift = seg * ell
+    hov_S = np.stack([x, dp0[0] + shift * ca, dp0[1] + shift * sa], axis=-1)
+    hov_ned = panel.corner_ned_m + hov_S @ panel_axes_ned(panel.azimuth_rad)
+    s = np.linspace(0.0, 1.0, N_SAMPLES)
+    # brush y_S along the up and the down strokes of each segment (shared by its strokes)
+    y_up = (u_seg0 + np.arange(K)[:, None] * ell + s * ell) * ca
+    return {"seg": seg, "x": x, "is_up": is_up, "hov_ned": hov_ned, "y_up": y_up,
+            "y_down": y_up[:, ::-1], "dp0": dp0, "u0": u_seg0, "ca": ca, "sa": sa}
+
+
+def _assemble(panel, ch, sp, lla, t, qa, d_c, shift, tilt_err, margin, line, Lx, label,
+              cl: Cleaning) -> PanelPlan:
+    K, ell = ch.K, ch.ell
+    ca, sa, dp0 = sp["ca"], sp["sa"], sp["dp0"]
     yaw = float(yaw_over_panel(panel.azimuth_rad))
-    s = np.linspace(0.0, 1.0, len(t))
-    # arrays shared by every up stroke; down strokes are their time reverse
     T = float(t[-1])
+    # arrays shared by every up stroke; down strokes are their time reverse
     up = (t, qa, d_c, shift)
     down = (T - t[::-1], qa[::-1], d_c[::-1], shift[::-1])
-    stroke_specs = []   # (segment, x, up?)
-    count = 0
-    for k in range(K):
-        order = xs if k % 2 == 0 else xs[::-1]
-        for x in order:
-            for _ in range(cl.passes):
-                stroke_specs.append((k, float(x), count % 2 == 0))
-                count += 1
-    seg_shift = np.arange(K) * ell
-    hov_S = np.array([[x, dp0[0] + seg_shift[k] * ca, dp0[1] + seg_shift[k] * sa]
-                      for k, x, _ in stroke_specs])
-    hov_ned = panel.corner_ned_m + hov_S @ axes
-    lat, lon, alt = ned_to_geodetic(hov_ned, mission.origin)
     segs = []
     for k in range(K):
-        u_a = u_seg0 + seg_shift[k]
+        u_a = sp["u0"] + k * ell
         segs.append(Segment(index=k, u_range_m=(float(u_a), float(u_a + ell)),
-                            hover_offset_m=(float(dp0[0] + seg_shift[k] * ca),
-                                            float(dp0[1] + seg_shift[k] * sa)),
-                            hover_ned_m=np.zeros(3), hover_lla=(0.0, 0.0, 0.0), yaw_rad=yaw))
-    for j, (k, x, is_up) in enumerate(stroke_specs):
-        u = u_seg0 + seg_shift[k] + (s if is_up else s[::-1]) * ell
-        tt, qq, dd, sh = up if is_up else down
-        st = Stroke(index=j, direction="up" if is_up else "down", x_S_m=x,
-                    hover_ned_m=hov_ned[j], hover_lla=(float(lat[j]), float(lon[j]),
-                                                       float(alt[j])),
-                    t=tt, q_a=qq, d_c=dd, brush_panel=np.stack([np.full_like(u, x), u * ca],
-                                                               axis=-1),
-                    cog_shift_m=sh, duration_s=T)
-        seg = segs[k]
-        if not seg.strokes:
-            seg.hover_ned_m, seg.hover_lla = st.hover_ned_m, st.hover_lla
-        seg.strokes.append(st)
+                            hover_offset_m=(float(dp0[0] + k * ell * ca),
+                                            float(dp0[1] + k * ell * sa)),
+                            hover_ned_m=sp["hov_ned"][0], hover_lla=(0.0, 0.0, 0.0),
+                            yaw_rad=yaw))
+    seg_of, xs, ups, hov = sp["seg"].tolist(), sp["x"].tolist(), sp["is_up"].tolist(), \
+        sp["hov_ned"]
+    y_up, y_down = sp["y_up"], sp["y_down"]
+    for j in range(len(xs)):
+        tt, qq, dd, sh = up if ups[j] else down
+        k = seg_of[j]
+        st = Stroke(index=j, direction="up" if ups[j] else "down", x_S_m=xs[j],
+                    hover_ned_m=hov[j], hover_lla=tuple(lla[j]), t=tt, q_a=qq, d_c=dd,
+                    y_S_m=y_up[k] if ups[j] else y_down[k], cog_shift_m=sh, duration_s=T)
+        sg = segs[seg_of[j]]
+        if not sg.strokes:
+            sg.hover_ned_m, sg.hover_lla = st.hover_ned_m, st.hover_lla
+        sg.strokes.append(st)
     # duration: strokes + sideways steps (+ settling) + moves up the slope between segments
-    dur = T * len(stroke_specs)
-    for a, b in itertools.pairwise(stroke_specs):
-        if a[1] != b[1] or a[0] != b[0]:
-            dist = abs(a[1] - b[1]) + (ell if a[0] != b[0] else 0.0)
-            dur += dist / cl.lateral_speed_m_s + SETTLE_S
+    x = sp["x"]
+    seg = sp["seg"]
+    moved = (np.diff(x) != 0) | (np.diff(seg) != 0)
+    dist = np.abs(np.diff(x)) + np.where(np.diff(seg) != 0, ell, 0.0)
+    dur = T * len(x) + float(np.sum(np.where(moved, dist / cl.lateral_speed_m_s + SETTLE_S, 0)))
     return PanelPlan(id=panel.id, feasible=True, segments=segs, duration_s=dur,
                      max_cog_shift_pct=float(np.abs(shift).max() / Lx * 100),
                      margin_mm=margin * 1000, max_tilt_error_deg=math.degrees(tilt_err),
