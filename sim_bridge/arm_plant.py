@@ -265,6 +265,8 @@ class ArmPlant:
         self._kin_next = 0.0
         self._hc = tuple(float(v) for v in hexacopter_centre(af))  # p_B^M in F_M
         self._m_T = af.m_T
+        ipb = getattr(af.slider, "I_p_body_kgm2", None)
+        self._I_p_body = af.slider.I_p_kgm2 if ipb is None else ipb
         self._k_c = af.brush.contact_stiffness_n_m
         self._c_c = float(contact_damping_ns_m)
         self._mu_c = af.brush.contact_friction
@@ -428,6 +430,9 @@ class ArmPlant:
             pcx = sum(mi * rp[0] for mi, rp in zip(m, self._r_prev)) / M
             pcz = sum(mi * rp[1] for mi, rp in zip(m, self._r_prev)) / M
             h -= M * (rcz * (rcx - pcx) / dtk - rcx * (rcz - pcz) / dtk)
+            # the pulley and motor rotor spinning about the body's y axis: the I_py/r_p term of
+            # (22), with the sign (22) gives it next to −m_c (p_c)_z
+            h += self._I_p_body * self.slider.v / self.slider.r_p
             if self._h_prev is not None:
                 self.reaction_torque_y = -(h - self._h_prev) / dtk
             self._h_prev = h

@@ -235,7 +235,8 @@ class World:
                 now = loop.time() - t0
                 if quiet is not None:
                     horizon = min(quiet() - t0, now + max_catchup_s)
-                    while (self.t + self.dt <= horizon - 0.5 * self.dt
+                    # a foreign event at time T sees the world stepped to T
+                    while (self.t + self.dt <= horizon + 1e-9
                            and (until is None or self.t < until - 1e-9)):
                         self.step()
                     now = max(now, self.t)
