@@ -52,3 +52,14 @@ def test_close_turns_off_releases_and_is_idempotent():
     assert pin.state == 0 and b.duty() == 0.0 and pin.function == "input"
     with pytest.raises(HardwareError, match="after close"):
         b.set_duty(0.5)
+
+
+def test_relay_is_switched_off_before_the_pin_is_released():
+    f = mock_factory()
+    b = PiBrush(BrushConfig(mode="relay", pin=25), pin_factory=f)
+    b.set_duty(1.0)
+    pin = f.pin(25)
+    assert pin.state == 1
+    b.close()
+    # a released mock pin keeps its level: only an explicit off() brings it low
+    assert pin.state == 0 and pin.function == "input"
