@@ -143,6 +143,7 @@ class LinkStats:
     dropped_rx: int = 0         # messages lost to an injected link loss, inbound
     dropped_tx: int = 0         # messages lost to an injected link loss, outbound
     commands: dict[int, int] = field(default_factory=dict)  # command id -> count
+    by_type: dict[str, int] = field(default_factory=dict)   # message name -> count
 
 
 class Channel:
@@ -352,6 +353,7 @@ class SimAutopilot:
             self.stats.unknown += 1
             return
         self.stats.packets += 1
+        self.stats.by_type[mtype] = self.stats.by_type.get(mtype, 0) + 1
         handler = self._handlers().get(mtype)
         if handler is None:
             self.stats.unhandled += 1
