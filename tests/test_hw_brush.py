@@ -55,11 +55,12 @@ def test_close_turns_off_releases_and_is_idempotent():
 
 
 def test_relay_is_switched_off_before_the_pin_is_released():
-    f = mock_factory()
+    from gpiozero.pins.mock import MockFactory
+
+    f = MockFactory()  # plain pins: a released one keeps its level (a PWM mock pin drops to 0)
     b = PiBrush(BrushConfig(mode="relay", pin=25), pin_factory=f)
     b.set_duty(1.0)
     pin = f.pin(25)
     assert pin.state == 1
     b.close()
-    # a released mock pin keeps its level: only an explicit off() brings it low
     assert pin.state == 0 and pin.function == "input"
