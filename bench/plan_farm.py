@@ -24,8 +24,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from mission.loader import mission_from_dict  # noqa: E402
-from mission.planner import plan_mission, workspace_field  # noqa: E402
+from mission.loader import mission_from_dict
+from mission.planner import plan_mission, workspace_field
 
 
 def farm(n: int, seed: int = 0) -> dict:

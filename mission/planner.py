@@ -583,11 +583,15 @@ def _plan_feasible(mission, fld, panels, choices, result, where) -> None:
     for i, (panel, ch) in enumerate(zip(panels, choices)):
         if not inside[i].all():
             j = int(np.argmin(inside[i]))
-            why = ("IK has no solution on the kept configuration" if not okk[i, j] else
-                   "; ".join(n for n, m in (("servo range A1", masks.A1), ("link clearance A2",
-                             masks.A2), ("CoG bound A3", masks.A3),
-                             ("high-torque region", masks.high_torque))
-                             if (not m[i, j]) ^ (n == "high-torque region")))
+            if not okk[i, j]:
+                why = "IK has no solution on the kept configuration"
+            else:
+                failed = [name for name, bad in (
+                    ("servo range A1", not masks.A1[i, j]),
+                    ("link clearance A2", not masks.A2[i, j]),
+                    ("CoG bound A3", not masks.A3[i, j]),
+                    ("high-torque region", masks.high_torque[i, j])) if bad]
+                why = "; ".join(failed)
             result[where[i]] = PanelPlan(id=panel.id, feasible=False, reason=(
                 f"planned stroke leaves W_c at {s[j] * ch.ell * 1000:.0f} mm along it ({why})"))
             continue

@@ -100,9 +100,11 @@ class CleaningSpec(_Spec):
         default="max", description="brush speed along a stroke, or 'max' = fastest the slider, "
         "servos and CoG bound allow")
     hover_offset_y_m: float | Literal["auto"] = Field(
-        default="auto", description="Δp_y of (19) in the panel frame (horizontal, up-slope)")
+        default="auto", description="Δp_y of (19) in the panel frame (horizontal, up-slope), "
+        "m, for the first segment (later segments shift up the slope with it)")
     hover_offset_z_m: float | Literal["auto"] = Field(
-        default="auto", description="Δp_z of (19): hover height above the panel corner")
+        default="auto", description="Δp_z of (19): hover height above the panel corner, m (first "
+        "segment)")
     transit_alt_m: Pos = Field(default=10.0, description="transit height above the origin, m")
     cog_bounds_mm: tuple[float, float] | None = Field(
         default=None, description="(ε_l, ε_u) of A3 in mm; default the airframe's")

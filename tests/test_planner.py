@@ -202,6 +202,11 @@ def test_fixed_hover_offsets_are_used_or_refused():
     assert fixed.segments[0].hover_offset_m == pytest.approx((round(dy, 3), round(dz, 3)),
                                                             abs=1e-9)
     assert fixed.margin_mm <= auto.margin_mm + 1.0         # auto maximises the margin
+    # auto is a maximum: nudging the hover point in any direction does not increase the margin
+    for ey, ez in ((0.01, 0), (-0.01, 0), (0, 0.01), (0, -0.01)):
+        nb = plan_mission(mission([panel()], hover_offset_y_m=dy + ey,
+                                  hover_offset_z_m=dz + ez)).panels[0]
+        assert not nb.feasible or nb.margin_mm <= auto.margin_mm + 1.0
     bad = plan_mission(mission([panel()], hover_offset_y_m=2.0, hover_offset_z_m=2.0)).panels[0]
     assert not bad.feasible and "hover offsets" in bad.reason
 
