@@ -707,3 +707,70 @@ def test_parse_endpoint_errors_name_the_url():
         with pytest.raises(ValueError, match=why) as ei:
             parse_endpoint(bad)
         assert bad in str(ei.value)
+
+
+# ---------------------------------------------------------------------------------------------
+# the `panelsweep sim` command, as a user runs it (its own process, scaled real time)
+def _cli(*args: str, timeout: float = 60.0):
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-m", "companion", "sim", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_cli_sim_serves_a_mission_world_to_a_pymavlink_client(tmp_path):
+    import time
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parent.parent / "examples" / "rooftop-3.yaml"
+    s = __import__("socket").socket(__import__("socket").AF_INET, __import__("socket").SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    proc = _cli("--world", str(example), "--speedup", "5", "--duration", "12", "--listen",
+                f"udpin:127.0.0.1:{port}", "--param", "SR0_POSITION=2")
+    try:
+        cl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                        source_component=190)
+        hb = None
+        t_end = time.monotonic() + 20
+        while hb is None and time.monotonic() < t_end:
+            cl.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            hb = cl.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        assert hb is not None and hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
+        # --param SR0_POSITION=2 streams GLOBAL_POSITION_INT on the first link; the world's
+        # origin is the mission's (rooftop-3: 24.4539 N, 54.3773 E, 12 m)
+        gpi = None
+        while time.monotonic() < t_end:
+            gpi = cl.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.5)
+            if gpi is not None and gpi.lat != 0:
+                break
+        assert gpi is not None and gpi.lat == pytest.approx(24.4539e7, abs=30)
+        assert gpi.lon == pytest.approx(54.3773e7, abs=30)
+        assert gpi.alt == pytest.approx(12000, abs=200)
+        cl.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+        ack = cl.recv_match(type="COMMAND_ACK", blocking=True, timeout=2)
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+        cl.close()
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, err
+        assert "done:" in err and "malformed" in err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+def test_cli_sim_bad_input_is_one_line_and_exit_2(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\norigin: {lat: 999, lon: 0, alt_m: 0}\nairframe: f550\npanels: []\n")
+    for args, needle in (((("--world", str(bad))), "bad.yaml"),
+                         (("--listen", "serial:/dev/ttyS0"), "serial:/dev/ttyS0"),
+                         (("--speedup", "0"), "--speedup"),
+                         (("--param", "NOT_A_PARAM=1", "--duration", "1",
+                           "--listen", "udpin:127.0.0.1:0"), "NOT_A_PARAM")):
+        proc = _cli(*args)
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 2, (args, err)
+        assert needle in err and "Traceback" not in err, err
