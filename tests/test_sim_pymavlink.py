@@ -711,7 +711,7 @@ def test_parse_endpoint_errors_name_the_url():
 
 # ---------------------------------------------------------------------------------------------
 # the `panelsweep sim` command, as a user runs it (its own process, scaled real time)
-def _cli(*args: str, timeout: float = 60.0):
+def _cli(*args: str):
     import subprocess
     import sys
 
@@ -753,7 +753,7 @@ def test_cli_sim_serves_a_mission_world_to_a_pymavlink_client(tmp_path):
         ack = cl.recv_match(type="COMMAND_ACK", blocking=True, timeout=2)
         assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
         cl.close()
-        out, err = proc.communicate(timeout=30)
+        _out, err = proc.communicate(timeout=30)
         assert proc.returncode == 0, err
         assert "done:" in err and "malformed" in err
     finally:
@@ -771,6 +771,6 @@ def test_cli_sim_bad_input_is_one_line_and_exit_2(tmp_path):
                          (("--param", "NOT_A_PARAM=1", "--duration", "1",
                            "--listen", "udpin:127.0.0.1:0"), "NOT_A_PARAM")):
         proc = _cli(*args)
-        out, err = proc.communicate(timeout=60)
+        _out, err = proc.communicate(timeout=60)
         assert proc.returncode == 2, (args, err)
         assert needle in err and "Traceback" not in err, err
