@@ -19,7 +19,7 @@ cleaning:
   hover_offset_z_m: auto  # Δp_z of eq 19 (height above the panel corner), or metres
   transit_alt_m: 8.0      # flight height between panels, metres above the origin
   cog_bounds_mm: [-20, 20]  # ε_l, ε_u of A3 (section III-B); default: the airframe's
-  max_brush_tilt_deg: 25  # largest angle the brush may make with the panel along a stroke
+  max_brush_tilt_deg: 15  # largest angle the brush may make with the panel along a stroke
 
 panels:
   # corner = the panel's bottom-left corner (seen from the front), here in metres from the origin

@@ -16,7 +16,7 @@ cleaning:
   hover_offset_y_m: auto
   hover_offset_z_m: auto
   transit_alt_m: 6.0          # metres above the origin, well above the rack
-  max_brush_tilt_deg: 25
+  max_brush_tilt_deg: 15
 
 # Panels in east/north/up metres from the origin: the bottom-left corner of each module.
 # Flow style ({...}) keeps one panel per line.

@@ -90,7 +90,7 @@ class Cleaning:
     hover_offset_z_m: float | None = None
     transit_alt_m: float = 10.0
     cog_bounds_m: tuple[float, float] = (-0.02, 0.02)
-    max_brush_tilt_rad: float = math.radians(25.0)
+    max_brush_tilt_rad: float = math.radians(15.0)
     min_margin_m: float = 0.008
     slider_speed_fraction: float = 0.8
     slider_lag_s: float = 0.3

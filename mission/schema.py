@@ -109,7 +109,7 @@ class CleaningSpec(_Spec):
     cog_bounds_mm: tuple[float, float] | None = Field(
         default=None, description="(ε_l, ε_u) of A3 in mm; default the airframe's")
     max_brush_tilt_deg: Annotated[float, Field(gt=0, le=45)] = Field(
-        default=25.0, description="largest angle between brush and panel slope along a stroke")
+        default=15.0, description="largest angle between brush and panel slope along a stroke")
     min_margin_mm: Annotated[float, Field(ge=0, le=100)] = Field(
         default=8.0, description="smallest distance every brush point keeps from W_c's boundary")
     slider_speed_fraction: Annotated[float, Field(gt=0, le=1)] = Field(
