@@ -3,9 +3,10 @@
 - Joint servos: each link angle follows its command through the servo's own position loop (first
   order, ``servo_tau_s``) at most at the servo's speed (airframe ``servo.max_speed_deg_s``),
   inside the joint range A1; a stalled servo holds its angle.
-- The five-bar's geometry comes from engineer A's model: ``mission.cog.component_cogs`` (eq 1)
-  for every component's CoG and ``mission.kinematics.forward_kinematics`` (eqs 5-8) for the brush
-  point. They are evaluated at ``kinematics_hz`` while the joints move (cached when they do not).
+- The five-bar's geometry comes from engineer A's model: ``mission.cog.component_cogs`` (eq 1,
+  with the forward kinematics (5)-(8) inside) for every component's CoG, and the brush point from
+  those CoGs. It is evaluated at ``kinematics_hz`` while the joints move (cached when they do
+  not); between samples the brush point moves on with its last velocity (first-order hold).
   The payload CoG p̄_BM^B (eq 1) and its inertia go to the vehicle; the change of the payload's
   angular momentum relative to the body is the five-bar's (and counterweight's) reaction torque on
   the body (the Q1, Q2 terms of (22)).
@@ -41,7 +42,7 @@ from scipy.linalg import expm
 
 from mission.airframe import Airframe
 from mission.cog import component_cogs, hexacopter_centre
-from mission.kinematics import forward_kinematics, servo_to_link
+from mission.kinematics import servo_to_link
 
 __all__ = [
     "INITIAL_SERVO_DEG",
@@ -245,7 +246,7 @@ class ArmPlant:
 
     def __init__(self, af: Airframe, *, vehicle: Any = None, panels: Sequence[Any] = (),
                  q_a0: Sequence[float] | None = None, d_c0: float | None = None,
-                 kinematics_hz: float = 100.0, servo_tau_s: float = 0.03,
+                 kinematics_hz: float = 50.0, servo_tau_s: float = 0.03,
                  contact_damping_ns_m: float = 5.0, record_spacing_m: float = 0.002) -> None:
         if not kinematics_hz > 0:
             raise ValueError(f"kinematics_hz must be > 0, got {kinematics_hz!r}")
@@ -264,6 +265,7 @@ class ArmPlant:
         self._kin_period = 1.0 / kinematics_hz
         self._kin_next = 0.0
         self._hc = tuple(float(v) for v in hexacopter_centre(af))  # p_B^M in F_M
+        self._j2 = tuple(float(v) for v in af.joint_positions[1])
         self._m_T = af.m_T
         ipb = getattr(af.slider, "I_p_body_kgm2", None)
         self._I_p_body = af.slider.I_p_kgm2 if ipb is None else ipb
@@ -384,16 +386,14 @@ class ArmPlant:
         if self._q_kin is None or abs(q[0] - self._q_kin[0]) > 1e-9 or \
                 abs(q[1] - self._q_kin[1]) > 1e-9:
             qa = np.array(q)
-            fk = forward_kinematics(self.af, qa)
-            if bool(fk.ok) or self._q_kin is None:
-                masses, pos, names = component_cogs(self.af, qa, self.slider.d)
+            masses, pos, names = component_cogs(self.af, qa, self.slider.d)
+            if bool(np.all(np.isfinite(pos))) or self._q_kin is None:
                 self._masses = tuple(float(m) for m in masses)
                 self._comp = [(float(p[0]), float(p[1])) for p in pos]
                 self._cw_index = names.index("counterweight")
                 self._d_kin = self.slider.d
                 self._q_kin = q
-                self.brush_M = (float(fk.brush[0]), float(fk.brush[1]))
-                self.psi_n = float(fk.psi_n)
+                self.brush_M, self.psi_n = self._brush_from_cogs(names)
         # counterweight moves along −x of F_M as d_c grows (eq 1), between FK evaluations too
         cw = self._comp[self._cw_index]
         shift = self.slider.d - self._d_kin
@@ -442,6 +442,18 @@ class ArmPlant:
         if self.vehicle is not None:
             self.vehicle.set_payload(self.cog_body, (Ixx, Ixx + Izz, Izz, Ixz))
             self.vehicle.set_payload_reaction((0.0, self.reaction_torque_y, 0.0))
+
+    def _brush_from_cogs(self, names: tuple[str, ...]) -> tuple[tuple[float, float], float]:
+        """Brush point p_n and ψ_n from A's component CoGs (eq 1 as mission.cog defines them:
+        p̄_2 = J2 + L2/2 e2, p̄_4 = elbow2 + L4/2 e4, p̄_n = tip + d_n/2 e_ψ), so one call of
+        ``component_cogs`` per sample gives both the CoGs and the brush (no second FK)."""
+        c = dict(zip(names, self._comp))
+        j2 = self._j2
+        elbow2 = (2 * c["link2"][0] - j2[0], 2 * c["link2"][1] - j2[1])
+        tip = (2 * c["link4"][0] - elbow2[0], 2 * c["link4"][1] - elbow2[1])
+        bc = c["brush"]
+        brush = (2 * bc[0] - tip[0], 2 * bc[1] - tip[1])
+        return brush, math.atan2(brush[1] - bc[1], brush[0] - bc[0])
 
     def _contact(self, t: float, bw: tuple[float, float, float],
                  vel: tuple[float, float, float], b_body: tuple[float, float, float]) -> None:

@@ -152,8 +152,9 @@ class Wind:
     """Wind velocity (m/s, NED): a mean, first-order Gauss-Markov turbulence and timed gusts.
 
     Turbulence per axis: dw = −w/τ dt + σ √(2/τ) dW (std σ = ``turbulence_m_s``, τ =
-    ``tau_s``), seeded. Gusts: ``add_gust(vel_ned, t_start, duration)`` adds a constant
-    velocity for the interval [t_start, t_start + duration).
+    ``tau_s``; vertical half as strong), seeded, updated at ``UPDATE_HZ``. Gusts:
+    ``add_gust(vel_ned, t_start, duration)`` adds a constant velocity for the interval
+    [t_start, t_start + duration).
     """
 
     def __init__(self, mean_ned: Sequence[float] = (0.0, 0.0, 0.0), turbulence_m_s: float = 0.0,
@@ -165,6 +166,8 @@ class Wind:
         self.tau = float(tau_s)
         self._rng = random.Random(seed)
         self._turb = [0.0, 0.0, 0.0]
+        self._t_last = 0.0
+        self._next = 0.0
         self._gusts: list[tuple[float, float, tuple[float, float, float]]] = []
         self.current = self.mean
 
@@ -175,17 +178,26 @@ class Wind:
             raise ValueError(f"gust vel_ned must have 3 components, got {vel_ned!r}")
         self._gusts.append((t_start, t_start + duration_s, v))  # type: ignore[arg-type]
 
+    UPDATE_HZ = 50.0
+    """Rate of the turbulence update (exact Gauss-Markov discretisation over the interval)."""
+
     def step(self, t: float, dt: float) -> tuple[float, float, float]:
         """Advance to time t (s) by dt (s); returns the wind velocity (m/s, NED)."""
+        if not self._gusts and (self.sigma <= 0 or t < self._next):
+            return self.current
         wn, we, wd = self.mean
+        tb = self._turb
         if self.sigma > 0:
-            a = dt / self.tau
-            s = self.sigma * math.sqrt(2 * a)
-            g = self._rng.gauss
-            tb = self._turb
-            tb[0] += -a * tb[0] + s * g(0.0, 1.0)
-            tb[1] += -a * tb[1] + s * g(0.0, 1.0)
-            tb[2] += -a * tb[2] + 0.5 * s * g(0.0, 1.0)
+            if t >= self._next:
+                h = t - self._t_last
+                self._t_last = t
+                self._next = t + 1.0 / self.UPDATE_HZ
+                phi = math.exp(-h / self.tau)
+                s = self.sigma * math.sqrt(max(1.0 - phi * phi, 0.0))
+                g = self._rng.gauss
+                tb[0] = tb[0] * phi + s * g(0.0, 1.0)
+                tb[1] = tb[1] * phi + s * g(0.0, 1.0)
+                tb[2] = tb[2] * phi + 0.5 * s * g(0.0, 1.0)
             wn += tb[0]
             we += tb[1]
             wd += tb[2]
@@ -270,6 +282,8 @@ class Hexacopter:
         self._kyaw = tuple(float(v) for v in A[3])     # yaw moment per N of thrust (m)
         P = np.linalg.pinv(A)                          # (6, 4) minimum-norm allocation
         self._mix = tuple(tuple(float(v) for v in row) for row in P)
+        self._mix_rp = tuple((row[1], row[2]) for row in self._mix)
+        self._mix_y = tuple(row[3] for row in self._mix)
         # torque authority (N·m) for the rate integrator limits
         self._tau_max_rp = self.f_max * sum(abs(v) for v in self._rx) / 2
         self._tau_max_y = self.f_max * sum(abs(v) for v in self._kyaw) / 2
@@ -364,10 +378,8 @@ class Hexacopter:
         Ixz = -mh * hx * hz + Ixz_p - mp * px * pz
         Ixy = -mh * hx * hy - mp * px * py
         Iyz = -mh * hy * hz - mp * py * pz
-        J = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
-        Ji = np.linalg.inv(J)
-        self._J = tuple(float(v) for v in J.ravel())
-        self._Ji = tuple(float(v) for v in Ji.ravel())
+        self._J = (Ixx, Ixy, Ixz, Ixy, Iyy, Iyz, Ixz, Iyz, Izz)
+        self._Ji = _inv_sym3(Ixx, Ixy, Ixz, Iyy, Iyz, Izz)
         if not hasattr(self, "_J_ctrl"):
             # the controller's fixed nominal inertia (what the tuning was done with)
             self._J_ctrl = (Ixx, Iyy, Izz)
@@ -564,81 +576,103 @@ class Hexacopter:
         self._climb = vd[2] <= -0.1
 
     def _inner(self, dt: float) -> None:
+        """Attitude P -> rate PID -> mixer, every physics step (unrolled scalar code: this and
+        the rigid body are most of the plant's cost)."""
         g = self.gains
         roll_t, pitch_t, yaw_t = self.att_target
-        az_up = self._az_up
-        iv = self._i_vel
         R = self._R
+        r8 = R[6]
         roll = math.atan2(R[7], R[8])
-        pitch = -math.asin(max(-1.0, min(1.0, R[6])))
+        pitch = -math.asin(-1.0 if r8 < -1.0 else (1.0 if r8 > 1.0 else r8))
         yaw = math.atan2(R[3], R[0])
-        tilt_c = max(math.cos(roll) * math.cos(pitch), 0.5)
-        thrust = self.mass * az_up / tilt_c
-        if self._on_ground and not self._climb:
-            # not asked to climb: motors at spin-arm idle, the vehicle stays on its skids
-            thrust = 0.1 * self.mass * G
-        # ---- attitude -> body rates ----
-        er = roll_t - roll
-        ep = pitch_t - pitch
-        ey_ = (yaw_t - yaw + math.pi) % (2 * math.pi) - math.pi
-        dphi = g.ang_rp_p * er
-        dth = g.ang_rp_p * ep
-        dpsi = min(max(g.ang_y_p * ey_, -g.rate_max_y), g.rate_max_y)
         sphi, cphi = math.sin(roll), math.cos(roll)
         sth, cth = math.sin(pitch), math.cos(pitch)
+        tilt_c = cphi * cth
+        if tilt_c < 0.5:
+            tilt_c = 0.5
+        on_ground = self._on_ground
+        if on_ground and not self._climb:
+            # not asked to climb: motors at spin-arm idle, the vehicle stays on its skids
+            thrust = 0.1 * self.mass * G
+        else:
+            thrust = self.mass * self._az_up / tilt_c
+        # ---- attitude -> body rates (Euler-rate to body-rate map) ----
+        kap = g.ang_rp_p
+        dphi = kap * (roll_t - roll)
+        dth = kap * (pitch_t - pitch)
+        ey = (yaw_t - yaw + math.pi) % (2 * math.pi) - math.pi
+        rmy = g.rate_max_y
+        dpsi = g.ang_y_p * ey
+        dpsi = -rmy if dpsi < -rmy else (rmy if dpsi > rmy else dpsi)
         rmax = g.rate_max_rp
-        w_t = (min(max(dphi - sth * dpsi, -rmax), rmax),
-               min(max(cphi * dth + sphi * cth * dpsi, -rmax), rmax),
-               -sphi * dth + cphi * cth * dpsi)
+        wt0 = dphi - sth * dpsi
+        wt0 = -rmax if wt0 < -rmax else (rmax if wt0 > rmax else wt0)
+        wt1 = cphi * dth + sphi * cth * dpsi
+        wt1 = -rmax if wt1 < -rmax else (rmax if wt1 > rmax else wt1)
+        wt2 = -sphi * dth + cphi * cth * dpsi
         # ---- rate PID -> torques (nominal inertia) ----
         w = self._w
         ir = self._i_rate
         prev = self._rate_err_prev
-        tau = [0.0, 0.0, 0.0]
-        for k in range(3):
-            e = w_t[k] - w[k]
-            if k < 2:
-                kp, ki, kd = g.rate_rp_p, g.rate_rp_i, g.rate_rp_d
-                lim = g.rate_imax * self._tau_max_rp / self._J_ctrl[k]
-            else:
-                kp, ki, kd = g.rate_y_p, g.rate_y_i, 0.0
-                lim = g.rate_imax * self._tau_max_y / self._J_ctrl[k]
-            if g.rate_integrators and not self._on_ground:
-                ir[k] = min(max(ir[k] + ki * e * dt, -lim), lim)
-            alpha = kp * e + ir[k] + kd * (e - prev[k]) / dt
-            prev[k] = e
-            tau[k] = self._J_ctrl[k] * alpha
-        if self._on_ground:
+        Jc = self._J_ctrl
+        e0, e1, e2 = wt0 - w[0], wt1 - w[1], wt2 - w[2]
+        if g.rate_integrators and not on_ground:
+            l0 = g.rate_imax * self._tau_max_rp / Jc[0]
+            l1 = g.rate_imax * self._tau_max_rp / Jc[1]
+            l2 = g.rate_imax * self._tau_max_y / Jc[2]
+            a = ir[0] + g.rate_rp_i * e0 * dt
+            ir[0] = -l0 if a < -l0 else (l0 if a > l0 else a)
+            a = ir[1] + g.rate_rp_i * e1 * dt
+            ir[1] = -l1 if a < -l1 else (l1 if a > l1 else a)
+            a = ir[2] + g.rate_y_i * e2 * dt
+            ir[2] = -l2 if a < -l2 else (l2 if a > l2 else a)
+        kp, kd = g.rate_rp_p, g.rate_rp_d / dt
+        t0 = Jc[0] * (kp * e0 + ir[0] + kd * (e0 - prev[0]))
+        t1 = Jc[1] * (kp * e1 + ir[1] + kd * (e1 - prev[1]))
+        t2 = Jc[2] * (g.rate_y_p * e2 + ir[2])
+        prev[0], prev[1], prev[2] = e0, e1, e2
+        if on_ground:
             # ArduCopter's land detector relaxes the loops on the ground
-            for k in range(3):
-                ir[k] = 0.0
+            ir[0] = ir[1] = ir[2] = 0.0
             if thrust < self.mass * G:
+                iv = self._i_vel
                 iv[0] = iv[1] = 0.0
-                iv[2] = min(iv[2], 0.0)
-        self._mix_out(thrust, tau)
+                if iv[2] > 0.0:
+                    iv[2] = 0.0
+        self._mix_out(thrust, (t0, t1, t2))
 
     def _mix_out(self, thrust: float, tau: Sequence[float]) -> None:
         """AP_MotorsMatrix-style allocation: roll/pitch first, then throttle, then yaw."""
         fmax = self.f_max
-        mix = self._mix
-        rp = [mix[i][1] * tau[0] + mix[i][2] * tau[1] for i in range(6)]
-        yw = [mix[i][3] * tau[2] for i in range(6)]
+        tx, ty, tz = tau
+        rp = [m1 * tx + m2 * ty for m1, m2 in self._mix_rp]
+        yw = [m3 * tz for m3 in self._mix_y]
         lo, hi = min(rp), max(rp)
         span = hi - lo
         if span > fmax:
             s = fmax / span
             rp = [v * s for v in rp]
             lo, hi = lo * s, hi * s
-        base = min(max(thrust / 6.0, -lo), fmax - hi)
+        base = thrust / 6.0
+        if base < -lo:
+            base = -lo
+        if base > fmax - hi:
+            base = fmax - hi
         sy = 1.0
         for i in range(6):
-            room = fmax - base - rp[i] if yw[i] > 0 else base + rp[i]
-            need = abs(yw[i])
-            if need > 1e-12 and room < need:
-                sy = min(sy, max(room, 0.0) / need)
+            y = yw[i]
+            if y > 1e-12:
+                room = fmax - base - rp[i]
+                if room < y:
+                    sy = min(sy, room / y if room > 0 else 0.0)
+            elif y < -1e-12:
+                room = base + rp[i]
+                if room < -y:
+                    sy = min(sy, room / -y if room > 0 else 0.0)
         fc = self._f_cmd
         for i in range(6):
-            fc[i] = min(max(base + rp[i] + sy * yw[i], 0.0), fmax)
+            v = base + rp[i] + sy * yw[i]
+            fc[i] = 0.0 if v < 0.0 else (fmax if v > fmax else v)
 
     # ---- rigid body ------------------------------------------------------------------------
     def _body_pos(self) -> tuple[float, float, float]:
@@ -840,3 +874,18 @@ def _orthonormalise(R: Sequence[float]) -> list[float]:
     y = [v / n for v in y]
     z = [x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]]
     return [x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2]]
+
+
+def _inv_sym3(a: float, b: float, c: float, d: float, e: float, f: float) -> tuple[float, ...]:
+    """Inverse of the symmetric 3×3 [[a, b, c], [b, d, e], [c, e, f]] (row-major 9-tuple)."""
+    A = d * f - e * e
+    B = c * e - b * f
+    C = b * e - c * d
+    det = a * A + b * B + c * C
+    if det <= 0:
+        raise ValueError(f"inertia matrix is not positive definite (det {det!r})")
+    D = a * f - c * c
+    E = b * c - a * e
+    F = a * d - b * b
+    k = 1.0 / det
+    return (A * k, B * k, C * k, B * k, D * k, E * k, C * k, E * k, F * k)

@@ -140,7 +140,7 @@ class World:
                  gps_error_m: float = 0.02, wind: Wind | Sequence[float] | None = None,
                  turbulence_m_s: float = 0.0, seed: int = 0, physics_hz: float = 400.0,
                  origin: Sequence[float] = DEFAULT_ORIGIN, ekf_delay_s: float = 3.0,
-                 kinematics_hz: float = 100.0, q_a0: Sequence[float] | None = None,
+                 kinematics_hz: float = 50.0, q_a0: Sequence[float] | None = None,
                  d_c0: float | None = None, battery_soc: float = 1.0) -> None:
         if not physics_hz > 0:
             raise ValueError(f"physics_hz must be > 0, got {physics_hz!r}")
