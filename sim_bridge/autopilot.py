@@ -498,8 +498,14 @@ class SimAutopilot:
         return bm
 
     def system_status(self) -> int:
-        """MAV_STATE: CRITICAL in failsafe, STANDBY on the ground, ACTIVE flying."""
-        if self.failsafe and self.armed:
+        """MAV_STATE. ArduCopter: CRITICAL while any failsafe is on, STANDBY while landed
+        (armed or not), else ACTIVE. PX4: CRITICAL in failsafe when armed, ACTIVE when armed,
+        STANDBY disarmed."""
+        if self.px4:
+            if not self.armed:
+                return M.MAV_STATE_STANDBY
+            return M.MAV_STATE_CRITICAL if self.failsafe else M.MAV_STATE_ACTIVE
+        if self.failsafe:
             return M.MAV_STATE_CRITICAL
         if not self.armed or self.landed:
             return M.MAV_STATE_STANDBY

@@ -99,6 +99,9 @@ def test_mavsdk_arducopter_telemetry_arm_takeoff_goto_land():
                 lat, lon, _ = ap.ned_to_global([8.0, 4.0, 0.0])
                 await act.goto_location(lat, lon, p.absolute_altitude_m, 0.0)
                 await _until(lambda: _near_truth(world, 8.0, 4.0, 0.3), 20, "goto target")
+                # Copter ignores DO_REPOSITION's yaw; WP_YAW_BEHAVIOR 2 faces the way it flew
+                yaw = math.degrees(world.vehicle.state.rpy[2])
+                assert yaw == pytest.approx(math.degrees(math.atan2(4.0, 8.0)), abs=3.0)
                 p = await tel.position()
                 assert p.latitude_deg == pytest.approx(lat, abs=5e-6)
                 assert p.relative_altitude_m == pytest.approx(4.0, abs=0.3)
@@ -141,6 +144,8 @@ def test_mavsdk_px4_takeoff_goto_offboard_land():
                 lat, lon, _ = ap.ned_to_global([-6.0, 5.0, 0.0])
                 await act.goto_location(lat, lon, p.absolute_altitude_m, 90.0)
                 await _until(lambda: _near_truth(world, -6.0, 5.0, 0.3), 20, "goto target")
+                # PX4 takes DO_REPOSITION's yaw (MAVSDK sends it in radians)
+                await _until(lambda: _yaw_near(world, 90.0, 3.0), 5, "goto yaw")
                 # offboard: one set-point, start (mode OFFBOARD), MAVSDK streams at 20 Hz
                 await off.set_position_ned(PositionNedYaw(2.0, -2.0, -4.0, 45.0))
                 await off.start()
@@ -186,6 +191,10 @@ async def _mode_is(tel: TelemetryAsync, mode: FlightMode) -> bool:
 
 async def _not(fn) -> bool:
     return not await fn()
+
+
+async def _yaw_near(world: World, deg: float, tol: float) -> bool:
+    return abs(math.degrees(world.vehicle.state.rpy[2]) - deg) < tol
 
 
 async def _near_truth(world: World, n: float, e: float, tol: float) -> bool:
