@@ -119,13 +119,18 @@ class Battery:
         self.cell_empty_v = b.cell_empty_v
         self.r_ohm = b.internal_resistance_ohm * b.cells
         self.soc = float(soc)
+        self._ocv_soc = math.nan
+        self._ocv = 0.0
         self.current_a = 0.0
         self.energy_j = 0.0
         self.voltage_v = self.open_circuit_v()
 
     def open_circuit_v(self) -> float:
-        """Pack open-circuit voltage (V)."""
-        return self.cells * lipo_ocv(self.soc, self.cell_empty_v, self.cell_full_v)
+        """Pack open-circuit voltage (V) (cached: the state of charge moves by ppm per step)."""
+        if not abs(self.soc - self._ocv_soc) <= 1e-5:  # (NaN at start: compute)
+            self._ocv_soc = self.soc
+            self._ocv = self.cells * lipo_ocv(self.soc, self.cell_empty_v, self.cell_full_v)
+        return self._ocv
 
     def set_soc(self, soc: float) -> None:
         """Set the state of charge (0..1), e.g. for a low-battery fault."""
@@ -291,6 +296,7 @@ class Hexacopter:
         # theory), P_hover = hover_power_w_per_kg · m
         self._pw_c = hx.hover_power_w_per_kg * self.mass / (6 * (self.mass * G / 6) ** 1.5)
         self.aux_power_w = 0.0
+        self._lag_dt = self._lag_a = 0.0
         self._t = 0.0
         self._armed = False
         self._target: PositionTarget | None = None
@@ -458,7 +464,9 @@ class Hexacopter:
             for i in range(6):
                 self._f_cmd[i] = 0.0
         # rotor lag (first order, exact for a constant command over the step)
-        a = 1.0 - math.exp(-dt / self.tau_motor)
+        if dt != self._lag_dt:
+            self._lag_dt, self._lag_a = dt, 1.0 - math.exp(-dt / self.tau_motor)
+        a = self._lag_a
         f = self._f
         fc = self._f_cmd
         for i in range(6):
