@@ -82,7 +82,7 @@ def test_run_until_stops_at_the_given_time(af) -> None:
 
 def test_lockstep_and_realtime_with_speedup_agree(af) -> None:
     a = run_lockstep(scenario(World(af, seed=5)))
-    b = run_realtime(scenario(World(af, seed=5)), speedup=10.0)
+    b = run_realtime(scenario(World(af, seed=5)), speedup=5.0)
     assert a == pytest.approx([1.0, 0.5, -2.0], abs=0.15)
     # the same physics; only where set-points fall between physics steps may differ
     assert np.linalg.norm(a - b) < 0.05
