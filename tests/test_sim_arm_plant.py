@@ -298,3 +298,22 @@ def test_plant_coverage_needs_the_brush_spinning(af) -> None:
     assert arm.coverage("p1", require_brush_on=False) > 0.0
     with pytest.raises(KeyError):
         arm.coverage("nope")
+
+
+def test_brush_point_from_the_cogs_is_the_forward_kinematics(af) -> None:
+    rng = np.random.default_rng(0)
+    arm = ArmPlant(af)
+    t = 0.0
+    checked = 0
+    for q in rng.uniform([0.6, 0.4], [1.8, 1.6], size=(40, 2)):
+        fk = forward_kinematics(af, q)
+        if not bool(fk.ok):
+            continue
+        arm.servos[0].q, arm.servos[1].q = float(q[0]), float(q[1])
+        arm.servos[0].cmd, arm.servos[1].cmd = float(q[0]), float(q[1])
+        t += 0.1
+        arm.step(t, DT)
+        assert arm.brush_M == pytest.approx(tuple(fk.brush), abs=1e-9)
+        assert arm.psi_n == pytest.approx(float(fk.psi_n), abs=1e-9)
+        checked += 1
+    assert checked > 20

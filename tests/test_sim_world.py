@@ -12,6 +12,7 @@ import pytest
 
 from mission.airframe import load_airframe
 from mission.geodesy import geodetic_to_ned
+from mission.kinematics import servo_to_link
 from mission.loader import load_mission
 from mission.panels import panel_surface_ned
 from sim_bridge.clock import VirtualTimeLoop, run_lockstep, run_realtime
@@ -258,3 +259,24 @@ def test_plant_faults_act_on_the_plant(af) -> None:
     counts = w.faults.counts()
     assert set(counts) == set(FAULT_KINDS)
     assert counts["slider_jam"] == 1 and counts["servo_stall"] == 1
+
+
+def test_arm_motion_shifts_the_motor_imbalance_by_the_cog_of_eq1(af) -> None:
+    """Couple A's CoG (1) to the flight controller: after the arm moves, the rotors hold the
+    moment of the new composite CoG (static moment balance about the hexacopter centre)."""
+    from mission.cog import cog_in_body
+
+    w = World(af, gps_error_m=0.005, seed=9)
+    takeoff(w, alt=3.0, seconds=8.0)
+    q_new = servo_to_link(np.radians([125.0, 100.0]))
+    for s, q in zip(w.arm.servos, q_new):
+        s.command(float(q))
+    w.advance(15.0)
+    v = w.vehicle
+    f = np.array(v.rotor_thrusts)
+    x = np.array([p[0] for p in v.rotor_positions])
+    p = cog_in_body(af, np.array(w.arm.q_a), w.arm.d_c)
+    r_x = af.m_T * p[0] / v.mass  # composite CoG ahead of the hexacopter centre
+    assert w.arm.q_a == pytest.approx(tuple(q_new), abs=1e-6)
+    assert float(x @ f) == pytest.approx(r_x * v.mass * 9.80665, rel=0.03)
+    assert abs(v.state.rpy[1]) < math.radians(0.5)
