@@ -202,11 +202,18 @@ class StaticLaw:
             q0, d0 = hold
             reference_x = float(cog.system_cog(af, _as_qa(q0), float(d0))[0])
         self.reference_x = float(cog.cog_reference(af) if reference_x is None else reference_x)
+        self._last_key: tuple[float, float] | None = None
+        self._last = math.nan
 
     def unsaturated(self, q_a: np.ndarray) -> float:
         """d_c* of (2) (m) before saturation (4)."""
-        return float(self._cog.static_slider_setpoint(self.af, _as_qa(q_a),
-                                                      reference_x=self.reference_x))
+        q = _as_qa(q_a)
+        key = (float(q[0]), float(q[1]))
+        if key != self._last_key:  # the arm holds still most of the time
+            self._last = float(self._cog.static_slider_setpoint(self.af, q,
+                                                                reference_x=self.reference_x))
+            self._last_key = key
+        return self._last
 
     def setpoint(self, q_a: np.ndarray, pitch: float = 0.0, pitch_rate: float = 0.0,
                  t: float = 0.0) -> float:

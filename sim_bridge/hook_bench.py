@@ -338,12 +338,16 @@ def run_hook_bench(af: Airframe, scenario: str, condition: str, law: SetpointLaw
     t_slider_on = {"never": math.inf, "during": 0.0,
                    "after": t_motion + config.after_delay_s}[cond.slider]
 
-    def brush_torque(t: float) -> float:
-        if not cond.brush_on or t < 0:
-            return 0.0
-        spin = 1.0 - math.exp(-t / config.brush_spinup_s) if config.brush_spinup_s > 0 else 1.0
-        return spin * (config.brush_torque_nm
-                       + config.brush_vibration_nm * math.sin(brush_w * t + brush_phase))
+    # the brush torque on the pitch axis is a known function of time: on the half-step grid too
+    if cond.brush_on:
+        tp = np.maximum(t_half, 0.0)
+        spin = (1.0 - np.exp(-tp / config.brush_spinup_s) if config.brush_spinup_s > 0
+                else np.ones_like(tp))
+        tb = np.where(t_half >= 0, spin * (config.brush_torque_nm + config.brush_vibration_nm
+                                           * np.sin(brush_w * tp + brush_phase)), 0.0)
+    else:
+        tb = np.zeros_like(t_half)
+    TB = tb.tolist()
 
     n_samples = n // n_ctrl
     out = {k: np.empty(n_samples) for k in ("t", "th_m", "th", "d", "dset", "duty", "V")}
@@ -373,7 +377,7 @@ def run_hook_bench(af: Airframe, scenario: str, condition: str, law: SetpointLaw
         i_m = motor_current_step(model, i_m, V, dd, dt)
         tau_m = model.K_t * i_m
         h0, h1, h2 = 2 * k, 2 * k + 1, 2 * k + 2
-        tb0, tb1, tb2 = brush_torque(t), brush_torque(t + dt / 2), brush_torque(t + dt)
+        tb0, tb1, tb2 = TB[h0], TB[h1], TB[h2]
         a1, b1 = accel_fn(model, Mx[h0], Mz[h0], S2[h0], Q1[h0], Q2[h0], th, thd, d, dd,
                           tau_m, tb0)
         a2, b2 = accel_fn(model, Mx[h1], Mz[h1], S2[h1], Q1[h1], Q2[h1], th + 0.5 * dt * thd,
