@@ -328,10 +328,6 @@ class SimAutopilot:
 
     def feed(self, ch: Channel, data: bytes) -> None:
         """Bytes received on ``ch``: parse, dispatch, count. Never raises."""
-        if self._link_down:
-            # injected link loss: the radio hears nothing; count whole messages we can see
-            self.stats.dropped_rx += max(1, data.count(b"\xfd") + data.count(b"\xfe"))
-            return
         try:
             msgs = ch.mav.parse_buffer(data) or []
         except Exception:  # pymavlink should not raise with robust_parsing; never trust it
@@ -341,6 +337,10 @@ class SimAutopilot:
         if ch.datagram and ch.mav.buf_len() > 0:
             self.stats.truncated += 1
             ch.reset_parser()
+        if self._link_down:
+            # injected link loss: the radio hears nothing (counted, never acted on)
+            self.stats.dropped_rx += len(msgs)
+            return
         for msg in msgs:
             self._dispatch(ch, msg)
 
@@ -620,9 +620,13 @@ class SimAutopilot:
 
     def _pilot_mode_change(self, name: str) -> None:
         name = name.upper()
-        aliases = {"POSITION": "POSCTL", "ALTITUDE": "ALTCTL", "LOITER": "LOITER"}
         if self.px4:
-            name = {"LOITER": "HOLD", **aliases}.get(name, name)
+            aliases = {"LOITER": "HOLD", "AUTO.LOITER": "HOLD", "AUTO.RTL": "RTL",
+                       "AUTO.LAND": "LAND", "AUTO.TAKEOFF": "TAKEOFF", "AUTO.MISSION": "MISSION",
+                       "POSITION": "POSCTL", "ALTITUDE": "ALTCTL", "RETURN": "RTL"}
+        else:
+            aliases = {"HOLD": "LOITER", "RETURN": "RTL", "POSITION": "LOITER"}
+        name = aliases.get(name, name)
         if name not in self.modes:
             log.warning("pilot mode change to unknown mode %s ignored", name)
             return
@@ -735,6 +739,11 @@ class SimAutopilot:
             self._run_offboard(now)
         elif kind == "takeoff":
             self._run_px4_takeoff(est)
+        elif kind == "hold" and self._nav.get("sub") == "takeoff":
+            # user takeoff in LOITER / POSHOLD / ALT_HOLD: done at altitude, then hold there
+            tgt = self._nav["target"]
+            if abs(float(est.pos_ned[2]) - float(tgt.pos_ned[2])) < 0.15:
+                self._nav = {"kind": "hold", "target": tgt}
 
     def _run_guided(self, now: float, est: VehicleState) -> None:
         nav = self._nav
@@ -1083,6 +1092,12 @@ class SimAutopilot:
             elif target:
                 self._force_mode(target)
         else:
+            opts = int(self._param("FS_OPTIONS", 0))
+            # FS_OPTIONS: bit 1 continue in AUTO, bit 3 continue landing, bit 4 continue in
+            # pilot-controlled modes (the default 16: a pilot flying by hand keeps control)
+            if (opts & 2 and self.mode == "AUTO") or (opts & 8 and self.mode == "LAND") or \
+                    (opts & 16 and self.mode in ("STABILIZE", "ALT_HOLD", "LOITER", "POSHOLD")):
+                return
             # 1 RTL, 3 SmartRTL->RTL, 4 SmartRTL->Land, 5 Land, 6 RTL, 7 Brake->Land
             target = {1: "RTL", 2: "RTL", 3: "RTL", 4: "LAND", 5: "LAND", 6: "RTL",
                       7: "BRAKE"}.get(action)

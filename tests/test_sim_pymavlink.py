@@ -623,6 +623,66 @@ def test_pilot_mode_change_and_link_loss_gcs_failsafe():
     run(main())
 
 
+def test_gcs_failsafe_lets_a_pilot_flying_by_hand_continue_and_battery_failsafe_rtl():
+    async def main():
+        params = {"FS_GCS_ENABLE": 1, "BATT_FS_LOW_ACT": 2}
+        async with session(params=params) as (sim, cl):
+            ap = sim.autopilot
+            loop = asyncio.get_running_loop()
+            await airborne(cl, 4.0)
+            sim.world.faults.pilot_mode_change("LOITER")
+            await asyncio.sleep(0.5)
+            sim.world.faults.link_loss(7.0)
+            await asyncio.sleep(7.5)
+            # FS_OPTIONS 16 (default): GCS failsafe raised, but LOITER continues
+            assert "GCS Failsafe" in [t for _, _, t in ap.statustexts]
+            assert ap.mode == "LOITER"
+            # low battery (resting voltage under BATT_LOW_VOLT) for BATT_LOW_TIMER 10 s -> RTL
+            assert (await cl.mode(4)).result == M.MAV_RESULT_ACCEPTED
+            t0 = loop.time()
+            sim.world.faults.low_battery(0.10)
+            txt = await cl.recv("STATUSTEXT", 12, lambda m: m.text.startswith("Battery 1 is low"))
+            assert txt is not None and txt.severity == M.MAV_SEVERITY_CRITICAL
+            assert 10.0 <= loop.time() - t0 <= 10.6
+            assert await hb_where(cl, lambda m: m.custom_mode == 6, 2) is not None
+            assert ap.mode == "RTL" and "battery" in ap.failsafe
+    run(main())
+
+
+def test_px4_pilot_mode_change_takes_over_from_offboard():
+    async def main():
+        async with session("px4") as (sim, cl):
+            loop = asyncio.get_running_loop()
+            await wait_ekf(cl)
+            assert (await cl.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)).result == 0
+            nan = math.nan
+            await cl.command(M.MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, nan)
+            await asyncio.sleep(6.0)
+
+            async def stream() -> None:
+                while True:
+                    cl.mav.set_position_target_local_ned_send(
+                        0, 1, 1, M.MAV_FRAME_LOCAL_NED, POS_YAW, 6.0, 0, -2.5, 0, 0, 0, 0, 0,
+                        0, 0, 0)
+                    await asyncio.sleep(0.05)
+            task = asyncio.create_task(stream())
+            await asyncio.sleep(0.2)
+            assert (await cl.mode(6)).result == M.MAV_RESULT_ACCEPTED
+            sim.world.faults.pilot_mode_change("POSITION")
+            hb = await hb_where(cl, lambda m: m.custom_mode == px4_custom_mode(3, 0), 1.5)
+            assert hb is not None and sim.autopilot.mode == "POSCTL"
+            # the set-point stream goes on, but the pilot has it: it holds, short of x = 6 m
+            await asyncio.sleep(2.0)
+            x1 = float(sim.world.vehicle.state.pos_ned[0])
+            await asyncio.sleep(1.0)
+            x2 = float(sim.world.vehicle.state.pos_ned[0])
+            assert sim.autopilot.mode == "POSCTL"
+            assert abs(x2 - x1) < 0.1 and x2 < 2.0
+            task.cancel()
+            assert loop.time() < 30
+    run(main())
+
+
 def test_px4_takeoff_nan_params_offboard_stream_and_ping():
     async def main():
         async with session("px4", params={"MIS_TAKEOFF_ALT": 3.0}) as (_sim, cl):
