@@ -193,8 +193,10 @@ class BenchResult:
     extras: dict = field(default_factory=dict)
 
     def metrics(self) -> dict[str, float]:
-        """The paper's e_θ statistics (deg, deg²) over the record from the motion start, and
-        the CoG numbers of section VI-B (% of L_x*, L_z*)."""
+        """The paper's e_θ statistics over the N samples from the motion start: e_ss = e[N]
+        (deg), mean and variance of e_θ (deg, deg²; the paper writes θ, the same up to θ_0,
+        which is level here), and the CoG numbers of section VI-B: shifts |p̄_x(t) − p̄_x(0)|
+        and positions p̄ in F_M, in % of L_x*, L_z*, with and without the slider system."""
         e = np.degrees(self.e)
         px = self.cog_M[:, 0]
         px0 = self.cog_no_slider[:, 0]

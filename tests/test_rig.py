@@ -120,6 +120,35 @@ def test_joint_motion_is_equal_speed_from_table_3_angles(table):
     assert np.allclose(rate[mid], 1.0, atol=1e-6)
 
 
+def test_slider_runs_when_the_condition_says(table):
+    for s in SCEN:
+        for c in ("off-compensated", "on-after"):  # slider off while the arm moves
+            r = table[s, c]
+            moving = r.t <= r.motion_end_s
+            assert np.all(np.abs(r.d_c[moving] - AF.slider.d_c_initial_m) < 1e-3)
+            assert np.all(np.isnan(r.d_c_set[moving]))
+            assert np.all(r.duty[moving] == 0.0)
+        r = table[s, "on-during"]  # the slider follows the law from the first tick
+        assert np.all(np.isfinite(r.d_c_set))
+        half = r.t <= 0.5 * r.motion_end_s
+        assert r.d_c[half][-1] > AF.slider.d_c_initial_m + 0.02
+
+
+def test_joint_profile_trapezoid_and_triangle():
+    q0, q1 = np.array([0.0, 1.0]), np.array([0.5, 0.99])
+    t = np.linspace(-1, 10, 11001)
+    q, qd, qdd, T = hb.joint_profile(q0, q1, t, speed=0.1, accel=1.0)
+    assert T == pytest.approx(0.5 / 0.1 + 0.1 / 1.0)
+    assert q[0] == pytest.approx(q0) and q[-1] == pytest.approx(q1)
+    assert np.abs(qd).max() == pytest.approx(0.1, rel=1e-9)
+    # joint 2 moves 0.01 rad, shorter than a full ramp pair (0.01 < speed²/accel): a triangle
+    assert np.abs(qd[:, 1]).max() == pytest.approx(math.sqrt(0.01 * 1.0), rel=1e-3)
+    # q̇ and q̈ are the derivatives of q
+    dt = t[1] - t[0]
+    assert np.allclose(np.gradient(q, dt, axis=0), qd, atol=2e-3)
+    assert np.all(np.abs(qdd) <= 1.0 + 1e-12)
+
+
 def test_bench_starts_level_at_rest(table):
     for r in table.values():
         assert abs(r.theta_true[0]) < 1e-6

@@ -43,6 +43,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--noise-deg", type=float, default=0.05,
                    help="IMU pitch noise, 1 sigma, deg (default 0.05)")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--coupling-inertia", type=float, default=None, metavar="KGM2",
+                   help="pulley inertia in the pitch coupling of (22), kg m^2 (default: the "
+                        "airframe's slider.I_p_body_kgm2; the paper's model uses I_p_kgm2)")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.add_argument("--plot", metavar="F.png", help="write the figures (Fig. 16-21) to this PNG")
     p.set_defaults(func=_run)
@@ -146,9 +149,12 @@ def _run(args: argparse.Namespace) -> int:
             raise PanelsweepError(f"rig: {nm} = {val!r}: must be > 0")
     if not args.noise_deg >= 0:
         raise PanelsweepError(f"rig: --noise-deg = {args.noise_deg!r}: must be >= 0")
+    if args.coupling_inertia is not None and not args.coupling_inertia >= 0:
+        raise PanelsweepError(f"rig: --coupling-inertia = {args.coupling_inertia!r}: must be "
+                              ">= 0 kg m^2")
     af = load_airframe(args.airframe)
     config = BenchConfig(joint_speed_deg_s=args.joint_speed, imu_noise_deg=args.noise_deg,
-                         seed=args.seed)
+                         seed=args.seed, coupling_inertia_kgm2=args.coupling_inertia)
     err = Console(stderr=True)
     cols = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed}/"
             "{task.total}"), TimeElapsedColumn())
