@@ -9,7 +9,9 @@ IK, one mask, one timing pass per chunk; the hover search shared by panels of th
 length). Scalar = ``plan_mission`` on a one-panel mission, panel after panel, for a random
 subsample of ``--scalar`` panels (stated in the output); both share the airframe's rasterised
 W_c, which is built once before either is timed (its build time is printed separately).
-Peak RSS from ``resource.getrusage``.
+Two farms: the rows above (panels of one block share their geometry, hence their hover search
+and arm path), and the same layout with every panel different (random tilt, length, azimuth:
+the worst case). Peak RSS from ``resource.getrusage``.
 """
 
 from __future__ import annotations
@@ -56,52 +58,73 @@ def farm(n: int, seed: int = 0) -> dict:
             "cleaning": {"transit_alt_m": 8.0}, "panels": panels}
 
 
+def varied(data: dict, seed: int = 2) -> dict:
+    """The same layout with every panel different: tilt 10-40°, length 1.5-2.1 m, azimuth
+    150-210° drawn at random (no two panels share a hover search or an arm path)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for p in data["panels"]:
+        out.append({**p, "tilt_deg": float(rng.uniform(10, 40)),
+                    "length_m": float(rng.uniform(1.5, 2.1)),
+                    "azimuth_deg": float(rng.uniform(150, 210))})
+    return {**data, "name": data["name"] + "-varied", "panels": out}
+
+
 def rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--panels", type=int, default=10_000)
-    ap.add_argument("--scalar", type=int, default=40, help="subsample planned one at a time")
-    args = ap.parse_args()
-
-    data = farm(args.panels)
+def run(data: dict, n_scalar: int) -> None:
     t0 = time.perf_counter()
     m = mission_from_dict(data, source="generated")
     t_load = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    workspace_field(m.airframe, m.cleaning.cog_bounds_m)
-    t_field = time.perf_counter() - t0
-    print(f"farm: {len(m.panels)} panels, validated in {t_load:.2f} s; "
-          f"W_c raster built once in {t_field:.2f} s; RSS {rss_mb():.0f} MB")
-
+    print(f"{data['name']}: {len(m.panels)} panels, validated in {t_load:.2f} s")
     t0 = time.perf_counter()
     plan = plan_mission(m)
     t_batch = time.perf_counter() - t0
     n_ok = sum(p.feasible for p in plan.panels)
     strokes = sum(p.n_strokes for p in plan.panels)
     segs = sum(len(p.segments) for p in plan.panels)
-    print(f"batched: {len(plan.panels)} panels ({n_ok} feasible, {segs} segments, {strokes} "
+    print(f"  batched: {len(plan.panels)} panels ({n_ok} feasible, {segs} segments, {strokes} "
           f"strokes, route of {len(plan.route)}) in {t_batch:.2f} s = "
-          f"{len(plan.panels) / t_batch:.0f} panels/s; peak RSS {rss_mb():.0f} MB")
-    print(f"predicted mission time {plan.duration_s / 3600:.1f} h")
-
+          f"{len(plan.panels) / t_batch:.0f} panels/s; peak RSS {rss_mb():.0f} MB; "
+          f"predicted mission {plan.duration_s / 3600:.0f} h")
     rng = np.random.default_rng(1)
-    idx = rng.choice(len(m.panels), size=min(args.scalar, len(m.panels)), replace=False)
+    idx = rng.choice(len(m.panels), size=min(n_scalar, len(m.panels)), replace=False)
     t0 = time.perf_counter()
     for i in idx:
         one = mission_from_dict({**data, "panels": [data["panels"][i]]}, source="generated")
         p1 = plan_mission(one).panels[0]
         ref = plan.panel(p1.id)
         assert p1.n_strokes == ref.n_strokes and p1.feasible == ref.feasible
-        assert np.array_equal(p1.strokes[0].q_a, ref.strokes[0].q_a)
+        if p1.feasible:
+            assert np.array_equal(p1.strokes[0].q_a, ref.strokes[0].q_a)
     t_scalar = (time.perf_counter() - t0) / len(idx)
     per_batch = t_batch / len(plan.panels)
-    print(f"scalar path (one panel per plan_mission call, incl. its validation), subsample of "
-          f"{len(idx)} panels: {t_scalar * 1000:.1f} ms/panel = {1 / t_scalar:.0f} panels/s")
-    print(f"ratio batched/scalar throughput: {t_scalar / per_batch:.1f}x "
-          f"(same plans: checked on the subsample)")
+    print(f"  scalar path (one plan_mission call per panel, incl. its validation) on a random "
+          f"subsample of {len(idx)} panels: {t_scalar * 1000:.1f} ms/panel = "
+          f"{1 / t_scalar:.0f} panels/s")
+    print(f"  ratio batched/scalar throughput: {t_scalar / per_batch:.1f}x "
+          f"(identical plans checked on the subsample)")
+    del plan
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--panels", type=int, default=10_000)
+    ap.add_argument("--scalar", type=int, default=40, help="subsample planned one at a time")
+    ap.add_argument("--no-varied", action="store_true", help="skip the all-different farm")
+    args = ap.parse_args()
+
+    data = farm(args.panels)
+    m = mission_from_dict({**data, "panels": data["panels"][:1]})
+    t0 = time.perf_counter()
+    workspace_field(m.airframe, m.cleaning.cog_bounds_m)
+    print(f"W_c raster of {m.airframe.name} built once in {time.perf_counter() - t0:.2f} s "
+          f"(shared by both paths); RSS {rss_mb():.0f} MB")
+    run(data, args.scalar)
+    if not args.no_varied:
+        run(varied(data), args.scalar)
     print(f"peak RSS {rss_mb():.0f} MB")
 
 

@@ -46,6 +46,7 @@ from functools import lru_cache
 
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from mission.airframe import Airframe
 from mission.cog import cog_shift_x, hexacopter_centre, static_law
@@ -85,6 +86,7 @@ MIN_SEGMENT_M = 0.05
 SETTLE_S = 1.0
 """Time the hexacopter needs to settle after a sideways step before the next stroke, s."""
 _TILT_BIN = math.radians(0.25)
+_ROT_CACHE = 128
 _CHUNK = 1024
 
 
@@ -148,9 +150,13 @@ class WorkspaceField:
         a = b * _TILT_BIN
         d = np.array([math.cos(a), -math.sin(a)])
         n = np.array([math.sin(a), math.cos(a)])
-        pts = self.points().reshape(-1, 2)
+        # only the bounding box of W_c matters (outside it no stroke is feasible); 3 cells pad
+        pts = self.points()[self.inside.any(axis=0)]
+        if len(pts) == 0:
+            pts = self.points().reshape(-1, 2)
         u, v = pts @ d, pts @ n
-        u0, v0 = u.min(), v.min()
+        u0, v0 = u.min() - 3 * self.h, v.min() - 3 * self.h
+        u, v = np.append(u, u.max() + 3 * self.h), np.append(v, v.max() + 3 * self.h)
         nu = int((u.max() - u0) / self.h) + 1
         nv = int((v.max() - v0) / self.h) + 1
         U, V = np.meshgrid(u0 + self.h * np.arange(nu), v0 + self.h * np.arange(nv),
@@ -159,6 +165,8 @@ class WorkspaceField:
         sdf = np.stack([self.sample(P, c) for c in range(len(self.configs))])
         err = np.stack([np.abs(self.sample(P, c, "psi") + a) for c in range(len(self.configs))])
         out = (a, u0, v0, sdf.astype(np.float32), err.astype(np.float32))
+        if len(self._rot) >= _ROT_CACHE:
+            self._rot.pop(next(iter(self._rot)))      # bounded memory: drop the oldest bin
         self._rot[b] = out
         return out
 
@@ -240,27 +248,39 @@ def _choose(fld: WorkspaceField, panel: Panel, cl: Cleaning, d_n: float,
             cache: dict) -> _Choice:
     """Pick the segment count, IK configuration and stroke start for one panel."""
     travel = panel.length_m - d_n
-    # Panels of the same tilt bin and length (to 0.5 mm) share one search; the stroke length is
-    # then the panel's own (travel / K) and every plan is re-checked exactly afterwards.
-    key = (round(panel.tilt_rad / _TILT_BIN), round(travel * 2000),
-           cl.hover_offset_y_m, cl.hover_offset_z_m, cl.min_margin_m, cl.max_brush_tilt_rad)
+    b = round(panel.tilt_rad / _TILT_BIN)
+    settings = (cl.hover_offset_y_m, cl.hover_offset_z_m, cl.min_margin_m, cl.max_brush_tilt_rad,
+                cl.rotor_radius_m, cl.rotor_clearance_m)
+    fixed = cl.hover_offset_y_m is not None or cl.hover_offset_z_m is not None
+    # per tilt bin: the feasible cells and the longest stroke one hover point can sweep
+    kb = ("bin", b, *settings)
+    if kb not in cache:
+        a, u0, v0, sdf, err = fld.rotated(panel.tilt_rad)
+        m_min, tol = cl.min_margin_m, cl.max_brush_tilt_rad
+        feas = (sdf >= m_min) & (err <= tol)
+        j_min = _rotor_row(fld, a, v0, cl)
+        feas[:, :, :j_min] = False
+        runs = np.array([_longest_run(feas[c]).max(initial=0) for c in range(feas.shape[0])])
+        ell_max = (runs.max() - 1) * fld.h if runs.max() > 0 else -1.0
+        reason = ("" if ell_max >= MIN_SEGMENT_M - 1e-9 else
+                  _infeasible_reason(fld, sdf, err, a, m_min, tol, ell_max, j_min))
+        cache[kb] = (ell_max, j_min, reason)
+    ell_max, j_min, reason = cache[kb]
+    if reason:
+        return _Choice(False, reason)
+    # the auto search depends only on the window length in cells: panels of one tilt bin whose
+    # segments span the same number of cells share it (their own ℓ is used for the path, and
+    # every plan is re-checked exactly afterwards); fixed offsets sample the exact line
+    K0 = max(1, math.ceil(travel / ell_max - 1e-9))
+    key = (("fixed", b, round(travel * 2000)) if fixed else
+           ("auto", b, K0, math.ceil(travel / K0 / fld.h) + 1)) + settings
     if key in cache:
         ch = cache[key]
         return replace(ch, ell=travel / ch.K) if ch.ok else ch
     a, u0, v0, sdf, err = fld.rotated(panel.tilt_rad)
     h = fld.h
     m_min, tol = cl.min_margin_m, cl.max_brush_tilt_rad
-    feas = (sdf >= m_min) & (err <= tol)
-    j_min = _rotor_row(fld, a, v0, cl)
-    feas[:, :, :j_min] = False
-    runs = np.array([_longest_run(feas[c]).max(initial=0) for c in range(feas.shape[0])])
-    ell_max = (runs.max() - 1) * h if runs.max() > 0 else -1.0
-    if ell_max < MIN_SEGMENT_M - 1e-9:
-        ch = _Choice(False, _infeasible_reason(fld, sdf, err, a, m_min, tol, ell_max, j_min))
-        cache[key] = ch
-        return ch
-    fixed = cl.hover_offset_y_m is not None or cl.hover_offset_z_m is not None
-    K = max(1, math.ceil(travel / ell_max - 1e-9))
+    K = K0
     best: _Choice | None = None
     for K_try in range(K, K + (12 if fixed else 3)):
         ell = travel / K_try
@@ -450,10 +470,19 @@ def route_order(points: np.ndarray, start: np.ndarray | None = None,
     s = np.zeros(2) if start is None else np.asarray(start, float)
     left = np.ones(M, bool)
     order = np.empty(M, int)
+    tree = cKDTree(pts)
     cur = s
+    kq = min(M, 16)
     for k in range(M):
-        dist = np.where(left, np.hypot(*(pts - cur).T), np.inf)
-        i = int(np.argmin(dist))
+        # nearest unvisited: a few nearest from the k-d tree, brute force if all are visited
+        _, cand = tree.query(cur, k=kq)
+        cand = np.atleast_1d(cand)
+        free = cand[left[cand]]
+        if free.size:
+            i = int(free[0])
+        else:
+            rest = np.flatnonzero(left)
+            i = int(rest[np.argmin(np.hypot(*(pts[rest] - cur).T))])
         order[k], left[i] = i, False
         cur = pts[i]
     tour = np.vstack([s, pts[order], s])
@@ -540,16 +569,61 @@ def _plan_chunk(mission: Mission, fld: WorkspaceField, panels: list[Panel],
 
 
 def _plan_feasible(mission, fld, panels, choices, result, where) -> None:
-    af, cl = fld.af, mission.cleaning
-    P, N = len(panels), N_SAMPLES
-    s = np.linspace(0.0, 1.0, N)
+    af = fld.af
     tilt = np.array([p.tilt_rad for p in panels])
     ell = np.array([c.ell for c in choices])
-    dvec = np.stack([np.cos(tilt), -np.sin(tilt)], axis=-1)             # (P, 2) up-slope in F_M
     p0 = np.stack([c.p0 for c in choices])
+    slot = np.array([c.slot for c in choices], dtype=float)
+    # The arm's motion depends only on the brush line in F_M (slope, length, start point, IK
+    # configuration): panels sharing it share one IK / mask / timing computation.
+    key = np.column_stack([tilt, ell, p0, slot])
+    uniq, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    arm = _arm_paths(fld, mission.cleaning, uniq[:, 0], uniq[:, 1], uniq[:, 2:4],
+                     uniq[:, 4].astype(int))
+    Lx = L_x_star(af)
+    centre = hexacopter_centre(af)
+    d_n = af.brush.d_n_m
+    specs = []
+    for i, (panel, ch) in enumerate(zip(panels, choices)):
+        u = inv[i]
+        if arm["fail"][u]:
+            result[where[i]] = PanelPlan(id=panel.id, feasible=False, reason=arm["fail"][u])
+            continue
+        specs.append((i, _layout(mission, panel, ch, arm["line"][u], centre, d_n)))
+    # one geodetic conversion for every hover point of the chunk
+    if specs:
+        allned = np.concatenate([sp["hov_ned"] for _, sp in specs])
+        lat, lon, alt = ned_to_geodetic(allned, mission.origin)
+        lla = np.stack([lat, lon, alt], axis=-1).tolist()
+        k0 = 0
+        for i, sp in specs:
+            n_s = len(sp["hov_ned"])
+            u = inv[i]
+            result[where[i]] = _assemble(panels[i], choices[i], sp, lla[k0:k0 + n_s],
+                                         arm["t"][u], arm["qa"][u], arm["d_c"][u],
+                                         arm["shift"][u], float(arm["psi_err"][u]),
+                                         float(arm["margin"][u]), arm["line"][u], Lx,
+                                         arm["label"][u], mission.cleaning)
+            k0 += n_s
+
+
+def _arm_paths(fld: WorkspaceField, cl: Cleaning, tilt: np.ndarray, ell: np.ndarray,
+               p0: np.ndarray, slot: np.ndarray) -> dict:
+    """IK along each brush line (U of them), its checks against W_c, the static law and timing.
+
+    ``tilt`` (U,) rad, ``ell`` (U,) m, ``p0`` (U, 2) the up-stroke start in F_M, ``slot`` (U,)
+    the configuration slot of ``fld``. Returns arrays indexed by line: ``line`` (U, N, 2),
+    ``qa`` (U, N, 2), ``d_c``, ``t``, ``shift`` (U, N), ``psi_err``, ``margin`` (U,) and ``fail``
+    (U,) the reason a line cannot be used ('' when it can), ``label`` the IK configuration names.
+    """
+    af = fld.af
+    U, N = len(tilt), N_SAMPLES
+    s = np.linspace(0.0, 1.0, N)
+    dvec = np.stack([np.cos(tilt), -np.sin(tilt)], axis=-1)             # (U, 2) up-slope in F_M
     line = p0[:, None, :] + (s[None, :, None] * ell[:, None, None]) * dvec[:, None, :]
-    ik = inverse_kinematics(af, line)                                    # (P, N, 4, 4)
-    cfg = np.array([fld.configs[c.slot] for c in choices])
+    ik = inverse_kinematics(af, line)                                    # (U, N, 4, 4)
+    cfg = np.array([fld.configs[c] for c in slot], dtype=int)
     qk = np.take_along_axis(ik.q, cfg[:, None, None, None], axis=2)[:, :, 0, :]
     okk = np.take_along_axis(ik.ok, cfg[:, None, None], axis=2)[:, :, 0]
     okk &= np.take_along_axis(ik.branch, cfg[:, None, None], axis=2)[:, :, 0] == PAPER_BRANCH
@@ -571,49 +645,32 @@ def _plan_feasible(mission, fld, panels, choices, result, where) -> None:
                       lag_s=cl.slider_lag_s, v_stroke=cl.stroke_speed_m_s)
     ddot = np.gradient(d_c, axis=1) / np.maximum(np.gradient(t, axis=1), 1e-12)
     shift_dyn = shift0 + k_shift * cl.slider_lag_s * ddot
-    psi_err = np.abs(qk[..., 3] + af.alpha_n + tilt[:, None])
-    slots = np.array([c.slot for c in choices])
-    margin = np.empty((P, N))
-    for c in np.unique(slots):
-        margin[slots == c] = fld.sample(line[slots == c], int(c))
-    Lx = L_x_star(af)
-    centre = hexacopter_centre(af)
-    d_n = af.brush.d_n_m
-    specs = []
-    for i, (panel, ch) in enumerate(zip(panels, choices)):
+    psi_err = np.abs(qk[..., 3] + af.alpha_n + tilt[:, None]).max(axis=1)
+    margin = np.empty((U, N))
+    for c in np.unique(slot):
+        margin[slot == c] = fld.sample(line[slot == c], int(c))
+    fail = []
+    for i in range(U):
         if not inside[i].all():
             j = int(np.argmin(inside[i]))
             if not okk[i, j]:
                 why = "IK has no solution on the kept configuration"
             else:
-                failed = [name for name, bad in (
+                why = "; ".join(name for name, bad in (
                     ("servo range A1", not masks.A1[i, j]),
                     ("link clearance A2", not masks.A2[i, j]),
                     ("CoG bound A3", not masks.A3[i, j]),
-                    ("high-torque region", masks.high_torque[i, j])) if bad]
-                why = "; ".join(failed)
-            result[where[i]] = PanelPlan(id=panel.id, feasible=False, reason=(
-                f"planned stroke leaves W_c at {s[j] * ch.ell * 1000:.0f} mm along it ({why})"))
-            continue
-        if step[i] > 0.2:
-            result[where[i]] = PanelPlan(id=panel.id, feasible=False, reason=(
-                f"IK configuration {IK_LABELS[cfg[i]]} jumps {math.degrees(step[i]):.0f}° "
-                "between set-points along the stroke"))
-            continue
-        specs.append((i, _layout(mission, panel, ch, line[i], centre, d_n)))
-    # one geodetic conversion for every hover point of the chunk
-    if specs:
-        allned = np.concatenate([sp["hov_ned"] for _, sp in specs])
-        lat, lon, alt = ned_to_geodetic(allned, mission.origin)
-        lla = np.stack([lat, lon, alt], axis=-1).tolist()
-        k0 = 0
-        for i, sp in specs:
-            n_s = len(sp["hov_ned"])
-            result[where[i]] = _assemble(panels[i], choices[i], sp, lla[k0:k0 + n_s], t[i], qa[i],
-                                         d_c[i], shift_dyn[i], float(psi_err[i].max()),
-                                         float(margin[i].min()), line[i], Lx,
-                                         IK_LABELS[cfg[i]], mission.cleaning)
-            k0 += n_s
+                    ("high-torque region", masks.high_torque[i, j])) if bad)
+            fail.append(f"planned stroke leaves W_c at {s[j] * ell[i] * 1000:.0f} mm along it "
+                        f"({why})")
+        elif step[i] > 0.2:
+            fail.append(f"IK configuration {IK_LABELS[cfg[i]]} jumps "
+                        f"{math.degrees(step[i]):.0f}° between set-points along the stroke")
+        else:
+            fail.append("")
+    return {"line": line, "qa": qa, "d_c": d_c, "t": t, "shift": shift_dyn,
+            "psi_err": psi_err, "margin": margin.min(axis=1), "fail": fail,
+            "label": [IK_LABELS[c] for c in cfg]}
 
 
 def _layout(mission, panel, ch, line, centre, d_n) -> dict:
