@@ -1322,9 +1322,11 @@ class SimAutopilot:
             if pos is None:
                 return M.MAV_RESULT_DENIED
             if self.mode != "HOLD":
-                if not change_mode and self.mode != "HOLD":
-                    return M.MAV_RESULT_DENIED
+                if not change_mode:
+                    # PX4 acks it; the navigator only acts on a reposition in HOLD
+                    return M.MAV_RESULT_ACCEPTED
                 if not self.set_mode("HOLD"):
+                    self.statustext(M.MAV_SEVERITY_CRITICAL, "Reposition command rejected")
                     return M.MAV_RESULT_TEMPORARILY_REJECTED
             yaw = c.p[3] if _finite(c.p[3]) else None
             tgt = self._pos_target(pos, yaw if yaw is not None else float(est.rpy[2]))
@@ -1571,6 +1573,9 @@ class SimAutopilot:
         for g in groups:
             if g in _STREAM_GROUPS:
                 ch.group_rates[g] = rate
+                if not self.px4:
+                    # ArduPilot stores the rate in this port's SRn_* parameter (not saved)
+                    self.params.set(f"SR{ch.index % 3}_{_STREAM_PARAM[g]}", rate)
         self._interval_changed.set()
 
     # ------------------------------------------------------------------ parameters

@@ -261,6 +261,7 @@ def test_request_message_autopilot_version_and_legacy_data_stream():
             await asyncio.sleep(3.0)
             assert 11 <= cl.count("GLOBAL_POSITION_INT", t0, t0 + 3) <= 13
             assert 11 <= cl.count("LOCAL_POSITION_NED", t0, t0 + 3) <= 13
+            assert sim.autopilot.params["SR0_POSITION"] == 4     # kept in the port's SRn_
             ack = await cl.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
             home = await cl.recv("HOME_POSITION", 1, since=loop.time() - 1)
             assert home is not None and home.latitude == pytest.approx(
