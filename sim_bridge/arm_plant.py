@@ -237,12 +237,18 @@ class SliderPlant:
 class ArmPlant:
     """Servos, five-bar, slider and brush coupled to a vehicle (or standing alone).
 
+    Each evaluation of A's model also evaluates the configuration the joints reach one sample
+    later at their current speed (one batched call); if they get there (within
+    ``PREDICTION_TOL_RAD``: 0.25 mm at the brush), that sample is used and the call saved.
+
     ``vehicle``: a :class:`~sim_bridge.vehicle.Hexacopter` to couple to, or ``None`` (the base
     is then fixed in the world at ``base_pose``, tilted by :meth:`set_attitude`). ``panels``:
     panel surfaces (``sim_bridge.world.Panel``). ``q_a0``: initial link angles (rad, default
     section VI's servo (105°, 115°)); ``d_c0``: initial counterweight position (m, default
     ``slider.d_c_initial_m``). ``contact_damping_ns_m``: bristle damping normal to the panel.
     """
+
+    PREDICTION_TOL_RAD = 5e-4
 
     def __init__(self, af: Airframe, *, vehicle: Any = None, panels: Sequence[Any] = (),
                  q_a0: Sequence[float] | None = None, d_c0: float | None = None,
@@ -277,8 +283,12 @@ class ArmPlant:
         self._attitude = (0.0, 0.0, 0.0)
         self.base_pose: tuple[tuple[float, float, float], tuple[float, ...]] = (
             (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0))
-        # kinematic cache
+        # kinematic cache, and the next sample predicted at constant joint speed
         self._q_kin: tuple[float, float] | None = None
+        self._pred: tuple[tuple[float, float], list[tuple[float, float]], float] | None = None
+        self._names: tuple[str, ...] = ()
+        self.kin_evaluated = 0
+        self.kin_predicted = 0
         self._comp: list[tuple[float, float]] = []
         self._masses: tuple[float, ...] = ()
         self._cw_index = -1
@@ -385,15 +395,35 @@ class ArmPlant:
         self._d_last = self.slider.d
         if self._q_kin is None or abs(q[0] - self._q_kin[0]) > 1e-9 or \
                 abs(q[1] - self._q_kin[1]) > 1e-9:
-            qa = np.array(q)
-            masses, pos, names = component_cogs(self.af, qa, self.slider.d)
-            if bool(np.all(np.isfinite(pos))) or self._q_kin is None:
-                self._masses = tuple(float(m) for m in masses)
-                self._comp = [(float(p[0]), float(p[1])) for p in pos]
-                self._cw_index = names.index("counterweight")
-                self._d_kin = self.slider.d
+            pred = self._pred
+            tol = self.PREDICTION_TOL_RAD
+            if pred is not None and abs(q[0] - pred[0][0]) <= tol and \
+                    abs(q[1] - pred[0][1]) <= tol:
+                # the sample predicted last time (the joints kept their speed): A's CoGs of it
+                self._comp, self._d_kin = pred[1], pred[2]
                 self._q_kin = q
-                self.brush_M, self.psi_n = self._brush_from_cogs(names)
+                self.brush_M, self.psi_n = self._brush_from_cogs(self._names)
+                self.kin_predicted += 1
+                self._pred = None
+            else:
+                # this sample and the next one if the joints keep their speed: one batched call
+                T = self._kin_period
+                s0, s1 = self.servos
+                qn = (min(max(q[0] + s0.qd * T, s0.q_lo), s0.q_hi),
+                      min(max(q[1] + s1.qd * T, s1.q_lo), s1.q_hi))
+                masses, pos, names = component_cogs(self.af, np.array([q, qn]), self.slider.d)
+                self.kin_evaluated += 1
+                if bool(np.all(np.isfinite(pos[0]))) or self._q_kin is None:
+                    self._names = names
+                    self._masses = tuple(float(m) for m in masses)
+                    self._comp = [(float(p[0]), float(p[1])) for p in pos[0]]
+                    self._cw_index = names.index("counterweight")
+                    self._d_kin = self.slider.d
+                    self._q_kin = q
+                    self.brush_M, self.psi_n = self._brush_from_cogs(names)
+                ok_next = bool(np.all(np.isfinite(pos[1])))
+                self._pred = ((qn, [(float(p[0]), float(p[1])) for p in pos[1]], self.slider.d)
+                              if ok_next and (s0.qd or s1.qd) else None)
         # counterweight moves along −x of F_M as d_c grows (eq 1), between FK evaluations too
         cw = self._comp[self._cw_index]
         shift = self.slider.d - self._d_kin

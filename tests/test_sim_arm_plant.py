@@ -317,3 +317,21 @@ def test_brush_point_from_the_cogs_is_the_forward_kinematics(af) -> None:
         assert arm.psi_n == pytest.approx(float(fk.psi_n), abs=1e-9)
         checked += 1
     assert checked > 20
+
+
+def test_predicted_kinematic_samples_match_the_forward_kinematics(af) -> None:
+    arm = ArmPlant(af)
+    q0 = arm.q_a
+    t = 0.0
+    worst = 0.0
+    for k in range(400):  # 1 s of a slow ramp on both joints (constant speed)
+        for s, q, sgn in zip(arm.servos, q0, (1, -1)):
+            s.command(q + sgn * 0.3 * t)
+        t += DT
+        arm.step(t, DT)
+        if k % 8 == 0:
+            fk = forward_kinematics(af, np.array(arm._q_kin))
+            worst = max(worst, float(np.hypot(*(np.array(arm.brush_M) - fk.brush))))
+    assert arm.kin_predicted > 0.3 * (arm.kin_evaluated + arm.kin_predicted)
+    # the predicted sample is the configuration within PREDICTION_TOL_RAD: a fraction of a mm
+    assert worst < 0.5 * 1e-3
