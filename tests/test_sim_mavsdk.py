@@ -16,7 +16,9 @@ import pytest
 mavsdk = pytest.importorskip("mavsdk")
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError  # noqa: E402
+from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync  # noqa: E402
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw  # noqa: E402
+from mavsdk.asyncio.plugins.param import ParamAsync, ParamError  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode  # noqa: E402
 
@@ -80,6 +82,16 @@ def test_mavsdk_arducopter_telemetry_arm_takeoff_goto_land():
                 assert not world.sensors.ekf_position_ok()
                 with pytest.raises(ActionError):
                     await act.takeoff()
+                # parameters (ArduPilot's cast encoding) and the mission protocol
+                param = ParamAsync(system)
+                assert await param.get_param_int("FRAME_CLASS") == 2
+                assert await param.get_param_float("WPNAV_SPEED") == pytest.approx(500.0)
+                await param.set_param_float("WPNAV_SPEED", 400.0)
+                assert ap.params["WPNAV_SPEED"] == pytest.approx(400.0)
+                with pytest.raises(ParamError):        # unknown name: no reply, MAVSDK times out
+                    await param.get_param_int("MAV1_POSITION")
+                items = await MissionRawAsync(system).download_mission()
+                assert len(items) == 1                 # ArduPilot's item 0 is home
                 await _until(lambda: _home_ok(tel), 15, "home position")
                 pos = await _until(lambda: _pos_valid(tel), 5, "global position")
                 lat0, lon0, alt0 = world.origin
@@ -134,6 +146,9 @@ def test_mavsdk_px4_takeoff_goto_offboard_land():
                 await _until(lambda: _home_ok(tel), 10, "home position")
                 await _until(lambda: _pos_valid(tel), 5, "global position")
                 assert await tel.flight_mode() == FlightMode.HOLD
+                param = ParamAsync(system)
+                assert await param.get_param_int("MAV_TYPE") == 13     # PX4 bytewise ints
+                assert await MissionRawAsync(system).download_mission() == []
                 await act.set_takeoff_altitude(3.0)   # PARAM_SET MIS_TAKEOFF_ALT, echoed
                 assert ap.params["MIS_TAKEOFF_ALT"] == pytest.approx(3.0)
                 assert await act.get_takeoff_altitude() == pytest.approx(3.0)
