@@ -26,7 +26,9 @@ import pymap3d
 
 __all__ = [
     "Geodetic",
+    "enu_to_geodetic",
     "enu_to_ned",
+    "geodetic_to_enu",
     "geodetic_to_ned",
     "mission_ned_to_autopilot_ned",
     "ned_to_enu",
@@ -48,6 +50,20 @@ def ned_to_geodetic(ned_m, origin: Geodetic) -> tuple[np.ndarray, np.ndarray, np
     """NED metres (..., 3) about ``origin`` to (lat deg, lon deg, alt m), each of shape (...)."""
     p = np.asarray(ned_m, float)
     lat, lon, alt = pymap3d.ned2geodetic(p[..., 0], p[..., 1], p[..., 2], *origin)
+    return np.asarray(lat, float), np.asarray(lon, float), np.asarray(alt, float)
+
+
+def geodetic_to_enu(lat_deg, lon_deg, alt_m, origin: Geodetic) -> np.ndarray:
+    """Geodetic (deg, deg, m) to ENU metres about ``origin``; returns (..., 3) = (e, n, u)."""
+    e, n, u = pymap3d.geodetic2enu(np.asarray(lat_deg, float), np.asarray(lon_deg, float),
+                                   np.asarray(alt_m, float), *origin)
+    return np.stack(np.broadcast_arrays(e, n, u), axis=-1).astype(float)
+
+
+def enu_to_geodetic(enu_m, origin: Geodetic) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ENU metres (..., 3) about ``origin`` to (lat deg, lon deg, alt m), each of shape (...)."""
+    p = np.asarray(enu_m, float)
+    lat, lon, alt = pymap3d.enu2geodetic(p[..., 0], p[..., 1], p[..., 2], *origin)
     return np.asarray(lat, float), np.asarray(lon, float), np.asarray(alt, float)
 
 

@@ -5,7 +5,9 @@ import pymap3d
 import pytest
 
 from mission.geodesy import (
+    enu_to_geodetic,
     enu_to_ned,
+    geodetic_to_enu,
     geodetic_to_ned,
     mission_ned_to_autopilot_ned,
     ned_to_enu,
@@ -28,6 +30,15 @@ def test_against_pymap3d_vectorised():
     np.testing.assert_allclose(back[0], lat, atol=1e-11)
     np.testing.assert_allclose(back[1], lon, atol=1e-11)
     np.testing.assert_allclose(back[2], alt, atol=1e-6)
+
+
+def test_enu_against_pymap3d_and_ned():
+    lat, lon, alt = ORIGIN[0] + 0.001, ORIGIN[1] - 0.002, ORIGIN[2] + 3.0
+    enu = geodetic_to_enu(lat, lon, alt, ORIGIN)
+    np.testing.assert_allclose(enu, pymap3d.geodetic2enu(lat, lon, alt, *ORIGIN), atol=1e-9)
+    np.testing.assert_allclose(enu_to_ned(enu), geodetic_to_ned(lat, lon, alt, ORIGIN), atol=1e-9)
+    back = enu_to_geodetic(enu, ORIGIN)
+    np.testing.assert_allclose(back, (lat, lon, alt), atol=1e-9)
 
 
 def test_enu_ned_swap():
