@@ -532,7 +532,11 @@ class SimAutopilot:
     async def _heartbeat_loop(self) -> None:
         while True:
             self._now = asyncio.get_running_loop().time()
-            self._broadcast(self._msg_heartbeat())
+            try:
+                self._broadcast(self._msg_heartbeat())
+            except Exception:
+                self.stats.handler_errors += 1
+                log.exception("heartbeat failed")
             await asyncio.sleep(1.0)
 
     async def _control_loop(self) -> None:
@@ -568,9 +572,13 @@ class SimAutopilot:
                     if due is None:
                         due = now
                     if due <= now + 1e-9:
-                        msg = builder()
-                        if msg is not None:
-                            self._send(ch, msg)
+                        try:
+                            msg = builder()
+                        except Exception:   # a broken plant value must not stop telemetry
+                            self.stats.handler_errors += 1
+                            log.exception("building message %d failed", msgid)
+                            msg = None
+                        self._send(ch, msg)
                         due = due + period if due + period > now else now + period
                         ch.next_due[msgid] = due
                     else:
