@@ -6,7 +6,7 @@
 - The five-bar's geometry comes from engineer A's model: ``mission.cog.component_cogs`` (eq 1,
   with the forward kinematics (5)-(8) inside) for every component's CoG, and the brush point from
   those CoGs. It is evaluated at ``kinematics_hz`` while the joints move (cached when they do
-  not); between samples the brush point moves on with its last velocity (first-order hold).
+  not); between samples the brush point follows the joints through the brush Jacobian.
   The payload CoG p̄_BM^B (eq 1) and its inertia go to the vehicle; the change of the payload's
   angular momentum relative to the body is the five-bar's (and counterweight's) reaction torque on
   the body (the Q1, Q2 terms of (22)).
@@ -63,7 +63,11 @@ ContactSample = tuple[float, float, float, float, float]
 
 
 class ServoPlant:
-    """One joint servo: link angle q (rad) tracking its command at most at ``v_max`` (rad/s)."""
+    """One joint servo: link angle q (rad) tracking its command at most at ``v_max`` (rad/s).
+
+    ``load_torque`` (N·m): the generalised force J_pᵀ F of the panel's force on this joint; above
+    ``stall_torque`` the servo cannot move against it (a brush rammed into a panel stalls the
+    servos instead of pressing harder)."""
 
     def __init__(self, name: str, q0: float, q_lo: float, q_hi: float, v_max: float,
                  tau_s: float = 0.03) -> None:
@@ -75,6 +79,10 @@ class ServoPlant:
         self.v_max = float(v_max)
         self.tau = float(tau_s)
         self.stalled = False
+        # generalised force of external loads on this joint (N·m, J_pᵀ F) beyond the stall
+        # torque: the servo cannot move against it (it may still give way to it)
+        self.load_torque = 0.0
+        self.stall_torque = math.inf
 
     def command(self, q: float) -> float:
         """Command link angle q (rad), clamped to the joint range; returns what was commanded."""
@@ -87,6 +95,10 @@ class ServoPlant:
             self.qd = 0.0
             return
         e = self.cmd - self.q
+        if abs(self.load_torque) > self.stall_torque and e * self.load_torque < 0:
+            # moving against a load the servo cannot overcome: it holds
+            self.qd = 0.0
+            return
         v = e / max(self.tau, dt)
         v = min(max(v, -self.v_max), self.v_max)
         q_new = self.q + v * dt
@@ -237,9 +249,11 @@ class SliderPlant:
 class ArmPlant:
     """Servos, five-bar, slider and brush coupled to a vehicle (or standing alone).
 
-    Each evaluation of A's model also evaluates the configuration the joints reach one sample
-    later at their current speed (one batched call); if they get there (within
-    ``PREDICTION_TOL_RAD``: 0.25 mm at the brush), that sample is used and the call saved.
+    Each evaluation of A's model (one batched call) also gives the brush Jacobian by central
+    differences, so between samples the brush point follows the actual joint angles
+    (p_n + J_b Δq), and the configuration the joints reach one sample later at their current
+    speed; if they get there (within ``PREDICTION_TOL_RAD``: component CoGs within ~0.15 mm,
+    the brush corrected by J_b Δq), that sample is used and the next call saved.
 
     ``vehicle``: a :class:`~sim_bridge.vehicle.Hexacopter` to couple to, or ``None`` (the base
     is then fixed in the world at ``base_pose``, tilted by :meth:`set_attitude`). ``panels``:
@@ -265,6 +279,8 @@ class ArmPlant:
         vmax = math.radians(af.servo.max_speed_deg_s)
         self.servos = (ServoPlant("q1", float(q0[0]), lo[0], hi[0], vmax, servo_tau_s),
                        ServoPlant("q2", float(q0[1]), lo[1], hi[1], vmax, servo_tau_s))
+        for sv in self.servos:
+            sv.stall_torque = af.servo.stall_torque_nm
         self.slider = SliderPlant(af, d_c0)
         self.brush_duty = 0.0
         self.t = 0.0
@@ -285,8 +301,7 @@ class ArmPlant:
             (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0))
         # kinematic cache, and the next sample predicted at constant joint speed
         self._q_kin: tuple[float, float] | None = None
-        self._pred: tuple[tuple[float, float], list[tuple[float, float]], float] | None = None
-        self._names: tuple[str, ...] = ()
+        self._pred: tuple[Any, ...] | None = None
         self.kin_evaluated = 0
         self.kin_predicted = 0
         self._comp: list[tuple[float, float]] = []
@@ -296,7 +311,7 @@ class ArmPlant:
         self._d_last = math.nan
         self.brush_M = (0.0, 0.0)
         self.brush_body = (0.0, 0.0, 0.0)
-        self._brush_body_v = (0.0, 0.0)
+        self._Jb = (0.0, 0.0, 0.0, 0.0)  # d(brush x, z)/d(q1, q2) at the sample, m/rad
         self.psi_n = 0.0
         self.cog_body = (0.0, 0.0, 0.0)
         self._h_prev: float | None = 0.0
@@ -311,6 +326,8 @@ class ArmPlant:
         self.brush_ned = (0.0, 0.0, 0.0)
         self._paths: dict[str, list[ContactSample]] = {}
         self._force_applied = False
+        self._loaded = False
+        self._tau_per_n = (0.0, 0.0)
         self._update_kinematics(0.0, first=True)
 
     # ---- inputs ------------------------------------------------------------------------------
@@ -348,6 +365,13 @@ class ArmPlant:
             s.step(dt)
         if t + 1e-12 >= self._kin_next:
             self._update_kinematics(t)
+            if self.in_contact or self._loaded:
+                # J_pᵀ F per newton of normal force at this sample; scaled by the normal force
+                # at every step below (the Jacobian changes slowly, the force does not)
+                tau = self.joint_torques() if self.in_contact else (0.0, 0.0)
+                fn = self.normal_force
+                self._tau_per_n = (tau[0] / fn, tau[1] / fn) if fn > 0 else (0.0, 0.0)
+                self._loaded = self.in_contact
         # pose of the body
         if self.vehicle is not None:
             R = self.vehicle.rotation
@@ -361,10 +385,13 @@ class ArmPlant:
         gbx = R[0] * gx + R[3] * gy + R[6] * gz
         gbz = R[2] * gx + R[5] * gy + R[8] * gz
         self.slider.step(dt, g_along=-gbx, g_normal=gbz)
-        # brush point: kinematic sample plus its velocity since then (first-order hold)
-        tk = t - self._t_kin
-        bx = self.brush_body[0] + self._brush_body_v[0] * tk
-        bz = self.brush_body[2] + self._brush_body_v[1] * tk
+        # brush point: the kinematic sample moved on by the joints since (J_b Δq, first order)
+        J = self._Jb
+        qk = self._q_kin
+        dq0 = self.servos[0].q - qk[0]
+        dq1 = self.servos[1].q - qk[1]
+        bx = self.brush_body[0] + J[0] * dq0 + J[1] * dq1
+        bz = self.brush_body[2] + J[2] * dq0 + J[3] * dq1
         bw = (pos[0] + R[0] * bx + R[2] * bz, pos[1] + R[3] * bx + R[5] * bz,
               pos[2] + R[6] * bx + R[8] * bz)
         prev = self._brush_w_prev
@@ -373,6 +400,16 @@ class ArmPlant:
         self._brush_w_prev = bw
         self.brush_ned = bw
         self._contact(t, bw, vel, (bx, 0.0, bz))
+        if self.in_contact and not self._loaded:
+            # contact just began: the load Jacobian now, not at the next kinematic sample
+            tau = self.joint_torques()
+            fn = self.normal_force
+            self._tau_per_n = (tau[0] / fn, tau[1] / fn)
+            self._loaded = True
+        if self._loaded or self.in_contact:
+            fn = self.normal_force
+            self.servos[0].load_torque = self._tau_per_n[0] * fn
+            self.servos[1].load_torque = self._tau_per_n[1] * fn
         if self.vehicle is not None:
             self.vehicle.aux_power_w = self.electrical_power_w
 
@@ -389,7 +426,6 @@ class ArmPlant:
             # nothing moved since the last sample: the payload is as it was
             self._t_kin = t
             self._kin_next = t + self._kin_period
-            self._brush_body_v = (0.0, 0.0)
             self._h_prev = 0.0  # nothing moves relative to the body: no angular momentum
             return
         self._d_last = self.slider.d
@@ -400,30 +436,17 @@ class ArmPlant:
             if pred is not None and abs(q[0] - pred[0][0]) <= tol and \
                     abs(q[1] - pred[0][1]) <= tol:
                 # the sample predicted last time (the joints kept their speed): A's CoGs of it
-                self._comp, self._d_kin = pred[1], pred[2]
+                (qp, self._comp, self._d_kin, self.brush_M, self.psi_n, self._Jb) = pred
+                # first-order correction from the predicted to the actual angles
+                dq0, dq1 = q[0] - qp[0], q[1] - qp[1]
+                J = self._Jb
+                self.brush_M = (self.brush_M[0] + J[0] * dq0 + J[1] * dq1,
+                                self.brush_M[1] + J[2] * dq0 + J[3] * dq1)
                 self._q_kin = q
-                self.brush_M, self.psi_n = self._brush_from_cogs(self._names)
                 self.kin_predicted += 1
                 self._pred = None
             else:
-                # this sample and the next one if the joints keep their speed: one batched call
-                T = self._kin_period
-                s0, s1 = self.servos
-                qn = (min(max(q[0] + s0.qd * T, s0.q_lo), s0.q_hi),
-                      min(max(q[1] + s1.qd * T, s1.q_lo), s1.q_hi))
-                masses, pos, names = component_cogs(self.af, np.array([q, qn]), self.slider.d)
-                self.kin_evaluated += 1
-                if bool(np.all(np.isfinite(pos[0]))) or self._q_kin is None:
-                    self._names = names
-                    self._masses = tuple(float(m) for m in masses)
-                    self._comp = [(float(p[0]), float(p[1])) for p in pos[0]]
-                    self._cw_index = names.index("counterweight")
-                    self._d_kin = self.slider.d
-                    self._q_kin = q
-                    self.brush_M, self.psi_n = self._brush_from_cogs(names)
-                ok_next = bool(np.all(np.isfinite(pos[1])))
-                self._pred = ((qn, [(float(p[0]), float(p[1])) for p in pos[1]], self.slider.d)
-                              if ok_next and (s0.qd or s1.qd) else None)
+                self._evaluate(q)
         # counterweight moves along −x of F_M as d_c grows (eq 1), between FK evaluations too
         cw = self._comp[self._cw_index]
         shift = self.slider.d - self._d_kin
@@ -439,15 +462,9 @@ class ArmPlant:
         Izz = sum(mi * (ri[0] - cx) ** 2 for mi, ri in zip(m, r))
         Ixz = -sum(mi * (ri[0] - cx) * (ri[1] - cz) for mi, ri in zip(m, r))
         self.cog_body = (cx, 0.0, cz)
-        # brush point in F_B and its rate since the last sample
-        b_new = (self.brush_M[0] - hx, 0.0, self.brush_M[1] - hz)
+        # brush point in F_B at this sample (between samples: + J_b (q − q_sample), in step)
+        self.brush_body = (self.brush_M[0] - hx, 0.0, self.brush_M[1] - hz)
         dtk = t - getattr(self, "_t_kin", t)
-        if dtk > 0:
-            self._brush_body_v = ((b_new[0] - self.brush_body[0]) / dtk,
-                                  (b_new[2] - self.brush_body[2]) / dtk)
-        else:
-            self._brush_body_v = (0.0, 0.0)
-        self.brush_body = b_new
         # reaction torque: −dh/dt, h_y = Σ m (z ẋ − x ż) − M (z_c ẋ_c − x_c ż_c) about the
         # composite CoG (the hexacopter itself sits at F_B's origin, at rest in F_B)
         if self._r_prev is not None and dtk > 0:
@@ -473,11 +490,55 @@ class ArmPlant:
             self.vehicle.set_payload(self.cog_body, (Ixx, Ixx + Izz, Izz, Ixz))
             self.vehicle.set_payload_reaction((0.0, self.reaction_torque_y, 0.0))
 
-    def _brush_from_cogs(self, names: tuple[str, ...]) -> tuple[tuple[float, float], float]:
+    _EPS_Q = 1e-6
+
+    def _evaluate(self, q: tuple[float, float]) -> None:
+        """One batched call of A's ``component_cogs``: this sample, the sample one period on at
+        the joints' current speed (the prediction), and ±ε neighbours of both for the brush
+        Jacobian J_b = ∂p_n/∂q_a (central differences)."""
+        T = self._kin_period
+        s0, s1 = self.servos
+        qn = (min(max(q[0] + s0.qd * T, s0.q_lo), s0.q_hi),
+              min(max(q[1] + s1.qd * T, s1.q_lo), s1.q_hi))
+        e = self._EPS_Q
+        batch = []
+        for a, b in (q, qn):
+            batch += [(a, b), (a + e, b), (a - e, b), (a, b + e), (a, b - e)]
+        masses, pos, names = component_cogs(self.af, np.array(batch), self.slider.d)
+        self.kin_evaluated += 1
+        idx = {n: i for i, n in enumerate(names)}
+
+        def sample(k: int) -> tuple[list[tuple[float, float]], tuple[float, float], float,
+                                    tuple[float, ...]] | None:
+            rows = pos[5 * k:5 * k + 5]
+            if not bool(np.all(np.isfinite(rows))):
+                return None
+            comp = [(float(p[0]), float(p[1])) for p in rows[0]]
+            br = [self._brush_from_cogs(idx, r) for r in rows]
+            J = ((br[1][0][0] - br[2][0][0]) / (2 * e), (br[3][0][0] - br[4][0][0]) / (2 * e),
+                 (br[1][0][1] - br[2][0][1]) / (2 * e), (br[3][0][1] - br[4][0][1]) / (2 * e))
+            return comp, br[0][0], br[0][1], J
+
+        now = sample(0)
+        if now is not None or self._q_kin is None:
+            if now is None:
+                raise ValueError(f"initial arm configuration q_a = {q} rad does not assemble")
+            self._masses = tuple(float(m) for m in masses)
+            self._cw_index = idx["counterweight"]
+            self._comp, self.brush_M, self.psi_n, self._Jb = now
+            self._d_kin = self.slider.d
+            self._q_kin = q
+        nxt = sample(1)
+        self._pred = ((qn, nxt[0], self.slider.d, nxt[1], nxt[2], nxt[3])
+                      if nxt is not None and (s0.qd or s1.qd) else None)
+
+    def _brush_from_cogs(self, idx: dict[str, int], rows: np.ndarray
+                         ) -> tuple[tuple[float, float], float]:
         """Brush point p_n and ψ_n from A's component CoGs (eq 1 as mission.cog defines them:
         p̄_2 = J2 + L2/2 e2, p̄_4 = elbow2 + L4/2 e4, p̄_n = tip + d_n/2 e_ψ), so one call of
         ``component_cogs`` per sample gives both the CoGs and the brush (no second FK)."""
-        c = dict(zip(names, self._comp))
+        c = {n: (float(rows[i][0]), float(rows[i][1])) for n, i in idx.items()
+             if n in ("link2", "link4", "brush")}
         j2 = self._j2
         elbow2 = (2 * c["link2"][0] - j2[0], 2 * c["link2"][1] - j2[1])
         tip = (2 * c["link4"][0] - elbow2[0], 2 * c["link4"][1] - elbow2[1])
@@ -560,7 +621,8 @@ class ArmPlant:
                                  pan.length_m, brush_width_m or self.af.brush.width_m)
 
     def joint_torques(self) -> tuple[float, float]:
-        """Static servo torques (N·m) the current contact force needs (mission.workspace)."""
+        """Generalised force J_pᵀ F (N·m) of the current contact force on (q1, q2): the torque
+        the servos must resist (``mission.workspace.joint_torques``)."""
         from mission.workspace import joint_torques
 
         F = self.contact_force_ned

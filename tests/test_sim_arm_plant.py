@@ -335,3 +335,26 @@ def test_predicted_kinematic_samples_match_the_forward_kinematics(af) -> None:
     assert arm.kin_predicted > 0.3 * (arm.kin_evaluated + arm.kin_predicted)
     # the predicted sample is the configuration within PREDICTION_TOL_RAD: a fraction of a mm
     assert worst < 0.5 * 1e-3
+
+
+def test_ramming_a_panel_stalls_the_servo_at_its_stall_torque(af) -> None:
+    arm = ArmPlant(af)
+    arm.add_panel(_flat_panel_under(arm, 0.0))  # the surface right at the brush
+    q0 = arm.q_a
+    arm.servos[0].command(q0[0] - 0.3)  # this way the brush goes into the panel
+    t = 0.0
+    for _ in range(800):
+        t += DT
+        arm.step(t, DT)
+    tau = arm.joint_torques()
+    assert arm.in_contact
+    # held where the load on q1 reached the servo's 30 kg·cm, short of the command
+    assert abs(tau[0]) == pytest.approx(af.servo.stall_torque_nm, rel=0.1)
+    assert arm.q_a[0] > q0[0] - 0.3 + 0.05
+    assert arm.normal_force < 20.0
+    # giving way is allowed: commanded back, it leaves the panel
+    arm.servos[0].command(q0[0])
+    for _ in range(200):
+        t += DT
+        arm.step(t, DT)
+    assert not arm.in_contact
