@@ -348,8 +348,9 @@ def test_ramming_a_panel_stalls_the_servo_at_its_stall_torque(af) -> None:
         arm.step(t, DT)
     tau = arm.joint_torques()
     assert arm.in_contact
-    # held where the load on q1 reached the servo's 30 kg·cm, short of the command
-    assert abs(tau[0]) == pytest.approx(af.servo.stall_torque_nm, rel=0.1)
+    # held where the load on q1 reached the servo's 30 kg·cm, short of the command (at 300°/s
+    # one physics step adds ~6 mm of bristle deflection: up to ~15 % over the stall torque)
+    assert abs(tau[0]) == pytest.approx(af.servo.stall_torque_nm, rel=0.15)
     assert arm.q_a[0] > q0[0] - 0.3 + 0.05
     assert arm.normal_force < 20.0
     # giving way is allowed: commanded back, it leaves the panel
