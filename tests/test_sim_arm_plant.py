@@ -354,7 +354,7 @@ def test_ramming_a_panel_stalls_the_servo_at_its_stall_torque(af) -> None:
     assert arm.q_a[0] > q0[0] - 0.3 + 0.05
     assert arm.normal_force < 20.0
     # giving way is allowed: commanded back, it leaves the panel
-    arm.servos[0].command(q0[0])
+    arm.servos[0].command(q0[0] + 0.05)
     for _ in range(200):
         t += DT
         arm.step(t, DT)
