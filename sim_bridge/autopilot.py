@@ -619,7 +619,7 @@ class SimAutopilot:
         if faults is None:
             self._link_down = False
             return
-        down = bool(faults.link_down(now))
+        down = bool(faults.link_down())   # on the world's own clock
         if down != self._link_down:
             self._link_down = down
             log.info("link %s", "lost" if down else "restored")
@@ -1441,11 +1441,9 @@ class SimAutopilot:
         pos = self._cmd_location(c, est)
         if pos is None:
             return M.MAV_RESULT_DENIED
-        if not c.is_int or c.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                                       M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+        if not c.is_int and _finite(c.p[6]):
             # COMMAND_LONG DO_SET_HOME altitude is AMSL (MAVLink spec)
-            if _finite(c.p[6]):
-                pos[2] = float(self.world.origin[2] - c.p[6])
+            pos[2] = float(self.world.origin[2] - c.p[6])
         self._set_home(pos)
         return M.MAV_RESULT_ACCEPTED
 
