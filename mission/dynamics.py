@@ -9,7 +9,7 @@ F_B, x forward, z down) and d_c (counterweight position from the slider start, e
 With p_k the component CoGs relative to the pivot in body axes (x, z down), the Lagrangian gives
 
 * pitch (22): J θ̈ + b d̈_c + Q1 + (Q2 − 2 m_c x_c ḋ_c) θ̇ + g Σ_K m_k (x_k cθ + z_k sθ)
-  = τ_ext, with J = J_fix + I_p + Σ_K (m_k |p_k|² + I_k), b = I_p/r_p − m_c z_c,
+  = τ_ext, with J = J_fix + I_pc + Σ_K (m_k |p_k|² + I_k), b = I_pc/r_p − m_c z_c,
   Q1 = Σ_{K*} m_k (R0 p_k)ᵀ p̈_k − Σ I_k q̈_k = Σ m_k (z_k ẍ_k − x_k z̈_k) − Σ I_k q̈_k and
   Q2 = 2 Σ_{K*} m_k p_kᵀ ṗ_k (the paper's Q1, Q2 of section V; its (R0 J q̇)ᵀ J q̇ term is
   identically zero; I_k are the links' and the brush's own inertias, rods about their centres);
@@ -18,8 +18,12 @@ With p_k the component CoGs relative to the pivot in body axes (x, z down), the 
   prints m_c g h_c sθ: with the rail tilted by θ the counterweight slides along it;
 * motor (MODEL-NOTES typo 10): L_m di/dt = −R_m i − K_e ḋ_c/r_p + V_m, τ_m = K_t i.
 
-The same I_p (pulley plus rotor reflected at the output shaft, the paper's I_py) enters both
-equations, as in (22)-(23). Everything is SI; positions m, angles rad.
+As in section IV-B the belt is taken as rigid (d_c = r_p φ_p1 = r_p φ_p2, so the stiffnesses
+k1..k3 of (20) drop out; two 60 kN/m GT2 spans on a 100 g platform resonate near 170 Hz, far above
+everything here). The slider sees the pulley inertia I_p (pulley plus rotor reflected at the
+output shaft); the pitch coupling uses ``I_pc`` (see :class:`ReducedModel`), which is the paper's
+single I_py unless the airframe gives ``slider.I_p_body_kgm2``. Everything is SI; positions m,
+angles rad.
 """
 
 from __future__ import annotations

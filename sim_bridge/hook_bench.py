@@ -64,6 +64,8 @@ __all__ = [
     "BenchConfig",
     "BenchResult",
     "Condition",
+    "SetpointLaw",
+    "SlideController",
     "bench_model",
     "bench_pivot",
     "joint_profile",

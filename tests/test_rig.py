@@ -190,6 +190,20 @@ def test_dynamic_law_removes_the_brush_offset(table, metrics):
     assert m["max_cog_shift_pct"] < hb.PAPER["max_cog_shift_pct_compensated"]
 
 
+def test_dynamic_law_wins_with_a_fast_slider_and_fast_joints():
+    """Measured, not assumed: with the paper's 13 mm/s slider the dynamic law only removes the
+    brush offset (its variance is no better); with a 10x faster slider motor and 10°/s joints
+    the arm's reaction swings the bench, and the feedback on the measured pitch damps what the
+    static law leaves ringing."""
+    fast = AF.model_copy(update={"slider": AF.slider.model_copy(
+        update={"no_load_speed_rpm": 200.0})})
+    cfg = hb.BenchConfig(joint_speed_deg_s=10.0, settle_s=8.0)
+    stat = run_rig(fast, "II", "on-during", "static", config=cfg).metrics()
+    dyn = run_rig(fast, "II", "on-during", "dynamic", config=cfg, omega=1.0).metrics()
+    assert dyn["var_deg2"] < 0.6 * stat["var_deg2"]
+    assert abs(dyn["e_ss_deg"]) < abs(stat["e_ss_deg"])
+
+
 def test_bad_bench_input_names_the_field():
     from mission.errors import PanelsweepError
 
