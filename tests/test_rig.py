@@ -234,6 +234,20 @@ def test_cli_json_keys_and_plot(tmp_path, capsys):
     assert png.exists() and png.stat().st_size > 20_000
 
 
+def test_all_mode_table_and_figure(table, tmp_path, capsys):
+    from companion.cli import rig
+
+    rows = [rig._row(r, AF.name) for r in table.values()]
+    rig._print_table(rows, "static", AF.name)
+    out = capsys.readouterr().out
+    for s in SCEN:
+        assert f"│ {s:>5} │" in out or f" {s} " in out
+    assert out.count("on-during") == 4 and "paper d_c,ss" in out and "21.5" in out
+    png = tmp_path / "all.png"
+    rig._plot_all(list(table.values()), str(png))
+    assert png.stat().st_size > 50_000
+
+
 def test_cli_errors_are_one_line_exit_2(capsys):
     assert main(["rig"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
