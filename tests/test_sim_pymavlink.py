@@ -397,7 +397,7 @@ def test_type_mask_velocity_timeout_yaw_ignore_and_body_frame():
 
 def test_global_int_setpoint_and_reposition_int_and_long():
     async def main():
-        async with session() as (sim, cl):
+        async with session(params={"RTL_ALT": 800, "RTL_LOIT_TIME": 1000}) as (sim, cl):
             ap = sim.autopilot
             await airborne(cl, 4.0)
             await cl.interval(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10)
@@ -424,10 +424,10 @@ def test_global_int_setpoint_and_reposition_int_and_long():
             m = await cl.recv("LOCAL_POSITION_NED", 25, lambda m: math.hypot(m.x - 2, m.y - 2)
                               < 0.3 and abs(m.z + 5) < 0.2)
             assert m is not None
-            # RTL: climbs to RTL_ALT (15 m), flies home, lands and disarms
+            # RTL: climbs to RTL_ALT (set to 8 m), flies home, lands and disarms
             ack = await cl.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
             assert ack.result == M.MAV_RESULT_ACCEPTED
-            assert await cl.recv("LOCAL_POSITION_NED", 20, lambda m: m.z < -14.5) is not None
+            assert await cl.recv("LOCAL_POSITION_NED", 20, lambda m: m.z < -7.7) is not None
             hb = await hb_where(cl, lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, 60)
             assert hb is not None and hb.custom_mode == 6
             home = ap.home_ned
