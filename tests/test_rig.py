@@ -149,6 +149,13 @@ def test_joint_profile_trapezoid_and_triangle():
     assert np.all(np.abs(qdd) <= 1.0 + 1e-12)
 
 
+def test_reference_lengths_are_the_papers_formulas():
+    # L_x* = −R1 cφ1 + L1 + L3, L_z* = −R1 sφ1 + L1 + L3 (section VI-B; MODEL-NOTES 14)
+    J1 = AF.joint_positions[0]
+    assert hb.L_X_STAR == pytest.approx(-J1[0] + AF.arm.L1_m + AF.arm.L3_m, abs=5e-5)
+    assert hb.L_Z_STAR == pytest.approx(-J1[1] + AF.arm.L1_m + AF.arm.L3_m, abs=5e-5)
+
+
 def test_bench_starts_level_at_rest(table):
     for r in table.values():
         assert abs(r.theta_true[0]) < 1e-6
