@@ -125,8 +125,13 @@ class SliderPID:
         """One sample: set-point d_c,d and encoder position d_c[k] (m), limit switches.
 
         Returns the duty in [-``out_limit``, ``out_limit``] to apply until the next sample.
+        A non-finite set-point or reading (a pose that does not assemble, an encoder fault) gives
+        0 (motor off) and leaves the integral alone.
         """
         e = float(setpoint_m) - float(position_m)
+        if not math.isfinite(e):
+            self.last_error, self.last_output = e, 0.0
+            return 0.0
         deriv = 0.0 if self._prev_meas is None else -(position_m - self._prev_meas) / self.dt
         self._prev_meas = float(position_m)
         self.last_error = e

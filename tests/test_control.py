@@ -97,6 +97,15 @@ def test_pid_settles_on_the_encoder_grid():
     assert abs(x - 0.1234) < 1e-3
 
 
+def test_pid_turns_the_motor_off_on_non_finite_input():
+    pid = SliderPID.for_airframe(AF)
+    pid.update(0.2, 0.1)
+    integral = pid.integral
+    assert pid.update(math.nan, 0.1) == 0.0
+    assert pid.update(0.2, math.inf) == 0.0
+    assert pid.integral == integral
+
+
 def test_pid_rejects_bad_gains():
     with pytest.raises(PanelsweepError, match="kp"):
         SliderPID(kp=-1, ki=0, kd=0, dt=0.01)
