@@ -62,7 +62,7 @@ async def _connect(m: Mavsdk, port: int):
     return system
 
 
-def test_mavsdk_arducopter_telemetry_arm_takeoff_goto_land():
+def test_mavsdk_arducopter_telemetry_arm_takeoff_goto_offboard_land():
     async def main():
         port = _free_udp_port()
         world = World(seed=11, ekf_delay_s=5.0)
@@ -117,12 +117,21 @@ def test_mavsdk_arducopter_telemetry_arm_takeoff_goto_land():
                 p = await tel.position()
                 assert p.latitude_deg == pytest.approx(lat, abs=5e-6)
                 assert p.relative_altitude_m == pytest.approx(4.0, abs=0.3)
+                # offboard on ArduCopter: GUIDED with a set-point stream; stop -> BRAKE (4.1.0)
+                off = OffboardAsync(system)
+                await off.set_position_ned(PositionNedYaw(4.0, 6.0, -5.0, -90.0))
+                await off.start()
+                await _until(lambda: _near_truth(world, 4.0, 6.0, 0.25), 20, "offboard target")
+                assert ap.mode == "GUIDED"
+                assert math.degrees(world.vehicle.state.rpy[2]) == pytest.approx(-90.0, abs=3.0)
+                await off.stop()
+                await _until(lambda: _ap_mode(ap, "BRAKE"), 3, "BRAKE after offboard stop")
                 await act.land()
                 await _until(lambda: _not(tel.armed), 20, "disarmed after landing")
                 assert not await tel.in_air()
                 assert await tel.flight_mode() == FlightMode.LAND
                 st = world.vehicle.state
-                assert st.landed and math.hypot(st.pos_ned[0] - 8, st.pos_ned[1] - 4) < 0.5
+                assert st.landed and math.hypot(st.pos_ned[0] - 4, st.pos_ned[1] - 6) < 0.5
             # what MAVSDK actually sent, as the autopilot saw it
             cmds = ap.stats.commands
             for c in (400, 176, 22, CMD_INT_REPOSITION, 21, 511):
@@ -206,6 +215,10 @@ async def _mode_is(tel: TelemetryAsync, mode: FlightMode) -> bool:
 
 async def _not(fn) -> bool:
     return not await fn()
+
+
+async def _ap_mode(ap, name: str) -> bool:
+    return ap.mode == name
 
 
 async def _yaw_near(world: World, deg: float, tol: float) -> bool:
