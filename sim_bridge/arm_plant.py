@@ -322,12 +322,12 @@ class ArmPlant:
         self.contact_panel: str | None = None
         self.normal_force = 0.0
         self.contact_force_ned = (0.0, 0.0, 0.0)
+        self._spring_force = (0.0, 0.0, 0.0)
         self._brush_w_prev: tuple[float, float, float] | None = None
         self.brush_ned = (0.0, 0.0, 0.0)
         self._paths: dict[str, list[ContactSample]] = {}
         self._force_applied = False
         self._loaded = False
-        self._tau_per_n = (0.0, 0.0)
         self._update_kinematics(0.0, first=True)
 
     # ---- inputs ------------------------------------------------------------------------------
@@ -365,13 +365,7 @@ class ArmPlant:
             s.step(dt)
         if t + 1e-12 >= self._kin_next:
             self._update_kinematics(t)
-            if self.in_contact or self._loaded:
-                # J_pᵀ F per newton of normal force at this sample; scaled by the normal force
-                # at every step below (the Jacobian changes slowly, the force does not)
-                tau = self.joint_torques() if self.in_contact else (0.0, 0.0)
-                fn = self.normal_force
-                self._tau_per_n = (tau[0] / fn, tau[1] / fn) if fn > 0 else (0.0, 0.0)
-                self._loaded = self.in_contact
+
         # pose of the body
         if self.vehicle is not None:
             R = self.vehicle.rotation
@@ -400,16 +394,16 @@ class ArmPlant:
         self._brush_w_prev = bw
         self.brush_ned = bw
         self._contact(t, bw, vel, (bx, 0.0, bz))
-        if self.in_contact and not self._loaded:
-            # contact just began: the load Jacobian now, not at the next kinematic sample
-            tau = self.joint_torques()
-            fn = self.normal_force
-            self._tau_per_n = (tau[0] / fn, tau[1] / fn)
-            self._loaded = True
-        if self._loaded or self.in_contact:
-            fn = self.normal_force
-            self.servos[0].load_torque = self._tau_per_n[0] * fn
-            self.servos[1].load_torque = self._tau_per_n[1] * fn
+        if self.in_contact or self._loaded:
+            # the panel's load on the joints, J_bᵀ F (F in F_B = F_M axes), with the brush
+            # Jacobian of the last kinematic sample; the bristles' spring force only (the
+            # damping would make a velocity-driven servo chatter between moving and holding)
+            F = self._spring_force
+            fbx = R[0] * F[0] + R[3] * F[1] + R[6] * F[2]
+            fbz = R[2] * F[0] + R[5] * F[1] + R[8] * F[2]
+            self.servos[0].load_torque = J[0] * fbx + J[2] * fbz
+            self.servos[1].load_torque = J[1] * fbx + J[3] * fbz
+            self._loaded = self.in_contact
         if self.vehicle is not None:
             self.vehicle.aux_power_w = self.electrical_power_w
 
@@ -550,6 +544,7 @@ class ArmPlant:
                  vel: tuple[float, float, float], b_body: tuple[float, float, float]) -> None:
         fn_total = 0.0
         F = [0.0, 0.0, 0.0]
+        Fs = [0.0, 0.0, 0.0]
         hit: str | None = None
         for pan in self.panels:
             x, u, h = pan.local(bw)
@@ -560,6 +555,8 @@ class ArmPlant:
             n = pan.normal_ned
             vn = vel[0] * n[0] + vel[1] * n[1] + vel[2] * n[2]
             fn = max(self._k_c * (-h) - self._c_c * vn, 0.0)
+            for k in range(3):
+                Fs[k] += self._k_c * (-h) * n[k]
             vt = (vel[0] - vn * n[0], vel[1] - vn * n[1], vel[2] - vn * n[2])
             vtn = math.sqrt(vt[0] ** 2 + vt[1] ** 2 + vt[2] ** 2)
             ff = self._mu_c * fn / max(vtn, 0.02)  # regularised Coulomb friction
@@ -580,6 +577,7 @@ class ArmPlant:
         self.contact_panel = hit if self.in_contact else None
         self.normal_force = fn_total
         self.contact_force_ned = (F[0], F[1], F[2])
+        self._spring_force = (Fs[0], Fs[1], Fs[2])
         if self.vehicle is not None and (self.in_contact or self._force_applied):
             self.vehicle.set_external_force(self.contact_force_ned, b_body)
             self._force_applied = self.in_contact

@@ -712,21 +712,24 @@ class Hexacopter:
         Fz = -R[8] * T + self.mass * G - c * (v[2] - wind[2]) + ef[2]
         # torques about the composite CoG (FRD): rotors at (x_i, y_i, 0) − r
         rx, ry, ky = self._rx, self._ry, self._kyaw
-        tx = ty = tz = 0.0
-        for i in range(6):
-            tx -= (ry[i] - r[1]) * f[i]
-            ty += (rx[i] - r[0]) * f[i]
-            tz += ky[i] * f[i]
-        # external force at a body point: (p − r) × R^T F
-        fbx = R[0] * ef[0] + R[3] * ef[1] + R[6] * ef[2]
-        fby = R[1] * ef[0] + R[4] * ef[1] + R[7] * ef[2]
-        fbz = R[2] * ef[0] + R[5] * ef[1] + R[8] * ef[2]
-        pp = self._ext_point_b
-        dx, dy, dz = pp[0] - r[0], pp[1] - r[1], pp[2] - r[2]
+        f0, f1, f2, f3, f4, f5 = f
         rc = self._reaction
-        tx += dy * fbz - dz * fby + rc[0]
-        ty += dz * fbx - dx * fbz + rc[1]
-        tz += dx * fby - dy * fbx + rc[2]
+        tx = r[1] * T - (ry[0] * f0 + ry[1] * f1 + ry[2] * f2 + ry[3] * f3 + ry[4] * f4
+                         + ry[5] * f5) + rc[0]
+        ty = (rx[0] * f0 + rx[1] * f1 + rx[2] * f2 + rx[3] * f3 + rx[4] * f4
+              + rx[5] * f5) - r[0] * T + rc[1]
+        tz = (ky[0] * f0 + ky[1] * f1 + ky[2] * f2 + ky[3] * f3 + ky[4] * f4 + ky[5] * f5
+              + rc[2])
+        if ef[0] or ef[1] or ef[2]:
+            # external force at a body point: (p − r) × R^T F
+            fbx = R[0] * ef[0] + R[3] * ef[1] + R[6] * ef[2]
+            fby = R[1] * ef[0] + R[4] * ef[1] + R[7] * ef[2]
+            fbz = R[2] * ef[0] + R[5] * ef[1] + R[8] * ef[2]
+            pp = self._ext_point_b
+            dx, dy, dz = pp[0] - r[0], pp[1] - r[1], pp[2] - r[2]
+            tx += dy * fbz - dz * fby
+            ty += dz * fbx - dx * fbz
+            tz += dx * fby - dy * fbx
         m = self.mass
         if self._on_ground:
             # resting on the skids until the thrust lifts the weight
@@ -780,8 +783,7 @@ class Hexacopter:
                 self._renorm = 0
                 self._R = R = _orthonormalise(R)
         # ground: the body origin cannot go below z = 0 (home on the ground)
-        bz_pos = self._body_pos()[2]
-        if bz_pos >= 0.0 and v[2] >= 0.0:
+        if v[2] >= 0.0 and p[2] - (R[6] * r[0] + R[7] * r[1] + R[8] * r[2]) >= 0.0:
             yaw = self._yaw()
             cy, sy = math.cos(yaw), math.sin(yaw)
             self._R = [cy, -sy, 0.0, sy, cy, 0.0, 0.0, 0.0, 1.0]

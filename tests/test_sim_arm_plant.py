@@ -359,3 +359,14 @@ def test_ramming_a_panel_stalls_the_servo_at_its_stall_torque(af) -> None:
         t += DT
         arm.step(t, DT)
     assert not arm.in_contact
+
+
+def test_joint_load_from_the_brush_jacobian_is_As_joint_torques(af) -> None:
+    arm = ArmPlant(af)
+    arm.add_panel(_flat_panel_under(arm, 0.012, tilt=math.radians(15)))
+    for k in range(20):
+        arm.step(k * DT, DT)
+    assert arm.in_contact
+    tau = arm.joint_torques()  # mission.workspace.joint_torques (A's J_pᵀ F)
+    assert (arm.servos[0].load_torque, arm.servos[1].load_torque) == pytest.approx(tau,
+                                                                                    rel=1e-5)
