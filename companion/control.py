@@ -308,6 +308,9 @@ class DynamicLaw:
         (default: the last set-point)."""
         q = _as_qa(q_a)
         s = self._s
+        if not (math.isfinite(pitch) and math.isfinite(pitch_rate)):
+            # no usable attitude this period: hold the last set-point, keep the state clean
+            return s.last if s.last is not None else float(self.af.slider.d_c_initial_m)
         dt = 0.0 if s.t_prev is None else float(t) - s.t_prev
         if s.t_prev is not None and dt < 0:
             raise PanelsweepError(f"DynamicLaw: t = {t!r} went backwards (last {s.t_prev!r})")

@@ -184,6 +184,14 @@ def test_dynamic_law_output_is_rate_limited_to_the_slider_speed():
     assert steps.max() > 0.5 * AF.slider.max_speed_m_s * 0.01
 
 
+def test_dynamic_law_holds_on_a_missing_attitude():
+    law = DynamicLaw(FLIGHT, omega=1.0)
+    q = servo_to_link(np.radians([109.0, 96.0]))
+    d1 = law.setpoint(q, 0.01, 0.0, 0.0)
+    assert law.setpoint(q, math.nan, 0.0, 0.01) == d1
+    assert math.isfinite(law.setpoint(q, 0.01, 0.0, 0.02))  # filters not poisoned
+
+
 def test_make_law_names_and_errors():
     assert set(LAW_NAMES) == {"dynamic", "static", "off"}
     assert isinstance(make_law("off", AF), OffLaw)
