@@ -97,10 +97,11 @@ class VirtualTimeLoop(_ClockMixin, asyncio.SelectorEventLoop):
         if self._ready or self._executor_pending:  # type: ignore[attr-defined]
             return self._vtime
         scheduled = self._scheduled  # type: ignore[attr-defined]
-        while scheduled and scheduled[0]._cancelled:
+        if scheduled and scheduled[0]._cancelled:
             # cancelled heads are dropped lazily by the loop: look past them
-            return min((h._when for h in scheduled if not h._cancelled), default=math.inf)
-        when = scheduled[0]._when if scheduled else math.inf
+            when = min((h._when for h in scheduled if not h._cancelled), default=math.inf)
+        else:
+            when = scheduled[0]._when if scheduled else math.inf
         if self._selector._inner.select(0):  # type: ignore[attr-defined]
             return self._vtime
         return when

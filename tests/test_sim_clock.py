@@ -177,3 +177,20 @@ def test_loop_classes_and_bad_speedup() -> None:
     with pytest.raises(ValueError, match="speedup"):
         run_realtime(coro, speedup=0)
     coro.close()
+
+
+def test_quiet_until_sees_the_next_foreign_timer() -> None:
+    async def main() -> tuple[float, float, float]:
+        loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
+        h = loop.call_later(5.0, lambda: None)
+        loop.call_later(7.0, lambda: None)
+        a = loop.quiet_until()
+        h.cancel()
+        b = loop.quiet_until()  # the cancelled head is looked past
+        loop.call_soon(lambda: None)
+        c = loop.quiet_until()  # something ready: nothing may be skipped
+        return a, b, c
+
+    a, b, c = run_lockstep(main())
+    assert (a, b, c) == (5.0, 7.0, 0.0)
