@@ -284,8 +284,6 @@ def _choose(fld: WorkspaceField, panel: Panel, cl: Cleaning, d_n: float,
     best: _Choice | None = None
     for K_try in range(K, K + (12 if fixed else 3)):
         ell = travel / K_try
-        if ell < MIN_SEGMENT_M - 1e-9 and K_try > 1:
-            break
         w = math.ceil(ell / h) + 1
         cand = _best_start(fld, sdf, err, a, u0, v0, w, ell, panel, cl, d_n, m_min, tol,
                            j_min)
@@ -401,7 +399,8 @@ def _infeasible_reason(fld, sdf, err, a, m_min, tol, ell_max, j_min) -> str:
         return (f"no arm pose inside W_c holds the brush within {math.degrees(tol):g}° of a "
                 f"{deg:.1f}° slope (closest {math.degrees(best):.1f}°)")
     return (f"one hover point sweeps at most {max(ell_max, 0) * 1000:.0f} mm along a {deg:.1f}° "
-            f"slope inside W_c (needs {MIN_SEGMENT_M * 1000:.0f} mm)")
+            f"slope inside W_c with the brush within {math.degrees(tol):g}° of it (needs "
+            f"{MIN_SEGMENT_M * 1000:.0f} mm; a larger cleaning.max_brush_tilt_deg may help)")
 
 
 # ---- time scaling (pure numpy) -----------------------------------------------------------------
