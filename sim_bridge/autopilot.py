@@ -304,6 +304,8 @@ class SimAutopilot:
         self._tasks: list[asyncio.Task[Any]] = []
         self._bg: set[asyncio.Task[Any]] = set()
         self._interval_changed = asyncio.Event()
+        self._handler_table = self._handlers()
+        self._cmd_table = self._command_table()
 
     # ------------------------------------------------------------------ channels and input
     def add_channel(self, send_bytes: Callable[[bytes], None], *, name: str,
@@ -354,7 +356,7 @@ class SimAutopilot:
             return
         self.stats.packets += 1
         self.stats.by_type[mtype] = self.stats.by_type.get(mtype, 0) + 1
-        handler = self._handlers().get(mtype)
+        handler = self._handler_table.get(mtype)
         if handler is None:
             self.stats.unhandled += 1
             return
@@ -1126,7 +1128,7 @@ class SimAutopilot:
 
     def _command(self, ch: Channel, cmd: _Cmd) -> None:
         self.stats.commands[cmd.command] = self.stats.commands.get(cmd.command, 0) + 1
-        handler = self._command_table().get(cmd.command)
+        handler = self._cmd_table.get(cmd.command)
         after: Callable[[], None] | None = None
         if handler is None:
             result = M.MAV_RESULT_UNSUPPORTED
