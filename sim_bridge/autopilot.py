@@ -293,7 +293,8 @@ class SimAutopilot:
         self._armed_at = 0.0
         self._was_airborne = False
         self._last_guided_cmd_t = 0.0
-        self._speed_xy: float | None = None      # DO_CHANGE_SPEED override (m/s)
+        self._speed_xy: float | None = None      # DO_CHANGE_SPEED overrides (m/s)
+        self._speed_z: dict[bool, float] = {}    # climb (True) / descent (False)
         self._last_setpoint_t = -1e9             # PX4 offboard stream
         self._offboard_target: PositionTarget | None = None
         self._gcs_last_hb: float | None = None
@@ -721,6 +722,8 @@ class SimAutopilot:
         return self._param("WPNAV_SPEED", 500.0) / 100.0
 
     def _max_z(self, up: bool) -> float:
+        if up in self._speed_z:
+            return self._speed_z[up]
         if self.px4:
             return self._param("MPC_Z_VEL_MAX_UP" if up else "MPC_Z_VEL_MAX_DN", 1.5)
         return self._param("WPNAV_SPEED_UP" if up else "WPNAV_SPEED_DN", 150.0) / 100.0
@@ -1357,13 +1360,24 @@ class SimAutopilot:
         return M.MAV_RESULT_ACCEPTED
 
     def _cmd_change_speed(self, ch: Channel, c: _Cmd) -> int:
-        speed = c.p[1]
+        """DO_CHANGE_SPEED: p1 speed type (0/1 horizontal, 2 climb, 3 descent), p2 m/s."""
+        kind, speed = c.p[0], c.p[1]
         if not _finite(speed) or speed <= 0:
             return M.MAV_RESULT_FAILED if not self.px4 else M.MAV_RESULT_DENIED
-        self._speed_xy = float(speed)
+        kind = kind if _finite(kind) else 1.0
+        if kind > 2.9:
+            self._speed_z[False] = float(speed)
+        elif kind > 1.9:
+            self._speed_z[True] = float(speed)
+        else:
+            self._speed_xy = float(speed)
         nav = self._nav
-        if "target" in nav and nav["target"] is not None:
-            nav["target"].max_speed_xy = self._speed_xy
+        tgt = nav.get("target")
+        if tgt is not None and tgt.pos_ned is not None:
+            est = self._est()
+            up = not np.isfinite(tgt.pos_ned[2]) or float(tgt.pos_ned[2]) < float(est.pos_ned[2])
+            tgt.max_speed_xy = self._max_xy()
+            tgt.max_speed_z = self._max_z(up)
             self._applied_target = "unset"
         return M.MAV_RESULT_ACCEPTED
 

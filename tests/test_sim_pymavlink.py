@@ -436,6 +436,27 @@ def test_global_int_setpoint_and_reposition_int_and_long():
     run(main())
 
 
+def test_do_change_speed_limits_the_guided_move():
+    async def main():
+        async with session() as (_sim, cl):
+            await airborne(cl, 4.0)
+            ack = await cl.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 2.0, -1)
+            assert ack.result == M.MAV_RESULT_ACCEPTED
+            p0 = cl.latest("LOCAL_POSITION_NED")
+            cl.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, POS_ONLY,
+                                                      p0.x + 12.0, p0.y, -4, 0, 0, 0, 0, 0, 0,
+                                                      0, 0)
+            t0 = asyncio.get_running_loop().time()
+            m = await cl.recv("LOCAL_POSITION_NED", 20, lambda m: abs(m.x - p0.x - 12) < 0.2)
+            assert m is not None
+            speeds = [math.hypot(x.vx, x.vy) for t, x in cl.log
+                      if t > t0 and x.get_type() == "LOCAL_POSITION_NED"]
+            assert 1.8 < max(speeds) < 2.25          # WPNAV_SPEED (5 m/s) overridden
+            assert (await cl.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, math.nan)).result == \
+                M.MAV_RESULT_FAILED
+    run(main())
+
+
 def test_parameter_protocol():
     async def main():
         async with session() as (sim, cl):
