@@ -71,3 +71,23 @@ def test_bad_mission_exits_2_with_every_error(tmp_path):
     assert f"{p}:29: panels[0].tilt_deg = 88" in lines[0]
     assert f"{p}:42: panels[2].width_m = -0.45" in lines[1]
     assert not out.exists()
+
+
+def test_large_mission_plans_with_progress(tmp_path):
+    import yaml
+
+    panels = [{"id": f"P{i:03d}", "corner": {"east_m": (i % 25) * 1.1, "north_m": (i // 25) * 3.0,
+                                             "up_m": 0.5},
+               "azimuth_deg": 180, "tilt_deg": 20 + (i % 3) * 5, "width_m": 0.5,
+               "length_m": 0.42} for i in range(250)]
+    data = {"name": "big", "origin": {"lat": 24.4, "lon": 54.5, "alt_m": 3.0},
+            "cleaning": {"transit_alt_m": 8}, "panels": panels}
+    p = tmp_path / "big.yaml"
+    p.write_text(yaml.safe_dump(data))
+    out = tmp_path / "big.json"
+    r = subprocess.run([sys.executable, "-m", "companion", "plan", str(p), "--json", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "250/250 panels planned" in r.stdout and "more panels not shown" in r.stdout
+    d = json.loads(out.read_text())
+    assert len(d["panels"]) == 250 and len(d["route"]) == 250

@@ -284,3 +284,13 @@ def test_qgc_plan_structure(rooftop):
     assert hov["params"][0] == pytest.approx(first.duration_s, abs=0.01)
     assert items[0]["params"][6] == pytest.approx(m.cleaning.transit_alt_m, abs=1e-3)
     json.dumps(q)
+
+
+def test_progress_callback_and_chunks():
+    m = mission([panel("a"), panel("b", east=3.0), panel("c", east=5.0)])
+    calls = []
+    plan = plan_mission(m, progress=lambda done, total: calls.append((done, total)), chunk=2)
+    assert calls == [(2, 3), (3, 3)]
+    assert [p.id for p in plan.panels] == ["a", "b", "c"]
+    one = plan_mission(m, chunk=1024)
+    assert one == plan                          # chunking does not change the plan
