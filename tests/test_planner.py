@@ -294,3 +294,27 @@ def test_progress_callback_and_chunks():
     assert [p.id for p in plan.panels] == ["a", "b", "c"]
     one = plan_mission(m, chunk=1024)
     assert one == plan                          # chunking does not change the plan
+
+
+def test_hover_points_satisfy_paper_eq19_in_earth_axes(rooftop):
+    # (19) expresses Δp in F_E (east-north-up): Δp_x = sec ψ_S x_i − tan ψ_S Δp_y and
+    # x_n(s) = y_i(s) + tan ψ_S x_i − sec ψ_S Δp_y (the brush ahead of the drone, in F_B once
+    # p_M^B is restored, MODEL-NOTES 13); z_n(s) = z_i(s) − Δp_z (z up).
+    from mission.geodesy import ned_to_enu
+
+    m, plan = rooftop
+    pnl = next(p for p in m.panels if p.id == "R3")          # azimuth 200°: ψ_S = −20°
+    psi_S = pnl.psi_S_rad
+    assert math.degrees(psi_S) == pytest.approx(-20.0)
+    af = m.airframe
+    for st in plan.panel("R3").strokes:
+        dp = ned_to_enu(st.hover_ned_m - pnl.corner_ned_m)   # Δp in F_E
+        x_i = st.x_S_m
+        assert dp[0] == pytest.approx(x_i / math.cos(psi_S) - math.tan(psi_S) * dp[1], abs=1e-9)
+        fk = forward_kinematics(af, st.q_a)
+        pB = fk.brush - hexacopter_centre(af)
+        y_i = st.brush_panel[:, 1]
+        z_i = math.tan(pnl.tilt_rad) * y_i
+        np.testing.assert_allclose(pB[:, 0], y_i + math.tan(psi_S) * x_i
+                                   - dp[1] / math.cos(psi_S), atol=1e-6)
+        np.testing.assert_allclose(-pB[:, 1], z_i - dp[2], atol=1e-6)
