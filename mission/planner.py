@@ -413,7 +413,8 @@ def time_scale(du: np.ndarray, q: np.ndarray, d: np.ndarray, room: np.ndarray,
     ``du`` (P,) sample spacing along each path, m; ``q`` (P, N, 2) joint angles rad; ``d``
     (P, N) slider set-point m; ``room`` (P, N) m the smallest distance of the static CoG offset
     to ε_l or ε_u; ``dshift_dd`` (P, N) ∂(p̄_x − x_M)/∂d_c (dimensionless, about −m_c/m_T).
-    Bounds: |q̇_i| ≤ ``omega_max`` rad/s, |q̈_i| ≈ |q_i'| ü ≤ ``alpha_max`` rad/s²,
+    Bounds: |q̇_i| ≤ ``omega_max`` rad/s, |q̈_i| = |q_i' ü + q_i'' u̇²| ≤ ``alpha_max`` rad/s²
+    (half of it for each term),
     |ḋ_c| ≤ ``v_slider`` m/s, |dshift_dd|·``lag_s``·|ḋ_c| ≤ room (a slider lagging by lag_s keeps
     the CoG inside A3), path speed ≤ ``v_stroke`` m/s. Returns (t (P, N) s, path speed (P, N) m/s)
     from rest to rest.
@@ -433,7 +434,14 @@ def time_scale(du: np.ndarray, q: np.ndarray, d: np.ndarray, room: np.ndarray,
         k_seg = np.maximum(np.abs(dshift_dd[:, 1:]), np.abs(dshift_dd[:, :-1]))
         lag = k_seg * np.abs(dd) * lag_s
         seg = np.minimum(seg, np.where(lag > 0, room_seg / lag, big))
-        acc_seg = np.where(qn > 0, alpha_max / qn, big)
+        # q̈ = q' ü + q'' u̇²: half the acceleration budget for the path acceleration ü, half
+        # for the curvature term, which becomes a speed bound u̇ ≤ √(α/2 / |q''|)
+        acc_seg = np.where(qn > 0, 0.5 * alpha_max / qn, big)
+        q2 = np.zeros_like(q)
+        q2[:, 1:-1] = (q[:, 2:] - 2 * q[:, 1:-1] + q[:, :-2]) / du[:, None, None] ** 2
+        q2n = np.abs(q2).max(axis=-1)
+        q2seg = np.maximum(q2n[:, 1:], q2n[:, :-1])
+        seg = np.minimum(seg, np.where(q2seg > 0, np.sqrt(0.5 * alpha_max / q2seg), big))
     if v_stroke is not None:
         seg = np.minimum(seg, v_stroke)
     v = np.empty((P, N))

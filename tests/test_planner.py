@@ -148,7 +148,10 @@ def test_time_scaling_respects_slider_servo_and_cog(rooftop):
             assert np.all(dt > 0)
             v = np.abs(np.diff(st.d_c)) / dt
             assert v.max() <= v_sl * 1.0001
-            assert np.abs(np.diff(st.q_a, axis=0) / dt[:, None]).max() <= w * 1.0001
+            qd = np.diff(st.q_a, axis=0) / dt[:, None]
+            assert np.abs(qd).max() <= w * 1.0001
+            qdd = np.diff(qd, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+            assert np.abs(qdd).max() <= math.radians(af.servo.max_accel_deg_s2) * 1.05
             np.testing.assert_allclose(st.d_c, static_law(af, st.q_a), atol=1e-12)
             assert np.all((st.cog_shift_m >= lo - 1e-9) & (st.cog_shift_m <= hi + 1e-9))
             assert st.duration_s == pytest.approx(st.t[-1])
@@ -179,8 +182,9 @@ def test_time_scale_pure_limits():
     d = np.zeros((1, N))
     t, v = time_scale(np.array([1.0 / (N - 1)]), q, d, np.ones((1, N)), np.zeros((1, N)),
                       omega_max=0.5, alpha_max=1.0, v_slider=1.0, lag_s=0.0, v_stroke=None)
-    # rest to rest: 1 rad at 0.5 rad/s with 1 rad/s^2 -> 2 + 0.5 s
-    assert t[0, -1] == pytest.approx(2.5, rel=0.02)
+    # rest to rest: 1 rad at 0.5 rad/s; half of 1 rad/s^2 for the path acceleration (the other
+    # half is kept for the curvature term, zero here): 1 s up, 1 s cruise, 1 s down
+    assert t[0, -1] == pytest.approx(3.0, rel=0.02)
     assert v.max() == pytest.approx(0.5)
 
 
