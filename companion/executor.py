@@ -109,18 +109,23 @@ class ExecutorConfig:
     approach_clearance_m: float = 0.6     # hover this far above the hover point first
     back_off_m: float = 1.5               # climb this far above the hover point on BACK_OFF
     position_tolerance_m: float = 0.04    # settled within this of the target ...
-    speed_tolerance_m_s: float = 0.05     # ... and this slow ...
-    settle_s: float = 1.0                 # ... for this long
+    speed_tolerance_m_s: float = 0.1      # ... and this slow ...
+    settle_s: float = 0.5                 # ... for this long
     transit_tolerance_m: float = 0.3
     goto_timeout_s: float = 90.0
     settle_timeout_s: float = 25.0
-    arm_timeout_s: float = 20.0
+    arm_timeout_s: float = 60.0           # a full slider traverse at 80 % speed takes ~35 s
     ready_timeout_s: float = 120.0
     hold_timeout_s: float = 10.0
     back_off_wait_s: float = 8.0          # wait this long for a position fault to clear
     retries: int = 1                      # re-tries of a panel after a back-off
     max_position_accuracy_m: float = 0.10
     poll_s: float = 0.1
+    reposition_lift_m: float = 0.04       # lift the brush off the panel between strokes
+    # per panel id: how far below the planned hover point to fly while brushing (m, down), so
+    # the bristles press with the airframe's nominal contact force (the plan puts the brush
+    # exactly on the surface)
+    press_down_m: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -186,6 +191,7 @@ class MissionExecutor:
         self.result = MissionResult()
         self._low_battery = False
         self._strokes_run: list[StrokeKey] = []
+        self._st_target: np.ndarray | None = None
 
     # ---- helpers -----------------------------------------------------------------------------
     def _now(self) -> float:
@@ -270,9 +276,22 @@ class MissionExecutor:
                 task.cancel()
                 raise _Interrupted(r)
 
+    def intended_target(self) -> np.ndarray | None:
+        """Where the executor wants the vehicle over a panel (m, local NED), else the
+        vehicle's current set-point."""
+        if self._st_target is not None:
+            return self._st_target
+        return self.v.target() if hasattr(self.v, "target") else None
+
+    def _station(self, target: np.ndarray | None) -> None:
+        self._st_target = None if target is None else np.asarray(target, float).copy()
+
     async def _reach(self, target: np.ndarray, yaw: float, tol: float, timeout: float,
-                     settle_s: float = 0.0) -> None:
-        """Send the set-point and wait until within ``tol`` m (and slow, for ``settle_s``)."""
+                     settle_s: float = 0.0, station: bool = False) -> None:
+        """Send the set-point and wait until within ``tol`` m (and slow, for ``settle_s``).
+        ``station``: this is a hover point over the panel (the supervisor's position-error
+        reference while brushing)."""
+        self._station(target if station else None)
         await self.v.goto(target, yaw)
         t_end = self._now() + timeout
         since: float | None = None
@@ -321,9 +340,10 @@ class MissionExecutor:
             await self._finish(self.cfg.end_action, "mission complete")
             self.result.completed = True
         except _EndMission as e:
+            # not journalled: a later sortie / restart still flies these panels
             for pp in panels:
                 if str(pp.id) not in self.result.panel_status:
-                    self._set_panel(pp.id, "skipped", e.reason)
+                    self._set_panel(pp.id, "skipped", e.reason, persist=False)
             await self._finish(e.how, e.reason)
         return self.result
 
@@ -439,7 +459,7 @@ class MissionExecutor:
                                      self.cfg.goto_timeout_s))
         # APPROACH: above the hover point, arm to the first stroke's start, accuracy check
         self._phase(Phase.APPROACH, f"PS approach {label}")
-        self._ctx(Phase.APPROACH, True)
+        self._ctx(Phase.APPROACH, False)
         await self._step(self._reach(above, yaw, self.cfg.position_tolerance_m * 2,
                                      self.cfg.goto_timeout_s, settle_s=self.cfg.settle_s))
         acc = self.v.position_accuracy()
@@ -452,13 +472,20 @@ class MissionExecutor:
             st = seg.strokes[key.stroke]
             self.status.stroke = f"{key.stroke + 1}/{len(seg.strokes)}"
             target = self.v.to_local(np.asarray(st.hover_ned_m, dtype=float))
+            target[2] += self.cfg.press_down_m.get(str(pp.id), 0.0)
             phase = Phase.SETTLE if n == 0 else Phase.REPOSITION
             self._phase(phase)
-            self._ctx(phase, True)
-            if n > 0:  # the next stroke starts where this one's plan says
+            self._ctx(phase, False)
+            if n > 0:
+                # lift the brush off, move across above the next stroke, then down again
+                lifted = target.copy()
+                lifted[2] -= self.cfg.reposition_lift_m
+                await self._step(self._reach(lifted, yaw, 2 * self.cfg.position_tolerance_m,
+                                             self.cfg.settle_timeout_s, station=True))
                 await self._step(self.arm.move_to(np.asarray(st.q_a[0]), self.cfg.arm_timeout_s))
             await self._step(self._reach(target, yaw, self.cfg.position_tolerance_m,
-                                         self.cfg.settle_timeout_s, settle_s=self.cfg.settle_s))
+                                         self.cfg.settle_timeout_s, settle_s=self.cfg.settle_s,
+                                         station=True))
             await self._stroke(pp, key, st, target, yaw)
             if self._low_battery:
                 await self._low_battery_end(pp)
@@ -469,7 +496,7 @@ class MissionExecutor:
         await self._retract(pp)
         left = [k for k in self.journal.remaining(self.plan) if k.panel_id == str(pp.id)]
         if left:
-            self._set_panel(pp.id, "partial", "low battery")
+            self._set_panel(pp.id, "partial", "low battery", persist=False)
         else:
             self._set_panel(pp.id, "cleaned")
         raise _EndMission("rtl", "low battery")
@@ -514,6 +541,8 @@ class MissionExecutor:
     async def _handle_interruption(self, r: Reaction, stroke: Any | None) -> bool:
         """Carry out ``r``'s action. True: the stroke may resume in place (after a hold)."""
         self.arm.set_brush(False)
+        if r.action is not Action.HOLD_STATIC:
+            self._station(None)  # the set-point is the pilot's / the back-off's now
         if r.action is Action.HOLD_STATIC:
             self._phase(Phase.HOLD, r.statustext(), r.severity)
             self.arm.force_static(True)

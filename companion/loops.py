@@ -125,6 +125,9 @@ class ArmController:
         self.q_cmd = stow_pose(af)
         self.q_stow = stow_pose(af)
         self.servo_speed = math.radians(af.servo.max_speed_deg_s) * 0.5  # gentle, loaded
+        # the static set-point may move at 80 % of the slider's no-load speed (section II-F)
+        self.slider_follow_speed = 0.8 * af.slider.max_speed_m_s
+        self.slider_tol = 0.004  # m: "arrived" for a move (a few PID tolerance bands)
         self._motion: _Motion | None = None
         self._tau = 0.0
         self._stopped_tau = 0.0
@@ -277,15 +280,25 @@ class ArmController:
             if tau >= float(t[-1]) and not m.fut.done():
                 m.fut.set_result(float(t[-1]))
         else:
+            # On-During for unfolding and stowing too: the joints move no faster than the
+            # counterweight can follow the static law's set-point, and the move is done only
+            # when the slider has arrived as well
             step = self.servo_speed * self.dt
             d = m.target - self.q_cmd
             n = float(np.max(np.abs(d)))
-            if n <= step:
-                self.q_cmd = m.target.copy()
-                if not m.fut.done():
+            if n > 1e-9:
+                frac = min(1.0, step / n)
+                q_new = self.q_cmd + d * frac
+                dd = abs(self.static.setpoint(q_new) - self.static.setpoint(self.q_cmd))
+                v_ok = self.slider_follow_speed * self.dt
+                if dd > v_ok:
+                    q_new = self.q_cmd + (q_new - self.q_cmd) * (v_ok / dd)
+                self.q_cmd = q_new
+            elif not m.fut.done():
+                s = self.snap
+                if (not self._slider_enabled or s.device_fault is not None
+                        or not math.isfinite(s.d_c) or abs(s.d_c - s.d_sp) <= self.slider_tol):
                     m.fut.set_result(None)
-            else:
-                self.q_cmd = self.q_cmd + d * (step / n)
 
     def _pitch(self) -> tuple[float | None, float | None, float]:
         if self.pitch_source == "imu" and self.hw.imu is not None:

@@ -276,15 +276,18 @@ class FlightResult:
 
 async def supervise(sup: Supervisor, arm: ArmController, vehicle: VehicleView,
                     out: asyncio.Queue[Reaction], events: EventLog | None, period_s: float,
-                    check_cog: bool, executor_phase: Callable[[], str]) -> None:
+                    check_cog: bool, executor_phase: Callable[[], str],
+                    target: Callable[[], np.ndarray | None] | None = None) -> None:
     """The supervisor task: observe, run the rules, act and report (module docstring)."""
     af = arm.af
     lo, hi = af.slider.L_c_m / 2, af.slider.L_s_m - af.slider.L_c_m / 2
     while True:
         s = arm.snap
-        pos, tgt = vehicle.position(), vehicle.target()
+        pos = vehicle.position()
+        tgt = target() if target is not None else vehicle.target()
         phase = executor_phase()
         near = phase in ("approach", "settle", "clean", "reposition", "hold")
+        arm_out = phase in ("settle", "clean", "reposition", "hold")
         pos_err = None
         if pos is not None and tgt is not None and phase in ("settle", "clean", "reposition",
                                                               "hold"):
@@ -292,9 +295,15 @@ async def supervise(sup: Supervisor, arm: ArmController, vehicle: VehicleView,
             pos_err = float(np.linalg.norm(pos - tgt))
             if phase == "settle" and pos_err > sup.limits.max_position_error_m:
                 pos_err = None  # still descending onto the hover point: not an error yet
+        # before the companion has control, and once it has handed it back, the mode is the
+        # pilot's business: no takeover to react to
+        flying = phase not in ("wait_vehicle", "takeoff", "return", "done")
         obs = Observation(
-            t=s.t, link_ok=vehicle.link_ok, in_control=vehicle.in_control,
-            battery_remaining=vehicle.battery_remaining(), pitch=s.pitch, roll=s.roll,
+            t=s.t, link_ok=vehicle.link_ok or not flying,
+            in_control=vehicle.in_control or not flying,
+            battery_remaining=vehicle.battery_remaining(),
+            # tilt matters with the arm out near a panel; in transit it is the autopilot's
+            pitch=s.pitch if arm_out else None, roll=s.roll if arm_out else None,
             cog_shift_x=s.cog_x if math.isfinite(s.cog_x) else None,
             slider_pos_m=s.d_c if math.isfinite(s.d_c) else None, slider_setpoint_m=s.d_sp,
             slider_duty=s.duty, at_start=s.at_start, at_end=s.at_end, slider_min_m=lo,
@@ -357,16 +366,32 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
                       contact_writer: Callable[[Path], Any] | None = None,
                       contact_source: str = "estimate",
                       meta: dict[str, Any] | None = None,
-                      progress: Callable[[MissionExecutor, ArmController], Any] | None = None,
-                      resume_event: asyncio.Event | None = None) -> FlightResult:
+                      progress: Callable[[list[MissionExecutor], ArmController], Any] | None
+                      = None,
+                      resume_event: asyncio.Event | None = None,
+                      between_sorties: Callable[[], Any] | None = None,
+                      max_sorties: int = 1) -> FlightResult:
     """Fly ``plan`` with the given vehicle and hardware; write logs; return the summary.
 
-    ``contact_writer(path)``, when given (the simulator's brush contact record), is started as
-    a task that writes ``contact.csv``; without it the contact path is estimated from the
-    commanded arm on the plan (``contact_source`` says which).
+    ``contact_writer(path)``, when given (the simulator's brush contact record), writes
+    ``contact.csv`` after the flight; without it the contact path is estimated from the plan's
+    brush path of the strokes done (``contact_source`` says which).
+
+    ``between_sorties()`` (async, returns bool): when a sortie ends in an RTL with strokes left
+    (low battery) and fewer than ``max_sorties`` were flown, it is awaited after the landing
+    (the simulator swaps the battery there) and the mission resumes from the journal.
     """
     af = mission.airframe
     flight_dir.mkdir(parents=True, exist_ok=True)
+    if not cfg.executor.press_down_m:
+        # half the nominal bristle preload δ = F_n / k along the panel normal, flown as a
+        # vertical offset: without it the brush skims and loses contact with every centimetre
+        # of altitude noise; the full preload presses the vehicle off station through the
+        # contact friction (measured in the simulator: 65-75 %, 85 %, 50-60 % coverage at
+        # 0, 0.5 and 1 x the preload)
+        delta = 0.5 * af.brush.contact_force_n / af.brush.contact_stiffness_n_m
+        cfg.executor.press_down_m = {str(p.id): delta / max(math.cos(float(p.tilt_rad)), 0.2)
+                                     for p in getattr(mission, "panels", [])}
     log = ControlLog(flight_dir / "control.csv")
     events = EventLog(flight_dir / "events.jsonl")
     limits = cfg.limits or Limits.for_airframe(af, max_position_accuracy_m=(
@@ -375,32 +400,67 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
     reactions: asyncio.Queue[Reaction] = asyncio.Queue()
     arm = ArmController(af, hw, vehicle, law=cfg.law, rate_hz=cfg.rate_hz, log=log,
                         pitch_source=cfg.pitch_source)
-    ex = MissionExecutor(plan, vehicle, arm, journal, reactions, cfg.executor,
-                         notify=lambda text, sev: vehicle.statustext(text, int(sev)),
-                         event=events.write, resume_event=resume_event,
-                         supervisor_active=sup.is_active)
+    def new_executor() -> MissionExecutor:
+        return MissionExecutor(plan, vehicle, arm, journal, reactions, cfg.executor,
+                               notify=lambda text, sev: vehicle.statustext(text, int(sev)),
+                               event=events.write, resume_event=resume_event,
+                               supervisor_active=sup.is_active)
+
+    cur = [new_executor()]  # the executor of the current sortie (read by the tasks)
     loop = asyncio.get_running_loop()
     events.write(loop.time(), "start", law=cfg.law, journal=str(journal.path),
                  run=journal.runs, remaining=len(journal.remaining(plan)))
     tasks: list[asyncio.Task[Any]] = []
+    strokes_run: list[str] = []
+    sorties = 0
     try:
         if cfg.home_slider:
             await hw.slider.home()
         tasks.append(asyncio.create_task(arm.run(), name="control"))
         tasks.append(asyncio.create_task(
             supervise(sup, arm, vehicle, reactions, events, 1.0 / cfg.supervisor_hz,
-                      check_cog=cfg.law != "off", executor_phase=lambda: ex.status.phase),
+                      check_cog=cfg.law != "off",
+                      executor_phase=lambda: cur[0].status.phase,
+                      target=lambda: cur[0].intended_target()),
             name="supervisor"))
         tasks.append(asyncio.create_task(telemetry(arm, vehicle, 1.0 / cfg.telemetry_hz),
                                          name="telemetry"))
-        if contact_writer is not None:
-            tasks.append(asyncio.create_task(contact_writer(flight_dir / "contact.csv"),
-                                             name="contact"))
         if progress is not None:
-            tasks.append(asyncio.create_task(progress(ex, arm), name="progress"))
-        result = await ex.run()
-        # let the vehicle come home while the loop keeps logging (RTL / land)
-        await _wait_landed(vehicle, timeout=cfg.executor.goto_timeout_s * 2)
+            tasks.append(asyncio.create_task(progress(cur, arm), name="progress"))
+        while True:
+            ex = cur[0]
+            sorties += 1
+            ex_task = asyncio.create_task(ex.run(), name="executor")
+            done, _ = await asyncio.wait({ex_task, *tasks},
+                                         return_when=asyncio.FIRST_COMPLETED)
+            if ex_task not in done:
+                # a service task ended by itself: that is a bug; stop the mission, surface it
+                ex_task.cancel()
+                bad = next(iter(done))
+                try:
+                    await ex_task
+                except (asyncio.CancelledError, Exception):
+                    pass
+                exc = bad.exception() if not bad.cancelled() else None
+                raise RuntimeError(f"service task {bad.get_name()} ended: {exc!r}") from exc
+            result = ex_task.result()
+            strokes_run += [str(k) for k in ex._strokes_run]
+            # let the vehicle come home while the loop keeps logging (RTL / land)
+            await _wait_landed(vehicle, timeout=cfg.executor.goto_timeout_s * 2)
+            if (result.completed or between_sorties is None or sorties >= max_sorties
+                    or result.ended_by != "rtl" or not journal.remaining(plan)):
+                break
+            # another sortie (the simulator swaps the battery): resume from the journal
+            events.write(loop.time(), "sortie_end", sortie=sorties, reason=result.ended_by)
+            if not await between_sorties():
+                break
+            while not reactions.empty():
+                reactions.get_nowait()
+            journal.runs += 1
+            journal.save()
+            cur[0] = new_executor()
+            events.write(loop.time(), "sortie_start", sortie=sorties + 1,
+                         remaining=len(journal.remaining(plan)))
     finally:
         for t in tasks:
             t.cancel()
@@ -419,6 +479,8 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
     if contact_writer is None:
         _estimate_contact(plan, flight_dir)
         contact_source = "estimate"
+    else:
+        contact_writer(flight_dir / "contact.csv")
     summary = build_summary(
         mission=str(getattr(mission, "name", plan.mission)),
         panels=_panel_infos(plan, mission, result, journal),
@@ -429,7 +491,7 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
         meta={**(meta or {}), "law": cfg.law, "lx_star_m": reference_length_x(af),
               "completed": result.completed, "ended_by": result.ended_by,
               "journal": str(journal.path), "run": journal.runs,
-              "strokes_this_run": [str(k) for k in ex._strokes_run],
+              "strokes_this_run": strokes_run, "sorties": sorties,
               "flight_dir": str(flight_dir)},
         reactions=[{"t": round(r.t, 3), "fault": r.fault.value, "action": r.action.value,
                     "severity": r.severity.name, "message": r.message}
@@ -445,7 +507,7 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
         plot_flight(flight_dir)
     except Exception as exc:  # plots are a convenience; never lose the summary over them
         summary["plot_error"] = str(exc)
-    return FlightResult(summary, result, ex)
+    return FlightResult(summary, result, cur[0])
 
 
 async def _wait_landed(vehicle: VehicleView, timeout: float) -> None:

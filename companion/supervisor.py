@@ -112,7 +112,7 @@ class Limits:
     eps_upper_m: float = 0.020
     cog_margin_m: float = 0.010       # slack beyond [eps_l, eps_u] for slider lag during motion
     low_battery_frac: float = 0.25
-    max_position_error_m: float = 0.15
+    max_position_error_m: float = 0.25
     max_position_accuracy_m: float = 0.10
     jam_duty: float = 0.5             # |duty| at or above which the slider must be moving
     jam_time_s: float = 0.8           # ... for this long

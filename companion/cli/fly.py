@@ -8,9 +8,11 @@ service connects to a real autopilot (``--connect``) and drives the real hardwar
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
-__all__ = ["print_summary", "register"]
+__all__ = ["FlyConfig", "fly_mission", "print_summary", "register"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -58,6 +60,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="--sim: inject a fault at simulated time T s (e.g. 120:slider_jam, "
                         "90:pilot_mode_change:LOITER, 60:low_battery); repeatable")
     p.add_argument("--seed", type=int, default=0, help="--sim: random seed of the simulator")
+    p.add_argument("--sorties", type=int, default=3, metavar="N",
+                   help="--sim: up to N sorties: after a low-battery RTL the simulated pack is "
+                        "swapped on the ground and the mission resumes from the journal")
     p.add_argument("--quiet", action="store_true", help="no live progress display")
     p.set_defaults(func=_run)
 
@@ -66,14 +71,312 @@ def _run(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from companion.service import FlyConfig, fly
-
     cfg = FlyConfig.from_args(args)
-    summary = fly(cfg)
+    summary = fly_mission(cfg)
     print_summary(summary)
     if args.summary:
         Path(args.summary).write_text(json.dumps(summary, indent=1) + "\n")
     return 0 if summary.get("completed", True) else 1
+
+
+@dataclass
+class FlyConfig:
+    """Everything one ``panelsweep fly`` run needs (SI; see the options for meanings)."""
+
+    mission: str
+    sim: bool = False
+    flavor: str = "arducopter"
+    law: str = "dynamic"
+    connect: str | None = None
+    hardware: str | None = None
+    hardware_config: str | None = None
+    takeoff_alt: float | None = None
+    auto_resume: bool = False
+    end: str = "rtl"
+    on_device_fault: str = "continue"
+    rate: float = 50.0
+    flight_dir: str | None = None
+    journal: str | None = None
+    fresh: bool = False
+    gps_error_m: float = 0.02
+    faults: list[str] = field(default_factory=list)
+    seed: int = 0
+    quiet: bool = False
+    wind_ned: tuple[float, float, float] | None = None
+    sorties: int = 3
+
+    @classmethod
+    def from_args(cls, a: argparse.Namespace) -> FlyConfig:
+        return cls(mission=a.mission, sim=a.sim, flavor=a.flavor, law=a.law, connect=a.connect,
+                   hardware=a.hardware, hardware_config=a.hardware_config,
+                   takeoff_alt=a.takeoff_alt, auto_resume=a.auto_resume, end=a.end,
+                   on_device_fault=a.on_device_fault, rate=a.rate, flight_dir=a.flight_dir,
+                   journal=a.journal, fresh=a.fresh, gps_error_m=a.gps_error_m,
+                   faults=list(a.fault), seed=a.seed, quiet=a.quiet, sorties=a.sorties)
+
+
+def _parse_fault(spec: str) -> tuple[float, str, list[str]]:
+    from mission.errors import PanelsweepError
+
+    parts = spec.split(":")
+    try:
+        t = float(parts[0])
+        if len(parts) < 2 or not parts[1]:
+            raise ValueError
+    except ValueError:
+        raise PanelsweepError(f"--fault = {spec!r}: expected T:KIND[:ARG...] with T in "
+                              "simulated seconds, e.g. 120:slider_jam") from None
+    return t, parts[1], parts[2:]
+
+
+def _inject(world: Any, kind: str, args: list[str]) -> None:
+    """Call ``world.faults.<kind>(*args)`` with numbers converted (sim fault injection)."""
+    from mission.errors import PanelsweepError
+
+    fn = getattr(world.faults, kind, None)
+    if fn is None or kind.startswith("_"):
+        raise PanelsweepError(f"--fault kind = {kind!r}: not a simulator fault (link_loss, "
+                              "pilot_mode_change, low_battery, gps_glitch, wind_gust, "
+                              "slider_jam, encoder_dropout, limit_switch_stuck, servo_stall)")
+    conv: list[Any] = []
+    for a in args:
+        try:
+            conv.append(float(a))
+        except ValueError:
+            conv.append(a)
+    fn(*conv)
+
+
+def _flight_dir(cfg: FlyConfig, mission_name: str) -> Path:
+    import time
+
+    if cfg.flight_dir:
+        return Path(cfg.flight_dir)
+    stamp = time.strftime("%Y%m%d-%H%M%S")  # a name for people, not a clock for the loop
+    return Path("flights") / f"{mission_name}-{stamp}"
+
+
+def _journal_path(cfg: FlyConfig, flight_dir: Path, mission_name: str) -> Path:
+    import os
+
+    if cfg.journal:
+        return Path(cfg.journal)
+    if cfg.sim:
+        return flight_dir / "journal.json"
+    state = Path(os.environ.get("XDG_STATE_HOME", Path.home() / ".local" / "state"))
+    return state / "panelsweep" / f"{mission_name}.journal.json"
+
+
+def fly_mission(cfg: FlyConfig, *, progress: bool | None = None,
+                world_hook: Any = None) -> dict[str, Any]:
+    """Plan and fly ``cfg.mission``; returns the summary dict (also in the flight dir).
+
+    With ``cfg.sim`` everything runs on the lockstep virtual-time loop in this process.
+    ``world_hook(world)`` (sim only) is called once the simulated world exists (tests use it
+    to inject faults at chosen moments).
+    """
+    from mission.loader import load_mission
+    from mission.planner import plan_mission
+
+    mission = load_mission(cfg.mission)
+    plan = plan_mission(mission)
+    show = (not cfg.quiet) if progress is None else progress
+    if cfg.sim:
+        from sim_bridge.clock import run_lockstep
+
+        return run_lockstep(_fly_sim(cfg, mission, plan, show, world_hook))
+    import asyncio
+
+    return asyncio.run(_fly_real(cfg, mission, plan, show))
+
+
+def _service_config(cfg: FlyConfig) -> Any:
+    from companion.executor import ExecutorConfig
+    from companion.service import ServiceConfig
+
+    return ServiceConfig(law=cfg.law, rate_hz=cfg.rate, executor=ExecutorConfig(
+        takeoff_alt_m=cfg.takeoff_alt, auto_resume=cfg.auto_resume, end_action=cfg.end,
+        on_device_fault=cfg.on_device_fault))
+
+
+async def _connect(url: str, flight_dir: Path, flavor: str | None) -> tuple[Any, Any, Any]:
+    from companion.link import MavLink
+    from companion.telemetry import GroundStation
+    from companion.vehicle import Autopilot
+
+    link = await MavLink.connect(url, tlog=flight_dir / "flight.tlog", wait_heartbeat_s=30.0)
+    ground = GroundStation(link)
+    ground.start()
+    ap = Autopilot(link, flavor=flavor, notify=lambda text, sev: ground.statustext(text, sev))
+    await ap.start(timeout=30.0)
+    return link, ap, ground
+
+
+async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
+                   world_hook: Any) -> dict[str, Any]:
+    import asyncio
+
+    import numpy as np
+
+    from companion.journal import Journal
+    from companion.service import AutopilotVehicle, run_service
+    from mission.geodesy import ned_to_geodetic
+    from sim_bridge.server import start_sim
+    from sim_bridge.sim_hw import sim_hardware
+    from sim_bridge.world import World
+
+    if cfg.takeoff_alt is None:  # nobody else arms a simulated vehicle: take off to transit
+        cfg.takeoff_alt = float(plan.transit_alt_m)
+    flight_dir = _flight_dir(cfg, mission.name)
+    flight_dir.mkdir(parents=True, exist_ok=True)
+    journal = Journal.open(_journal_path(cfg, flight_dir, mission.name), plan, mission.name,
+                           fresh=cfg.fresh)
+    # home a few metres from the mission origin, so the frame mapping is really exercised
+    lat, lon, alt = ned_to_geodetic(np.array([-3.0, -2.0, 0.0]), tuple(mission.origin))
+    kw: dict[str, Any] = {"gps_error_m": cfg.gps_error_m, "seed": cfg.seed,
+                          "origin": (float(lat), float(lon), float(alt))}
+    if cfg.wind_ned is not None:
+        kw["wind"] = cfg.wind_ned
+    world = World.from_mission(mission, **kw)
+    if world_hook is not None:
+        world_hook(world)
+    loop = asyncio.get_running_loop()
+    for spec in cfg.faults:
+        t, kind, args = _parse_fault(spec)
+        loop.call_at(t, _inject, world, kind, args)
+    async with start_sim(cfg.flavor, endpoints=["udpin:127.0.0.1:0"], world=world) as sim:
+        port = sim.endpoints[0].address[1]
+        link, ap, ground = await _connect(f"udpout://127.0.0.1:{port}", flight_dir, cfg.flavor)
+        vehicle = AutopilotVehicle(ap, tuple(mission.origin),
+                                   rotors=mission.airframe.hexacopter.rotors, ground=ground)
+        await vehicle.start()
+        hw = sim_hardware(world)
+
+        def contact(path: Path) -> None:
+            _write_sim_contact(world, path)
+
+        async def swap_battery() -> bool:
+            # on the ground, disarmed: a fresh pack, as the operator would fit
+            world.vehicle.battery.set_soc(1.0)
+            await asyncio.sleep(5.0)
+            return True
+
+        try:
+            res = await run_service(
+                plan=plan, mission=mission, vehicle=vehicle, hw=hw, journal=journal,
+                flight_dir=flight_dir, cfg=_service_config(cfg), contact_writer=contact,
+                contact_source="sim",
+                meta={"flavor": cfg.flavor, "sim": True, "gps_error_m": cfg.gps_error_m,
+                      "seed": cfg.seed, "sim_energy_j": None},
+                progress=_progress_task(plan) if show else None,
+                between_sorties=swap_battery, max_sorties=cfg.sorties)
+        finally:
+            await vehicle.close()
+            await ap.close()
+            await ground.close()
+            await link.close()
+        s = res.summary
+        s["sim_energy_j"] = round(float(world.vehicle.state.energy_j), 1)
+        s["sim_time_s"] = round(float(world.t), 2)
+        return s
+
+
+def _write_sim_contact(world: Any, path: Path) -> None:
+    """The simulated brush contact record -> contact.csv (force 0 where the brush was not
+    spinning: only brushing counts as cleaning)."""
+    import csv
+
+    from companion.summary import CONTACT_COLUMNS
+
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(CONTACT_COLUMNS)
+        for pid in world.arm.contact_panels():
+            cp = world.arm.contact_path(pid)
+            force = cp["force"] * (cp["duty"] > 0)
+            for t, x, u, fn in zip(cp["t"], cp["x_s"], cp["y_s"], force):
+                w.writerow([f"{t:.3f}", pid, f"{x:.4f}", f"{u:.4f}", f"{fn:.3f}"])
+
+
+async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict[str, Any]:
+    import asyncio
+    import signal
+
+    from companion.journal import Journal
+    from companion.service import AutopilotVehicle, run_service
+    from hardware.factory import open_hardware
+    from mission.errors import PanelsweepError
+
+    if not cfg.connect:
+        raise PanelsweepError("--connect = None: a real flight needs the autopilot link URL "
+                              "(e.g. udpin://127.0.0.1:14551), or use --sim")
+    flight_dir = _flight_dir(cfg, mission.name)
+    flight_dir.mkdir(parents=True, exist_ok=True)
+    journal = Journal.open(_journal_path(cfg, flight_dir, mission.name), plan, mission.name,
+                           fresh=cfg.fresh)
+    backend = cfg.hardware or "pi"
+    if backend == "sim":
+        hw = open_hardware(None, mission.airframe, backend="sim")
+    else:
+        hw = open_hardware(cfg.hardware_config, mission.airframe, backend="pi")
+    resume = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    try:
+        loop.add_signal_handler(signal.SIGUSR1, resume.set)  # operator: "resume"
+    except (NotImplementedError, RuntimeError):
+        pass
+    link, ap, ground = await _connect(cfg.connect, flight_dir,
+                                      None if cfg.flavor is None else cfg.flavor)
+    vehicle = AutopilotVehicle(ap, tuple(mission.origin),
+                               rotors=mission.airframe.hexacopter.rotors, ground=ground)
+    await vehicle.start()
+    try:
+        res = await run_service(plan=plan, mission=mission, vehicle=vehicle, hw=hw,
+                                journal=journal, flight_dir=flight_dir,
+                                cfg=_service_config(cfg), contact_source="estimate",
+                                meta={"flavor": cfg.flavor, "sim": False},
+                                progress=_progress_task(plan) if show else None,
+                                resume_event=resume)
+    finally:
+        await vehicle.close()
+        await ap.close()
+        await ground.close()
+        await link.close()
+    return res.summary
+
+
+def _progress_task(plan: Any) -> Any:
+    """A coroutine factory for run_service: a rich live display of the flight."""
+
+    async def run(cur: list[Any], arm: Any) -> None:
+        import asyncio
+        import math
+
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        prog = Progress(TextColumn("{task.description}"), BarColumn(),
+                        TextColumn("{task.completed}/{task.total}"),
+                        TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
+                        refresh_per_second=4)
+        with prog:
+            st = cur[0].status
+            panels = prog.add_task("panels", total=max(1, st.panels_total), info="")
+            strokes = prog.add_task("strokes", total=max(1, st.strokes_total), info="")
+            while True:
+                ex = cur[0]
+                st = ex.status
+                s = arm.snap
+                pitch = math.degrees(s.pitch) if s.pitch is not None else float("nan")
+                over = sum(1 for v in ex.result.panel_status.values()
+                           if v.get("status") != "pending")
+                prog.update(panels, total=max(1, st.panels_total), completed=over,
+                            info=f"panel {st.panel or '-'} ({st.phase})")
+                prog.update(strokes, total=max(1, st.strokes_total), completed=st.strokes_done,
+                            info=f"stroke {st.stroke or '-'}  pitch {pitch:+.2f} deg  slider "
+                                 f"{s.d_c * 100:.1f} cm  law {s.law}  t={s.t:.0f}s")
+                await asyncio.sleep(0.5)
+
+    return run
 
 
 def print_summary(summary: dict[str, Any]) -> None:
