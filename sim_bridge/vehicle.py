@@ -274,6 +274,7 @@ class Hexacopter:
         self.nav = nav
         self.avionics_power_w = float(avionics_power_w)
         self.battery = Battery(af, battery_soc)
+        self._v_thrust_ref = af.battery.cells * af.battery.cell_empty_v
         self.m_hex = hx.mass_kg
         self.m_pay = af.m_T
         self.mass = self.m_hex + self.m_pay
@@ -469,8 +470,10 @@ class Hexacopter:
         a = self._lag_a
         f = self._f
         fc = self._f_cmd
+        ceil = self.thrust_ceiling_n  # what the pack can spin the props up to now
         for i in range(6):
-            f[i] += (fc[i] - f[i]) * a
+            fi = f[i] + (fc[i] - f[i]) * a
+            f[i] = ceil if fi > ceil else fi
         self._integrate(dt, wind)
         # battery: rotors by momentum theory, plus avionics and the payload's loads
         p_rot = 0.0
@@ -651,7 +654,7 @@ class Hexacopter:
 
     def _mix_out(self, thrust: float, tau: Sequence[float]) -> None:
         """AP_MotorsMatrix-style allocation: roll/pitch first, then throttle, then yaw."""
-        fmax = self.f_max
+        fmax = self.thrust_ceiling_n
         tx, ty, tz = tau
         rp = [m1 * tx + m2 * ty for m1, m2 in self._mix_rp]
         yw = [m3 * tz for m3 in self._mix_y]
@@ -818,6 +821,14 @@ class Hexacopter:
         st.landed = self._on_ground
 
     # ---- inspection helpers for tests and the autopilot --------------------------------------
+    @property
+    def thrust_ceiling_n(self) -> float:
+        """Largest thrust one rotor can give now (N): ``max_thrust_per_rotor_n`` while the
+        loaded pack stays above ``cells × cell_empty_v``, below that falling with the square of
+        the terminal voltage (prop thrust goes with rpm², rpm with voltage); above it ArduPilot's
+        MOT_BAT_VOLT_MIN/MAX compensation keeps the thrust curve the same."""
+        return self.f_max * min((self.battery.voltage_v / self._v_thrust_ref) ** 2, 1.0)
+
     @property
     def rotation(self) -> tuple[float, ...]:
         """Body-to-NED rotation matrix R_B^E, row-major 9-tuple."""

@@ -253,3 +253,25 @@ def test_bad_inputs_are_refused(af) -> None:
         v.set_target(PositionTarget(pos_ned=np.array([1.0, 2.0])))
     with pytest.raises(ValueError, match="mean_ned"):
         Wind(mean_ned=(1.0, 2.0))
+
+
+def test_a_sagging_pack_lowers_the_thrust_ceiling(af) -> None:
+    full = hovering(af)
+    low = hovering(af, battery_soc=0.02)
+    fly(full, 0.5)
+    fly(low, 0.5)
+    assert full.thrust_ceiling_n == af.hexacopter.max_thrust_per_rotor_n
+    v_ref = af.battery.cells * af.battery.cell_empty_v
+    assert low.state.battery_v < v_ref
+    assert low.thrust_ceiling_n == pytest.approx(
+        af.hexacopter.max_thrust_per_rotor_n * (low.state.battery_v / v_ref) ** 2, rel=1e-9)
+    # still enough to hover: the vehicle stays on station
+    assert low.state.pos_ned[2] == pytest.approx(-5.0, abs=0.05)
+    # a full-power climb gets less out of the low pack
+    for v in (full, low):
+        v.set_target(PositionTarget(pos_ned=np.array([0.0, 0.0, -60.0]), max_speed_z=20.0))
+    fly(full, 0.5)
+    fly(low, 0.5)
+    # (the ceiling is read after the step's own sag: within a few mN)
+    assert max(low.rotor_thrusts) <= low.thrust_ceiling_n * 1.001
+    assert -low.state.vel_ned[2] < -full.state.vel_ned[2]
