@@ -195,6 +195,8 @@ def test_uncleanable_panel_reported_rest_plans():
     assert ok.feasible and not steep.feasible
     assert steep.reason and "75.0° slope" in steep.reason
     assert plan.route == ["ok"] and not steep.segments
+    back = Plan.from_json(plan.to_json())
+    assert back == plan and back.panel("steep").reason == steep.reason
 
 
 def test_fixed_hover_offsets_are_used_or_refused():
