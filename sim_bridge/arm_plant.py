@@ -504,6 +504,7 @@ class ArmPlant:
 
         def sample(k: int) -> tuple[list[tuple[float, float]], tuple[float, float], float,
                                     tuple[float, ...]] | None:
+            """CoGs, brush point, ψ_n and J_b of batch entry k (None if it does not close)."""
             rows = pos[5 * k:5 * k + 5]
             if not bool(np.all(np.isfinite(rows))):
                 return None

@@ -44,6 +44,7 @@ class _ClockSelector:
         self._loop = loop
 
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
+        """The loop's poll: how long it really waits is the clock's decision."""
         return self._loop._clock_select(self._inner, timeout)
 
     def __getattr__(self, name: str) -> Any:
@@ -62,6 +63,7 @@ class _ClockMixin:
 
     def run_in_executor(self, executor: Any, func: Callable[..., T], *args: Any
                         ) -> asyncio.Future[T]:
+        """As asyncio's, counting the pending jobs so the clock waits for them in real time."""
         fut = super().run_in_executor(executor, func, *args)  # type: ignore[misc]
         self._executor_pending += 1
 
