@@ -249,11 +249,13 @@ class SliderPlant:
 class ArmPlant:
     """Servos, five-bar, slider and brush coupled to a vehicle (or standing alone).
 
-    Each evaluation of A's model (one batched call) also gives the brush Jacobian by central
-    differences, so between samples the brush point follows the actual joint angles
-    (p_n + J_b Δq), and the configuration the joints reach one sample later at their current
-    speed; if they get there (within ``PREDICTION_TOL_RAD``: component CoGs within ~0.15 mm,
-    the brush corrected by J_b Δq), that sample is used and the next call saved.
+    Each evaluation of A's model is one batched call for this configuration and the
+    ``PREDICT_SAMPLES`` the joints reach in the next samples at their current speed, each with
+    ±ε neighbours for the Jacobians of every CoG and of the brush point (central differences).
+    Between samples the brush follows the actual joint angles (p_n + J_b Δq). At a later sample
+    the nearest of those configurations within ``PREDICTION_TOL_RAD`` is used, moved to the
+    actual angles through its Jacobians (error ~½|∂²p/∂q²|Δq², a few µm); only when none is
+    that near is A's model called again.
 
     ``vehicle``: a :class:`~sim_bridge.vehicle.Hexacopter` to couple to, or ``None`` (the base
     is then fixed in the world at ``base_pose``, tilted by :meth:`set_attitude`). ``panels``:
@@ -262,7 +264,8 @@ class ArmPlant:
     ``slider.d_c_initial_m``). ``contact_damping_ns_m``: bristle damping normal to the panel.
     """
 
-    PREDICTION_TOL_RAD = 5e-4
+    PREDICTION_TOL_RAD = 3e-3
+    PREDICT_SAMPLES = 4
 
     def __init__(self, af: Airframe, *, vehicle: Any = None, panels: Sequence[Any] = (),
                  q_a0: Sequence[float] | None = None, d_c0: float | None = None,
@@ -301,7 +304,8 @@ class ArmPlant:
             (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0))
         # kinematic cache, and the next sample predicted at constant joint speed
         self._q_kin: tuple[float, float] | None = None
-        self._pred: tuple[Any, ...] | None = None
+        self._pred: list[tuple[Any, ...]] = []
+        self._idx: dict[str, int] = {}
         self.kin_evaluated = 0
         self.kin_predicted = 0
         self._comp: list[tuple[float, float]] = []
@@ -425,20 +429,22 @@ class ArmPlant:
         self._d_last = self.slider.d
         if self._q_kin is None or abs(q[0] - self._q_kin[0]) > 1e-9 or \
                 abs(q[1] - self._q_kin[1]) > 1e-9:
-            pred = self._pred
             tol = self.PREDICTION_TOL_RAD
-            if pred is not None and abs(q[0] - pred[0][0]) <= tol and \
-                    abs(q[1] - pred[0][1]) <= tol:
-                # the sample predicted last time (the joints kept their speed): A's CoGs of it
-                (qp, self._comp, self._d_kin, self.brush_M, self.psi_n, self._Jb) = pred
-                # first-order correction from the predicted to the actual angles
+            best, pred = tol, None
+            for cand in self._pred:
+                err = max(abs(q[0] - cand[0][0]), abs(q[1] - cand[0][1]))
+                if err <= best:
+                    best, pred = err, cand
+            if pred is not None:
+                # the nearest sample evaluated ahead, moved to the actual angles through the
+                # Jacobians of A's CoGs evaluated with it (error second order in Δq)
+                qp, comp, self._d_kin, self._Jb, Jc = pred
                 dq0, dq1 = q[0] - qp[0], q[1] - qp[1]
-                J = self._Jb
-                self.brush_M = (self.brush_M[0] + J[0] * dq0 + J[1] * dq1,
-                                self.brush_M[1] + J[2] * dq0 + J[3] * dq1)
+                self._comp = [(x + j[0] * dq0 + j[1] * dq1, z + j[2] * dq0 + j[3] * dq1)
+                              for (x, z), j in zip(comp, Jc)]
+                self.brush_M, self.psi_n = self._brush_from_cogs(self._idx, self._comp)
                 self._q_kin = q
                 self.kin_predicted += 1
-                self._pred = None
             else:
                 self._evaluate(q)
         # counterweight moves along −x of F_M as d_c grows (eq 1), between FK evaluations too
@@ -492,27 +498,31 @@ class ArmPlant:
         Jacobian J_b = ∂p_n/∂q_a (central differences)."""
         T = self._kin_period
         s0, s1 = self.servos
-        qn = (min(max(q[0] + s0.qd * T, s0.q_lo), s0.q_hi),
-              min(max(q[1] + s1.qd * T, s1.q_lo), s1.q_hi))
+        ahead = [(min(max(q[0] + s0.qd * T * k, s0.q_lo), s0.q_hi),
+                  min(max(q[1] + s1.qd * T * k, s1.q_lo), s1.q_hi))
+                 for k in range(self.PREDICT_SAMPLES + 1)]
         e = self._EPS_Q
         batch = []
-        for a, b in (q, qn):
+        for a, b in ahead:
             batch += [(a, b), (a + e, b), (a - e, b), (a, b + e), (a, b - e)]
         masses, pos, names = component_cogs(self.af, np.array(batch), self.slider.d)
         self.kin_evaluated += 1
         idx = {n: i for i, n in enumerate(names)}
 
-        def sample(k: int) -> tuple[list[tuple[float, float]], tuple[float, float], float,
-                                    tuple[float, ...]] | None:
-            """CoGs, brush point, ψ_n and J_b of batch entry k (None if it does not close)."""
+        def sample(k: int) -> tuple[Any, ...] | None:
+            """CoGs, brush point, ψ_n, J_b and every CoG's Jacobian of batch entry k (None if
+            it does not close)."""
             rows = pos[5 * k:5 * k + 5]
             if not bool(np.all(np.isfinite(rows))):
                 return None
             comp = [(float(p[0]), float(p[1])) for p in rows[0]]
+            d1 = (rows[1] - rows[2]) / (2 * e)   # (K, 2): ∂(x, z)/∂q1 of every component
+            d2 = (rows[3] - rows[4]) / (2 * e)
+            Jc = [(float(a[0]), float(b[0]), float(a[1]), float(b[1])) for a, b in zip(d1, d2)]
             br = [self._brush_from_cogs(idx, r) for r in rows]
             J = ((br[1][0][0] - br[2][0][0]) / (2 * e), (br[3][0][0] - br[4][0][0]) / (2 * e),
                  (br[1][0][1] - br[2][0][1]) / (2 * e), (br[3][0][1] - br[4][0][1]) / (2 * e))
-            return comp, br[0][0], br[0][1], J
+            return comp, br[0][0], br[0][1], J, Jc
 
         now = sample(0)
         if now is not None or self._q_kin is None:
@@ -520,14 +530,18 @@ class ArmPlant:
                 raise ValueError(f"initial arm configuration q_a = {q} rad does not assemble")
             self._masses = tuple(float(m) for m in masses)
             self._cw_index = idx["counterweight"]
-            self._comp, self.brush_M, self.psi_n, self._Jb = now
+            self._idx = idx
+            self._comp, self.brush_M, self.psi_n, self._Jb, _ = now
             self._d_kin = self.slider.d
             self._q_kin = q
-        nxt = sample(1)
-        self._pred = ((qn, nxt[0], self.slider.d, nxt[1], nxt[2], nxt[3])
-                      if nxt is not None and (s0.qd or s1.qd) else None)
+        # this sample and the ones ahead stay usable while the joints pass near them
+        self._pred = []
+        for k in range(self.PREDICT_SAMPLES + 1 if (s0.qd or s1.qd) else 1):
+            smp = now if k == 0 else sample(k)
+            if smp is not None:
+                self._pred.append((ahead[k], smp[0], self.slider.d, smp[3], smp[4]))
 
-    def _brush_from_cogs(self, idx: dict[str, int], rows: np.ndarray
+    def _brush_from_cogs(self, idx: dict[str, int], rows: Any
                          ) -> tuple[tuple[float, float], float]:
         """Brush point p_n and ψ_n from A's component CoGs (eq 1 as mission.cog defines them:
         p̄_2 = J2 + L2/2 e2, p̄_4 = elbow2 + L4/2 e4, p̄_n = tip + d_n/2 e_ψ), so one call of

@@ -323,18 +323,24 @@ def test_predicted_kinematic_samples_match_the_forward_kinematics(af) -> None:
     arm = ArmPlant(af)
     q0 = arm.q_a
     t = 0.0
-    worst = 0.0
-    for k in range(400):  # 1 s of a slow ramp on both joints (constant speed)
-        for s, q, sgn in zip(arm.servos, q0, (1, -1)):
-            s.command(q + sgn * 0.3 * t)
+    worst_b = worst_c = 0.0
+    for k in range(800):  # 2 s: a ramp on both joints, commanded in 50 Hz steps
+        if k % 8 == 0:
+            for s, q, sgn in zip(arm.servos, q0, (1, -1)):
+                s.command(q + sgn * (0.3 * t + 0.05 * math.sin(5 * t)))
         t += DT
         arm.step(t, DT)
         if k % 8 == 0:
-            fk = forward_kinematics(af, np.array(arm._q_kin))
-            worst = max(worst, float(np.hypot(*(np.array(arm.brush_M) - fk.brush))))
-    assert arm.kin_predicted > 0.3 * (arm.kin_evaluated + arm.kin_predicted)
-    # the predicted sample is the configuration within PREDICTION_TOL_RAD: a fraction of a mm
-    assert worst < 0.5 * 1e-3
+            qk = np.array(arm._q_kin)
+            fk = forward_kinematics(af, qk)
+            worst_b = max(worst_b, float(np.hypot(*(np.array(arm.brush_M) - fk.brush))))
+            p = cog_in_body(af, qk, arm.d_c)
+            worst_c = max(worst_c, float(np.hypot(arm.cog_body[0] - p[0],
+                                                  arm.cog_body[2] - p[1])))
+    assert arm.kin_predicted > 0.5 * (arm.kin_evaluated + arm.kin_predicted)
+    # samples reused through their Jacobians: second-order errors, micrometres
+    assert worst_b < 2e-5
+    assert worst_c < 2e-6
 
 
 def test_ramming_a_panel_stalls_the_servo_at_its_stall_torque(af) -> None:
