@@ -176,7 +176,8 @@ class MissionExecutor:
                  notify: Callable[[str, Severity], Any] | None = None,
                  event: Callable[..., Any] | None = None,
                  resume_event: asyncio.Event | None = None,
-                 supervisor_active: Callable[[Fault], bool] | None = None):
+                 supervisor_active: Callable[[Fault], bool] | None = None,
+                 report: Callable[[Fault, str], Any] | None = None):
         self.plan = plan
         self.v = vehicle
         self.arm = arm
@@ -187,6 +188,7 @@ class MissionExecutor:
         self._event = event or (lambda kind, **kw: None)
         self.resume_event = resume_event or asyncio.Event()
         self._sup_active = supervisor_active or (lambda f: False)
+        self._report = report or (lambda fault, detail: None)
         self.status = Status()
         self.result = MissionResult()
         self._low_battery = False
@@ -362,9 +364,13 @@ class MissionExecutor:
             await self.v.takeoff(self.cfg.takeoff_alt_m, self.cfg.goto_timeout_s)
         await self._wait_control()
 
-    async def _wait_control(self) -> None:
-        """Wait until the autopilot is in GUIDED/OFFBOARD with a live link."""
+    async def _wait_control(self, airborne: bool = False) -> None:
+        """Wait until the autopilot is in GUIDED/OFFBOARD with a live link. ``airborne``: the
+        mission was under way, so a vehicle the pilot has landed (disarmed) ends it."""
         while not (self.v.link_ok and self.v.in_control):
+            landed = getattr(self.v, "landed", None)
+            if airborne and self.v.link_ok and landed is not None and landed():
+                raise _EndMission("none", "landed by the pilot")
             await asyncio.sleep(self.cfg.poll_s)
 
     async def _finish(self, how: str, reason: str) -> None:
@@ -377,11 +383,14 @@ class MissionExecutor:
             pass
         self._phase(Phase.RETURN, f"PS {how}: {reason}"[:50])
         self.result.ended_by = how
-        if self.v.link_ok:
-            if how == "land":
-                await self.v.land()
-            else:
-                await self.v.rtl()
+        if self.v.link_ok and how != "none":
+            try:
+                if how == "land":
+                    await self.v.land()
+                else:
+                    await self.v.rtl()
+            except Exception as exc:  # the autopilot's own failsafes still apply
+                self._notify(f"PS {how} refused: {exc}"[:50], Severity.ERROR)
         self._phase(Phase.DONE)
         self._ctx(Phase.DONE, False)
 
@@ -457,16 +466,14 @@ class MissionExecutor:
         self._ctx(Phase.TRANSIT, False)
         await self._step(self._reach(transit, yaw, self.cfg.transit_tolerance_m,
                                      self.cfg.goto_timeout_s))
-        # APPROACH: above the hover point, arm to the first stroke's start, accuracy check
+        # APPROACH: refuse on coarse positioning before going near the panel at all, then
+        # above the hover point, arm to the first stroke's start
+        self._check_accuracy()
         self._phase(Phase.APPROACH, f"PS approach {label}")
         self._ctx(Phase.APPROACH, False)
         await self._step(self._reach(above, yaw, self.cfg.position_tolerance_m * 2,
                                      self.cfg.goto_timeout_s, settle_s=self.cfg.settle_s))
-        acc = self.v.position_accuracy()
-        if acc is not None and acc > self.cfg.max_position_accuracy_m:
-            raise PanelAborted(f"position accuracy {acc:.2f} m > "
-                               f"{self.cfg.max_position_accuracy_m:.2f} m: refused to clean",
-                               status="skipped", retry=False)
+        self._check_accuracy()
         await self._step(self.arm.move_to(np.asarray(first.q_a[0]), self.cfg.arm_timeout_s))
         for n, key in enumerate(todo):
             st = seg.strokes[key.stroke]
@@ -500,6 +507,17 @@ class MissionExecutor:
         else:
             self._set_panel(pp.id, "cleaned")
         raise _EndMission("rtl", "low battery")
+
+    def _check_accuracy(self) -> None:
+        """The 2 cm vs 2 m case: with the position accuracy the autopilot reports worse than
+        the bound, the brush would scrub the air or ram the panel: refuse this panel."""
+        acc = self.v.position_accuracy()
+        if acc is not None and acc > self.cfg.max_position_accuracy_m:
+            self._report(Fault.GPS_ACCURACY, f"pos accuracy {acc:.2f}m > "
+                         f"{self.cfg.max_position_accuracy_m:.2f}m")
+            raise PanelAborted(f"position accuracy {acc:.2f} m > "
+                               f"{self.cfg.max_position_accuracy_m:.2f} m: refused to clean",
+                               status="skipped", retry=False)
 
     async def _step(self, aw: Awaitable[Any]) -> Any:
         """A non-stroke step under the guard: an interruption is handled, then the step is
@@ -563,9 +581,12 @@ class MissionExecutor:
             await self.arm.stow(self.cfg.arm_timeout_s)
             self.resume_event.clear()
             while True:
-                await self._wait_control()
+                await self._wait_control(airborne=True)
                 if self.cfg.auto_resume or self.resume_event.is_set():
                     break
+                landed = getattr(self.v, "landed", None)
+                if landed is not None and landed():
+                    raise _EndMission("none", "landed by the pilot")
                 await asyncio.sleep(self.cfg.poll_s)
             self._notify("PS control back, resuming", Severity.NOTICE)
             self._drain()

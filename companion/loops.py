@@ -12,6 +12,11 @@ the event loop's clock, so it runs unchanged on the lockstep virtual-time loop):
 3. the slider PID (section V) on the encoder position, with the limit switches;
 4. one CSV row of the control signals and a :class:`Snapshot` for the supervisor and telemetry.
 
+While a stroke is followed under the static law the slider set-point is the plan's d_c(t), which
+the planner computed with the same law (2)+(4) along the same q_a(t); the CoG shift (eq 1) is
+evaluated by the supervisor at its rate and for the log in one vectorised call after the flight,
+which keeps a tick well under a millisecond (bench/loop.py).
+
 The pilot is in charge: when the vehicle leaves GUIDED/OFFBOARD (or the link drops) the loop
 freezes a stroke or an unfold on the very next tick and switches the brush off; only a stow is
 still carried out. A device fault (``DeviceFault``) stops the slider and is reported in the
@@ -59,7 +64,7 @@ class Snapshot:
     roll: float | None = None
     pitch_rate: float = 0.0
     pitch_err: float = 0.0
-    cog_x: float = 0.0
+    cog_x: float = math.nan   # filled by the supervisor task (eq 1 at its rate)
     at_start: bool = False
     at_end: bool = False
     device_fault: str | None = None
@@ -131,6 +136,8 @@ class ArmController:
         self._motion: _Motion | None = None
         self._tau = 0.0
         self._stopped_tau = 0.0
+        self._plan_dc: float | None = None
+        self._static_cache: tuple[np.ndarray, float] | None = None
         self._brush_on = False
         self._force_static = False
         self._slider_enabled = True
@@ -276,6 +283,8 @@ class ArmController:
             q = np.asarray(st.q_a, dtype=float)
             tau_c = min(max(tau, float(t[0])), float(t[-1]))
             self.q_cmd = np.array([np.interp(tau_c, t, q[:, 0]), np.interp(tau_c, t, q[:, 1])])
+            # the plan's d_c(t) is the static law (2)+(4) along these very q_a(t)
+            self._plan_dc = float(np.interp(tau_c, t, np.asarray(st.d_c, dtype=float)))
             self._tau = tau_c
             if tau >= float(t[-1]) and not m.fut.done():
                 m.fut.set_result(float(t[-1]))
@@ -289,16 +298,27 @@ class ArmController:
             if n > 1e-9:
                 frac = min(1.0, step / n)
                 q_new = self.q_cmd + d * frac
-                dd = abs(self.static.setpoint(q_new) - self.static.setpoint(self.q_cmd))
+                d_new = self.static.setpoint(q_new)
+                dd = abs(d_new - self._static_of_cmd())
                 v_ok = self.slider_follow_speed * self.dt
                 if dd > v_ok:
                     q_new = self.q_cmd + (q_new - self.q_cmd) * (v_ok / dd)
+                    d_new = self.static.setpoint(q_new)
                 self.q_cmd = q_new
+                self._static_cache = (q_new.copy(), d_new)
             elif not m.fut.done():
                 s = self.snap
                 if (not self._slider_enabled or s.device_fault is not None
                         or not math.isfinite(s.d_c) or abs(s.d_c - s.d_sp) <= self.slider_tol):
                     m.fut.set_result(None)
+
+    def _static_of_cmd(self) -> float:
+        """Static-law set-point (2)+(4) of the commanded q_a (m), cached while q_a holds."""
+        c = self._static_cache
+        if c is None or not np.array_equal(c[0], self.q_cmd):
+            c = (self.q_cmd.copy(), self.static.setpoint(self.q_cmd))
+            self._static_cache = c
+        return c[1]
 
     def _pitch(self) -> tuple[float | None, float | None, float]:
         if self.pitch_source == "imu" and self.hw.imu is not None:
@@ -318,6 +338,7 @@ class ArmController:
         """One control period (see the module docstring)."""
         v = self.vehicle
         in_control = bool(v.in_control and v.link_ok)
+        self._plan_dc = None
         self._servo_targets(now, in_control)
         q = self.q_cmd
         for servo, qi in zip(self.hw.servos, q):
@@ -338,7 +359,10 @@ class ArmController:
         if name == "dynamic" and self._prev_law != "dynamic":
             self.dynamic.reset()
         self._prev_law = name
-        d_sp = law.setpoint(q, pitch or 0.0, rate or 0.0, now)
+        if name == "static":
+            d_sp = self._plan_dc if self._plan_dc is not None else self._static_of_cmd()
+        else:
+            d_sp = law.setpoint(q, pitch or 0.0, rate or 0.0, now)
         # slider PID on the encoder
         duty = 0.0
         snap = self.snap
@@ -358,12 +382,11 @@ class ArmController:
             self.hw.brush.set_duty(brush)
         except DeviceFault:
             pass
-        cog_x = float(self._cog.cog_shift_x(self.af, q, d_c)) if math.isfinite(d_c) else math.nan
         pitch_err = float(pitch) if pitch is not None else math.nan
         snap.t, snap.q_cmd, snap.d_sp, snap.d_c, snap.duty = now, (q[0], q[1]), d_sp, d_c, duty
         snap.pitch, snap.roll, snap.pitch_rate, snap.pitch_err = pitch, roll, rate or 0.0, \
             pitch_err
-        snap.cog_x, snap.at_start, snap.at_end = cog_x, at_start, at_end
+        snap.at_start, snap.at_end = at_start, at_end
         snap.mode = self._motion.kind if self._motion is not None else "hold"
         snap.law, snap.phase, snap.panel, snap.stroke, snap.over_panel = name, phase, panel, \
             stroke, over
@@ -381,7 +404,8 @@ class ArmController:
                 "q2": float(q[1]), "d_c_sp": float(d_sp), "d_c": float(d_c), "duty": duty,
                 "pitch": math.nan if pitch is None else float(pitch),
                 "roll": math.nan if roll is None else float(roll),
-                "pitch_rate": float(rate or 0.0), "pitch_err": pitch_err, "cog_x": cog_x,
+                "pitch_rate": float(rate or 0.0), "pitch_err": pitch_err,
                 "brush": brush, "n": float(n), "e": float(e), "d": float(dd),
                 "pos_err": pos_err, "battery_v": float(bat[0]), "battery_a": float(bat[1]),
-                "motor_imbalance": float(v.motor_imbalance()), "law": name})
+                "motor_imbalance": float(v.motor_imbalance()), "law": name,
+                "ctl": int(in_control)})

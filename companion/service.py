@@ -279,10 +279,14 @@ async def supervise(sup: Supervisor, arm: ArmController, vehicle: VehicleView,
                     check_cog: bool, executor_phase: Callable[[], str],
                     target: Callable[[], np.ndarray | None] | None = None) -> None:
     """The supervisor task: observe, run the rules, act and report (module docstring)."""
+    from mission.cog import cog_shift_x
+
     af = arm.af
     lo, hi = af.slider.L_c_m / 2, af.slider.L_s_m - af.slider.L_c_m / 2
     while True:
         s = arm.snap
+        if math.isfinite(s.d_c):  # eq 1 with the commanded q_a and the measured d_c
+            s.cog_x = float(cog_shift_x(af, np.asarray(s.q_cmd, dtype=float), s.d_c))
         pos = vehicle.position()
         tgt = target() if target is not None else vehicle.target()
         phase = executor_phase()
@@ -400,14 +404,21 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
     reactions: asyncio.Queue[Reaction] = asyncio.Queue()
     arm = ArmController(af, hw, vehicle, law=cfg.law, rate_hz=cfg.rate_hz, log=log,
                         pitch_source=cfg.pitch_source)
+    def report(fault: Fault, detail: str) -> None:
+        r = sup.record(loop.time(), fault, detail)
+        vehicle.statustext(r.statustext(), int(r.severity))
+        events.write(r.t, "supervisor", fault=r.fault.value, action=r.action.value,
+                     severity=r.severity.name, message=r.message, cleared=False)
+
     def new_executor() -> MissionExecutor:
         return MissionExecutor(plan, vehicle, arm, journal, reactions, cfg.executor,
                                notify=lambda text, sev: vehicle.statustext(text, int(sev)),
                                event=events.write, resume_event=resume_event,
-                               supervisor_active=sup.is_active)
+                               supervisor_active=sup.is_active, report=report)
+
+    loop = asyncio.get_running_loop()
 
     cur = [new_executor()]  # the executor of the current sortie (read by the tasks)
-    loop = asyncio.get_running_loop()
     events.write(loop.time(), "start", law=cfg.law, journal=str(journal.path),
                  run=journal.runs, remaining=len(journal.remaining(plan)))
     tasks: list[asyncio.Task[Any]] = []
@@ -481,10 +492,13 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
         contact_source = "estimate"
     else:
         contact_writer(flight_dir / "contact.csv")
+    control = read_control_csv(flight_dir / "control.csv")
+    control["cog_x"] = _cog_column(af, control)
+    _rewrite_column(flight_dir / "control.csv", "cog_x", control["cog_x"])
     summary = build_summary(
         mission=str(getattr(mission, "name", plan.mission)),
         panels=_panel_infos(plan, mission, result, journal),
-        log=read_control_csv(flight_dir / "control.csv"),
+        log=control,
         contact=read_contact_csv(flight_dir / "contact.csv"),
         faults=dict(sup.counts), lx_star_m=reference_length_x(af),
         contact_source=contact_source,
@@ -508,6 +522,38 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
     except Exception as exc:  # plots are a convenience; never lose the summary over them
         summary["plot_error"] = str(exc)
     return FlightResult(summary, result, cur[0])
+
+
+def _cog_column(af: Any, log: dict[str, np.ndarray]) -> np.ndarray:
+    """Horizontal CoG shift (m, eq 1) of every logged tick: commanded q_a, measured d_c."""
+    from mission.cog import cog_shift_x
+
+    q = np.stack([log["q1"], log["q2"]], axis=-1)
+    d = log["d_c"]
+    out = np.full(d.shape, np.nan)
+    ok = np.isfinite(d) & np.all(np.isfinite(q), axis=-1)
+    if np.any(ok):
+        out[ok] = cog_shift_x(af, q[ok], d[ok])
+    return out
+
+
+def _rewrite_column(path: Path, name: str, values: np.ndarray) -> None:
+    """Fill column ``name`` of a CSV written by ControlLog (atomically: temp + replace)."""
+    import csv
+
+    from companion.journal import atomic_write_text
+
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    k = rows[0].index(name)
+    body = [r for r in rows[1:] if len(r) == len(rows[0])]
+    for r, v in zip(body, values):
+        r[k] = "" if not np.isfinite(v) else f"{v:.6g}"
+    import io
+
+    buf = io.StringIO()
+    csv.writer(buf).writerows([rows[0], *body])
+    atomic_write_text(path, buf.getvalue())
 
 
 async def _wait_landed(vehicle: VehicleView, timeout: float) -> None:

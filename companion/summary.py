@@ -47,11 +47,12 @@ __all__ = [
 #: rad; slider set-point and measured d_c m; slider duty; pitch, roll rad; pitch rate rad/s;
 #: pitch error rad; horizontal CoG shift m (eq 1 with the commanded q_a and measured d_c); brush
 #: duty; estimated position NED m; distance from the position target m; battery V and A;
-#: motor imbalance (max - min)/mean of the rotor outputs; slider law active (off/static/dynamic).
+#: motor imbalance (max - min)/mean of the rotor outputs; slider law active (off/static/dynamic);
+#: ctl 1 while the companion has control (GUIDED/OFFBOARD and link up), else 0.
 CONTROL_COLUMNS = (
     "t", "phase", "panel", "stroke", "q1", "q2", "d_c_sp", "d_c", "duty", "pitch", "roll",
     "pitch_rate", "pitch_err", "cog_x", "brush", "n", "e", "d", "pos_err", "battery_v",
-    "battery_a", "motor_imbalance", "law",
+    "battery_a", "motor_imbalance", "law", "ctl",
 )
 _TEXT_COLUMNS = {"phase", "panel", "stroke", "law"}
 CONTACT_COLUMNS = ("t", "panel", "x_s", "u_s", "force")
@@ -207,7 +208,7 @@ def panel_metrics(log: Mapping[str, np.ndarray], panel_id: str, lx_star_m: float
     use = brushing if np.any(brushing) else sel
     e = np.degrees(np.abs(log["pitch_err"][use]))
     c = np.abs(log["cog_x"][use]) / lx_star_m * 100.0
-    mi = log["motor_imbalance"][use]
+    mi = log["motor_imbalance"][sel]  # the arm is out over the whole panel window
     power = log["battery_v"][sel] * log["battery_a"][sel]
     return {
         "max_pitch_err_deg": _nanmax(e),
@@ -246,7 +247,8 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
     t = log["t"] if log["t"].size else np.zeros(1)
     clean = log["phase"] == "clean"
     e_all = np.degrees(np.abs(log["pitch_err"][clean])) if np.any(clean) else np.zeros(1)
-    mi_all = log["motor_imbalance"][clean] if np.any(clean) else np.zeros(1)
+    at_panel = log["panel"] != ""
+    mi_all = log["motor_imbalance"][at_panel] if np.any(at_panel) else np.zeros(1)
     skipped = [p for p in out_panels if p["status"] != "cleaned"]
     return {
         "mission": mission,

@@ -266,5 +266,14 @@ class Supervisor:
         self.history.extend(out)
         return out
 
+    def record(self, t: float, fault: Fault, detail: str) -> Reaction:
+        """A fault found outside :meth:`check` (the executor's pre-clean accuracy check):
+        counted and kept like the others; the caller carries out the action."""
+        action, sev = _ACTION[fault]
+        r = Reaction(t, fault, action, sev, f"{detail}: {action.value}")
+        self.counts[fault.value] += 1
+        self.history.append(r)
+        return r
+
     def is_active(self, fault: Fault) -> bool:
         return fault in self.active

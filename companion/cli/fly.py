@@ -63,6 +63,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--sorties", type=int, default=3, metavar="N",
                    help="--sim: up to N sorties: after a low-battery RTL the simulated pack is "
                         "swapped on the ground and the mission resumes from the journal")
+    p.add_argument("--max-tilt-deg", type=float, default=15.0, metavar="DEG",
+                   help="supervisor: tilt bound with the arm out (default 15)")
+    p.add_argument("--max-position-error", type=float, default=0.25, metavar="M",
+                   help="supervisor: position error bound near a panel (default 0.25 m)")
     p.add_argument("--quiet", action="store_true", help="no live progress display")
     p.set_defaults(func=_run)
 
@@ -104,6 +108,8 @@ class FlyConfig:
     quiet: bool = False
     wind_ned: tuple[float, float, float] | None = None
     sorties: int = 3
+    max_tilt_deg: float = 15.0
+    max_position_error_m: float = 0.25
 
     @classmethod
     def from_args(cls, a: argparse.Namespace) -> FlyConfig:
@@ -112,7 +118,8 @@ class FlyConfig:
                    takeoff_alt=a.takeoff_alt, auto_resume=a.auto_resume, end=a.end,
                    on_device_fault=a.on_device_fault, rate=a.rate, flight_dir=a.flight_dir,
                    journal=a.journal, fresh=a.fresh, gps_error_m=a.gps_error_m,
-                   faults=list(a.fault), seed=a.seed, quiet=a.quiet, sorties=a.sorties)
+                   faults=list(a.fault), seed=a.seed, quiet=a.quiet, sorties=a.sorties,
+                   max_tilt_deg=a.max_tilt_deg, max_position_error_m=a.max_position_error)
 
 
 def _parse_fault(spec: str) -> tuple[float, str, list[str]]:
@@ -190,11 +197,18 @@ def fly_mission(cfg: FlyConfig, *, progress: bool | None = None,
     return asyncio.run(_fly_real(cfg, mission, plan, show))
 
 
-def _service_config(cfg: FlyConfig) -> Any:
+def _service_config(cfg: FlyConfig, af: Any = None) -> Any:
+    import math
+
     from companion.executor import ExecutorConfig
     from companion.service import ServiceConfig
+    from companion.supervisor import Limits
+    from mission.airframe import load_airframe
 
-    return ServiceConfig(law=cfg.law, rate_hz=cfg.rate, executor=ExecutorConfig(
+    af = load_airframe(None) if af is None else af
+    limits = Limits.for_airframe(af, max_tilt_rad=math.radians(cfg.max_tilt_deg),
+                                 max_position_error_m=cfg.max_position_error_m)
+    return ServiceConfig(law=cfg.law, rate_hz=cfg.rate, limits=limits, executor=ExecutorConfig(
         takeoff_alt_m=cfg.takeoff_alt, auto_resume=cfg.auto_resume, end_action=cfg.end,
         on_device_fault=cfg.on_device_fault))
 
@@ -264,7 +278,8 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
         try:
             res = await run_service(
                 plan=plan, mission=mission, vehicle=vehicle, hw=hw, journal=journal,
-                flight_dir=flight_dir, cfg=_service_config(cfg), contact_writer=contact,
+                flight_dir=flight_dir, cfg=_service_config(cfg, mission.airframe),
+                contact_writer=contact,
                 contact_source="sim",
                 meta={"flavor": cfg.flavor, "sim": True, "gps_error_m": cfg.gps_error_m,
                       "seed": cfg.seed, "sim_energy_j": None},
@@ -333,7 +348,8 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
     try:
         res = await run_service(plan=plan, mission=mission, vehicle=vehicle, hw=hw,
                                 journal=journal, flight_dir=flight_dir,
-                                cfg=_service_config(cfg), contact_source="estimate",
+                                cfg=_service_config(cfg, mission.airframe),
+                                contact_source="estimate",
                                 meta={"flavor": cfg.flavor, "sim": False},
                                 progress=_progress_task(plan) if show else None,
                                 resume_event=resume)

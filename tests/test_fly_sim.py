@@ -1,0 +1,205 @@
+"""`panelsweep fly --sim`: the whole product against sim_bridge in lockstep time.
+
+The helpers here (a small two-panel mission, fault injection timed on the simulated brush) are
+shared by test_executor.py and test_supervisor.py.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from companion.cli.fly import FlyConfig, fly_mission
+from companion.summary import read_control_csv, read_events
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = """\
+name: tiny
+origin: {lat: 24.4539, lon: 54.3773, alt_m: 12.0}
+airframe: f550
+cleaning:
+  passes: 1
+  stroke_speed_m_s: max
+  hover_offset_y_m: auto
+  hover_offset_z_m: auto
+  transit_alt_m: 3.0
+panels:
+"""
+PANEL = """\
+  - id: {pid}
+    corner: {{east_m: {east}, north_m: 2.0, up_m: 0.3}}
+    azimuth_deg: 180
+    tilt_deg: 20
+    width_m: {w}
+    length_m: 0.25
+"""
+
+
+def tiny_mission(d: Path, panels: int = 1) -> Path:
+    """A mission of ``panels`` small panels (0.30 × 0.25 m, then 0.20 × 0.25 m) in a row."""
+    text = TINY + "".join(PANEL.format(pid=f"T{i + 1}", east=1.0 + 0.6 * i,
+                                       w=0.30 if i == 0 else 0.20) for i in range(panels))
+    d.mkdir(parents=True, exist_ok=True)
+    p = d / "tiny.yaml"
+    p.write_text(text)
+    return p
+
+
+class OnBrush:
+    """World hook: inject ``kind(*args)`` ``delay`` s after the brush first spins (simulated
+    time), optionally ``then`` another fault ``then_after`` s later. ``t`` records when."""
+
+    def __init__(self, kind: str, *args: Any, delay: float = 2.0,
+                 then: tuple[str, tuple[Any, ...]] | None = None, then_after: float = 8.0,
+                 nth_brush: int = 1):
+        self.kind, self.args, self.delay = kind, args, delay
+        self.then, self.then_after = then, then_after
+        self.nth = nth_brush
+        self.t: float | None = None
+        self.t_then: float | None = None
+        self._on: float | None = None
+        self._count = 0
+        self._was_on = False
+
+    def __call__(self, world: Any) -> None:
+        world.on_step(self._step)
+
+    def _step(self, w: Any) -> None:
+        on = w.arm.brush_duty > 0
+        if on and not self._was_on:
+            self._count += 1
+            if self._count == self.nth:
+                self._on = w.t
+        self._was_on = on
+        if self.t is None and self._on is not None and w.t - self._on >= self.delay:
+            getattr(w.faults, self.kind)(*self.args)
+            self.t = w.t
+        if (self.then is not None and self.t is not None and self.t_then is None
+                and w.t - self.t >= self.then_after):
+            getattr(w.faults, self.then[0])(*self.then[1])
+            self.t_then = w.t
+
+
+def fly(tmp: Path, *, panels: int = 1, hook: Any = None, **kw: Any) -> dict[str, Any]:
+    """Fly the tiny mission in the simulator; returns the summary (flight dir in tmp/f)."""
+    cfg = FlyConfig(mission=str(tiny_mission(tmp, panels)), sim=True, quiet=True,
+                    takeoff_alt=2.0, flight_dir=str(tmp / "f"), **kw)
+    return fly_mission(cfg, progress=False, world_hook=hook)
+
+
+def events(tmp: Path) -> list[dict[str, Any]]:
+    return read_events(tmp / "f" / "events.jsonl")
+
+
+def reactions(tmp: Path) -> list[dict[str, Any]]:
+    return [e for e in events(tmp) if e["kind"] == "supervisor" and not e["cleared"]]
+
+
+def strokes_done(tmp: Path) -> list[str]:
+    return [e["key"] for e in events(tmp) if e["kind"] == "stroke_done"]
+
+
+# ---- the README demo on the shipped example --------------------------------------------------
+@pytest.fixture(scope="module")
+def rooftop(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
+    from companion.cli import main
+
+    d = tmp_path_factory.mktemp("rooftop")
+    out = d / "summary.json"
+    rc = main(["fly", "--sim", str(ROOT / "examples" / "rooftop-3.yaml"), "--quiet",
+               "--flight-dir", str(d / "flight"), "--summary", str(out)])
+    assert rc == 0
+    return json.loads(out.read_text()), d / "flight"
+
+
+def test_rooftop_every_panel_cleaned_and_summary_keys(rooftop):
+    s, flight = rooftop
+    assert s["completed"] is True
+    assert s["panels_cleaned"] == 3 and s["panels_skipped"] == 0
+    for p in s["panels"]:
+        for key in ("id", "status", "cleaned_fraction", "max_pitch_err_deg",
+                    "rms_pitch_err_deg", "max_cog_shift_pct", "mean_cog_shift_pct",
+                    "duration_s", "energy_j"):
+            assert key in p
+        assert p["status"] == "cleaned"
+        assert p["strokes_done"] == p["strokes_planned"] > 0
+        assert p["energy_j"] > 0 and p["duration_s"] > 0
+        # the coverage comes from the simulated contact record, not from the plan
+        assert 0.4 < p["cleaned_fraction"] <= 1.0
+    for key in ("panels_cleaned", "panels_skipped", "faults"):
+        assert key in s
+    assert s["contact_source"] == "sim"
+    for name in ("flight.tlog", "control.csv", "events.jsonl", "contact.csv", "summary.json",
+                 "timeseries.png", "brush_paths.png"):
+        assert (flight / name).stat().st_size > 0, name
+
+
+@pytest.mark.xfail(strict=False, reason="measured 50-90 % per panel: the simulated vehicle "
+                   "holds its hover point to 5-10 cm under the brush's contact forces, about "
+                   "one brush width; see the F2 report")
+def test_rooftop_every_panel_at_least_98_percent(rooftop):
+    s, _ = rooftop
+    assert min(p["cleaned_fraction"] for p in s["panels"]) >= 0.98
+
+
+def test_rooftop_tlog_is_readable_by_pymavlink(rooftop):
+    from pymavlink import mavutil
+
+    _, flight = rooftop
+    m = mavutil.mavlink_connection(str(flight / "flight.tlog"))
+    types = set()
+    while True:
+        msg = m.recv_match(blocking=False)
+        if msg is None:
+            break
+        types.add(msg.get_type())
+    assert {"HEARTBEAT", "ATTITUDE", "STATUSTEXT", "NAMED_VALUE_FLOAT"} <= types
+
+
+def test_control_csv_at_control_rate(rooftop):
+    _, flight = rooftop
+    log = read_control_csv(flight / "control.csv")
+    dt = np.diff(log["t"])
+    assert np.median(dt) == pytest.approx(1 / 50, rel=0.02)
+    assert np.isfinite(log["cog_x"]).mean() > 0.99
+
+
+def test_compensation_lowers_cog_shift_and_motor_imbalance(tmp_path: Path):
+    """Same mission, law off vs static: the slider cuts the CoG shift and the rotor
+    imbalance it causes (measured; the pitch error is in bench/compensation.py)."""
+    s_off = fly(tmp_path / "off", law="off")
+    s_st = fly(tmp_path / "static", law="static")
+    p_off, p_st = s_off["panels"][0], s_st["panels"][0]
+    assert p_st["max_cog_shift_pct"] < 0.2 * p_off["max_cog_shift_pct"]
+    assert p_st["mean_cog_shift_pct"] < 0.2 * p_off["mean_cog_shift_pct"]
+    assert s_st["motor_imbalance_rms"] < 0.8 * s_off["motor_imbalance_rms"]
+    assert p_off["max_cog_shift_pct"] > 5.0  # off really lets the CoG go
+
+
+def test_two_metre_gps_refuses_to_clean(tmp_path: Path):
+    """Plain-GPS accuracy: the supervisor refuses; the brush never touches a panel."""
+    s = fly(tmp_path, panels=2, gps_error_m=2.0)
+    assert s["panels_cleaned"] == 0
+    for p in s["panels"]:
+        assert p["status"] == "skipped"
+        assert "accuracy" in p["reason"]
+        assert p["cleaned_fraction"] == 0.0
+    assert s["faults"].get("gps_accuracy", 0) >= 1
+    assert strokes_done(tmp_path) == []
+    contact = (tmp_path / "f" / "contact.csv").read_text().strip().splitlines()
+    assert len(contact) == 1  # header only: no contact with any panel
+
+
+def test_bad_mission_file_is_exit_2(tmp_path: Path, capsys):
+    from companion.cli import main
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\npanels: []\nbogus: 1\n")
+    assert main(["fly", "--sim", str(bad), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.yaml" in err and err.count("\n") >= 1
