@@ -25,6 +25,13 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from hardware.interfaces import (
+    SERVO_SPEED_RAD_S,
+    SLIDER_HOMING_BACKOFF_M,
+    SLIDER_HOMING_DUTY,
+    SLIDER_STALL_MIN_DUTY,
+    SLIDER_STALL_TIMEOUT_S,
+)
 from mission.errors import FieldProblem, HardwareConfigError
 
 __all__ = [
@@ -105,7 +112,8 @@ class ServosConfig(_Section):
     frequency_hz: Annotated[float, Field(ge=40, le=330)] = 50.0
     pca9685_address: Addr7 = 0x40
     pca9685_reference_clock_hz: Annotated[int, Field(ge=20_000_000, le=30_000_000)] = 25_000_000
-    default_speed_deg_s: Annotated[float, Field(gt=0, le=1000)] = 60.0
+    default_speed_deg_s: Annotated[float, Field(gt=0, le=1000)] = round(
+        math.degrees(SERVO_SPEED_RAD_S), 9)
     q1: ServoCalibration
     q2: ServoCalibration
 
@@ -129,10 +137,10 @@ class SliderConfig(_Section):
     switch_pull: Pull = "up"
     switch_active_low: bool = True
     debounce_ms: Annotated[float, Field(ge=0, le=200)] = 5.0
-    homing_duty: Annotated[float, Field(gt=0, le=1)] = 0.6
-    homing_backoff_mm: Annotated[float, Field(ge=0, le=50)] = 5.0
-    stall_timeout_ms: Annotated[float, Field(gt=0, le=5000)] = 400.0
-    stall_min_duty: Annotated[float, Field(gt=0, le=1)] = 0.25
+    homing_duty: Annotated[float, Field(gt=0, le=1)] = SLIDER_HOMING_DUTY
+    homing_backoff_mm: Annotated[float, Field(ge=0, le=50)] = SLIDER_HOMING_BACKOFF_M * 1000
+    stall_timeout_ms: Annotated[float, Field(gt=0, le=5000)] = SLIDER_STALL_TIMEOUT_S * 1000
+    stall_min_duty: Annotated[float, Field(gt=0, le=1)] = SLIDER_STALL_MIN_DUTY
 
     @property
     def debounce_s(self) -> float:

@@ -18,6 +18,7 @@ off, brush off) and may be called more than once, also from ``finally`` blocks o
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -26,6 +27,11 @@ from typing import Protocol, runtime_checkable
 from mission.errors import PanelsweepError
 
 __all__ = [
+    "SERVO_SPEED_RAD_S",
+    "SLIDER_HOMING_BACKOFF_M",
+    "SLIDER_HOMING_DUTY",
+    "SLIDER_STALL_MIN_DUTY",
+    "SLIDER_STALL_TIMEOUT_S",
     "Brush",
     "DeviceFault",
     "HardwareError",
@@ -38,6 +44,19 @@ __all__ = [
     "SliderStatus",
     "closing_all",
 ]
+
+# Behaviour defaults every backend shares (the Pi config's defaults in hardware.config; the sim
+# backend uses them too, so a simulated machine homes and stalls as the real one would). SI.
+SERVO_SPEED_RAD_S = math.pi / 3
+"""Default joint servo rate limit, rad/s (60 °/s)."""
+SLIDER_HOMING_DUTY = 0.6
+"""Duty magnitude the slider homes with (towards the start switch), in (0, 1]."""
+SLIDER_HOMING_BACKOFF_M = 0.005
+"""How far homing backs off the start switch, m."""
+SLIDER_STALL_TIMEOUT_S = 0.4
+"""A slider driven at ≥ SLIDER_STALL_MIN_DUTY with no encoder count this long has stalled, s."""
+SLIDER_STALL_MIN_DUTY = 0.25
+"""Smallest duty magnitude the stall detector treats as "driven"."""
 
 
 class HardwareError(PanelsweepError):

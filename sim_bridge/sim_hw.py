@@ -11,7 +11,7 @@ as the Raspberry Pi backend (``hardware.pi``):
   counts since the homing zero, d_c = L_c/2 + counts · 2π r_p / counts_per_rev; async ``home``;
   the Pi driver's stall detector (driven, no encoder count for ``stall_timeout_s``: motor cut,
   :class:`DeviceFault` latched and raised by ``drive``). Its defaults are the Pi driver's
-  (``hardware.config.SliderConfig``).
+  (``hardware.interfaces.SLIDER_*``, which ``hardware.config.SliderConfig`` uses too).
 - :class:`SimImu`: the simulated IMU (attitude and rates with noise) of the world's sensors.
 - :class:`SimBrush`: the brush motor duty.
 
@@ -31,8 +31,12 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from hardware.config import ServosConfig, SliderConfig
 from hardware.interfaces import (
+    SERVO_SPEED_RAD_S,
+    SLIDER_HOMING_BACKOFF_M,
+    SLIDER_HOMING_DUTY,
+    SLIDER_STALL_MIN_DUTY,
+    SLIDER_STALL_TIMEOUT_S,
     DeviceFault,
     HardwareError,
     HardwareSet,
@@ -59,10 +63,6 @@ HOMING_POLL_S = 0.002
 """Poll period of the homing loop, s (as the Pi driver)."""
 MAX_STEP_DT_S = 0.1
 """Longest gap between two set-points the servo rate limit integrates over, s."""
-
-
-def _default(model: Any, name: str) -> Any:
-    return model.model_fields[name].default
 
 
 def _loop_or_monotonic() -> float:
@@ -135,12 +135,12 @@ class SimSlider:
         self._sync = sync
         self._m_per_count = af.slider.metres_per_count
         self._d_min = af.slider.d_c_min_m
-        self.homing_duty = homing_duty or _default(SliderConfig, "homing_duty")
+        self.homing_duty = homing_duty or SLIDER_HOMING_DUTY
         self.homing_backoff_m = (homing_backoff_m if homing_backoff_m is not None
-                                 else _default(SliderConfig, "homing_backoff_mm") / 1000)
+                                 else SLIDER_HOMING_BACKOFF_M)
         self.stall_timeout_s = (stall_timeout_s if stall_timeout_s is not None
-                                else _default(SliderConfig, "stall_timeout_ms") / 1000)
-        self.stall_min_duty = stall_min_duty or _default(SliderConfig, "stall_min_duty")
+                                else SLIDER_STALL_TIMEOUT_S)
+        self.stall_min_duty = stall_min_duty or SLIDER_STALL_MIN_DUTY
         self._duty = 0.0
         self._zero = 0
         self._homed = False
@@ -369,7 +369,7 @@ class StandaloneArm:
 def _servo_speed(af: Airframe, speed: float | None) -> float:
     if speed is not None:
         return float(speed)
-    return math.radians(_default(ServosConfig, "default_speed_deg_s"))
+    return SERVO_SPEED_RAD_S
 
 
 def sim_hardware(world: Any, *, servo_speed_rad_s: float | None = None,
