@@ -3,8 +3,11 @@
 ``open_hardware(config, airframe, backend="pi")`` opens the Raspberry Pi drivers (pins, I2C bus,
 pigpiod) in a safe order: first the slider motor and the brush (both forced off), then the servos
 (no pulse until the first set-point), then the IMU. If anything fails, what was already opened is
-closed again before the error propagates. ``backend="sim"`` returns the simulated machine of
-``sim_bridge.sim_hw`` (driven by ``world`` if given, else its standalone arm/slider/brush plant).
+closed again before the error propagates.
+
+The simulated machine is not built here: ``hardware`` imports only ``mission`` (DESIGN.md's
+dependency rule), so the CLI that wires ``--sim`` builds it with
+``sim_bridge.sim_hw.sim_hardware(world)`` / ``standalone_sim_hardware(airframe)``.
 """
 
 from __future__ import annotations
@@ -41,8 +44,7 @@ def open_hardware(config: HardwareConfig | str | Path | None = None,
                   airframe: Airframe | str | Path | None = None,
                   backend: Literal["pi", "sim"] = "pi", *,
                   pin_factory=None, i2c=None, pigpio_pi=None,
-                  clock: Callable[[], float] | None = None,
-                  world=None) -> HardwareSet:
+                  clock: Callable[[], float] | None = None) -> HardwareSet:
     """Open the devices of one machine.
 
     ``config``: a loaded :class:`HardwareConfig`, a TOML path or preset name (None: pi-default).
@@ -51,13 +53,14 @@ def open_hardware(config: HardwareConfig | str | Path | None = None,
     like bus; default ``/dev/i2c-<i2c.bus>``), ``pigpio_pi`` (a connected ``pigpio.pi``),
     ``clock`` (seconds, the service loop's clock; default ``time.monotonic``).
 
-    Raises :class:`HardwareError` with what to install or wire when the pi backend cannot run.
+    Raises :class:`HardwareError` with what to install or wire when the pi backend cannot run,
+    and for ``backend="sim"``, which ``sim_bridge.sim_hw`` builds (the dependency rule).
     """
-    af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
     if backend == "sim":
-        from sim_bridge.sim_hw import sim_hardware, standalone_sim_hardware
-
-        return sim_hardware(world) if world is not None else standalone_sim_hardware(af)
+        raise HardwareError("the sim hardware backend is built by sim_bridge.sim_hw "
+                            "(standalone_sim_hardware(airframe) or sim_hardware(world)), "
+                            "not by hardware.factory")
+    af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
     if backend != "pi":
         raise HardwareError(f"unknown hardware backend {backend!r} (pi or sim)")
     cfg = config if isinstance(config, HardwareConfig) else load_hardware_config(config)

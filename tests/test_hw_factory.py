@@ -80,6 +80,12 @@ def test_no_gpio_here_is_a_clear_error():
         open_hardware(None, None, "pi")
 
 
+def test_sim_backend_is_not_built_by_hardware():
+    # hardware imports only mission (DESIGN.md): the CLI builds the sim machine from sim_bridge
+    with pytest.raises(HardwareError, match=r"sim_bridge\.sim_hw"):
+        open_hardware(None, None, "sim")
+
+
 def test_unknown_backend():
     with pytest.raises(HardwareError, match="unknown hardware backend"):
         open_hardware(None, None, "arduino")  # type: ignore[arg-type]
