@@ -69,3 +69,37 @@ def test_base_sits_ahead_of_hexacopter_centre():
     af = load_airframe("paper-bench")
     assert af.p_M_B[0] == pytest.approx(0.050)
     assert af.p_M_B[1] == pytest.approx(af.base.h_M_m)
+
+
+# Table 2 of the paper, (section, key, value in the key's unit): every printed value
+TABLE2 = [
+    ("base", "m_M_kg", 0.245), ("arm", "m1_kg", 0.0410), ("arm", "m2_kg", 0.0513),
+    ("arm", "m3_kg", 0.0710), ("arm", "m4_kg", 0.0710), ("slider", "m_s_kg", 0.260),
+    ("slider", "m_c_kg", 0.100), ("brush", "m_n_kg", 0.286), ("base", "m_M1_kg", 0.080),
+    ("base", "m_M2_kg", 0.080), ("base", "x_M_m", -0.050), ("arm", "L1_m", 0.200),
+    ("arm", "L2_m", 0.250), ("arm", "L3_m", 0.350), ("arm", "L4_m", 0.350),
+    ("slider", "L_s_m", 0.400), ("slider", "L_c_m", 0.0455), ("base", "h1_m", 0.025),
+    ("base", "h2_m", 0.185), ("base", "R1_m", 0.0546), ("base", "R2_m", 0.1347),
+    ("base", "phi1_deg", 230.4), ("base", "phi2_deg", 61.0),
+]
+
+
+@pytest.mark.parametrize("section,key,value", TABLE2)
+def test_paper_bench_is_table2_exactly(section, key, value):
+    af = load_airframe("paper-bench")
+    assert getattr(getattr(af, section), key) == pytest.approx(value, abs=1e-12)
+
+
+def test_every_airframe_parameter_carries_its_unit():
+    # keys carry their unit as a suffix (mission/airframe.py), so a file reader never guesses
+    af = load_airframe("paper-bench")
+    units = ("_m", "_kg", "_deg", "_deg_s", "_deg_s2", "_nm", "_rpm", "_v", "_ohm", "_h",
+             "_kgm2", "_n_m", "_ns_m", "_w", "_us", "_n", "_wh", "_s", "_a", "_ah", "_mah", "_hz",
+             "_pa", "_m_s", "_m2", "_j", "_g_w", "_nms")
+    unitless = {"name", "description", "contact_friction", "mu_f", "gear_efficiency",
+                "encoder_counts_per_rev", "rotors", "cells"}
+    missing = [f"{section}.{key}" for section in type(af).model_fields
+               if hasattr(type(sub := getattr(af, section)), "model_fields")
+               for key in type(sub).model_fields
+               if key not in unitless and not key.endswith(units)]
+    assert not missing, missing
