@@ -95,8 +95,11 @@ def _cmd_pins(args: argparse.Namespace) -> int:
 def _cmd_check(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from companion.cli._args import check_output
     from hardware.config import load_hardware_config
     from mission.airframe import load_airframe
+
+    check_output("--plot", args.plot, ".png")
 
     console = Console()
     af = load_airframe(args.airframe)

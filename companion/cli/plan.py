@@ -35,9 +35,13 @@ def _run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
+    from companion.cli._args import check_output
     from mission.loader import load_mission
     from mission.planner import plan_mission
 
+    check_output("--json", args.json)
+    check_output("--plot", args.plot, ".png")
+    check_output("--qgc", args.qgc, ".plan")
     mission = load_mission(args.mission)
     to_stdout = args.json == "-"
     out = sys.stderr if to_stdout else sys.stdout

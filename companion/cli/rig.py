@@ -138,10 +138,12 @@ def _run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from companion.cli._args import check_output
     from mission.airframe import load_airframe
     from mission.errors import PanelsweepError
     from sim_bridge.hook_bench import PAPER, BenchConfig
 
+    check_output("--plot", args.plot, ".png")
     if not args.all and args.scenario is None:
         raise PanelsweepError("rig: --scenario = None: give a scenario (I, II, III, IV) or --all")
     for nm, val, lo in (("--joint-speed", args.joint_speed, 0.0), ("--omega", args.omega, 0.0)):

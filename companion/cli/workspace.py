@@ -73,8 +73,8 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import Progress
 
+    from companion.cli._args import check_output
     from mission.airframe import load_airframe
-    from mission.errors import PanelsweepError
     from mission.workspace import (
         airframe_variant,
         config_grid,
@@ -83,8 +83,7 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
         workspace_summary,
     )
 
-    if args.plot is not None and not args.plot.lower().endswith(".png"):
-        raise PanelsweepError(f"--plot {args.plot!r}: the plot file must end in .png")
+    check_output("--plot", args.plot, ".png")
     af = load_airframe(args.airframe)
     L_s = None if args.slider_length_mm is None else args.slider_length_mm / 1000
     x_M = None if args.x_m_mm is None else args.x_m_mm / 1000

@@ -1,0 +1,55 @@
+"""Argument checks shared by the command modules (not a command group itself).
+
+Values are checked at the edge, before anything is computed or moved, so a bad argument ends as
+one stderr line and exit code 2 (argparse's ``ArgumentTypeError`` inside ``type=`` converters, a
+:class:`mission.errors.PanelsweepError` inside commands). Imports stay light (argparse, os, math).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from collections.abc import Callable
+
+__all__ = ["check_output", "finite"]
+
+
+def finite(label: str, positive: bool = False) -> Callable[[str], float]:
+    """An argparse ``type=`` converter: ``text`` -> float, refusing non-numbers, NaN and ±inf
+    (and values <= 0 when ``positive``) with a message naming ``label``. Unit: whatever the
+    option's unit is (degrees, cm, mm at the CLI edge); no conversion here."""
+    def conv(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{label} must be a number, got {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{label} must be finite, got {text!r}")
+        if positive and v <= 0:
+            raise argparse.ArgumentTypeError(f"{label} must be a positive number, got {text!r}")
+        return v
+    return conv
+
+
+def check_output(option: str, path: str | None, suffix: str | None = None) -> None:
+    """Refuse an output file the command could not write, before any work is done.
+
+    ``path`` None (option not given) or ``"-"`` (stdout) passes. Otherwise the name must end in
+    ``suffix`` (case-insensitive) when given, and its directory must exist and be writable.
+    Raises :class:`mission.errors.PanelsweepError` naming ``option``, the value and the reason.
+    """
+    from mission.errors import PanelsweepError
+
+    if path is None or path == "-":
+        return
+    if suffix is not None and not path.lower().endswith(suffix):
+        raise PanelsweepError(f"{option} {path!r}: the file must end in {suffix}")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise PanelsweepError(f"{option} {path!r}: cannot write: no directory {parent!r}")
+    if os.path.isdir(path):
+        raise PanelsweepError(f"{option} {path!r}: cannot write: it is a directory")
+    if not os.access(parent, os.W_OK):
+        raise PanelsweepError(f"{option} {path!r}: cannot write: directory {parent!r} is "
+                              "not writable")
