@@ -92,6 +92,15 @@ def test_good_file_loads_in_si(tmp_path):
      "less than or equal to 90"),
     ("name: t\n", "", "name", None, 1, "missing field"),
     ("name: t\n", "name: t\nairframe: nope\n", "airframe", "nope", 2, "no such file"),
+    ("tilt_deg: 20", "tilt_deg: -5", "panels[0].tilt_deg", -5, 9, "greater than or equal to 0"),
+    ("azimuth_deg: 180", "azimuth_deg: 360", "panels[0].azimuth_deg", 360, 8, "less than 360"),
+    ("length_m: 0.42", "length_m: .inf", "panels[0].length_m", math.inf, 11, "finite number"),
+    ("  transit_alt_m: 8", "  transit_alt_m: 8\n  hover_offset_z_m: .nan",
+     "cleaning.hover_offset_z_m", "nan", 5, "finite number"),
+    ("alt_m: 12.0}", "alt_m: .nan}", "origin.alt_m", "nan", 2, "finite number"),
+    ("east_m: 1.0,", "east_m: .nan,", "panels[0].corner.east_m", "nan", 7, "finite number"),
+    ("  transit_alt_m: 8", "  transit_alt_m: 8\n  brush_width_m: 0.9", "panels[0].width_m",
+     0.65, 11, "narrower than the brush (W_b = 0.9 m)"),
 ])
 def test_each_problem_names_file_line_field_value_reason(tmp_path, old, new, field, value, line,
                                                           reason):
@@ -100,7 +109,10 @@ def test_each_problem_names_file_line_field_value_reason(tmp_path, old, new, fie
     q = _one(problems, field)
     assert q.file == str(path)
     assert q.line == line
-    assert q.value == value
+    if value == "nan":  # NaN != NaN
+        assert math.isnan(q.value)
+    else:
+        assert q.value == value
     assert reason in q.reason
     text = str(q)
     assert text.startswith(f"{path}:{line}: {field} = ")
