@@ -599,11 +599,11 @@ class MissionExecutor:
             self._phase(Phase.BACK_OFF, r.statustext(), r.severity)
             self._ctx(Phase.BACK_OFF, False)
             p = self.v.position()
-            await self.arm.stow(self.cfg.arm_timeout_s)
-            if p is not None and self.v.in_control:
+            if p is not None and self.v.in_control:  # climb away first, stow on the way
                 up = p.copy()
                 up[2] -= self.cfg.back_off_m
                 await self.v.goto(up, self._yaw)
+            await self.arm.stow(self.cfg.arm_timeout_s)
             t_end = self._now() + self.cfg.back_off_wait_s
             while self._sup_active(r.fault) and self._now() < t_end:
                 await asyncio.sleep(self.cfg.poll_s)

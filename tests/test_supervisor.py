@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from companion.supervisor import Action, Fault, Limits, Observation, Severity, Supervisor
@@ -95,3 +96,100 @@ def test_limits_from_airframe():
     lim = Limits.for_airframe(af, max_tilt_rad=0.1)
     assert lim.eps_lower_m == af.cog.eps_lower_m and lim.eps_upper_m == af.cog.eps_upper_m
     assert lim.max_tilt_rad == 0.1
+
+
+# ---- each reaction in the simulator, through its fault injection ------------------------------
+from test_fly_sim import OnBrush, events, fly, reactions, strokes_done  # noqa: E402
+
+
+def _first(tmp, fault: str) -> dict:
+    rs = [r for r in reactions(tmp) if r["fault"] == fault]
+    assert rs, f"no {fault} reaction; got {[r['fault'] for r in reactions(tmp)]}"
+    return rs[0]
+
+
+def test_sim_link_lost_stows_and_resumes(tmp_path):
+    hook = OnBrush("link_loss", 6.0, delay=2.0)
+    s = fly(tmp_path, hook=hook, auto_resume=True)
+    r = _first(tmp_path, "link_lost")
+    assert r["action"] == "stow_wait" and r["severity"] == "CRITICAL"
+    assert s["faults"]["link_lost"] == 1
+    ph = [e["phase"] for e in events(tmp_path) if e["kind"] == "phase" and e["t"] >= r["t"]]
+    assert ph[0] == "paused"
+    assert s["panels"][0]["status"] == "cleaned"
+    done = strokes_done(tmp_path)
+    assert len(done) == len(set(done)) == s["panels"][0]["strokes_planned"]
+
+
+def test_sim_low_battery_finishes_stroke_then_rtl(tmp_path):
+    hook = OnBrush("low_battery", 0.15, delay=2.0)
+    s = fly(tmp_path, panels=2, hook=hook, sorties=1)
+    r = _first(tmp_path, "low_battery")
+    assert r["action"] == "finish_stroke_rtl" and r["severity"] == "CRITICAL"
+    ev = events(tmp_path)
+    # the stroke under way when the battery went low was finished, and no other began
+    started = [e for e in ev if e["kind"] == "stroke_start" and e["t"] > r["t"]]
+    finished = [e for e in ev if e["kind"] == "stroke_done" and e["t"] > r["t"]]
+    assert started == [] and len(finished) == 1
+    assert s["ended_by"] == "rtl" and s["completed"] is False
+    assert s["skipped"]["T2"] == "low battery"
+    assert any(e["kind"] == "phase" and e["phase"] == "return" for e in ev)
+
+
+def test_sim_tilt_holds_static_then_resumes(tmp_path):
+    hook = OnBrush("wind_gust", (0.0, 6.0, 0.0), 1.5, delay=3.0)
+    s = fly(tmp_path, hook=hook, max_tilt_deg=4.0)
+    r = _first(tmp_path, "tilt")
+    assert r["action"] == "hold_static" and r["severity"] == "ERROR"
+    ph = [e["phase"] for e in events(tmp_path) if e["kind"] == "phase" and e["t"] >= r["t"]]
+    assert "hold" in ph[:2]
+    assert s["faults"]["tilt"] >= 1
+    assert s["panels"][0]["strokes_done"] == s["panels"][0]["strokes_planned"]
+
+
+@pytest.mark.parametrize(("kind", "args", "faults"), [
+    ("slider_jam", (), {"slider_jam", "encoder_dropout"}),
+    ("encoder_dropout", (), {"slider_jam", "encoder_dropout"}),
+    ("limit_switch_stuck", ("start",), {"limit_switch"}),
+])
+def test_sim_slider_faults_abort_the_panel_and_continue(tmp_path, kind, args, faults):
+    # the fault clears after the abort, so the next panel can be cleaned
+    hook = OnBrush(kind, *args, delay=2.0, then=(kind, (*args, False)) if kind != "encoder_dropout"
+                   else (kind, (False,)), then_after=30.0)
+    if kind == "limit_switch_stuck":
+        hook.then = (kind, ("start", True, False))
+    s = fly(tmp_path, panels=2, hook=hook)
+    got = {r["fault"] for r in reactions(tmp_path)}
+    assert got & faults, got
+    r = next(r for r in reactions(tmp_path) if r["fault"] in faults)
+    assert r["action"] == "abort_panel" and r["severity"] == "ERROR"
+    p1, p2 = s["panels"]
+    assert p1["status"] == "aborted" and p1["reason"]
+    assert p2["status"] == "cleaned"
+
+
+def test_sim_slider_fault_lands_when_configured(tmp_path):
+    s = fly(tmp_path, panels=2, hook=OnBrush("slider_jam", delay=2.0), on_device_fault="land")
+    assert s["panels"][0]["status"] == "aborted"
+    assert s["ended_by"] == "land"
+    assert s["panels"][1]["status"] == "skipped"
+
+
+def test_sim_gps_glitch_backs_off_and_retries(tmp_path):
+    hook = OnBrush("gps_glitch", (0.0, 1.0, 0.0), 3.0, delay=2.0)
+    s = fly(tmp_path, hook=hook)
+    r = _first(tmp_path, "position_error")
+    assert r["action"] == "back_off" and r["severity"] == "WARNING"
+    ev = events(tmp_path)
+    ph = [e["phase"] for e in ev if e["kind"] == "phase" and e["t"] >= r["t"]]
+    assert ph[0] == "back_off"
+    # backed off upwards: the vehicle climbed after the reaction
+    from companion.summary import read_control_csv
+
+    log = read_control_csv(tmp_path / "f" / "control.csv")
+    after = (log["t"] > r["t"]) & (log["t"] < r["t"] + 4)
+    before = log["t"] <= r["t"]
+    assert np.min(log["d"][after]) < log["d"][before][-1] - 0.3
+    assert s["panels"][0]["status"] == "cleaned"
+    done = strokes_done(tmp_path)
+    assert len(done) == len(set(done))
