@@ -856,3 +856,40 @@ def test_cli_sim_bad_input_is_one_line_and_exit_2(tmp_path):
         _out, err = proc.communicate(timeout=60)
         assert proc.returncode == 2, (args, err)
         assert needle in err and "Traceback" not in err, err
+
+
+def test_cli_sim_px4_flavor_on_the_issues_udp_form():
+    # `panelsweep sim --flavor px4 --listen udp:HOST:PORT` (the issue's own spelling): a bound
+    # UDP port that answers the client that sent first, with the PX4 identity and mode encoding
+    import socket as so
+    import time
+
+    s = so.socket(so.AF_INET, so.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    proc = _cli("--flavor", "px4", "--speedup", "5", "--duration", "6", "--listen",
+                f"udp:127.0.0.1:{port}", "--sysid", "7")
+    try:
+        cl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                        source_component=190)
+        hb = None
+        t_end = time.monotonic() + 20
+        while hb is None and time.monotonic() < t_end:
+            cl.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            hb = cl.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        assert hb is not None and hb.autopilot == M.MAV_AUTOPILOT_PX4
+        assert hb.get_srcSystem() == 7 and hb.type == M.MAV_TYPE_HEXAROTOR
+        assert hb.custom_mode == px4_custom_mode(4, 3)              # HOLD at boot
+        cl.mav.command_long_send(7, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                                 M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+        ver = cl.recv_match(type="AUTOPILOT_VERSION", blocking=True, timeout=3)
+        assert ver is not None
+        cl.close()
+        _out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, err
+        assert "px4 sysid 7" in err and "done:" in err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
