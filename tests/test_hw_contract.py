@@ -32,6 +32,7 @@ from hardware.config import load_hardware_config
 from hardware.factory import open_hardware
 from hardware.interfaces import (
     Brush,
+    DeviceFault,
     HardwareSet,
     Imu,
     ImuSample,
@@ -50,7 +51,8 @@ D_MIN, D_MAX = AF.slider.d_c_min_m, AF.slider.d_c_max_m
 V_MAX = AF.slider.max_speed_m_s
 
 
-Opened = tuple[HardwareSet, Callable[[], None], Callable[[], float]]
+# (devices, stop the backend's plant, the backend's clock, inject a plant fault by name)
+Opened = tuple[HardwareSet, Callable[[], None], Callable[[], float], Callable[[str], None]]
 
 
 async def _open_pi() -> Opened:
@@ -63,11 +65,18 @@ async def _open_pi() -> Opened:
                        clock=loop.time)
     rig = SliderRig(f, cfg, AF, AF.slider.d_c_initial_m, v_full=V_MAX)
     task = asyncio.create_task(rig.run(0.002))
-    return hw, task.cancel, loop.time
+
+    def inject(kind: str) -> None:
+        setattr(rig, {"encoder_dropout": "encoder_dead", "slider_jam": "jam"}[kind], True)
+
+    return hw, task.cancel, loop.time, inject
 
 
 async def _open_sim() -> Opened:
-    return standalone_sim_hardware(AF), lambda: None, asyncio.get_running_loop().time
+    hw = standalone_sim_hardware(AF)
+    faults = hw.slider.standalone.faults  # type: ignore[attr-defined]
+    return (hw, lambda: None, asyncio.get_running_loop().time,
+            lambda kind: getattr(faults, kind)())
 
 
 async def _open_sim_world() -> Opened:
@@ -75,7 +84,8 @@ async def _open_sim_world() -> Opened:
     task = asyncio.create_task(world.run())
     await asyncio.sleep(0)
     # the world's clock runs in physics batches: rate limits hold on it, not on loop.time()
-    return sim_hardware(world), task.cancel, lambda: world.t
+    return (sim_hardware(world), task.cancel, lambda: world.t,
+            lambda kind: getattr(world.faults, kind)())
 
 
 BACKENDS = {"pi": _open_pi, "sim": _open_sim, "sim-world": _open_sim_world}
@@ -89,8 +99,9 @@ def backend(request) -> Callable[[Callable[[HardwareSet], Awaitable[None]]], Non
 
     def run(body):
         async def main():
-            hw, stop, clock = await opener()
+            hw, stop, clock, inject = await opener()
             CLOCK[0] = clock
+            INJECT[0] = inject
             try:
                 with closing_all(hw):
                     await body(hw)
@@ -103,6 +114,7 @@ def backend(request) -> Callable[[Callable[[HardwareSet], Awaitable[None]]], Non
 
 
 CLOCK: list[Callable[[], float]] = [lambda: 0.0]  # the running backend's clock
+INJECT: list[Callable[[str], None]] = [lambda kind: None]  # the running backend's fault hook
 
 
 async def stream(servo, q: float, seconds: float, dt: float = 0.02) -> list[tuple[float, float]]:
@@ -246,5 +258,60 @@ def test_close_on_cancellation_is_safe_and_idempotent(backend):
         assert hw.slider.status().duty == 0.0
         assert [s.commanded_angle() for s in hw.servos] == held  # servos hold
         hw.close()  # a second close (closing_all of the fixture makes a third)
+
+    backend(body)
+
+
+@pytest.mark.parametrize("fault", ["encoder_dropout", "slider_jam"])
+def test_driven_slider_without_encoder_counts_is_a_stall_fault(backend, fault):
+    # issue 5: "an encoder that stops counting while the motor is driven is reported as a fault"
+    async def body(hw):
+        sl = hw.slider
+        await sl.home(timeout_s=60.0)
+        await drive_for(sl, 0.8, 0.5)
+        INJECT[0](fault)
+        loop = asyncio.get_running_loop()
+        end = loop.time() + 3.0
+        raised = None
+        while loop.time() < end and raised is None:
+            try:
+                sl.drive(0.8)
+            except DeviceFault as exc:
+                raised = exc
+            await asyncio.sleep(0.01)
+        assert raised is not None, "no fault reported"
+        assert raised.kind == "stall" and raised.device == sl.name
+        assert sl.status().duty == 0.0                       # the motor was cut
+        with pytest.raises(DeviceFault):                     # and stays latched
+            sl.drive(0.5)
+        assert sl.status().duty == 0.0
+
+    backend(body)
+
+
+def test_close_on_an_exception_is_safe(backend):
+    async def body(hw):
+        with pytest.raises(RuntimeError, match="boom"), closing_all(hw):
+            hw.brush.set_duty(0.8)
+            for s in hw.servos:
+                s.set_angle(math.radians(85))
+            hw.slider.drive(-0.7)
+            await asyncio.sleep(0.1)
+            raise RuntimeError("boom")
+        assert hw.brush.duty() == 0.0 and hw.slider.status().duty == 0.0
+
+    backend(body)
+
+
+def test_imu_rates_are_finite_and_calibration_is_reported(backend):
+    async def body(hw):
+        if hw.imu is None:
+            pytest.skip("backend without IMU")
+        await asyncio.sleep(0.5)
+        s = hw.imu.read()
+        assert s is not None
+        assert all(math.isfinite(v) for v in (s.roll_rate, s.pitch_rate, s.yaw_rate))
+        assert isinstance(s.calibrated, bool)
+        assert -math.pi <= s.roll <= math.pi and -math.pi / 2 <= s.pitch <= math.pi / 2
 
     backend(body)
