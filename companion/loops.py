@@ -103,12 +103,14 @@ class ArmController:
 
     ``vehicle`` supplies ``in_control``, ``link_ok``, ``attitude()`` -> (roll, pitch, pitch_rate)
     or None, ``position()``, ``target()``, ``battery()`` -> (V, A) and ``motor_imbalance()``;
-    ``log`` is a :class:`companion.summary.ControlLog` or None.
+    ``log`` is a :class:`companion.summary.ControlLog` or None. The dynamic law is evaluated
+    at ``law_rate_hz`` (at most the loop rate), the slider PID at ``rate_hz``.
     """
 
     def __init__(self, af: Any, hw: HardwareSet, vehicle: Any, *, law: str = "dynamic",
                  rate_hz: float = 50.0, log: Any = None, pitch_source: str = "attitude",
-                 dynamic_omega: float = 1.5, cpu_clock: Callable[[], float] | None = None):
+                 dynamic_omega: float = 1.5, cpu_clock: Callable[[], float] | None = None,
+                 law_rate_hz: float = 50.0):
         from mission import cog
 
         if law not in ("dynamic", "static", "off"):
@@ -137,6 +139,9 @@ class ArmController:
         self._tau = 0.0
         self._stopped_tau = 0.0
         self._plan_dc: float | None = None
+        self._law_every = max(1, math.ceil(self.rate_hz / law_rate_hz - 1e-9))
+        self._law_count = 0
+        self._d_dyn: float | None = None
         self._static_cache: tuple[np.ndarray, float] | None = None
         self._brush_on = False
         self._force_static = False
@@ -358,11 +363,20 @@ class ArmController:
             law, name = self.static, "static"
         if name == "dynamic" and self._prev_law != "dynamic":
             self.dynamic.reset()
+            self._d_dyn = None
         self._prev_law = name
         if name == "static":
             d_sp = self._plan_dc if self._plan_dc is not None else self._static_of_cmd()
-        else:
+        elif name == "off":
             d_sp = law.setpoint(q, pitch or 0.0, rate or 0.0, now)
+        else:
+            # multi-rate: the set-point law at <= law_rate_hz, the PID at the loop rate (the
+            # counterweight moves 13 mm/s at most: a 50 Hz set-point is far inside its band)
+            self._law_count += 1
+            if self._law_count >= self._law_every or self._d_dyn is None:
+                self._law_count = 0
+                self._d_dyn = law.setpoint(q, pitch or 0.0, rate or 0.0, now)
+            d_sp = self._d_dyn
         # slider PID on the encoder
         duty = 0.0
         snap = self.snap

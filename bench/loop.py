@@ -1,0 +1,125 @@
+"""Benchmark: the companion's control loop at 100 Hz for 60 s of real time.
+
+The real :class:`companion.loops.ArmController` (servo set-points along a planned stroke, the
+dynamic slider law (25) with the static law (2)+(4) around it, the slider PID, the CSV log row)
+ticks on a real-time asyncio loop against the simulated machine (``sim_bridge.sim_hw`` on a
+``World`` whose physics runs in the same loop). Printed: CPU time per tick (thread CPU clock,
+so the simulated physics is not counted), the loop's utilisation of one core (CPU per tick /
+period), the period jitter (p50, p99, max of |period - 10 ms|), and ticks missed.
+The budget: under 10 % of one core here, because a Raspberry Pi 3B+ is several times slower.
+
+    /work/venv/bin/python bench/loop.py [--seconds 60] [--rate 100] [--law dynamic]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from companion.loops import ArmController  # noqa: E402
+from companion.summary import ControlLog  # noqa: E402
+
+
+class _WorldVehicle:
+    """The simulated vehicle's attitude straight from the world (no MAVLink in this bench)."""
+
+    in_control = True
+    link_ok = True
+
+    def __init__(self, world):
+        self.world = world
+
+    def attitude(self):
+        st = self.world.vehicle.state
+        return float(st.rpy[0]), float(st.rpy[1]), float(st.omega_body[1])
+
+    def position(self):
+        return np.asarray(self.world.vehicle.state.pos_ned, dtype=float)
+
+    def target(self):
+        return None
+
+    def battery(self):
+        st = self.world.vehicle.state
+        return float(st.battery_v), float(st.battery_a)
+
+    def motor_imbalance(self):
+        return float("nan")
+
+
+async def _bench(seconds: float, rate: float, law: str) -> dict:
+    from mission.loader import load_mission
+    from mission.planner import plan_mission
+    from sim_bridge.sim_hw import sim_hardware
+    from sim_bridge.world import World
+
+    mission = load_mission(ROOT / "examples" / "rooftop-3.yaml")
+    plan = plan_mission(mission)
+    strokes = [st for pp in plan.panels if pp.feasible for sg in pp.segments for st in sg.strokes]
+    world = World.from_mission(mission)
+    hw = sim_hardware(world)
+    with tempfile.TemporaryDirectory() as d:
+        log = ControlLog(Path(d) / "control.csv")
+        arm = ArmController(mission.airframe, hw, _WorldVehicle(world), law=law, rate_hz=rate,
+                            log=log, cpu_clock=time.thread_time)
+        arm.set_context("clean", "R1", "1/7", True)  # over a panel: the dynamic law runs
+        phys = asyncio.create_task(world.run())
+        await hw.slider.home()
+        ctl = asyncio.create_task(arm.run())
+        arm.keep_stats = True
+
+        async def strokes_forever():
+            i = 0
+            while True:
+                await arm.follow(strokes[i % len(strokes)])
+                i += 1
+
+        motion = asyncio.create_task(strokes_forever())
+        t0 = time.perf_counter()
+        await asyncio.sleep(seconds)
+        wall = time.perf_counter() - t0
+        for t in (motion, ctl, phys):
+            t.cancel()
+        await asyncio.gather(motion, ctl, phys, return_exceptions=True)
+        log.close()
+        hw.close()
+    per = np.asarray(arm.stats.periods)
+    cpu = np.asarray(arm.stats.cpu_s)
+    dt = 1.0 / rate
+    jit = np.abs(per - dt)
+    return {"ticks": int(cpu.size), "expected": round(wall * rate), "wall_s": wall,
+            "cpu_mean_ms": 1e3 * cpu.mean(), "cpu_p99_ms": 1e3 * np.percentile(cpu, 99),
+            "cpu_max_ms": 1e3 * cpu.max(), "utilisation_pct": 100 * cpu.sum() / wall,
+            "jitter_p50_ms": 1e3 * np.percentile(jit, 50),
+            "jitter_p99_ms": 1e3 * np.percentile(jit, 99), "jitter_max_ms": 1e3 * jit.max()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--rate", type=float, default=100.0)
+    ap.add_argument("--law", choices=("dynamic", "static", "off"), default="dynamic")
+    a = ap.parse_args(argv)
+    r = asyncio.run(_bench(a.seconds, a.rate, a.law))
+    print(f"control loop {a.rate:.0f} Hz, law {a.law}, {r['wall_s']:.1f} s real time: "
+          f"{r['ticks']} ticks of {r['expected']} scheduled")
+    print(f"  CPU per tick: mean {r['cpu_mean_ms']:.3f} ms, p99 {r['cpu_p99_ms']:.3f} ms, "
+          f"max {r['cpu_max_ms']:.3f} ms")
+    print(f"  utilisation of one core: {r['utilisation_pct']:.2f} % (budget 10 %; ratio "
+          f"{r['utilisation_pct'] / 10:.2f} of the budget)")
+    print(f"  period jitter |T - {1e3 / a.rate:.0f} ms|: p50 {r['jitter_p50_ms']:.3f} ms, "
+          f"p99 {r['jitter_p99_ms']:.3f} ms, max {r['jitter_max_ms']:.3f} ms")
+    return 0 if r["utilisation_pct"] < 10.0 else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
