@@ -98,7 +98,7 @@ _WORKER = textwrap.dedent("""
     log = open(sys.argv[2], "a")
     for k in j.remaining(plan):
         log.write(f"start {{k}}\\n"); log.flush()
-        time.sleep(0.004)           # "brushing"
+        time.sleep(0.02)            # "brushing"
         j.mark_stroke_done(k)
         log.write(f"done {{k}}\\n"); log.flush()
 """)
@@ -112,10 +112,16 @@ def test_kill_and_restart_does_every_stroke_once(tmp_path: Path):
     script.write_text(_WORKER.format(root=root))
     jpath, log = tmp_path / "j.json", tmp_path / "log.txt"
     kills = 0
-    for delay in (0.35, 0.45, 0.4, 0.5):
+    for extra in (3, 5, 4, 6):  # kill once `extra` more strokes have started
+        n0 = len(log.read_text().splitlines()) if log.exists() else 0
         proc = subprocess.Popen([sys.executable, str(script), str(jpath), str(log)],
                                 env={**os.environ, "PYTHONPATH": root})
-        time.sleep(delay)
+        t_end = time.monotonic() + 30
+        while proc.poll() is None and time.monotonic() < t_end:
+            lines = log.read_text().splitlines() if log.exists() else []
+            if sum(ln.startswith("start") for ln in lines[n0:]) >= extra:
+                break
+            time.sleep(0.005)
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
             kills += 1
