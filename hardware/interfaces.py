@@ -27,6 +27,7 @@ from typing import Protocol, runtime_checkable
 from mission.errors import PanelsweepError
 
 __all__ = [
+    "MAX_STEP_DT_S",
     "SERVO_SPEED_RAD_S",
     "SLIDER_HOMING_BACKOFF_M",
     "SLIDER_HOMING_DUTY",
@@ -43,6 +44,9 @@ __all__ = [
     "Slider",
     "SliderStatus",
     "closing_all",
+    "rate_limit_step",
+    "stall_fault",
+    "stall_timer_restarts",
 ]
 
 # Behaviour defaults every backend shares (the Pi config's defaults in hardware.config; the sim
@@ -212,3 +216,37 @@ def closing_all(hw: HardwareSet) -> Iterator[HardwareSet]:
         yield hw
     finally:
         hw.close()
+
+
+# ---- rules every backend applies the same way (pure functions) --------------------------------
+MAX_STEP_DT_S = 0.1
+"""Longest Δt one servo set-point may use for its rate-limited step, s (streams run at ≥ 10 Hz),
+so that a late call cannot jump."""
+
+
+def rate_limit_step(q_cmd: float, q_target: float, speed_rad_s: float, dt_s: float) -> float:
+    """Next commanded joint angle (rad): ``q_cmd`` moved towards ``q_target`` by at most
+    ``speed_rad_s`` · Δt, with Δt (s) clipped to [0, MAX_STEP_DT_S]."""
+    step = speed_rad_s * min(max(dt_s, 0.0), MAX_STEP_DT_S)
+    return q_cmd + min(max(q_target - q_cmd, -step), step)
+
+
+def stall_timer_restarts(prev_duty: float, duty: float,
+                         min_duty: float = SLIDER_STALL_MIN_DUTY) -> bool:
+    """Whether a slider duty change from ``prev_duty`` to ``duty`` asks for new motion (from
+    below ``min_duty`` to at least it, or a reversal): the stall timer starts again then."""
+    if abs(duty) < min_duty:
+        return False
+    return abs(prev_duty) < min_duty or math.copysign(1, duty) != math.copysign(1, prev_duty)
+
+
+def stall_fault(name: str, duty: float, since_count_s: float,
+                timeout_s: float = SLIDER_STALL_TIMEOUT_S,
+                min_duty: float = SLIDER_STALL_MIN_DUTY) -> DeviceFault | None:
+    """The slider's stall rule: driven at ``|duty| ≥ min_duty`` with no encoder count for
+    ``since_count_s`` > ``timeout_s`` (s, counted from the last count or the last new motion,
+    whichever is later) is a :class:`DeviceFault` of kind ``"stall"``; otherwise None."""
+    if abs(duty) < min_duty or not since_count_s > timeout_s:
+        return None
+    return DeviceFault(name, "stall", f"no encoder count for {since_count_s * 1000:.0f} ms at "
+                                      f"duty {duty:+.2f} (jammed belt, dead motor or encoder)")

@@ -43,6 +43,9 @@ from hardware.interfaces import (
     HomingError,
     ImuSample,
     SliderStatus,
+    rate_limit_step,
+    stall_fault,
+    stall_timer_restarts,
 )
 from mission.airframe import Airframe, load_airframe
 from sim_bridge.arm_plant import ArmPlant, ServoPlant, SliderPlant
@@ -61,8 +64,6 @@ __all__ = [
 
 HOMING_POLL_S = 0.002
 """Poll period of the homing loop, s (as the Pi driver)."""
-MAX_STEP_DT_S = 0.1
-"""Longest gap between two set-points the servo rate limit integrates over, s."""
 
 
 def _loop_or_monotonic() -> float:
@@ -99,8 +100,7 @@ class SimJointServo:
         if self._cmd is None:
             new = target
         else:
-            step = self._speed * min(max(now - self._t_cmd, 0.0), MAX_STEP_DT_S)
-            new = self._cmd + min(max(target - self._cmd, -step), step)
+            new = rate_limit_step(self._cmd, target, self._speed, now - self._t_cmd)
         self._cmd, self._t_cmd = new, now
         self.plant.command(new)
         return new
@@ -252,10 +252,7 @@ class SimSlider:
         return d
 
     def _apply(self, d: float) -> None:
-        prev = self._duty
-        moving_before = abs(prev) >= self.stall_min_duty
-        moving_now = abs(d) >= self.stall_min_duty
-        if moving_now and (not moving_before or math.copysign(1, d) != math.copysign(1, prev)):
+        if stall_timer_restarts(self._duty, d, self.stall_min_duty):
             self._t_drive = self._clock()  # stall timing starts when motion is asked for
         self._duty = d
         self.plant.duty = d
@@ -270,13 +267,12 @@ class SimSlider:
             self._apply(0.0)
 
     def _check_stall(self) -> None:
-        if self._fault is not None or abs(self._duty) < self.stall_min_duty:
+        if self._fault is not None:
             return
         since = self._clock() - max(self._t_last_count, self._t_drive)
-        if since > self.stall_timeout_s:
-            self._fault = DeviceFault(
-                self.name, "stall", f"no encoder count for {since * 1000:.0f} ms at duty "
-                                    f"{self._duty:+.2f} (jammed belt, dead motor or encoder)")
+        self._fault = stall_fault(self.name, self._duty, since, self.stall_timeout_s,
+                                  self.stall_min_duty)
+        if self._fault is not None:
             self._apply(0.0)
 
 

@@ -26,7 +26,12 @@ from collections.abc import Callable
 import numpy as np
 
 from hardware.config import ServoCalibration, ServosConfig
-from hardware.interfaces import DeviceFault, HardwareError
+from hardware.interfaces import (  # the step rule is shared with the sim backend
+    MAX_STEP_DT_S,
+    DeviceFault,
+    HardwareError,
+    rate_limit_step,
+)
 from hardware.pi import require
 from mission.airframe import Airframe
 
@@ -44,10 +49,6 @@ __all__ = [
     "pulse_us_to_pca_counts",
     "rate_limit_step",
 ]
-
-#: Longest Δt one set-point may use for its rate-limited step, s (streams run at ≥ 10 Hz).
-MAX_STEP_DT_S = 0.1
-
 
 class RateLimitedServo:
     """Clamping, rate limiting and calibration common to both servo backends.
@@ -268,15 +269,6 @@ def joint_limits(af: Airframe, index: int) -> tuple[float, float]:
     (section III-B)."""
     lo = float(af.q_min[index])
     return lo, lo + af.q_r
-
-
-def rate_limit_step(q_cmd: np.ndarray | float, q_target: np.ndarray | float, speed_rad_s: float,
-                    dt_s: np.ndarray | float) -> np.ndarray:
-    """Next commanded angle: ``q_cmd`` moved towards ``q_target`` by at most speed · Δt (rad),
-    Δt clipped to [0, MAX_STEP_DT_S] s."""
-    dt = np.clip(dt_s, 0.0, MAX_STEP_DT_S)
-    step = speed_rad_s * dt
-    return np.asarray(q_cmd) + np.clip(np.asarray(q_target) - q_cmd, -step, step)
 
 
 def link_to_pulse_us(q_link: np.ndarray | float, q_r: float, pulse_min_us: float,

@@ -36,7 +36,14 @@ from collections.abc import Callable
 import numpy as np
 
 from hardware.config import SliderConfig
-from hardware.interfaces import DeviceFault, HardwareError, HomingError, SliderStatus
+from hardware.interfaces import (  # the stall rule is shared with the sim backend
+    DeviceFault,
+    HardwareError,
+    HomingError,
+    SliderStatus,
+    stall_fault,
+    stall_timer_restarts,
+)
 from hardware.pi import require
 from mission.airframe import Airframe
 
@@ -353,10 +360,7 @@ class PiSlider:
 
     def _apply(self, d: float) -> None:
         with self._lock:
-            prev = self._duty
-            moving_before = abs(prev) >= self._cfg.stall_min_duty
-            moving_now = abs(d) >= self._cfg.stall_min_duty
-            if moving_now and (not moving_before or math.copysign(1, d) != math.copysign(1, prev)):
+            if stall_timer_restarts(self._duty, d, self._cfg.stall_min_duty):
                 self._t_drive = self._clock()  # stall timing starts when motion is asked for
             self._duty = d
             v = -d if self._cfg.invert_motor else d
@@ -372,14 +376,12 @@ class PiSlider:
                 self._apply(0.0)
 
     def _check_stall(self) -> None:
-        if self._fault is not None or abs(self._duty) < self._cfg.stall_min_duty:
+        if self._fault is not None:
             return
-        now = self._clock()
-        since = now - max(self._enc.t_last_count, self._t_drive)
-        if since > self._cfg.stall_timeout_s:
-            self._fault = DeviceFault(
-                self.name, "stall", f"no encoder count for {since * 1000:.0f} ms at duty "
-                                    f"{self._duty:+.2f} (jammed belt, dead motor or encoder)")
+        since = self._clock() - max(self._enc.t_last_count, self._t_drive)
+        self._fault = stall_fault(self.name, self._duty, since, self._cfg.stall_timeout_s,
+                                  self._cfg.stall_min_duty)
+        if self._fault is not None:
             self._apply(0.0)
 
     def _release_all(self) -> None:
