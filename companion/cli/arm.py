@@ -14,24 +14,14 @@ import argparse
 import math
 from typing import TYPE_CHECKING
 
+from companion.cli._args import finite
+
 if TYPE_CHECKING:  # heavy imports only for type checkers: --help stays fast
     import numpy as np
 
     from mission.airframe import Airframe
 
 __all__ = ["pose_record", "register"]
-
-
-def _finite(label: str):
-    def conv(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{label} must be a number, got {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{label} must be finite, got {text!r}")
-        return v
-    return conv
 
 
 def _branch(text: str) -> int:
@@ -55,18 +45,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
     pose = sub.add_parser("pose", help="passive angles, brush, CoG, static-law slider, W_c")
-    pose.add_argument("q1", type=_finite("Q1"), metavar="Q1", help="servo 1 angle, deg")
-    pose.add_argument("q2", type=_finite("Q2"), metavar="Q2", help="servo 2 angle, deg")
+    pose.add_argument("q1", type=finite("Q1"), metavar="Q1", help="servo 1 angle, deg")
+    pose.add_argument("q2", type=finite("Q2"), metavar="Q2", help="servo 2 angle, deg")
     pose.add_argument("--branch", type=_branch, default=1,
                       help="assembly branch: +1 the paper's (sin(q3-q4) > 0), or -1")
     common(pose)
     pose.set_defaults(func=_cmd_pose)
 
     ik = sub.add_parser("ik", help="every IK configuration of a brush point, feasible or why not")
-    ik.add_argument("x_cm", type=_finite("X_CM"), metavar="X_CM", help="brush x in F_M, cm")
-    ik.add_argument("z_cm", type=_finite("Z_CM"), metavar="Z_CM",
+    ik.add_argument("x_cm", type=finite("X_CM"), metavar="X_CM", help="brush x in F_M, cm")
+    ik.add_argument("z_cm", type=finite("Z_CM"), metavar="Z_CM",
                     help="brush z in F_M (down), cm")
-    ik.add_argument("--psi-deg", type=_finite("--psi-deg"), default=None,
+    ik.add_argument("--psi-deg", type=finite("--psi-deg"), default=None,
                     help="also realise the brush angle psi_n (F_M, deg) through alpha_n")
     common(ik)
     ik.set_defaults(func=_cmd_ik)

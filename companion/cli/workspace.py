@@ -12,6 +12,8 @@ import argparse
 import math
 from typing import TYPE_CHECKING
 
+from companion.cli._args import finite
+
 if TYPE_CHECKING:  # heavy imports only for type checkers: --help stays fast
     import numpy as np
 
@@ -19,19 +21,6 @@ if TYPE_CHECKING:  # heavy imports only for type checkers: --help stays fast
     from mission.workspace import WorkspaceMasks, WorkspaceSummary
 
 __all__ = ["plot_workspace", "register"]
-
-
-def _num(label: str, positive: bool = False):
-    def conv(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{label} must be a number, got {text!r}") from None
-        if not math.isfinite(v) or (positive and v <= 0):
-            raise argparse.ArgumentTypeError(
-                f"{label} must be {'a positive' if positive else 'a finite'} number, got {text!r}")
-        return v
-    return conv
 
 
 def _grid(text: str) -> int:
@@ -49,13 +38,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("workspace", help="constrained workspace: areas, reach, plot",
                               description=__doc__)
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--slider-length-mm", type=_num("--slider-length-mm", True), default=None,
+    g.add_argument("--slider-length-mm", type=finite("--slider-length-mm", True), default=None,
                    metavar="N", help="slider length L_s, mm (default: the airframe's)")
     g.add_argument("--no-slider", action="store_true",
                    help="without the CoG compensation mechanism (rail and counterweight removed)")
-    p.add_argument("--x-m-mm", type=_num("--x-m-mm"), default=None, metavar="N",
+    p.add_argument("--x-m-mm", type=finite("--x-m-mm"), default=None, metavar="N",
                    help="x_M: hexacopter centre in F_M, mm (default: the airframe's, -50)")
-    p.add_argument("--eps-mm", type=_num("--eps-mm", True), default=None, metavar="N",
+    p.add_argument("--eps-mm", type=finite("--eps-mm", True), default=None, metavar="N",
                    help="allowed CoG shift ±eps, mm (default: the airframe's, 20)")
     p.add_argument("--airframe", metavar="NAME|FILE", default=None,
                    help="airframe preset name (paper-bench, f550) or TOML file (default f550)")
