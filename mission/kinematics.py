@@ -204,19 +204,8 @@ def inverse_kinematics(af: Airframe, p_brush: np.ndarray) -> IK:
         q4 = phi - delta
         psi = q4 + alpha
         tip = p - d_n * _unit(psi)
-        for s1 in (1, -1):
-            k = IK_CONFIGS.index((s1, s2))
-            q1, ok1, why1 = _two_link_ik(J[0], tip, L[0], L[2], s1, "chain 1 (L1, L3) to the tip")
-            el1 = J[0] + L[0] * _unit(q1)
-            q3 = _angle(tip - el1)
-            ok = ok2 & ok1
-            q_out[..., k, :] = wrap_angle(np.stack([q1, q2, q3, q4], axis=-1))
-            q_out[..., k, :][~ok] = np.nan
-            ok_out[..., k] = ok
-            reason[..., k] = np.where(ok2, why1, why2)
-    s34 = np.sin(q_out[..., 2] - q_out[..., 3])
-    branch = np.where(ok_out, np.where(s34 >= 0, 1, -1), 0)
-    return IK(q=q_out, ok=ok_out, branch=branch, reason=reason)
+        _close_chain1(J, L, tip, s2, q2, q4, ok2, why2, q_out, ok_out, reason)
+    return IK(q=q_out, ok=ok_out, branch=_branch_labels(q_out, ok_out), reason=reason)
 
 
 def inverse_kinematics_pose(af: Airframe, p_brush: np.ndarray, psi_n: np.ndarray) -> PoseIK:
@@ -240,19 +229,35 @@ def inverse_kinematics_pose(af: Airframe, p_brush: np.ndarray, psi_n: np.ndarray
     for s2 in (1, -1):
         q2, ok2, why2 = _two_link_ik(J[1], tip, L[1], L[3], s2, "chain 2 (L2, L4) to the tip")
         q4 = _angle(tip - (J[1] + L[1] * _unit(q2)))
-        for s1 in (1, -1):
-            k = IK_CONFIGS.index((s1, s2))
-            q1, ok1, why1 = _two_link_ik(J[0], tip, L[0], L[2], s1, "chain 1 (L1, L3) to the tip")
-            q3 = _angle(tip - (J[0] + L[0] * _unit(q1)))
-            ok = ok1 & ok2
-            q_out[..., k, :] = wrap_angle(np.stack([q1, q2, q3, q4], axis=-1))
-            q_out[..., k, :][~ok] = np.nan
-            ok_out[..., k] = ok
-            reason[..., k] = np.where(ok2, why1, why2)
-    s34 = np.sin(q_out[..., 2] - q_out[..., 3])
-    branch = np.where(ok_out, np.where(s34 >= 0, 1, -1), 0)
+        _close_chain1(J, L, tip, s2, q2, q4, ok2, why2, q_out, ok_out, reason)
+    branch = _branch_labels(q_out, ok_out)
     alpha = wrap_angle(psi[..., None] - q_out[..., 3])
     return PoseIK(q=q_out, alpha_n=alpha, ok=ok_out, branch=branch, reason=reason)
+
+
+def _close_chain1(J: np.ndarray, L: np.ndarray, tip: np.ndarray, s2: int, q2: np.ndarray,
+                  q4: np.ndarray, ok2: np.ndarray, why2: np.ndarray, q_out: np.ndarray,
+                  ok_out: np.ndarray, reason: np.ndarray) -> None:
+    """Close the five-bar with both elbows s1 of chain 1 (L1, L3) to the tip (..., 2) m, given
+    chain 2's solution (q2, q4 rad, ok2, why2) for elbow s2 (eq 10): writes configurations
+    (q1, q2, q3, q4), ok and the first failing chain's reason into slot (s1, s2) of the IK arrays.
+    """
+    for s1 in (1, -1):
+        k = IK_CONFIGS.index((s1, s2))
+        q1, ok1, why1 = _two_link_ik(J[0], tip, L[0], L[2], s1, "chain 1 (L1, L3) to the tip")
+        q3 = _angle(tip - (J[0] + L[0] * _unit(q1)))
+        ok = ok1 & ok2
+        q_out[..., k, :] = wrap_angle(np.stack([q1, q2, q3, q4], axis=-1))
+        q_out[..., k, :][~ok] = np.nan
+        ok_out[..., k] = ok
+        reason[..., k] = np.where(ok2, why1, why2)
+
+
+def _branch_labels(q: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Assembly branch of each configuration (eq 8's sign of sin(q3 − q4)): +1, −1, or 0 where
+    the configuration does not exist."""
+    s34 = np.sin(q[..., 2] - q[..., 3])
+    return np.where(ok, np.where(s34 >= 0, 1, -1), 0)
 
 
 def solve_ik(af: Airframe, p: np.ndarray, branch: int = PAPER_BRANCH,
