@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 import pymap3d
+from numpy.typing import ArrayLike
 
 __all__ = [
     "Geodetic",
@@ -39,47 +40,45 @@ Geodetic = tuple[float, float, float]
 """(latitude deg, longitude deg, altitude m)."""
 
 
-def geodetic_to_ned(lat_deg, lon_deg, alt_m, origin: Geodetic) -> np.ndarray:
+def geodetic_to_ned(lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike,
+                    origin: Geodetic) -> np.ndarray:
     """Geodetic (deg, deg, m) to NED metres about ``origin``; returns (..., 3) = (n, e, d)."""
     n, e, d = pymap3d.geodetic2ned(np.asarray(lat_deg, float), np.asarray(lon_deg, float),
                                    np.asarray(alt_m, float), *origin)
     return np.stack(np.broadcast_arrays(n, e, d), axis=-1).astype(float)
 
 
-def ned_to_geodetic(ned_m, origin: Geodetic) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def ned_to_geodetic(ned_m: ArrayLike,
+                    origin: Geodetic) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """NED metres (..., 3) about ``origin`` to (lat deg, lon deg, alt m), each of shape (...)."""
     p = np.asarray(ned_m, float)
     lat, lon, alt = pymap3d.ned2geodetic(p[..., 0], p[..., 1], p[..., 2], *origin)
     return np.asarray(lat, float), np.asarray(lon, float), np.asarray(alt, float)
 
 
-def geodetic_to_enu(lat_deg, lon_deg, alt_m, origin: Geodetic) -> np.ndarray:
+def geodetic_to_enu(lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike,
+                    origin: Geodetic) -> np.ndarray:
     """Geodetic (deg, deg, m) to ENU metres about ``origin``; returns (..., 3) = (e, n, u)."""
-    e, n, u = pymap3d.geodetic2enu(np.asarray(lat_deg, float), np.asarray(lon_deg, float),
-                                   np.asarray(alt_m, float), *origin)
-    return np.stack(np.broadcast_arrays(e, n, u), axis=-1).astype(float)
+    return ned_to_enu(geodetic_to_ned(lat_deg, lon_deg, alt_m, origin))
 
 
-def enu_to_geodetic(enu_m, origin: Geodetic) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def enu_to_geodetic(enu_m: ArrayLike,
+                    origin: Geodetic) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """ENU metres (..., 3) about ``origin`` to (lat deg, lon deg, alt m), each of shape (...)."""
-    p = np.asarray(enu_m, float)
-    lat, lon, alt = pymap3d.enu2geodetic(p[..., 0], p[..., 1], p[..., 2], *origin)
-    return np.asarray(lat, float), np.asarray(lon, float), np.asarray(alt, float)
+    return ned_to_geodetic(enu_to_ned(enu_m), origin)
 
 
-def ned_to_enu(ned_m) -> np.ndarray:
-    """(n, e, d) -> (e, n, u), last axis, m."""
+def ned_to_enu(ned_m: ArrayLike) -> np.ndarray:
+    """(n, e, d) -> (e, n, u), last axis, m (the swap is its own inverse: also ENU -> NED)."""
     p = np.asarray(ned_m, float)
     return np.stack([p[..., 1], p[..., 0], -p[..., 2]], axis=-1)
 
 
-def enu_to_ned(enu_m) -> np.ndarray:
-    """(e, n, u) -> (n, e, d), last axis, m."""
-    p = np.asarray(enu_m, float)
-    return np.stack([p[..., 1], p[..., 0], -p[..., 2]], axis=-1)
+enu_to_ned = ned_to_enu
+"""(e, n, u) -> (n, e, d), last axis, m: the same swap as :func:`ned_to_enu`."""
 
 
-def mission_ned_to_autopilot_ned(ned_m, mission_origin: Geodetic,
+def mission_ned_to_autopilot_ned(ned_m: ArrayLike, mission_origin: Geodetic,
                                  autopilot_origin: Geodetic) -> np.ndarray:
     """Re-express mission-local NED points (..., 3) in the autopilot's local NED frame, m.
 
