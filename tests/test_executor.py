@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from test_fly_sim import OnBrush, events, fly, reactions, strokes_done, tiny_mission
 
 from companion.journal import iter_plan_strokes
@@ -21,6 +22,7 @@ def _phases(tmp: Path) -> list[str]:
     return [e["phase"] for e in events(tmp) if e["kind"] == "phase"]
 
 
+@pytest.mark.slow
 def test_phases_of_a_clean_mission(tmp_path: Path):
     s = fly(tmp_path, panels=2)
     ph = _phases(tmp_path)
@@ -45,6 +47,7 @@ def test_phases_of_a_clean_mission(tmp_path: Path):
     assert any("panel T1 stroke 1/" in t for t in texts)
 
 
+@pytest.mark.slow
 def test_pilot_takeover_stops_arm_in_one_period_and_auto_resumes(tmp_path: Path):
     hook = OnBrush("pilot_mode_change", "LOITER", delay=2.0,
                    then=("pilot_mode_change", ("GUIDED",)), then_after=10.0)
@@ -78,6 +81,7 @@ def test_pilot_takeover_stops_arm_in_one_period_and_auto_resumes(tmp_path: Path)
     assert len(done) == len(set(done)) == s["panels"][0]["strokes_planned"]
 
 
+@pytest.mark.slow
 def test_pilot_takeover_waits_for_the_operator(tmp_path: Path):
     """Without --auto-resume, the mode coming back is not enough; the pilot then lands."""
     hook = OnBrush("pilot_mode_change", "LOITER", delay=2.0,
@@ -101,6 +105,7 @@ def test_pilot_takeover_waits_for_the_operator(tmp_path: Path):
     assert _phases(tmp_path)[-2:] == ["return", "done"]
 
 
+@pytest.mark.slow
 def test_kill_and_restart_resumes_with_the_first_stroke_not_done(tmp_path: Path):
     """SIGKILL `panelsweep fly --sim` mid-mission, start it again on the same journal: the two
     runs together brush every planned stroke exactly once (a stroke cut off by the kill is
@@ -145,3 +150,17 @@ def test_kill_and_restart_resumes_with_the_first_stroke_not_done(tmp_path: Path)
     s2 = json.loads((tmp_path / "s2.json").read_text())
     assert s2["run"] == 2 and s2["panels_cleaned"] == 2
     assert json.loads(journal.read_text())["complete"] is True
+
+
+@pytest.mark.slow
+def test_px4_flavour_flies_offboard(tmp_path: Path):
+    s = fly(tmp_path, flavor="px4")
+    assert s["flavor"] == "px4"
+    assert s["panels"][0]["status"] == "cleaned"
+    from companion.link import read_tlog
+    from companion.vehicle import decode_mode
+
+    modes = {decode_mode("px4", m.base_mode, m.custom_mode) for m in
+             read_tlog(tmp_path / "f" / "flight.tlog")
+             if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1}
+    assert "OFFBOARD" in modes

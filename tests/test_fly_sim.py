@@ -117,6 +117,7 @@ def rooftop(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], P
     return json.loads(out.read_text()), d / "flight"
 
 
+@pytest.mark.slow
 def test_rooftop_every_panel_cleaned_and_summary_keys(rooftop):
     s, flight = rooftop
     assert s["completed"] is True
@@ -142,11 +143,13 @@ def test_rooftop_every_panel_cleaned_and_summary_keys(rooftop):
 @pytest.mark.xfail(strict=False, reason="measured 50-90 % per panel: the simulated vehicle "
                    "holds its hover point to 5-10 cm under the brush's contact forces, about "
                    "one brush width; see the F2 report")
+@pytest.mark.slow
 def test_rooftop_every_panel_at_least_98_percent(rooftop):
     s, _ = rooftop
     assert min(p["cleaned_fraction"] for p in s["panels"]) >= 0.98
 
 
+@pytest.mark.slow
 def test_rooftop_tlog_is_readable_by_pymavlink(rooftop):
     from pymavlink import mavutil
 
@@ -161,6 +164,7 @@ def test_rooftop_tlog_is_readable_by_pymavlink(rooftop):
     assert {"HEARTBEAT", "ATTITUDE", "STATUSTEXT", "NAMED_VALUE_FLOAT"} <= types
 
 
+@pytest.mark.slow
 def test_control_csv_at_control_rate(rooftop):
     _, flight = rooftop
     log = read_control_csv(flight / "control.csv")
@@ -169,6 +173,7 @@ def test_control_csv_at_control_rate(rooftop):
     assert np.isfinite(log["cog_x"]).mean() > 0.99
 
 
+@pytest.mark.slow
 def test_compensation_lowers_cog_shift_and_motor_imbalance(tmp_path: Path):
     """Same mission, law off vs static: the slider cuts the CoG shift and the rotor
     imbalance it causes (measured; the pitch error is in bench/compensation.py)."""
@@ -181,6 +186,7 @@ def test_compensation_lowers_cog_shift_and_motor_imbalance(tmp_path: Path):
     assert p_off["max_cog_shift_pct"] > 5.0  # off really lets the CoG go
 
 
+@pytest.mark.slow
 def test_two_metre_gps_refuses_to_clean(tmp_path: Path):
     """Plain-GPS accuracy: the supervisor refuses; the brush never touches a panel."""
     s = fly(tmp_path, panels=2, gps_error_m=2.0)

@@ -108,6 +108,7 @@ def _first(tmp, fault: str) -> dict:
     return rs[0]
 
 
+@pytest.mark.slow
 def test_sim_link_lost_stows_and_resumes(tmp_path):
     hook = OnBrush("link_loss", 6.0, delay=2.0)
     s = fly(tmp_path, hook=hook, auto_resume=True)
@@ -121,6 +122,7 @@ def test_sim_link_lost_stows_and_resumes(tmp_path):
     assert len(done) == len(set(done)) == s["panels"][0]["strokes_planned"]
 
 
+@pytest.mark.slow
 def test_sim_low_battery_finishes_stroke_then_rtl(tmp_path):
     hook = OnBrush("low_battery", 0.15, delay=2.0)
     s = fly(tmp_path, panels=2, hook=hook, sorties=1)
@@ -136,6 +138,7 @@ def test_sim_low_battery_finishes_stroke_then_rtl(tmp_path):
     assert any(e["kind"] == "phase" and e["phase"] == "return" for e in ev)
 
 
+@pytest.mark.slow
 def test_sim_tilt_holds_static_then_resumes(tmp_path):
     hook = OnBrush("wind_gust", (0.0, 6.0, 0.0), 1.5, delay=3.0)
     s = fly(tmp_path, hook=hook, max_tilt_deg=4.0)
@@ -147,6 +150,7 @@ def test_sim_tilt_holds_static_then_resumes(tmp_path):
     assert s["panels"][0]["strokes_done"] == s["panels"][0]["strokes_planned"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("kind", "args", "faults"), [
     ("slider_jam", (), {"slider_jam", "encoder_dropout"}),
     ("encoder_dropout", (), {"slider_jam", "encoder_dropout"}),
@@ -168,6 +172,7 @@ def test_sim_slider_faults_abort_the_panel_and_continue(tmp_path, kind, args, fa
     assert p2["status"] == "cleaned"
 
 
+@pytest.mark.slow
 def test_sim_slider_fault_lands_when_configured(tmp_path):
     s = fly(tmp_path, panels=2, hook=OnBrush("slider_jam", delay=2.0), on_device_fault="land")
     assert s["panels"][0]["status"] == "aborted"
@@ -175,6 +180,7 @@ def test_sim_slider_fault_lands_when_configured(tmp_path):
     assert s["panels"][1]["status"] == "skipped"
 
 
+@pytest.mark.slow
 def test_sim_gps_glitch_backs_off_and_retries(tmp_path):
     hook = OnBrush("gps_glitch", (0.0, 1.0, 0.0), 3.0, delay=2.0)
     s = fly(tmp_path, hook=hook)

@@ -270,8 +270,15 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
             _write_sim_contact(world, path)
 
         async def swap_battery() -> bool:
-            # on the ground, disarmed: a fresh pack, as the operator would fit
+            # on the ground, disarmed: a fresh pack, as the operator would fit. On a real
+            # drone that is a power cycle, which also clears the autopilot's latched battery
+            # failsafe and its consumed-charge count; the simulated autopilot has no reboot,
+            # so those two are reset here as the reboot would.
             world.vehicle.battery.set_soc(1.0)
+            ap_sim = sim.autopilot
+            getattr(ap_sim, "failsafe", set()).discard("battery")
+            if hasattr(ap_sim, "_consumed_mah"):
+                ap_sim._consumed_mah = 0.0
             await asyncio.sleep(5.0)
             return True
 
