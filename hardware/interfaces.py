@@ -43,6 +43,7 @@ __all__ = [
     "JointServo",
     "Slider",
     "SliderStatus",
+    "checked_command",
     "closing_all",
     "rate_limit_step",
     "stall_fault",
@@ -222,6 +223,22 @@ def closing_all(hw: HardwareSet) -> Iterator[HardwareSet]:
 MAX_STEP_DT_S = 0.1
 """Longest Δt one servo set-point may use for its rate-limited step, s (streams run at ≥ 10 Hz),
 so that a late call cannot jump."""
+
+
+def checked_command(device: str, op: str, closed: bool, value: float, what: str, lo: float,
+                    hi: float, noun: str = "") -> float:
+    """What every backend does first with a device command ``op`` (``set_angle``, ``drive``,
+    ``set_duty``): refuse it after ``close()`` and refuse a non-finite ``value`` (a
+    :class:`HardwareError` naming ``device``, ``what`` was given and, if set, the ``noun`` it
+    should be), then clip it to [lo, hi] (the unit of ``value``: rad for angles, duty fraction
+    for motors)."""
+    if closed:
+        raise HardwareError(f"{device}: {op} after close()")
+    v = float(value)
+    if not math.isfinite(v):
+        raise HardwareError(f"{device}: {what} {value!r} is not "
+                            + (f"a finite {noun}" if noun else "finite"))
+    return min(max(v, lo), hi)
 
 
 def rate_limit_step(q_cmd: float, q_target: float, speed_rad_s: float, dt_s: float) -> float:

@@ -43,6 +43,7 @@ from hardware.interfaces import (
     HomingError,
     ImuSample,
     SliderStatus,
+    checked_command,
     rate_limit_step,
     stall_fault,
     stall_timer_restarts,
@@ -89,13 +90,9 @@ class SimJointServo:
 
     def set_angle(self, q_rad: float) -> float:
         """Command link angle q (rad); clamped to A1, rate limited. Returns the angle commanded."""
-        if self._closed:
-            raise HardwareError(f"{self.name}: set_angle after close()")
-        q = float(q_rad)
-        if not math.isfinite(q):
-            raise HardwareError(f"{self.name}: set-point {q_rad!r} is not a finite angle")
+        target = checked_command(self.name, "set_angle", self._closed, q_rad, "set-point",
+                                 self.plant.q_lo, self.plant.q_hi, "angle")
         self._sync()
-        target = min(max(q, self.plant.q_lo), self.plant.q_hi)
         now = self._clock()
         if self._cmd is None:
             new = target
@@ -159,12 +156,7 @@ class SimSlider:
     def drive(self, duty: float) -> None:
         """Signed duty in [-1, 1]; positive moves the counterweight away from the start (d_c up).
         A limit switch in the direction of motion forces 0. Raises the latched stall fault."""
-        if self._closed:
-            raise HardwareError(f"{self.name}: drive after close()")
-        d = float(duty)
-        if not math.isfinite(d):
-            raise HardwareError(f"{self.name}: duty {duty!r} is not finite")
-        d = min(max(d, -1.0), 1.0)
+        d = checked_command(self.name, "drive", self._closed, duty, "duty", -1.0, 1.0)
         self._sync()
         self._check_stall()
         if self._fault is not None:
@@ -309,13 +301,9 @@ class SimBrush:
 
     def set_duty(self, duty: float) -> None:
         """Duty in [0, 1]."""
-        if self._closed:
-            raise HardwareError(f"{self.name}: set_duty after close()")
-        d = float(duty)
-        if not math.isfinite(d):
-            raise HardwareError(f"{self.name}: duty {duty!r} is not finite")
+        d = checked_command(self.name, "set_duty", self._closed, duty, "duty", 0.0, 1.0)
         self._sync()
-        self._arm.brush_duty = min(max(d, 0.0), 1.0)
+        self._arm.brush_duty = d
 
     def duty(self) -> float:
         """The duty applied, 0..1."""

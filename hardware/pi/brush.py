@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import math
-
 from hardware.config import BrushConfig
-from hardware.interfaces import HardwareError
+from hardware.interfaces import HardwareError, checked_command
 from hardware.pi import require
 
 __all__ = ["PiBrush"]
@@ -39,12 +37,7 @@ class PiBrush:
 
     def set_duty(self, duty: float) -> None:
         """Duty in [0, 1] (clipped; a relay is on for any duty > 0)."""
-        if self._closed:
-            raise HardwareError(f"{self.name}: set_duty after close()")
-        d = float(duty)
-        if not math.isfinite(d):
-            raise HardwareError(f"{self.name}: duty {duty!r} is not finite")
-        d = min(max(d, 0.0), 1.0)
+        d = checked_command(self.name, "set_duty", self._closed, duty, "duty", 0.0, 1.0)
         if self._relay:
             d = 1.0 if d > 0 else 0.0
             self._dev.value = bool(d)

@@ -30,6 +30,7 @@ from hardware.interfaces import (  # the step rule is shared with the sim backen
     MAX_STEP_DT_S,
     DeviceFault,
     HardwareError,
+    checked_command,
     rate_limit_step,
 )
 from hardware.pi import require
@@ -77,12 +78,8 @@ class RateLimitedServo:
     # --- the JointServo interface -------------------------------------------------------
     def set_angle(self, q_rad: float) -> float:
         """Command link angle q (rad); clamped to A1, rate limited. Returns the angle commanded."""
-        if self._closed:
-            raise HardwareError(f"{self.name}: set_angle after close()")
-        q = float(q_rad)
-        if not math.isfinite(q):
-            raise HardwareError(f"{self.name}: set-point {q_rad!r} is not a finite angle")
-        target = min(max(q, self._q_lo), self._q_hi)
+        target = checked_command(self.name, "set_angle", self._closed, q_rad, "set-point",
+                                 self._q_lo, self._q_hi, "angle")
         now = self._clock()
         if self._cmd is None:
             new = target

@@ -41,6 +41,7 @@ from hardware.interfaces import (  # the stall rule is shared with the sim backe
     HardwareError,
     HomingError,
     SliderStatus,
+    checked_command,
     stall_fault,
     stall_timer_restarts,
 )
@@ -236,12 +237,7 @@ class PiSlider:
     def drive(self, duty: float) -> None:
         """Signed duty in [-1, 1]; positive moves the counterweight away from the start (d_c up).
         A limit switch in the direction of motion forces 0. Raises the latched stall fault."""
-        if self._closed:
-            raise HardwareError(f"{self.name}: drive after close()")
-        d = float(duty)
-        if not math.isfinite(d):
-            raise HardwareError(f"{self.name}: duty {duty!r} is not finite")
-        d = min(max(d, -1.0), 1.0)
+        d = checked_command(self.name, "drive", self._closed, duty, "duty", -1.0, 1.0)
         with self._lock:
             self._check_stall()
             if self._fault is not None:
