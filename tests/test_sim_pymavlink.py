@@ -801,25 +801,42 @@ def _cli(*args: str):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def _free_udp_port() -> int:
+    import socket as so
+
+    s = so.socket(so.AF_INET, so.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _first_heartbeat(port: int, timeout_s: float = 20.0):
+    """A pymavlink client on ``udpout:127.0.0.1:port``, heartbeating until the sim answers
+    (wall time: the CLI runs in its own process); (client, first HEARTBEAT or None)."""
+    import time
+
+    cl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                    source_component=190)
+    hb = None
+    t_end = time.monotonic() + timeout_s
+    while hb is None and time.monotonic() < t_end:
+        cl.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        hb = cl.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+    return cl, hb
+
+
 def test_cli_sim_serves_a_mission_world_to_a_pymavlink_client(tmp_path):
     import time
     from pathlib import Path
 
     example = Path(__file__).resolve().parent.parent / "examples" / "rooftop-3.yaml"
-    s = __import__("socket").socket(__import__("socket").AF_INET, __import__("socket").SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
+    port = _free_udp_port()
     proc = _cli("--world", str(example), "--speedup", "5", "--duration", "12", "--listen",
                 f"udpin:127.0.0.1:{port}", "--param", "SR0_POSITION=2")
     try:
-        cl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
-                                        source_component=190)
-        hb = None
+        cl, hb = _first_heartbeat(port)
         t_end = time.monotonic() + 20
-        while hb is None and time.monotonic() < t_end:
-            cl.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            hb = cl.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
         assert hb is not None and hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
         # --param SR0_POSITION=2 streams GLOBAL_POSITION_INT on the first link; the world's
         # origin is the mission's (rooftop-3: 24.4539 N, 54.3773 E, 12 m)
@@ -861,23 +878,11 @@ def test_cli_sim_bad_input_is_one_line_and_exit_2(tmp_path):
 def test_cli_sim_px4_flavor_on_the_issues_udp_form():
     # `panelsweep sim --flavor px4 --listen udp:HOST:PORT` (the issue's own spelling): a bound
     # UDP port that answers the client that sent first, with the PX4 identity and mode encoding
-    import socket as so
-    import time
-
-    s = so.socket(so.AF_INET, so.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
+    port = _free_udp_port()
     proc = _cli("--flavor", "px4", "--speedup", "5", "--duration", "6", "--listen",
                 f"udp:127.0.0.1:{port}", "--sysid", "7")
     try:
-        cl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
-                                        source_component=190)
-        hb = None
-        t_end = time.monotonic() + 20
-        while hb is None and time.monotonic() < t_end:
-            cl.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            hb = cl.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        cl, hb = _first_heartbeat(port)
         assert hb is not None and hb.autopilot == M.MAV_AUTOPILOT_PX4
         assert hb.get_srcSystem() == 7 and hb.type == M.MAV_TYPE_HEXAROTOR
         assert hb.custom_mode == px4_custom_mode(4, 3)              # HOLD at boot
