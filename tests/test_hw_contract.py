@@ -220,6 +220,9 @@ def test_imu_samples_are_timestamped_on_the_loop_clock(backend):
         assert isinstance(s, ImuSample)
         assert abs(loop.time() - s.t) <= 0.01
         assert all(math.isfinite(v) for v in (s.roll, s.pitch, s.yaw))
+        assert all(math.isfinite(v) for v in (s.roll_rate, s.pitch_rate, s.yaw_rate))
+        assert isinstance(s.calibrated, bool)
+        assert -math.pi <= s.roll <= math.pi and -math.pi / 2 <= s.pitch <= math.pi / 2
 
     backend(body)
 
@@ -302,16 +305,3 @@ def test_close_on_an_exception_is_safe(backend):
 
     backend(body)
 
-
-def test_imu_rates_are_finite_and_calibration_is_reported(backend):
-    async def body(hw):
-        if hw.imu is None:
-            pytest.skip("backend without IMU")
-        await asyncio.sleep(0.5)
-        s = hw.imu.read()
-        assert s is not None
-        assert all(math.isfinite(v) for v in (s.roll_rate, s.pitch_rate, s.yaw_rate))
-        assert isinstance(s.calibrated, bool)
-        assert -math.pi <= s.roll <= math.pi and -math.pi / 2 <= s.pitch <= math.pi / 2
-
-    backend(body)
