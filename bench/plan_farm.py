@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from mission.loader import mission_from_dict
 from mission.planner import plan_mission, workspace_field
 
+__all__ = ["farm", "main", "rss_mb", "run", "varied"]
 
 def farm(n: int, seed: int = 0) -> dict:
     """A mission dict of ``n`` panels laid out in blocks of 20 rows x 25 panels."""
@@ -71,10 +72,13 @@ def varied(data: dict, seed: int = 2) -> dict:
 
 
 def rss_mb() -> float:
+    """Peak resident set size of this process so far, MiB (Linux reports KiB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def run(data: dict, n_scalar: int) -> None:
+    """Plan the farm ``data`` batched and ``n_scalar`` of its panels one at a time; print
+    panels/s of each, their ratio and the peak RSS."""
     t0 = time.perf_counter()
     m = mission_from_dict(data, source="generated")
     t_load = time.perf_counter() - t0
@@ -110,6 +114,7 @@ def run(data: dict, n_scalar: int) -> None:
 
 
 def main() -> None:
+    """Command line: ``--panels N`` farm size, ``--scalar K`` panels planned one at a time."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--panels", type=int, default=10_000)
     ap.add_argument("--scalar", type=int, default=40, help="subsample planned one at a time")

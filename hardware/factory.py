@@ -16,7 +16,7 @@ import math
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from hardware.config import HardwareConfig, load_hardware_config
 from hardware.interfaces import HardwareError, HardwareSet, Imu
@@ -43,7 +43,7 @@ def pi_libraries_needed(cfg: HardwareConfig, own_i2c: bool = True) -> list[str]:
 def open_hardware(config: HardwareConfig | str | Path | None = None,
                   airframe: Airframe | str | Path | None = None,
                   backend: Literal["pi", "sim"] = "pi", *,
-                  pin_factory=None, i2c=None, pigpio_pi=None,
+                  pin_factory: Any = None, i2c: Any = None, pigpio_pi: Any = None,
                   clock: Callable[[], float] | None = None) -> HardwareSet:
     """Open the devices of one machine.
 

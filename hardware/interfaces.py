@@ -129,7 +129,9 @@ class JointServo(Protocol):
         """The link angle (rad) currently commanded (servos report no position)."""
         ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Stop taking set-points; the servo holds its last angle. Idempotent."""
+        ...
 
 
 @runtime_checkable
@@ -143,14 +145,18 @@ class Slider(Protocol):
         A limit switch in the direction of motion forces the duty to 0."""
         ...
 
-    def status(self) -> SliderStatus: ...
+    def status(self) -> SliderStatus:
+        """One reading: position d_c (m), counts, switches, the duty applied, homed."""
+        ...
 
     async def home(self, timeout_s: float = 60.0) -> None:
         """Drive to the start switch, zero the encoder at d_c = L_c/2 (eq 4), back off.
         Raises :class:`HomingError` on timeout; leaves the motor off whatever happens."""
         ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Motor off, then release the device. Idempotent."""
+        ...
 
 
 @runtime_checkable
@@ -163,7 +169,9 @@ class Imu(Protocol):
         """The latest sample, or ``None`` if none has arrived yet."""
         ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Release the sensor. Idempotent."""
+        ...
 
 
 @runtime_checkable
@@ -176,9 +184,13 @@ class Brush(Protocol):
         """Duty in [0, 1] (a relay backend treats > 0 as on)."""
         ...
 
-    def duty(self) -> float: ...
+    def duty(self) -> float:
+        """The duty applied, in [0, 1]."""
+        ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Brush off, then release the device. Idempotent."""
+        ...
 
 
 @dataclass
@@ -191,6 +203,7 @@ class HardwareSet:
     brush: Brush
 
     def devices(self) -> list[object]:
+        """Every device of the set: both servos, the slider, the brush and the IMU if any."""
         devs: list[object] = [*self.servos, self.slider, self.brush]
         if self.imu is not None:
             devs.append(self.imu)

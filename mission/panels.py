@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = [
     "brush_on_panel_error",
@@ -88,7 +89,7 @@ def brush_orientation_S(tilt_rad: float) -> np.ndarray:
     return np.stack([n, np.cross(a, n), a], axis=1)
 
 
-def target_psi_n(tilt_rad) -> np.ndarray:
+def target_psi_n(tilt_rad: ArrayLike) -> np.ndarray:
     """The brush angle ψ_n in F_M that lays the brush along the slope: −α_S, rad (MODEL-NOTES 13).
 
     F_M has z down and angles from +x towards +z, so the up-slope direction (c_α, −s_α) has angle
@@ -97,7 +98,7 @@ def target_psi_n(tilt_rad) -> np.ndarray:
     return -np.asarray(tilt_rad, float)
 
 
-def panel_axes_ned(azimuth_rad) -> np.ndarray:
+def panel_axes_ned(azimuth_rad: ArrayLike) -> np.ndarray:
     """Unit vectors of F_S in mission NED, shape (..., 3, 3): rows X_S, Y_S, Z_S.
 
     ``azimuth_rad``: compass bearing the panel faces (clockwise from north). X_S (bottom edge,
@@ -113,14 +114,15 @@ def panel_axes_ned(azimuth_rad) -> np.ndarray:
     return np.stack([x_s, y_s, z_s], axis=-2)
 
 
-def panel_to_ned(corner_ned_m, azimuth_rad, p_S) -> np.ndarray:
+def panel_to_ned(corner_ned_m: ArrayLike, azimuth_rad: ArrayLike, p_S: ArrayLike) -> np.ndarray:
     """Points of F_S (..., 3) (x_S, y_S, z_S) m to mission NED (..., 3): T_S^E of (16)."""
     R = panel_axes_ned(azimuth_rad)
     return np.asarray(corner_ned_m, float) + np.einsum("...i,...ij->...j",
                                                        np.asarray(p_S, float), R)
 
 
-def panel_surface_ned(corner_ned_m, azimuth_rad, tilt_rad, x_m, u_m) -> np.ndarray:
+def panel_surface_ned(corner_ned_m: ArrayLike, azimuth_rad: ArrayLike, tilt_rad: ArrayLike,
+                      x_m: ArrayLike, u_m: ArrayLike) -> np.ndarray:
     """The panel-surface point ``x`` along the bottom edge and ``u`` up the slope, NED (..., 3)."""
     u = np.asarray(u_m, float)
     x = np.broadcast_to(np.asarray(x_m, float), u.shape)
@@ -129,7 +131,7 @@ def panel_surface_ned(corner_ned_m, azimuth_rad, tilt_rad, x_m, u_m) -> np.ndarr
     return panel_to_ned(corner_ned_m, azimuth_rad, p_S)
 
 
-def yaw_over_panel(azimuth_rad) -> np.ndarray:
+def yaw_over_panel(azimuth_rad: ArrayLike) -> np.ndarray:
     """Hexacopter yaw over a panel as a NED yaw (clockwise from north), rad in (−π, π].
 
     The paper's ψ = ψ_S + π/2 (Fig. 10) with ψ_S = π − A in east-north-up: facing up the slope,
@@ -139,7 +141,8 @@ def yaw_over_panel(azimuth_rad) -> np.ndarray:
     return math.pi - np.mod(math.pi - y, 2 * math.pi)
 
 
-def hover_offsets_from_brush(p_brush_M, u_m, tilt_rad, hexacopter_centre_M) -> np.ndarray:
+def hover_offsets_from_brush(p_brush_M: ArrayLike, u_m: ArrayLike, tilt_rad: ArrayLike,
+                             hexacopter_centre_M: ArrayLike) -> np.ndarray:
     """Δp = (Δp_y, Δp_z) of (19) in F_S that puts the brush point p_n^M (..., 2) on the slope at u.
 
     ``p_brush_M`` (x, z) in F_M (z down), ``hexacopter_centre_M`` p_B^M (2,) the hexacopter centre
@@ -155,8 +158,8 @@ def hover_offsets_from_brush(p_brush_M, u_m, tilt_rad, hexacopter_centre_M) -> n
     return np.stack([u * np.cos(t) - pB[..., 0], u * np.sin(t) + pB[..., 1]], axis=-1)
 
 
-def brush_on_panel_error(hover_S, p_brush_M, tilt_rad, hexacopter_centre_M) -> tuple[
-        np.ndarray, np.ndarray]:
+def brush_on_panel_error(hover_S: ArrayLike, p_brush_M: ArrayLike, tilt_rad: ArrayLike,
+                         hexacopter_centre_M: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Signed distance of the brush point from the panel plane, m, and its slope coordinate u, m.
 
     ``hover_S`` (..., 2): the drone's (y_S, z_S) in the stroke plane; ``p_brush_M`` (..., 2) the

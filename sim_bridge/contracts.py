@@ -90,21 +90,29 @@ class VehicleModel(Protocol):
     """The multicopter with its cascaded position / velocity / attitude controller."""
 
     @property
-    def state(self) -> VehicleState: ...
+    def state(self) -> VehicleState:
+        """The true state now (SI, NED / FRD)."""
+        ...
 
-    def set_armed(self, armed: bool) -> None: ...
+    def set_armed(self, armed: bool) -> None:
+        """Arm (motors spin) or disarm (motors stop)."""
+        ...
 
     def set_target(self, target: PositionTarget | None) -> None:
         """Track ``target``; ``None`` holds the current position (brake)."""
         ...
 
-    def step(self, dt: float) -> None: ...
+    def step(self, dt: float) -> None:
+        """Advance the physics by ``dt`` seconds."""
+        ...
 
 
 class SensorSuite(Protocol):
     """Sensors as the autopilot sees them (noise, glitches and dropouts applied)."""
 
-    def gps(self) -> GpsReading: ...
+    def gps(self) -> GpsReading:
+        """The latest GPS fix, with the configured error applied."""
+        ...
 
     def estimated_state(self) -> VehicleState:
         """The EKF's estimate (truth plus position error from the GPS error model)."""

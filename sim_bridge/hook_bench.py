@@ -118,7 +118,10 @@ class SetpointLaw(Protocol):
     """A slider law: ``setpoint(q_a rad, pitch rad, pitch_rate rad/s, t s) -> d_c m``."""
 
     def setpoint(self, q_a: np.ndarray, pitch: float = 0.0, pitch_rate: float = 0.0,
-                 t: float = 0.0) -> float: ...
+                 t: float = 0.0) -> float:
+        """Slider set-point d_c (m) for joint angles q_a (2,) rad, pitch rad, pitch rate rad/s
+        at time t s."""
+        ...
 
 
 class SlideController(Protocol):
@@ -128,7 +131,10 @@ class SlideController(Protocol):
     dt: float
 
     def update(self, setpoint_m: float, position_m: float, *, at_start: bool = False,
-               at_end: bool = False) -> float: ...
+               at_end: bool = False) -> float:
+        """Duty in [-1, 1] for one period: set-point and measured position d_c in m, the limit
+        switches pressed or not."""
+        ...
 
 
 @dataclass(frozen=True)

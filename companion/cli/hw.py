@@ -17,6 +17,13 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only: --help stays fast
+    from rich.console import Console
+
+    from hardware.interfaces import HardwareSet
+    from mission.airframe import Airframe
 
 __all__ = ["SAFE_LINK_DEG", "CheckResult", "register", "run_self_test"]
 
@@ -47,6 +54,7 @@ class _Trace:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``hw check`` and ``hw pins`` to the panelsweep parser."""
     p = subparsers.add_parser("hw", help="hardware drivers: self-test of servos, slider, IMU, "
                                          "brush")
     sub = p.add_subparsers(dest="hw_command", metavar="SUBCOMMAND", parser_class=type(p))
@@ -145,7 +153,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 1 if any(r.status == "FAIL" for r in results) else 0
 
 
-async def run_self_test(hw, af, *, console=None, plot: str | None = None) -> list[CheckResult]:
+async def run_self_test(hw: HardwareSet, af: Airframe, *, console: Console | None = None,
+                        plot: str | None = None) -> list[CheckResult]:
     """Run every check on ``hw`` (a :class:`hardware.interfaces.HardwareSet`) and close it.
 
     Each check is isolated: an exception fails that row, the others still run. The hardware is

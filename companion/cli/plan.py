@@ -10,11 +10,17 @@ with the brush path in the manipulator plane), ``--qgc`` a QGroundControl .plan 
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only: --help stays fast
+    from mission.loader import Mission
+    from mission.plan_io import Plan
 
 __all__ = ["plot_plan", "register"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``plan`` to the panelsweep parser."""
     p = subparsers.add_parser(
         "plan", help="check a mission file and plan it (hover points, strokes, timing, route)",
         description="Validate MISSION.yaml, plan every panel (paper section IV-A4, eqs 15-19, "
@@ -102,7 +108,7 @@ def _table(console, mission, plan) -> None:
                       f"({bad} not cleanable in all)")
 
 
-def plot_plan(mission, plan, path: str) -> None:
+def plot_plan(mission: Mission, plan: Plan, path: str) -> None:
     """Write a PNG: the route (top view), the first feasible panel's strokes in F_S, and W_c with
     the brush path in the manipulator plane F_M (x forward, z down)."""
     import matplotlib

@@ -11,6 +11,7 @@ _DEFAULT_LISTEN = ("udpout:127.0.0.1:14550", "tcpin:127.0.0.1:5760")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``sim`` to the panelsweep parser."""
     p = subparsers.add_parser(
         "sim", help="run the simulated autopilot and vehicle for MAVLink clients",
         description="Run the simulated hexacopter with an ArduCopter-like (or PX4-like) "

@@ -13,6 +13,9 @@ from pathlib import Path
 from hardware.interfaces import HardwareError
 from hardware.pi import require
 
+WritableBuffer = bytes | bytearray | memoryview
+"""What busio.I2C takes as a buffer (written from, or read into when mutable)."""
+
 __all__ = ["LinuxI2C"]
 
 
@@ -59,16 +62,18 @@ class LinuxI2C:
         """7-bit addresses that answer (0x08-0x77)."""
         return self._bus.scan()
 
-    def writeto(self, address: int, buffer, *, start: int = 0, end: int | None = None) -> None:
+    def writeto(self, address: int, buffer: WritableBuffer, *, start: int = 0,
+                end: int | None = None) -> None:
         """Write ``buffer[start:end]`` to ``address``."""
         self._bus.writeto(address, buffer, start=start, end=end)
 
-    def readfrom_into(self, address: int, buffer, *, start: int = 0,
+    def readfrom_into(self, address: int, buffer: WritableBuffer, *, start: int = 0,
                       end: int | None = None) -> None:
         """Read ``len(buffer[start:end])`` bytes from ``address``."""
         self._bus.readfrom_into(address, buffer, start=start, end=end)
 
-    def writeto_then_readfrom(self, address: int, buffer_out, buffer_in, *, out_start: int = 0,
+    def writeto_then_readfrom(self, address: int, buffer_out: WritableBuffer,
+                              buffer_in: WritableBuffer, *, out_start: int = 0,
                               out_end: int | None = None, in_start: int = 0,
                               in_end: int | None = None) -> None:
         """Write then read in one transaction (repeated start): a register read."""

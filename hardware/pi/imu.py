@@ -131,6 +131,7 @@ class AutopilotAttitudeImu:
         return self._last
 
     def close(self) -> None:
+        """Stop taking ATTITUDE messages (nothing to release). Idempotent."""
         self._closed = True
 
 

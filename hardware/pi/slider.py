@@ -115,6 +115,7 @@ class QuadratureDecoder:
             self.t_last_count = self._clock()
 
     def close(self) -> None:
+        """Detach the edge callbacks and release both encoder pins."""
         for dev in (self._a, self._b):
             dev.when_activated = None
             dev.when_deactivated = None
@@ -179,6 +180,7 @@ class LimitSwitch:
         return self._stable
 
     def close(self) -> None:
+        """Detach the callbacks and release the switch pin."""
         self._dev.when_activated = None
         self._dev.when_deactivated = None
         self._dev.close()
