@@ -123,3 +123,19 @@ def test_workspace_json_and_plot(capsys, tmp_path):
     bare = json.loads(out)
     assert bare["slider_length_m"] is None
     assert bare["forward_reach_mm"] < res["forward_reach_mm"]
+
+
+def test_airframe_option_takes_a_toml_path_as_well_as_a_preset(capsys, tmp_path):
+    # a copy of the paper-bench preset under another name, with a heavier counterweight
+    src = load_airframe("paper-bench").source
+    p = tmp_path / "my-bench.toml"
+    p.write_text(open(src).read().replace("m_c_kg = 0.100", "m_c_kg = 0.300"))
+    rc, out, _ = _run(capsys, "arm", "pose", "105", "115", "--airframe", str(p), "--json")
+    by_path = json.loads(out)
+    rc2, out, _ = _run(capsys, "arm", "pose", "105", "115", "--airframe", "paper-bench", "--json")
+    preset = json.loads(out)
+    assert rc == rc2 == 0
+    assert by_path["brush_cm"] == preset["brush_cm"]             # same geometry
+    assert by_path["cog_cm"][0] != pytest.approx(preset["cog_cm"][0], abs=0.05)  # its 300 g
+    rc, out, _ = _run(capsys, "workspace", "--airframe", str(p), "--grid", "40", "--json")
+    assert rc == 0 and json.loads(out)["constrained_area_m2"] > 0
