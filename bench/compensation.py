@@ -1,9 +1,11 @@
 """Benchmark: the same mission flown with the slider law off, static (2)+(4) and dynamic (25).
 
 Each run is a full ``panelsweep fly --sim`` flight (lockstep simulator, same seed, same wind).
-Printed per law, over the brushing phases: RMS and max pitch error, max CoG shift (% of L_x*),
-RMS motor imbalance, energy drawn (simulated battery, whole flight, and V·I over the cleaning
-windows), cleaning time; then the ratios static/off, dynamic/off and dynamic/static.
+Printed per law: RMS and max pitch error while brushing, and RMS pitch error with the arm out
+near a panel but off its surface (unfolding, settling, retracting); max CoG shift (% of L_x*);
+RMS motor imbalance ((max - min)/mean of the rotor outputs above idle) off the surface and
+while brushing; energy drawn (simulated battery, whole flight, and V·I over the panels);
+cleaning time; mean cleaned fraction; then the ratios static/off, dynamic/off, dynamic/static.
 
     /work/venv/bin/python bench/compensation.py [MISSION.yaml] [--wind N E D] [--json OUT]
 """
@@ -23,10 +25,12 @@ sys.path.insert(0, str(ROOT))
 from companion.cli.fly import FlyConfig, fly_mission  # noqa: E402
 
 LAWS = ("off", "static", "dynamic")
-METRICS = (("rms_pitch_err_deg", "RMS pitch err (deg)"),
-           ("max_pitch_err_deg", "max pitch err (deg)"),
+METRICS = (("rms_pitch_err_deg", "RMS pitch err brushing (deg)"),
+           ("max_pitch_err_deg", "max pitch err brushing (deg)"),
+           ("rms_pitch_err_free_deg", "RMS pitch err arm out, no contact (deg)"),
            ("max_cog_shift_pct", "max CoG shift (% L_x*)"),
-           ("motor_imbalance_rms", "motor imbalance RMS"),
+           ("motor_imbalance_free_rms", "motor imbalance arm out, no contact"),
+           ("motor_imbalance_brushing_rms", "motor imbalance brushing"),
            ("clean_energy_j", "energy while cleaning (J)"),
            ("sim_energy_j", "flight energy, sim (J)"),
            ("cleaning_time_s", "cleaning time (s)"),
@@ -44,8 +48,10 @@ def run(mission: str, law: str, wind: tuple[float, float, float] | None, seed: i
     return {
         "rms_pitch_err_deg": s["rms_pitch_err_deg"],
         "max_pitch_err_deg": s["max_pitch_err_deg"],
-        "max_cog_shift_pct": max((p["max_cog_shift_pct"] for p in panels), default=0.0),
-        "motor_imbalance_rms": s["motor_imbalance_rms"],
+        "rms_pitch_err_free_deg": s["rms_pitch_err_free_deg"],
+        "max_cog_shift_pct": s["max_cog_shift_pct"],
+        "motor_imbalance_free_rms": s["motor_imbalance_free_rms"],
+        "motor_imbalance_brushing_rms": s["motor_imbalance_brushing_rms"],
         "clean_energy_j": sum(p["energy_j"] for p in panels),
         "sim_energy_j": s.get("sim_energy_j") or 0.0,
         "cleaning_time_s": s["cleaning_time_s"],
@@ -73,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
               f"wall, {r['panels_cleaned']} panels cleaned", flush=True)
     print(f"\ncompensation benchmark: {Path(a.mission).name}, seed {a.seed}, wind "
           f"{wind or 'calm'}")
-    head = f"{'metric':28s}" + "".join(f"{law:>12s}" for law in LAWS) + \
+    head = f"{'metric':40s}" + "".join(f"{law:>12s}" for law in LAWS) + \
         f"{'static/off':>12s}{'dyn/off':>10s}{'dyn/static':>12s}"
     print(head)
     print("-" * len(head))
@@ -82,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
 
         def ratio(a_: float, b_: float) -> str:
             return f"{a_ / b_:.3f}" if b_ else "n/a"
-        print(f"{label:28s}" + "".join(f"{x:12.4g}" for x in v)
+        print(f"{label:40s}" + "".join(f"{x:12.4g}" for x in v)
               + f"{ratio(v[1], v[0]):>12s}{ratio(v[2], v[0]):>10s}{ratio(v[2], v[1]):>12s}")
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1))

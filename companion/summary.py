@@ -250,6 +250,12 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
     at_panel = log["panel"] != ""
     mi_all = log["motor_imbalance"][at_panel] if np.any(at_panel) else np.zeros(1)
     skipped = [p for p in out_panels if p["status"] != "cleaned"]
+    # near a panel with the arm out but the brush off the surface (unfolding, settling,
+    # retracting): what the CoG does to the vehicle without contact forces on top
+    free = np.isin(log["phase"], ("approach", "settle", "retract")) & (log["panel"] != "")
+    e_free = np.degrees(np.abs(log["pitch_err"][free])) if np.any(free) else np.zeros(1)
+    mi_free = log["motor_imbalance"][free] if np.any(free) else np.zeros(1)
+    mi_brush = log["motor_imbalance"][clean] if np.any(clean) else np.zeros(1)
     return {
         "mission": mission,
         **(dict(meta) if meta else {}),
@@ -267,6 +273,11 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
         "rms_pitch_err_deg": round(_nanrms(e_all), 4),
         "max_pitch_err_deg": round(_nanmax(e_all), 4),
         "motor_imbalance_rms": round(_nanrms(mi_all), 5),
+        "motor_imbalance_free_rms": round(_nanrms(mi_free), 5),
+        "motor_imbalance_brushing_rms": round(_nanrms(mi_brush), 5),
+        "rms_pitch_err_free_deg": round(_nanrms(e_free), 4),
+        "max_cog_shift_pct": round(max((p["max_cog_shift_pct"] for p in out_panels),
+                                       default=0.0), 4),
     }
 
 

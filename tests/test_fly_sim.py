@@ -182,7 +182,9 @@ def test_compensation_lowers_cog_shift_and_motor_imbalance(tmp_path: Path):
     p_off, p_st = s_off["panels"][0], s_st["panels"][0]
     assert p_st["max_cog_shift_pct"] < 0.2 * p_off["max_cog_shift_pct"]
     assert p_st["mean_cog_shift_pct"] < 0.2 * p_off["mean_cog_shift_pct"]
-    assert s_st["motor_imbalance_rms"] < 0.8 * s_off["motor_imbalance_rms"]
+    # off the panel surface (unfolding, settling, retracting) the CoG is all the rotors
+    # fight; while brushing the contact forces dominate (bench/compensation.py)
+    assert s_st["motor_imbalance_free_rms"] < 0.4 * s_off["motor_imbalance_free_rms"]
     assert p_off["max_cog_shift_pct"] > 5.0  # off really lets the CoG go
 
 

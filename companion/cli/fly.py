@@ -108,6 +108,7 @@ class FlyConfig:
     quiet: bool = False
     wind_ned: tuple[float, float, float] | None = None
     sorties: int = 3
+    max_sim_s: float = 3600.0
     max_tilt_deg: float = 15.0
     max_position_error_m: float = 0.25
 
@@ -283,7 +284,7 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
             return True
 
         try:
-            res = await run_service(
+            res = await _bounded(cfg.max_sim_s, run_service(
                 plan=plan, mission=mission, vehicle=vehicle, hw=hw, journal=journal,
                 flight_dir=flight_dir, cfg=_service_config(cfg, mission.airframe),
                 contact_writer=contact,
@@ -291,7 +292,7 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
                 meta={"flavor": cfg.flavor, "sim": True, "gps_error_m": cfg.gps_error_m,
                       "seed": cfg.seed, "sim_energy_j": None},
                 progress=_progress_task(plan) if show else None,
-                between_sorties=swap_battery, max_sorties=cfg.sorties)
+                between_sorties=swap_battery, max_sorties=cfg.sorties))
         finally:
             await vehicle.close()
             await ap.close()
@@ -301,6 +302,20 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
         s["sim_energy_j"] = round(float(world.vehicle.state.energy_j), 1)
         s["sim_time_s"] = round(float(world.t), 2)
         return s
+
+
+async def _bounded(limit_s: float, aw: Any) -> Any:
+    """A simulated flight that has not ended after ``limit_s`` simulated seconds is stopped
+    (the service cleans up on cancellation) and reported: it can only be a stuck mission."""
+    import asyncio
+
+    from mission.errors import PanelsweepError
+
+    try:
+        return await asyncio.wait_for(aw, limit_s)
+    except TimeoutError:
+        raise PanelsweepError(f"--sim: the flight did not end within {limit_s:.0f} s of "
+                              "simulated time (see the flight dir's events.jsonl)") from None
 
 
 def _write_sim_contact(world: Any, path: Path) -> None:
