@@ -211,3 +211,18 @@ def test_bad_mission_file_is_exit_2(tmp_path: Path, capsys):
     assert main(["fly", "--sim", str(bad), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "bad.yaml" in err and err.count("\n") >= 1
+
+
+@pytest.mark.slow
+def test_fault_option_injects_into_the_simulator(tmp_path: Path):
+    from companion.cli import main
+
+    mission = tiny_mission(tmp_path, panels=1)
+    out = tmp_path / "s.json"
+    rc = main(["fly", "--sim", str(mission), "--quiet", "--takeoff-alt", "2", "--flight-dir",
+               str(tmp_path / "f"), "--summary", str(out), "--fault", "60:low_battery:0.1",
+               "--sorties", "1"])
+    s = json.loads(out.read_text())
+    assert rc == 1 and s["completed"] is False  # exit 1: the mission did not complete
+    assert s["faults"]["low_battery"] == 1
+    assert main(["fly", "--sim", str(mission), "--fault", "x:nope"]) == 2
