@@ -131,9 +131,14 @@ def test_kill_and_restart_resumes_with_the_first_stroke_not_done(tmp_path: Path)
         p1.send_signal(signal.SIGKILL)
     finally:
         p1.wait()
-    first = [e["key"] for e in read_events(tmp_path / "run1" / "events.jsonl")
-             if e["kind"] == "stroke_done"]
-    assert len(first) >= 2
+    # what the killed run finished is what its journal says (its event log may lack the very
+    # last stroke if the kill fell between the journal write and the log line)
+    from companion.journal import StrokeKey
+
+    first = [str(StrokeKey.from_list(v)) for v in json.loads(journal.read_text())["done"]]
+    logged = [e["key"] for e in read_events(tmp_path / "run1" / "events.jsonl")
+              if e["kind"] == "stroke_done"]
+    assert len(first) >= 2 and logged == first[:len(logged)]
     r2 = subprocess.run([*base, "--flight-dir", str(tmp_path / "run2"), "--summary",
                          str(tmp_path / "s2.json")], capture_output=True, text=True,
                         timeout=300, env={**os.environ})
