@@ -60,12 +60,10 @@ BAD = [
     (["fly", "nope.yaml", "--sim"], "nope.yaml"),
     (["fly", _M, "--sim", "--fault", "zz"], "--fault"),
     (["fly", _M, "--sim", "--law", "pid"], "invalid choice"),
-    pytest.param(["fly", _M, "--sim", "--rate", "0"], "--rate",
-                 marks=pytest.mark.xfail(strict=True, reason="fly.py (F2) does not check --rate: "
-                                         "ZeroDivisionError")),
-    pytest.param(["fly", _M, "--sim", "--gps-error-m", "-1"], "--gps-error-m",
-                 marks=pytest.mark.xfail(strict=True, reason="fly.py (F2) passes a negative "
-                                         "--gps-error-m to the simulator: ValueError")),
+    (["fly", _M, "--sim", "--rate", "0"], "--rate"),
+    (["fly", _M, "--sim", "--gps-error-m", "-1"], "--gps-error-m"),
+    (["fly", _M, "--sim", "--sorties", "0"], "--sorties"),
+    (["fly", _M, "--sim", "--takeoff-alt", "nan"], "--takeoff-alt"),
     (["report"], "required"),
     (["report", "/nonexistent-dir"], "not a flight directory"),
     (["hw"], "required"),

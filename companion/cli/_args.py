@@ -12,13 +12,15 @@ import math
 import os
 from collections.abc import Callable
 
-__all__ = ["check_output", "finite"]
+__all__ = ["check_output", "finite", "whole"]
 
 
-def finite(label: str, positive: bool = False) -> Callable[[str], float]:
+def finite(label: str, positive: bool = False,
+           nonnegative: bool = False) -> Callable[[str], float]:
     """An argparse ``type=`` converter: ``text`` -> float, refusing non-numbers, NaN and ±inf
-    (and values <= 0 when ``positive``) with a message naming ``label``. Unit: whatever the
-    option's unit is (degrees, cm, mm at the CLI edge); no conversion here."""
+    (and values <= 0 when ``positive``, < 0 when ``nonnegative``) with a message naming
+    ``label``. Unit: whatever the option's unit is (degrees, cm, mm at the CLI edge); no
+    conversion here."""
     def conv(text: str) -> float:
         try:
             v = float(text)
@@ -28,6 +30,22 @@ def finite(label: str, positive: bool = False) -> Callable[[str], float]:
             raise argparse.ArgumentTypeError(f"{label} must be finite, got {text!r}")
         if positive and v <= 0:
             raise argparse.ArgumentTypeError(f"{label} must be a positive number, got {text!r}")
+        if nonnegative and v < 0:
+            raise argparse.ArgumentTypeError(f"{label} must not be negative, got {text!r}")
+        return v
+    return conv
+
+
+def whole(label: str, minimum: int = 1) -> Callable[[str], int]:
+    """An argparse ``type=`` converter: ``text`` -> int >= ``minimum``, naming ``label``."""
+    def conv(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{label} must be a whole number, got {text!r}") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"{label} must be at least {minimum}, got {text!r}")
         return v
     return conv
 

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from companion.cli._args import finite, whole
+
 __all__ = ["FlyConfig", "fly_mission", "print_summary", "register"]
 
 
@@ -35,7 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="machine backend (default: sim with --sim, pi otherwise)")
     p.add_argument("--hardware-config", metavar="TOML", default=None,
                    help="pin map for --hardware pi")
-    p.add_argument("--takeoff-alt", type=float, metavar="M", default=None,
+    p.add_argument("--takeoff-alt", type=finite("--takeoff-alt", positive=True),
+                   metavar="M", default=None,
                    help="arm and take off to M metres first (sim and test flights)")
     p.add_argument("--auto-resume", action="store_true",
                    help="resume by itself when the pilot hands control back")
@@ -43,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="what to do after the last panel (default rtl)")
     p.add_argument("--on-device-fault", choices=("continue", "land"), default="continue",
                    help="after a slider fault aborts a panel: go on with the next or land")
-    p.add_argument("--rate", type=float, default=50.0, metavar="HZ",
+    p.add_argument("--rate", type=finite("--rate", positive=True), default=50.0, metavar="HZ",
                    help="control loop rate (default 50 Hz)")
     p.add_argument("--summary", metavar="OUT.json", default=None,
                    help="also write the summary JSON here")
@@ -53,19 +56,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="progress journal (default: in the flight dir with --sim, else "
                         "~/.local/state/panelsweep/<mission>.journal.json)")
     p.add_argument("--fresh", action="store_true", help="ignore an existing journal")
-    p.add_argument("--gps-error-m", type=float, default=0.02, metavar="X",
+    p.add_argument("--gps-error-m", type=finite("--gps-error-m", nonnegative=True),
+                   default=0.02, metavar="X",
                    help="--sim: GPS position error of the simulated vehicle (default 0.02 m, "
                         "RTK grade; 2 m is plain GPS, which the supervisor refuses to clean on)")
     p.add_argument("--fault", action="append", default=[], metavar="T:KIND[:ARG]",
                    help="--sim: inject a fault at simulated time T s (e.g. 120:slider_jam, "
                         "90:pilot_mode_change:LOITER, 60:low_battery); repeatable")
     p.add_argument("--seed", type=int, default=0, help="--sim: random seed of the simulator")
-    p.add_argument("--sorties", type=int, default=3, metavar="N",
+    p.add_argument("--sorties", type=whole("--sorties"), default=3, metavar="N",
                    help="--sim: up to N sorties: after a low-battery RTL the simulated pack is "
                         "swapped on the ground and the mission resumes from the journal")
-    p.add_argument("--max-tilt-deg", type=float, default=15.0, metavar="DEG",
+    p.add_argument("--max-tilt-deg", type=finite("--max-tilt-deg", positive=True),
+                   default=15.0, metavar="DEG",
                    help="supervisor: tilt bound with the arm out (default 15)")
-    p.add_argument("--max-position-error", type=float, default=0.25, metavar="M",
+    p.add_argument("--max-position-error",
+                   type=finite("--max-position-error", positive=True), default=0.25, metavar="M",
                    help="supervisor: position error bound near a panel (default 0.25 m)")
     p.add_argument("--quiet", action="store_true", help="no live progress display")
     p.set_defaults(func=_run)
@@ -343,6 +349,7 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
     from companion.service import AutopilotVehicle, run_service
     from hardware.factory import open_hardware
     from mission.errors import PanelsweepError
+    from sim_bridge.sim_hw import standalone_sim_hardware
 
     if not cfg.connect:
         raise PanelsweepError("--connect = None: a real flight needs the autopilot link URL "
@@ -353,7 +360,7 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
                            fresh=cfg.fresh)
     backend = cfg.hardware or "pi"
     if backend == "sim":
-        hw = open_hardware(None, mission.airframe, backend="sim")
+        hw = standalone_sim_hardware(mission.airframe)  # arm simulated, vehicle real
     else:
         hw = open_hardware(cfg.hardware_config, mission.airframe, backend="pi")
     resume = asyncio.Event()
