@@ -29,6 +29,7 @@ from mission.geodesy import Geodetic, geodetic_to_ned
 from mission.schema import MAX_PANEL_DISTANCE_M, CleaningSpec, MissionSpec, PanelSpec
 
 __all__ = [
+    "HOVER_ACCURACY_M",
     "PROP_RADIUS_M",
     "TRANSIT_CLEARANCE_M",
     "Cleaning",
@@ -44,6 +45,12 @@ TRANSIT_CLEARANCE_M = 2.0
 PROP_RADIUS_M = 0.127
 """Radius of the F550's 10-inch propellers (airframe comment: 920 KV + 10×4.5 prop), m; the
 rotor footprint is the airframe's arm length plus this unless the mission sets rotor_radius_m."""
+
+HOVER_ACCURACY_M = 0.015
+"""Stated cross-track accuracy of the hover point while brushing, m: an ArduCopter on an RTK
+fix (2 cm horizontal RMS, of which the slowly wandering part moves neighbouring strokes
+together) holding station against the brush's ~2 N contact force. ``cleaning.min_overlap_m:
+auto`` is twice this: two neighbouring strokes off by it in opposite directions still meet."""
 
 
 @dataclass(frozen=True)
@@ -98,6 +105,7 @@ class Cleaning:
     rotor_radius_m: float = 0.402
     lateral_speed_m_s: float = 0.2
     transit_speed_m_s: float = 2.0
+    min_overlap_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -299,6 +307,7 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
     origin = ((head_spec.origin.lat, head_spec.origin.lon, head_spec.origin.alt_m)
               if head_spec is not None else None)
     brush_w = cleaning.brush_width_m if cleaning else _raw_brush_width(data, af)
+    probs.extend(_overlap_check(f, data, cleaning, brush_w, lines))
     first_line: dict[str, int] = {}
     if isinstance(raw_panels, list):
         for i, rp in enumerate(raw_panels):
@@ -339,6 +348,23 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
 
 def _num(v: Any) -> float | None:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def _overlap_check(f: str, data: dict, cleaning: Cleaning | None, brush_w: float | None,
+                   lines: dict[Path_, int]) -> list[FieldProblem]:
+    """cleaning.min_overlap_m must be less than the brush width (else no number of strokes
+    advances across the panel, stroke_count of mission.panels)."""
+    c = data.get("cleaning")
+    raw = c.get("min_overlap_m") if isinstance(c, dict) else None
+    o = cleaning.min_overlap_m if cleaning is not None else _num(raw)
+    if o is None or brush_w is None or not o >= brush_w:
+        return []
+    where = "the brush width" if raw is not None else "the brush width (auto = 2 x hover accuracy)"
+    return [FieldProblem(f, "cleaning.min_overlap_m", raw if raw is not None else o,
+                         f"must be less than {where} W_b = {brush_w:g} m: neighbouring strokes "
+                         "would never advance across the panel",
+                         _line_of(lines, ("cleaning", "min_overlap_m"))
+                         or _line_of(lines, ("cleaning",)))]
 
 
 def _raw_brush_width(data: dict, af: Airframe | None) -> float | None:
@@ -400,7 +426,9 @@ def _cleaning(c: CleaningSpec, af: Airframe) -> Cleaning:
         rotor_radius_m=(c.rotor_radius_m if c.rotor_radius_m is not None
                         else af.hexacopter.arm_length_m + PROP_RADIUS_M),
         lateral_speed_m_s=c.lateral_speed_m_s,
-        transit_speed_m_s=c.transit_speed_m_s)
+        transit_speed_m_s=c.transit_speed_m_s,
+        min_overlap_m=(2 * HOVER_ACCURACY_M if c.min_overlap_m == "auto"
+                       else float(c.min_overlap_m)))
 
 
 def _panel(ps: PanelSpec, origin: Geodetic, line: int) -> Panel:

@@ -44,24 +44,40 @@ __all__ = [
 ]
 
 
-def stroke_count(width_m: float, brush_width_m: float) -> int:
-    """n of (17): the smallest n with n·W_b ≥ W_S (W_S/W_b = n − 1 + (W_b − W_e)/W_b)."""
+def stroke_count(width_m: float, brush_width_m: float, min_overlap_m: float = 0.0) -> int:
+    """n of (17) for a W_S = ``width_m`` panel and a W_b = ``brush_width_m`` brush, m.
+
+    With ``min_overlap_m`` = 0 this is (17)'s n, the smallest n with n·W_b ≥ W_S
+    (W_S/W_b = n − 1 + (W_b − W_e)/W_b). With an overlap o > 0 that covers the position
+    uncertainty of the hover point (:func:`stroke_x`), the strokes sweep the widened strip
+    W_S + o (the outer strokes overhang each edge by o/2) and every pair of neighbours overlaps
+    by at least o: the smallest n with n·W_b − (W_S + o) ≥ (n − 1)·o, i.e. n ≥ W_S/(W_b − o).
+    """
     if brush_width_m <= 0 or width_m <= 0:
         raise ValueError("widths must be positive")
-    return max(1, math.ceil(width_m / brush_width_m - 1e-9))
+    if not 0.0 <= min_overlap_m < brush_width_m:
+        raise ValueError(f"min_overlap_m must be in [0, W_b = {brush_width_m:g}) m, got "
+                         f"{min_overlap_m!r}")
+    return max(1, math.ceil(width_m / (brush_width_m - min_overlap_m) - 1e-9))
 
 
-def stroke_x(width_m: float, brush_width_m: float) -> np.ndarray:
+def stroke_x(width_m: float, brush_width_m: float, min_overlap_m: float = 0.0) -> np.ndarray:
     """x_i of (17), m in F_S: x_i = W_b/2 + (i − 1)(W_b − W_e/(n − 1)), i = 1..n.
 
     The overlap W_e = n W_b − W_S is spread evenly over the n − 1 gaps, so the first stroke's
-    brush edge is on x = 0 and the last one's on x = W_S.
+    brush edge is on x = 0 and the last one's on x = W_S. ``min_overlap_m`` = o > 0 (the
+    hover-position uncertainty, ``cleaning.min_overlap_m``) applies (17) to the strip
+    [−o/2, W_S + o/2]: neighbours overlap by at least o and the outer brush edges overhang the
+    panel by o/2, so a cross-track hover error up to o/2 leaves no stripe between strokes nor
+    along the panel's side edges. o = 0 is the paper's (17) exactly.
     """
-    n = stroke_count(width_m, brush_width_m)
+    n = stroke_count(width_m, brush_width_m, min_overlap_m)
     if n == 1:
         return np.array([width_m / 2])
-    w_e = n * brush_width_m - width_m
-    return brush_width_m / 2 + np.arange(n) * (brush_width_m - w_e / (n - 1))
+    w = width_m + min_overlap_m
+    w_e = n * brush_width_m - w
+    return (brush_width_m / 2 - min_overlap_m / 2
+            + np.arange(n) * (brush_width_m - w_e / (n - 1)))
 
 
 def stroke_u(length_m: float, d_n: float, s: np.ndarray, up: bool = True) -> np.ndarray:

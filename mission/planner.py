@@ -3,7 +3,9 @@
 Paper section IV-A4 (eqs 15-19, Fig. 10), completed where the paper leaves things open:
 
 1. **Strokes** (17): n = ⌈W_S/W_b⌉ strokes at x_i across the width, the overlap W_e spread over
-   the gaps; the brush point travels u ∈ [d_n/2, L_S − d_n/2] up the slope; odd strokes up, even
+   the gaps (with ``cleaning.min_overlap_m`` = o the strip W_S + o, so neighbours overlap by at
+   least o and a cross-track hover error up to o/2 leaves no stripe: ``mission.panels``);
+   the brush point travels u ∈ [d_n/2, L_S − d_n/2] up the slope; odd strokes up, even
    strokes down (counted over the whole panel, so the arm path is continuous).
 2. **Brush path in the arm plane** (19): with the drone at (x_i, Δp_y, Δp_z) in F_S and heading
    ψ = ψ_S + π/2, every stroke of a segment maps to the *same* straight line in F_M: direction
@@ -684,7 +686,7 @@ def _layout(mission, panel, ch, line, centre, d_n) -> dict:
     """Stroke order, hover points (NED) and brush paths in F_S of one panel (vectorised)."""
     cl = mission.cleaning
     K, ell = ch.K, ch.ell
-    xs = stroke_x(panel.width_m, cl.brush_width_m)
+    xs = stroke_x(panel.width_m, cl.brush_width_m, cl.min_overlap_m)
     ca, sa = math.cos(panel.tilt_rad), math.sin(panel.tilt_rad)
     u_seg0 = d_n / 2
     dp0 = hover_offsets_from_brush(line[0], u_seg0, panel.tilt_rad, centre)   # (Δp_y, Δp_z)

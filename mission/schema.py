@@ -124,6 +124,11 @@ class CleaningSpec(_Spec):
     rotor_radius_m: Pos | None = Field(
         default=None, description="radius of the rotor footprint around the hexacopter centre, "
         "m; default the airframe's arm length plus a 10-inch propeller's radius")
+    min_overlap_m: Annotated[float, Field(ge=0, le=1)] | Literal["auto"] = Field(
+        default="auto", description="least overlap of neighbouring strokes (and overhang of "
+        "the outer ones past the side edges, half of it), m: covers the hover point's "
+        "cross-track position error; 'auto' = twice the stated hover accuracy "
+        "(mission.loader.HOVER_ACCURACY_M); 0 = the paper's (17) exactly; less than W_b")
     lateral_speed_m_s: Pos = Field(
         default=0.2, description="drone speed when it steps sideways between strokes")
     transit_speed_m_s: Pos = Field(default=2.0, description="drone speed between panels")

@@ -101,6 +101,16 @@ def test_good_file_loads_in_si(tmp_path):
     ("east_m: 1.0,", "east_m: .nan,", "panels[0].corner.east_m", "nan", 7, "finite number"),
     ("  transit_alt_m: 8", "  transit_alt_m: 8\n  brush_width_m: 0.9", "panels[0].width_m",
      0.65, 11, "narrower than the brush (W_b = 0.9 m)"),
+    ("  transit_alt_m: 8", "  transit_alt_m: 8\n  min_overlap_m: 0.1", "cleaning.min_overlap_m",
+     0.1, 5, "less than the brush width W_b = 0.1 m"),
+    ("  transit_alt_m: 8", "  transit_alt_m: 8\n  min_overlap_m: 0.06\n  brush_width_m: 0.05",
+     "cleaning.min_overlap_m", 0.06, 5, "less than the brush width W_b = 0.05 m"),
+    ("  transit_alt_m: 8", "  transit_alt_m: 8\n  min_overlap_m: -0.01",
+     "cleaning.min_overlap_m", -0.01, 5, "greater than or equal to 0"),
+    ("  transit_alt_m: 8", "  transit_alt_m: 8\n  min_overlap_m: lots",
+     "cleaning.min_overlap_m", "lots", 5, "'auto'"),
+    ("  transit_alt_m: 8", "  transit_alt_m: 8\n  min_overlap_m: .inf",
+     "cleaning.min_overlap_m", math.inf, 5, "finite number"),
 ])
 def test_each_problem_names_file_line_field_value_reason(tmp_path, old, new, field, value, line,
                                                           reason):
@@ -194,3 +204,15 @@ def test_mission_from_dict_without_lines():
     with pytest.raises(MissionError) as ei:
         mission_from_dict(data, source="api")
     assert ei.value.problems[0].line is None and ei.value.problems[0].file == "api"
+
+
+def test_min_overlap_default_is_twice_the_stated_hover_accuracy_and_0_is_the_paper(tmp_path):
+    from mission.loader import HOVER_ACCURACY_M, load_mission
+
+    p = tmp_path / "m.yaml"
+    p.write_text(GOOD)
+    assert load_mission(p).cleaning.min_overlap_m == pytest.approx(2 * HOVER_ACCURACY_M)
+    p.write_text(GOOD.replace("  transit_alt_m: 8", "  transit_alt_m: 8\n  min_overlap_m: 0"))
+    assert load_mission(p).cleaning.min_overlap_m == 0.0
+    p.write_text(GOOD.replace("  transit_alt_m: 8", "  transit_alt_m: 8\n  min_overlap_m: 0.025"))
+    assert load_mission(p).cleaning.min_overlap_m == pytest.approx(0.025)

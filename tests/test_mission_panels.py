@@ -38,6 +38,47 @@ def test_stroke_count_and_positions_follow_17(W_S, W_b, n):
     assert np.all(np.diff(x) <= W_b + 1e-12)
 
 
+@pytest.mark.parametrize("W_S,W_b,o", [(0.65, 0.1, 0.03), (0.45, 0.1, 0.03), (1.0, 0.1, 0.02),
+                                        (0.101, 0.1, 0.05), (0.65, 0.1, 0.099)])
+def test_min_overlap_covers_a_cross_track_error_of_half_of_it(W_S, W_b, o):
+    x = stroke_x(W_S, W_b, o)
+    n = stroke_count(W_S, W_b, o)
+    assert len(x) == n == max(1, math.ceil(W_S / (W_b - o) - 1e-9))
+    # the smallest such n: one stroke fewer leaves an overlap below o somewhere
+    if n > 1:
+        assert (n - 1) * W_b - (W_S + o) < (n - 2) * o + 1e-12
+        assert np.all(W_b - np.diff(x) >= o - 1e-12)          # neighbours overlap >= o
+        # (17) on the strip [-o/2, W_S + o/2]: the W_e spread stays the mechanism
+        assert x[0] - W_b / 2 == pytest.approx(-o / 2)
+        assert x[-1] + W_b / 2 == pytest.approx(W_S + o / 2)
+        np.testing.assert_allclose(np.diff(x), (W_S + o - W_b) / (n - 1))
+    # every stroke displaced by up to o/2 either way (worst case: neighbours apart) still
+    # covers the whole width
+    grid = np.linspace(0, W_S, 2001)
+    for sign in (1, -1):
+        shifted = x + sign * (o / 2) * (-1) ** np.arange(n)
+        cov = np.zeros_like(grid, bool)
+        for xi in shifted:
+            cov |= np.abs(grid - xi) <= W_b / 2 + 1e-12
+        assert cov.all()
+    # without the overlap the same displacement leaves a stripe (the reason for the setting)
+    if W_S >= 3 * W_b and o >= 0.02:
+        x0 = stroke_x(W_S, W_b)
+        if len(x0) > 1:
+            shifted = x0 + (o / 2) * (-1) ** np.arange(len(x0))
+            cov = np.zeros_like(grid, bool)
+            for xi in shifted:
+                cov |= np.abs(grid - xi) <= W_b / 2
+            assert not cov.all()
+
+
+def test_min_overlap_zero_is_17_and_bad_values_refused():
+    np.testing.assert_array_equal(stroke_x(0.65, 0.1, 0.0), stroke_x(0.65, 0.1))
+    for bad in (-0.01, 0.1, 0.2, math.nan):
+        with pytest.raises(ValueError, match="min_overlap_m"):
+            stroke_x(0.65, 0.1, bad)
+
+
 def test_stroke_u_odd_up_even_down():
     s = np.linspace(0, 1, 5)
     up = stroke_u(0.42, 0.14, s, up=True)

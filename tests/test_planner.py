@@ -258,7 +258,9 @@ def test_json_round_trip_identical(rooftop):
         assert key in d
     h = d["hover_points"][0]
     assert set(h) >= {"ned_m", "lat", "lon", "alt_m"}
-    assert d["strokes"] == len(d["hover_points"]) == 7 and d["segments"] == 1
+    # 0.65 m panel, 0.10 m brush, auto overlap 2 x 15 mm: (0.65 + 0.03) strip, 10 strokes
+    # (the paper's (17) without the overlap gives 7)
+    assert d["strokes"] == len(d["hover_points"]) == 10 and d["segments"] == 1
 
 
 def test_hover_lat_lon_match_ned(rooftop):

@@ -41,7 +41,9 @@ def test_every_planned_brush_point_is_inside_Wc_and_on_the_panel(p):
     W_b, d_n = m.cleaning.brush_width_m, af.brush.d_n_m
     X, U = np.meshgrid(np.linspace(0, pnl.width_m, 25), np.linspace(0, pnl.length_m, 25))
     covered = np.zeros(X.shape, bool)
-    assert pp.n_strokes == len(pp.segments) * math.ceil(pnl.width_m / W_b - 1e-9) * p["passes"]
+    o = m.cleaning.min_overlap_m
+    n_x = max(1, math.ceil(pnl.width_m / (W_b - o) - 1e-9))     # (17) on the strip W_S + o
+    assert pp.n_strokes == len(pp.segments) * n_x * p["passes"]
     for s in pp.strokes:
         wm = workspace_masks(af, s.q_a)
         assert wm.Wc.all() and not wm.high_torque.any()
