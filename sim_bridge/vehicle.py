@@ -61,8 +61,16 @@ class ControllerGains:
     """Gains of the cascaded controller (ArduCopter defaults in physical units).
 
     Position: PSC_POSXY_P / PSC_POSZ_P (1/s) through ArduPilot's sqrt controller with the
-    acceleration limits ``accel_xy`` / ``accel_z`` (m/s²). Velocity: PSC_VELXY_P/I (1/s, 1/s²),
-    PSC_VELZ_P (1/s) and the throttle integrator ``vel_z_i``. Attitude: ATC_ANG_*_P (1/s).
+    acceleration limits ``accel_xy`` / ``accel_z`` (m/s²). Velocity: PSC_VELXY_P/I (1/s, 1/s²)
+    with the integrator clamped to ``vel_xy_imax`` (m/s²; a crude stand-in for AC_PID_2D's
+    anti-windup, which stops the integrator growing along a saturated output; AC_PID_2D has no
+    integrator leak), PSC_VELZ_P (1/s) and the throttle integrator ``vel_z_i``. A steady push
+    is removed by the velocity integrator: 2 N on the f550 (~2.9 kg) peaks at ~16 cm, the
+    transient the linear cascade X = a/(s³ + K_v s² + (K_v K_p + K_i) s + K_i K_p) gives for a
+    force that appears at once, and is under 1 cm after ~8 s (tests/test_sim_vehicle.py).
+    PSC_VELXY_D (0.5) is left out: with ArduPilot's 5 Hz error filter it changed neither number
+    (16.0 vs 15.7 cm) and, without ArduPilot's input shaping of position commands, it adds
+    overshoot to position steps. Attitude: ATC_ANG_*_P (1/s).
     Rate: desired angular acceleration = P·e + I·∫e (+ D·ė) (1/s, 1/s², -), times the nominal
     inertia; the integrator is limited to ``rate_imax`` of the mixer's torque authority
     (ATC_RAT_*_IMAX). ``angle_max`` (rad, ANGLE_MAX), ``rate_max_rp``/``_y`` (rad/s).

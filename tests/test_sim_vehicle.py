@@ -275,3 +275,63 @@ def test_a_sagging_pack_lowers_the_thrust_ceiling(af) -> None:
     # (the ceiling is read after the step's own sag: within a few mN)
     assert max(low.rotor_thrusts) <= low.thrust_ceiling_n * 1.001
     assert -low.state.vel_ned[2] < -full.state.vel_ned[2]
+
+
+def _push_response(af, force_ned, point_body=(0.0, 0.0, 0.0), seconds=20.0, **gains):
+    """Hover, settle, then a constant external force (N) from t = 0: (t, horizontal error m)."""
+    v = hovering(af, gains=ControllerGains(**gains)) if gains else hovering(af)
+    v.set_target(None)
+    fly(v, 12.0)
+    p0 = v.state.pos_ned.copy()
+    v.set_external_force(force_ned, point_body)
+    t, err = [], []
+    for k in range(round(seconds / DT)):
+        v.step(DT)
+        t.append((k + 1) * DT)
+        err.append(float(np.linalg.norm((v.state.pos_ned - p0)[:2])))
+    return np.array(t), np.array(err), v
+
+
+def _linear_psc_peak(a: float, kp: float, kv: float, ki: float) -> float:
+    """Peak of x(t) for a step disturbance acceleration a (m/s²) through the linear PSC cascade
+    (position P -> velocity PI, perfect attitude): X = a / (s³ + kv s² + (kv kp + ki) s + ki kp)."""
+    from scipy import signal
+
+    sys = signal.lti([a], [1.0, kv, kv * kp + ki, ki * kp])
+    tt = np.linspace(0, 20, 4001)
+    _, y = signal.impulse(sys, T=tt)
+    return float(np.max(np.abs(y)))
+
+
+@pytest.mark.parametrize("force,point", [((2.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+                                         ((0.0, 2.0, 0.0), (0.0, 0.0, 0.0)),
+                                         # the brush's push: ahead of and below the centre
+                                         ((2.0, 0.0, 0.0), (0.5, 0.0, 0.3))])
+def test_steady_contact_size_push_is_bounded_and_removed_by_the_velocity_integrator(
+        af, force, point) -> None:
+    """A steady 2 N push (the brush's contact friction and normal force) on the ~2.9 kg vehicle:
+    ArduCopter's PSC cascade (POSXY_P 1, VELXY_P 2, I 1, D 0.5) gives way by the transient of
+    the linear loop (~16 cm: that is what the default gains do for a force that appears at
+    once) and the velocity integrator then removes it: under 1 cm within 12 s, under 5 mm at
+    20 s. Without the integrator the error would stay at a / (VELXY_P · POSXY_P)."""
+    g = ControllerGains()
+    t, err, v = _push_response(af, force, point)
+    a = 2.0 / v.mass
+    peak = _linear_psc_peak(a, g.pos_xy_p, g.vel_xy_p, g.vel_xy_i)
+    assert err.max() == pytest.approx(peak, rel=0.35)         # attitude lag, D term, moment
+    assert err.max() < 0.25
+    assert err[t >= 12.0].max() < 0.01
+    assert err[-1] < 0.005
+    # the integrator is what removes it: P-only velocity loop keeps a / (Kv Kp)
+    _, e0, _ = _push_response(af, force, point, vel_xy_i=0.0)
+    assert e0[-1] == pytest.approx(a / (g.vel_xy_p * g.pos_xy_p), rel=0.15)
+
+
+def test_velocity_integrator_is_limited_to_imax(af) -> None:
+    """``vel_xy_imax`` (m/s², per axis): a push larger than the integrator may carry leaves the
+    remainder as a steady error a_rest / (VELXY_P · POSXY_P)."""
+    g = ControllerGains(vel_xy_imax=0.3)
+    _, err, v = _push_response(af, (2.0, 0.0, 0.0), seconds=30.0, vel_xy_imax=0.3)
+    a = 2.0 / v.mass
+    assert abs(v._i_vel[0]) == pytest.approx(0.3, rel=1e-6)
+    assert err[-1] == pytest.approx((a - 0.3) / (g.vel_xy_p * g.pos_xy_p), rel=0.15)
