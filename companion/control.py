@@ -7,7 +7,8 @@ measures is what flies.
 - :class:`SliderPID` is the discrete PID of section V on the encoder position, with a fixed sample
   period, anti-windup, a tolerance band, limit-switch stops and a duty output in [-1, 1].
 - :class:`StaticLaw` gives the slider set-point of the static law (2) with saturation (4) from the
-  joint angles alone.
+  joint angles alone, and while brushing with the contact-moment reference (2c)
+  (:mod:`mission.compensation`, :meth:`StaticLaw.setpoint_contact`).
 - :class:`DynamicLaw` is the feedback-linearising law (25) (corrected as MODEL-NOTES.md typo 11)
   on the measured pitch and pitch rate, with the outer loop v = -(k1 θ + k2 θ̇ + k3 x3),
   x3 = ∫ -θ dt, gains by pole placement (MODEL-NOTES.md typo 12), saturated per (4).
@@ -224,6 +225,24 @@ class StaticLaw:
                  t: float = 0.0) -> float:
         """d_c = f(d_c*) of (2)+(4), m."""
         return float(self._cog.saturate_slider(self.af, self.unsaturated(q_a)))
+
+    def setpoint_contact(self, q_a: np.ndarray, force_n: float, tilt_rad: float) -> float:
+        """d_c (m) of (2) with the contact-moment reference (2c) of :mod:`mission.compensation`,
+        saturated per (4): the counterweight cancels the arm's weight moment *and* the moment of
+        a nominal normal force ``force_n`` (N) on a panel tilted ``tilt_rad`` (rad) about the
+        composite CoG. ``force_n`` = 0 is :meth:`setpoint`."""
+        from mission.compensation import contact_reference_x
+
+        q = _as_qa(q_a)
+        if not (math.isfinite(force_n) and force_n >= 0 and math.isfinite(tilt_rad)):
+            raise PanelsweepError(f"StaticLaw: contact force {force_n!r} N, tilt {tilt_rad!r} "
+                                  "rad: must be finite, force >= 0")
+        if force_n == 0.0:
+            return self.setpoint(q)
+        shift = float(contact_reference_x(self.af, q, force_n, tilt_rad)) - \
+            self._cog.cog_reference(self.af)
+        d = self._cog.static_slider_setpoint(self.af, q, reference_x=self.reference_x + shift)
+        return float(self._cog.saturate_slider(self.af, d))
 
     def reset(self) -> None:
         """Nothing to forget."""

@@ -202,3 +202,83 @@ def test_make_law_names_and_errors():
         make_law("pid", AF)
     with pytest.raises(PanelsweepError, match="q_a"):
         StaticLaw(AF).setpoint(np.array([1.0, 2.0, 3.0]))
+
+
+# ---- contact-moment feed-forward (2c) and the compensation metrics -------------------------
+def _rotor_pitch_torque(af, q_a, d_c, force_n, tilt):
+    """Independent balance: the rotors' pitch differential Σ x_i f_i (N·m) a level hover needs
+    about the composite CoG, with thrust T = M g + F_z, for arm pose q_a, slider d_c and the
+    panel's normal force (the plant's sign conventions, sim_bridge/vehicle.py _integrate)."""
+    from mission.kinematics import forward_kinematics
+
+    g = 9.80665
+    m_T, M = af.m_T, af.hexacopter.mass_kg + af.m_T
+    c = cog.cog_in_body(af, q_a, d_c)
+    r = m_T * c / M                                            # composite CoG in F_B
+    p = forward_kinematics(af, q_a).brush - cog.hexacopter_centre(af)
+    F = force_n * np.array([-math.sin(tilt), -math.cos(tilt)])  # outward panel normal
+    T = M * g + F[1]
+    tau_other = -r[0] * T + (p[1] - r[1]) * F[0] - (p[0] - r[0]) * F[1]
+    return -tau_other
+
+
+def test_contact_reference_cancels_the_rotor_differential():
+    from mission.compensation import contact_cog_offset_x, contact_reference_x
+
+    q = np.array([0.74, 1.0])
+    tilt = math.radians(20)
+    assert float(contact_cog_offset_x(FLIGHT, q, 0.0, tilt)) == 0.0
+    ref = float(contact_reference_x(FLIGHT, q, 1.5, tilt))
+    d = float(cog.static_slider_setpoint(FLIGHT, q, reference_x=ref))  # unsaturated
+    assert abs(_rotor_pitch_torque(FLIGHT, q, d, 1.5, tilt)) < 1e-9
+    # the plain static law (2) leaves the contact moment for the rotors: ~0.6 N·m nose-down
+    d2 = float(cog.static_slider_setpoint(FLIGHT, q))
+    assert _rotor_pitch_torque(FLIGHT, q, d2, 1.5, tilt) < -0.4
+    # an upward push ahead of the CoG wants the CoG forward: the counterweight moves forward
+    assert ref > cog.cog_reference(FLIGHT) + 0.03
+    # vectorised over poses and forces
+    qs = np.stack([q, q + 0.1])
+    assert contact_cog_offset_x(FLIGHT, qs, np.array([1.0, 2.0]), tilt).shape == (2,)
+
+
+def test_static_law_with_contact_load():
+    law = StaticLaw(FLIGHT)
+    q = np.array([0.74, 1.0])
+    assert law.setpoint_contact(q, 0.0, 0.3) == law.setpoint(q)
+    d = law.setpoint_contact(q, 1.5, math.radians(20))
+    lo, _ = cog.slider_limits(FLIGHT)
+    assert lo <= d < law.setpoint(q) - 0.05
+    with pytest.raises(PanelsweepError, match="contact force"):
+        law.setpoint_contact(q, -1.0, 0.3)
+
+
+def test_motor_imbalance_is_the_signed_front_rear_differential():
+    from companion.sim_metrics import motor_imbalance
+    from sim_bridge.vehicle import HEXA_X_MOTORS
+
+    arm = 0.275
+    x = arm * np.cos(np.radians([a for a, _ in HEXA_X_MOTORS]))
+    assert motor_imbalance(np.full(6, 8.0), x, arm) == pytest.approx(0.0, abs=1e-12)
+    f = 8.0 + 0.5 * x / arm                      # a pure pitch torque
+    eta = float(motor_imbalance(f, x, arm))
+    assert eta > 0 and eta == pytest.approx((f @ x) / (arm * f.sum()))
+    assert float(motor_imbalance(8.0 - 0.5 * x / arm, x, arm)) == pytest.approx(-eta)
+    # roll and yaw differentials do not count
+    y = arm * np.sin(np.radians([a for a, _ in HEXA_X_MOTORS]))
+    assert float(motor_imbalance(8.0 + 0.5 * y / arm, x, arm)) == pytest.approx(0.0, abs=1e-12)
+    assert np.isnan(motor_imbalance(np.zeros(6), x, arm))
+
+
+def test_window_masks_exclude_contact_and_its_release_transient():
+    from companion.sim_metrics import window_masks
+
+    t = np.arange(0.0, 20.0, 0.1)
+    force = np.where((t >= 5.0) & (t < 8.0), 2.0, 0.0)
+    near = t >= 1.0
+    brush, free = window_masks(t, force, near, quiet_before_s=3.0, quiet_after_s=0.5)
+    assert np.array_equal(brush, force > 0)
+    assert not np.any(free & brush)
+    assert not free[t < 1.0].any()                    # not near a panel
+    assert not free[(t > 4.55) & (t < 5.0)].any()     # just before contact
+    assert not free[(t >= 8.0) & (t < 10.95)].any()   # release transient
+    assert free[(t > 1.05) & (t < 4.45)].all() and free[t > 11.05].all()
