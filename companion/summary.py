@@ -10,10 +10,9 @@ Per flight the service writes into its flight directory:
 * ``summary.json`` - :func:`build_summary`;
 * ``flight.tlog`` - every MAVLink message (written by the link).
 
-The cleaned fraction of a panel is the share of its area swept by the brush footprint, a strip
-of the brush width W_b across the stroke (along x_S, the brush lies across the arm plane) and a
-contact patch along it (the brush's length d_n: the brush lies on the panel along the slope,
-centred on the brush point, as the planner assumes), rasterised on a fine grid.
+The cleaned fraction of a panel is the share of its area swept by the brush footprint
+(:func:`mission.coverage.coverage_grid`: a W_b × d_n rectangle at the contact point, W_b across
+the stroke, rasterised on a fine grid).
 """
 
 from __future__ import annotations
@@ -27,6 +26,8 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
+
+from mission.coverage import coverage_grid  # the footprint model, one copy (re-exported)
 
 __all__ = [
     "CONTACT_COLUMNS",
@@ -282,64 +283,6 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
 
 
 # ---- pure numpy ------------------------------------------------------------------------------
-def coverage_grid(points_s: np.ndarray, in_contact: np.ndarray, width_m: float, length_m: float,
-                  brush_width_m: float, cell_m: float = 0.005, patch_m: float = 0.01,
-                  max_gap_m: float = 0.05) -> tuple[np.ndarray, float]:
-    """Rasterise the brush footprint swept along the contact path over the panel.
-
-    ``points_s`` (N, 2) brush contact points on the panel surface (x across the panel from its
-    bottom-left corner, u up the slope, m: F_S's X_S and the surface distance along Y_S),
-    ``in_contact`` (N,) bool. Consecutive contact samples closer than ``max_gap_m`` are joined
-    and the path densified to ``patch_m / 2``. The brush lies across the stroke: each point
-    marks a rectangle ``brush_width_m`` wide across its segment's main direction and
-    ``patch_m`` long along it. Returns the (nu, nx) bool grid of cleaned cells (cell centres
-    inside the footprint) and the cleaned fraction of the panel area W_S·L_S (0..1).
-    """
-    nx = max(1, round(width_m / cell_m))
-    ny = max(1, round(length_m / cell_m))
-    grid = np.zeros((ny, nx), dtype=bool)
-    p = np.asarray(points_s, dtype=float).reshape(-1, 2)
-    c = np.asarray(in_contact, dtype=bool).reshape(-1)
-    if p.shape[0] == 0 or not np.any(c):
-        return grid, 0.0
-    dense, along_x = _densify(p, c, step=patch_m / 2, max_gap=max_gap_m)
-    cx, cy = width_m / nx, length_m / ny
-    half_w, half_p = brush_width_m / 2, patch_m / 2
-    hx = np.where(along_x, half_p, half_w)
-    hy = np.where(along_x, half_w, half_p)
-    # index ranges of cells whose centre (i + 0.5) * cell lies inside each rectangle
-    x0 = np.clip(np.ceil((dense[:, 0] - hx) / cx - 0.5), 0, nx).astype(int)
-    x1 = np.clip(np.floor((dense[:, 0] + hx) / cx - 0.5) + 1, 0, nx).astype(int)
-    y0 = np.clip(np.ceil((dense[:, 1] - hy) / cy - 0.5), 0, ny).astype(int)
-    y1 = np.clip(np.floor((dense[:, 1] + hy) / cy - 0.5) + 1, 0, ny).astype(int)
-    for a, b, u, v in zip(y0, y1, x0, x1):  # tiny slices: a rasteriser, not a math loop
-        if b > a and v > u:
-            grid[a:b, u:v] = True
-    return grid, float(grid.mean())
-
-
-def _densify(p: np.ndarray, contact: np.ndarray, step: float, max_gap: float
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """Points along the joined contact segments at most ``step`` apart (M, 2), and for each
-    whether its segment runs mainly along x (M,) bool (isolated points: along u)."""
-    a, b = p[:-1], p[1:]
-    join = contact[:-1] & contact[1:] & (np.linalg.norm(b - a, axis=1) <= max_gap)
-    seg_a, seg_b = a[join], b[join]
-    d = seg_b - seg_a
-    n = np.maximum(1, np.ceil(np.linalg.norm(d, axis=1) / step).astype(int))
-    # parameter values 0, 1/n, ..., (n-1)/n for each segment, vectorised with repeat
-    idx = np.repeat(np.arange(n.size), n)
-    frac = (np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
-    pts = seg_a[idx] + d[idx] * frac[:, None]
-    along_x = np.abs(d[idx, 0]) > np.abs(d[idx, 1])
-    # isolated contact points and segment ends take the direction of their neighbour if any
-    dp = np.diff(p, axis=0)
-    pt_dir = np.abs(dp[:, 0]) > np.abs(dp[:, 1])
-    pt_dir = np.concatenate([pt_dir, pt_dir[-1:]]) if pt_dir.size else np.zeros(1, dtype=bool)
-    lone, lone_dir = p[contact], pt_dir[contact]
-    return (np.concatenate([pts, lone], axis=0), np.concatenate([along_x, lone_dir]))
-
-
 def _nanmax(a: np.ndarray) -> float:
     a = a[np.isfinite(a)]
     return float(a.max()) if a.size else 0.0
