@@ -62,9 +62,12 @@ class ControllerGains:
 
     Position: PSC_POSXY_P / PSC_POSZ_P (1/s) through ArduPilot's sqrt controller with the
     acceleration limits ``accel_xy`` / ``accel_z`` (m/s²). Velocity: PSC_VELXY_P/I (1/s, 1/s²)
-    with the integrator clamped to ``vel_xy_imax`` (m/s²; a crude stand-in for AC_PID_2D's
-    anti-windup, which stops the integrator growing along a saturated output; AC_PID_2D has no
-    integrator leak), PSC_VELZ_P (1/s) and the throttle integrator ``vel_z_i``. A steady push
+    with AC_PID_2D's integrator: limited in vector length to PSC_VELXY_IMAX (``vel_xy_imax``,
+    ArduCopter's 1000 cm/s²) and not grown along the direction in which the acceleration was
+    saturated at the lean-angle limit (its anti-windup; AC_PID_2D has no integrator leak). A
+    2 m/s² clamp here used to leave a steady error under a brush pressing harder than ~6 N
+    (measured: a stroke's settle 6 cm off for 25 s, panel aborted), PSC_VELZ_P (1/s) and the
+    throttle integrator ``vel_z_i``. A steady push
     is removed by the velocity integrator: 2 N on the f550 (~2.9 kg) peaks at ~16 cm, the
     transient the linear cascade X = a/(s³ + K_v s² + (K_v K_p + K_i) s + K_i K_p) gives for a
     force that appears at once, and is under 1 cm after ~8 s (tests/test_sim_vehicle.py).
@@ -82,7 +85,7 @@ class ControllerGains:
     accel_z: float = 2.5
     vel_xy_p: float = 2.0
     vel_xy_i: float = 1.0
-    vel_xy_imax: float = 2.0
+    vel_xy_imax: float = 10.0
     vel_z_p: float = 5.0
     vel_z_i: float = 2.0
     vel_z_imax: float = 4.0
@@ -500,6 +503,7 @@ class Hexacopter:
         self._climb = False
         self._vd_prev: tuple[float, float, float] | None = None
         self._i_vel = [0.0, 0.0, 0.0]
+        self._acc_limit: tuple[float, float] | None = None  # saturated xy accel direction
         self._i_rate = [0.0, 0.0, 0.0]
         self._rate_err_prev = [0.0, 0.0, 0.0]
 
@@ -560,9 +564,25 @@ class Hexacopter:
         iv = self._i_vel
         vp = self._vd_prev
         ax_ = [0.0, 0.0, 0.0]
+        # AC_PID_2D::update_i: the integrator may not grow along the direction in which the
+        # output was saturated last time (the lean-angle limit), and its length is at most IMAX
+        d0 = g.vel_xy_i * (vd[0] - vel[0]) * dt
+        d1 = g.vel_xy_i * (vd[1] - vel[1]) * dt
+        il = math.hypot(iv[0], iv[1])
+        iv[0] += d0
+        iv[1] += d1
+        lim = self._acc_limit
+        if lim is not None and d0 * lim[0] + d1 * lim[1] > 0:
+            nl = math.hypot(iv[0], iv[1])
+            if nl > il:
+                iv[0] *= il / nl
+                iv[1] *= il / nl
+        nl = math.hypot(iv[0], iv[1])
+        if nl > g.vel_xy_imax:
+            iv[0] *= g.vel_xy_imax / nl
+            iv[1] *= g.vel_xy_imax / nl
         for k in range(2):
             e = vd[k] - vel[k]
-            iv[k] = min(max(iv[k] + g.vel_xy_i * e * dt, -g.vel_xy_imax), g.vel_xy_imax)
             aff = 0.0 if vp is None else min(max((vd[k] - vp[k]) / dt, -g.accel_xy), g.accel_xy)
             ax_[k] = g.vel_xy_p * e + iv[k] + aff
         ez = vd[2] - vel[2]
@@ -572,9 +592,11 @@ class Hexacopter:
         self._vd_prev = (vd[0], vd[1], vd[2])
         amax = G * math.tan(g.angle_max)
         an = math.hypot(ax_[0], ax_[1])
+        self._acc_limit = None
         if an > amax:
             ax_[0] *= amax / an
             ax_[1] *= amax / an
+            self._acc_limit = (ax_[0] / amax, ax_[1] / amax)
         # ---- acceleration -> lean angles and thrust (ArduPilot accel_to_lean_angles) ----
         yaw_t = self._yaw_hold if self._yaw_hold is not None else self._yaw()
         if tgt is not None and tgt.yaw is None and tgt.yaw_rate is not None:

@@ -328,10 +328,20 @@ def test_steady_contact_size_push_is_bounded_and_removed_by_the_velocity_integra
 
 
 def test_velocity_integrator_is_limited_to_imax(af) -> None:
-    """``vel_xy_imax`` (m/s², per axis): a push larger than the integrator may carry leaves the
-    remainder as a steady error a_rest / (VELXY_P · POSXY_P)."""
+    """``vel_xy_imax`` (m/s², PSC_VELXY_IMAX, vector length): a push larger than the integrator
+    may carry leaves the remainder as a steady error a_rest / (VELXY_P · POSXY_P); ArduCopter's
+    default (10 m/s²) carries any contact load the rotors can."""
     g = ControllerGains(vel_xy_imax=0.3)
     _, err, v = _push_response(af, (2.0, 0.0, 0.0), seconds=30.0, vel_xy_imax=0.3)
     a = 2.0 / v.mass
-    assert abs(v._i_vel[0]) == pytest.approx(0.3, rel=1e-6)
+    assert math.hypot(*v._i_vel[:2]) == pytest.approx(0.3, rel=1e-6)
+    assert ControllerGains().vel_xy_imax == 10.0
     assert err[-1] == pytest.approx((a - 0.3) / (g.vel_xy_p * g.pos_xy_p), rel=0.15)
+
+
+def test_a_seven_newton_push_is_carried_by_the_integrator(af) -> None:
+    """A brush rammed into a panel (7 N, beyond the old 2 m/s² clamp on the ~2.9 kg vehicle)
+    is removed like a small one: no steady error."""
+    _, err, v = _push_response(af, (7.0, 0.0, 0.0), seconds=25.0)
+    assert 7.0 / v.mass > 2.0
+    assert err[-1] < 0.01
