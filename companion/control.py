@@ -210,6 +210,7 @@ class StaticLaw:
         self.reference_x = float(cog.cog_reference(af) if reference_x is None else reference_x)
         self._last_key: tuple[float, float] | None = None
         self._last = math.nan
+        self.last_contact_shift = 0.0
 
     def unsaturated(self, q_a: np.ndarray) -> float:
         """d_c* of (2) (m) before saturation (4)."""
@@ -238,9 +239,11 @@ class StaticLaw:
             raise PanelsweepError(f"StaticLaw: contact force {force_n!r} N, tilt {tilt_rad!r} "
                                   "rad: must be finite, force >= 0")
         if force_n == 0.0:
+            self.last_contact_shift = 0.0
             return self.setpoint(q)
         shift = float(contact_reference_x(self.af, q, force_n, tilt_rad)) - \
             self._cog.cog_reference(self.af)
+        self.last_contact_shift = shift  # c_x* of (2c), m: the CoG offset meant on purpose
         d = self._cog.static_slider_setpoint(self.af, q, reference_x=self.reference_x + shift)
         return float(self._cog.saturate_slider(self.af, d))
 

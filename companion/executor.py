@@ -493,6 +493,10 @@ class MissionExecutor:
             await self._step(self._reach(target, yaw, self.cfg.position_tolerance_m,
                                          self.cfg.settle_timeout_s, settle_s=self.cfg.settle_s,
                                          station=True))
+            # On-During: the counterweight at its (contact-moment) set-point before the stroke
+            wait = getattr(self.arm, "wait_slider", None)
+            if wait is not None:
+                await self._step(wait(self.cfg.settle_timeout_s))
             await self._stroke(pp, key, st, target, yaw)
             if self._low_battery:
                 await self._low_battery_end(pp)

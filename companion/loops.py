@@ -13,7 +13,11 @@ the event loop's clock, so it runs unchanged on the lockstep virtual-time loop):
 4. one CSV row of the control signals and a :class:`Snapshot` for the supervisor and telemetry.
 
 While a stroke is followed under the static law the slider set-point is the plan's d_c(t), which
-the planner computed with the same law (2)+(4) along the same q_a(t); the CoG shift (eq 1) is
+the planner computed with the same law (2)+(4) along the same q_a(t) - unless the service gave
+the panel's nominal brush load (``contact_loads``): then, from settling onto the first stroke
+until the retract, the static law uses the contact-moment reference (2c)
+(mission/compensation.py) at the commanded q_a, so that the counterweight cancels the brush's
+contact moment as well as the arm's weight; the CoG shift (eq 1) is
 evaluated by the supervisor at its rate and for the log in one vectorised call after the flight,
 which keeps a tick well under a millisecond (bench/loop.py).
 
@@ -37,6 +41,12 @@ from companion.control import DynamicLaw, OffLaw, SliderPID, StaticLaw
 from hardware.interfaces import DeviceFault, HardwareSet
 
 __all__ = ["ArmController", "ArmStopped", "Snapshot", "TickStats", "stow_pose"]
+
+
+#: phases in which the brush is on (or is being put on) the panel: settling onto a stroke,
+#: brushing, and the short lift between strokes of a segment (the counterweight needs seconds to
+#: travel, so it is not moved back and forth for a lift of a few centimetres)
+_CONTACT_PHASES = ("settle", "clean", "reposition")
 
 
 class ArmStopped(Exception):
@@ -65,6 +75,7 @@ class Snapshot:
     pitch_rate: float = 0.0
     pitch_err: float = 0.0
     cog_x: float = math.nan   # filled by the supervisor task (eq 1 at its rate)
+    cog_ref: float = 0.0      # CoG offset the law means (m): c_x* of (2c) while brushing, else 0
     at_start: bool = False
     at_end: bool = False
     device_fault: str | None = None
@@ -148,6 +159,11 @@ class ArmController:
         self._slider_enabled = True
         self._prev_law = ""
         self._ctx = ("", "", "", False)
+        #: nominal brush load per panel id, (normal force N, panel tilt rad): with it the static
+        #: law uses the contact-moment reference (2c) from the first stroke's settle to the
+        #: retract (mission.compensation); empty = the plain static law (2)+(4) everywhere
+        self.contact_loads: dict[str, tuple[float, float]] = {}
+        self._contact_cache: tuple[np.ndarray, str, float, float] | None = None
         self._cpu = cpu_clock
         self.stats = TickStats(self.dt, [], [])
         self.keep_stats = False
@@ -202,6 +218,21 @@ class ArmController:
             m.fut.cancel()
         self._motion = None
         return tau
+
+    async def wait_slider(self, timeout: float) -> bool:
+        """Wait (at most ``timeout`` s) until the counterweight is within the arrival tolerance
+        of its set-point, so that a stroke does not start with the slider still travelling to
+        the contact-moment set-point (2c) (it moves ~13 mm/s). True if it arrived."""
+        loop = asyncio.get_running_loop()
+        t_end = loop.time() + float(timeout)
+        while True:
+            s = self.snap
+            if (not self._slider_enabled or s.device_fault is not None or not math.isfinite(s.d_c)
+                    or abs(s.d_c - s.d_sp) <= self.slider_tol):
+                return True
+            if loop.time() >= t_end:
+                return False
+            await asyncio.sleep(self.dt)
 
     def set_brush(self, on: bool) -> None:
         self._brush_on = bool(on)
@@ -325,6 +356,16 @@ class ArmController:
             self._static_cache = c
         return c[1]
 
+    def _static_contact_of_cmd(self, panel: str, load: tuple[float, float]) -> float:
+        """Static law with the contact-moment reference (2c) at the commanded q_a (m), cached
+        while q_a holds."""
+        c = self._contact_cache
+        if c is None or c[1] != panel or not np.array_equal(c[0], self.q_cmd):
+            d = self.static.setpoint_contact(self.q_cmd, load[0], load[1])
+            c = (self.q_cmd.copy(), panel, d, self.static.last_contact_shift)
+            self._contact_cache = c
+        return c[2]
+
     def _pitch(self) -> tuple[float | None, float | None, float]:
         if self.pitch_source == "imu" and self.hw.imu is not None:
             s = self.hw.imu.read()
@@ -365,7 +406,12 @@ class ArmController:
             self.dynamic.reset()
             self._d_dyn = None
         self._prev_law = name
-        if name == "static":
+        load = self.contact_loads.get(panel) if phase in _CONTACT_PHASES else None
+        cog_ref = 0.0
+        if name == "static" and load is not None and not self._force_static:
+            d_sp = self._static_contact_of_cmd(panel, load)
+            cog_ref = self._contact_cache[3] if self._contact_cache is not None else 0.0
+        elif name == "static":
             d_sp = self._plan_dc if self._plan_dc is not None else self._static_of_cmd()
         elif name == "off":
             d_sp = law.setpoint(q, pitch or 0.0, rate or 0.0, now)
@@ -405,6 +451,7 @@ class ArmController:
         snap.law, snap.phase, snap.panel, snap.stroke, snap.over_panel = name, phase, panel, \
             stroke, over
         snap.brush = brush
+        snap.cog_ref = cog_ref
         snap.ticks += 1
         if self.log is not None:
             pos = v.position()

@@ -308,7 +308,9 @@ async def supervise(sup: Supervisor, arm: ArmController, vehicle: VehicleView,
             battery_remaining=vehicle.battery_remaining(),
             # tilt matters with the arm out near a panel; in transit it is the autopilot's
             pitch=s.pitch if arm_out else None, roll=s.roll if arm_out else None,
-            cog_shift_x=s.cog_x if math.isfinite(s.cog_x) else None,
+            # against the law's own reference: under the contact feed-forward (2c) the CoG
+            # sits ahead of the centre on purpose, to cancel the brush's contact moment
+            cog_shift_x=s.cog_x - s.cog_ref if math.isfinite(s.cog_x) else None,
             slider_pos_m=s.d_c if math.isfinite(s.d_c) else None, slider_setpoint_m=s.d_sp,
             slider_duty=s.duty, at_start=s.at_start, at_end=s.at_end, slider_min_m=lo,
             slider_max_m=hi, device_fault=s.device_fault, pos_error_m=pos_err,
@@ -404,6 +406,14 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
     reactions: asyncio.Queue[Reaction] = asyncio.Queue()
     arm = ArmController(af, hw, vehicle, law=cfg.law, rate_hz=cfg.rate_hz, log=log,
                         pitch_source=cfg.pitch_source)
+    if cfg.law == "static":
+        # the nominal bristle load the press-down gives: penetration along the panel normal
+        # δ = press_down · cos β, force k δ (N); the static law cancels its moment, eq (2c)
+        k = af.brush.contact_stiffness_n_m
+        arm.contact_loads = {
+            str(p.id): (k * cfg.executor.press_down_m.get(str(p.id), 0.0)
+                        * math.cos(float(p.tilt_rad)), float(p.tilt_rad))
+            for p in getattr(mission, "panels", [])}
     def report(fault: Fault, detail: str) -> None:
         r = sup.record(loop.time(), fault, detail)
         vehicle.statustext(r.statustext(), int(r.severity))
