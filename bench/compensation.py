@@ -1,11 +1,14 @@
-"""Benchmark: the same mission flown with the slider law off, static (2)+(4) and dynamic (25).
+"""Benchmark: the same mission flown with the slider law off, static (2)+(4)+(2c) and dynamic (25).
 
 Each run is a full ``panelsweep fly --sim`` flight (lockstep simulator, same seed, same wind).
-Printed per law: RMS and max pitch error while brushing, and RMS pitch error with the arm out
-near a panel but off its surface (unfolding, settling, retracting); max CoG shift (% of L_x*);
-RMS motor imbalance ((max - min)/mean of the rotor outputs above idle) off the surface and
-while brushing; energy drawn (simulated battery, whole flight, and V·I over the panels);
-cleaning time; mean cleaned fraction; then the ratios static/off, dynamic/off, dynamic/static.
+The compensation metrics are defined once in companion/sim_metrics.py, the same for every law,
+on the simulator's truth: pitch error e = pitch - the pitch the autopilot is asked to hold
+(its lean-angle target), and motor imbalance eta = sum x_i f_i / (R sum f_i), the front-rear
+rotor thrust differential (signed; RMS and mean printed), each *while brushing* (brush normal
+force > 0) and *free* (at a panel, no contact for 3 s before and 0.5 s after). Also printed:
+the summary's old metrics (absolute pitch by phase; (max-min)/mean PWM), max CoG shift (% of
+L_x*), energy, cleaning time, cleaned fraction, panels cleaned; then the ratios static/off,
+dynamic/off, dynamic/static.
 
     /work/venv/bin/python bench/compensation.py [MISSION.yaml] [--wind N E D] [--json OUT]
 """
@@ -23,35 +26,47 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from companion.cli.fly import FlyConfig, fly_mission  # noqa: E402
+from companion.sim_metrics import TruthRecorder, compensation_metrics  # noqa: E402
+from companion.summary import read_control_csv  # noqa: E402
 
 LAWS = ("off", "static", "dynamic")
-METRICS = (("rms_pitch_err_deg", "RMS pitch err brushing (deg)"),
-           ("max_pitch_err_deg", "max pitch err brushing (deg)"),
-           ("rms_pitch_err_free_deg", "RMS pitch err arm out, no contact (deg)"),
+METRICS = (("rms_pitch_err_brushing_deg", "RMS pitch-target err, brushing (deg)"),
+           ("rms_pitch_err_free_deg", "RMS pitch-target err, free (deg)"),
+           ("motor_imbalance_brushing_rms", "RMS rotor pitch diff eta, brushing"),
+           ("motor_imbalance_free_rms", "RMS rotor pitch diff eta, free"),
+           ("motor_imbalance_brushing_mean", "mean eta (signed), brushing"),
+           ("motor_imbalance_free_mean", "mean eta (signed), free"),
+           ("old_rms_pitch_err_deg", "old: RMS |pitch| phase=clean (deg)"),
+           ("old_rms_pitch_err_free_deg", "old: RMS |pitch| approach/settle/retr"),
+           ("old_motor_imbalance_free_rms", "old: (max-min)/mean PWM, free phases"),
+           ("old_motor_imbalance_brushing_rms", "old: (max-min)/mean PWM, clean"),
            ("max_cog_shift_pct", "max CoG shift (% L_x*)"),
-           ("motor_imbalance_free_rms", "motor imbalance arm out, no contact"),
-           ("motor_imbalance_brushing_rms", "motor imbalance brushing"),
            ("clean_energy_j", "energy while cleaning (J)"),
            ("sim_energy_j", "flight energy, sim (J)"),
            ("cleaning_time_s", "cleaning time (s)"),
-           ("mean_cleaned_pct", "mean cleaned (%)"))
+           ("mean_cleaned_pct", "mean cleaned (%)"),
+           ("panels_cleaned", "panels cleaned"))
 
 
 def run(mission: str, law: str, wind: tuple[float, float, float] | None, seed: int) -> dict:
+    rec = TruthRecorder()
     with tempfile.TemporaryDirectory() as d:
         cfg = FlyConfig(mission=mission, sim=True, law=law, takeoff_alt=3.0, quiet=True,
                         flight_dir=str(Path(d) / law), seed=seed, wind_ned=wind)
         t0 = time.perf_counter()
-        s = fly_mission(cfg, progress=False)
+        s = fly_mission(cfg, progress=False, world_hook=rec)
         wall = time.perf_counter() - t0
+        log = read_control_csv(Path(d) / law / "control.csv")
+    m = compensation_metrics(rec.arrays(), rec.rotor_x, rec.arm_m, log["t"], log["panel"],
+                             log["phase"])
     panels = s["panels"]
     return {
-        "rms_pitch_err_deg": s["rms_pitch_err_deg"],
-        "max_pitch_err_deg": s["max_pitch_err_deg"],
-        "rms_pitch_err_free_deg": s["rms_pitch_err_free_deg"],
+        **m,
+        "old_rms_pitch_err_deg": s["rms_pitch_err_deg"],
+        "old_rms_pitch_err_free_deg": s["rms_pitch_err_free_deg"],
+        "old_motor_imbalance_free_rms": s["motor_imbalance_free_rms"],
+        "old_motor_imbalance_brushing_rms": s["motor_imbalance_brushing_rms"],
         "max_cog_shift_pct": s["max_cog_shift_pct"],
-        "motor_imbalance_free_rms": s["motor_imbalance_free_rms"],
-        "motor_imbalance_brushing_rms": s["motor_imbalance_brushing_rms"],
         "clean_energy_j": sum(p["energy_j"] for p in panels),
         "sim_energy_j": s.get("sim_energy_j") or 0.0,
         "cleaning_time_s": s["cleaning_time_s"],
