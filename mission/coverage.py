@@ -1,12 +1,13 @@
 """The brush footprint model: which part of a panel a recorded brush contact path has cleaned.
 
-One model for the flight summary (companion/summary.py) and, once it is switched over, the
-simulator's own ``coverage_fraction`` (sim_bridge/arm_plant.py, which today sweeps a W_b/2
-capsule instead). Frame: the panel frame F_S, x_S along the panel's bottom edge from its
-bottom-left corner and u the distance up the slope along Y_S, both m, on the panel surface.
+One model for the flight summary (companion/summary.py) and the simulator's own
+``coverage_fraction`` (sim_bridge/arm_plant.py). Frame: the panel frame F_S, x_S along the
+panel's bottom edge from its bottom-left corner and u the distance up the slope along Y_S,
+both m, on the panel surface.
 The footprint at each contact point is a rectangle the brush width W_b wide across the stroke
 (the brush lies across the arm plane) and the contact patch d_n long along it (the brush lies on
-the panel along the slope, centred on the brush point, as the planner assumes).
+the panel along the slope, centred on the brush point, as the planner assumes: callers pass
+``patch_m = d_n``).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ def coverage_grid(points_s: np.ndarray, in_contact: np.ndarray, width_m: float, 
     grid = np.zeros((ny, nx), dtype=bool)
     p = np.asarray(points_s, dtype=float).reshape(-1, 2)
     c = np.asarray(in_contact, dtype=bool).reshape(-1)
+    if p.shape[0] != c.shape[0]:
+        raise ValueError(f"points_s has {p.shape[0]} rows but in_contact {c.shape[0]}")
     if p.shape[0] == 0 or not np.any(c):
         return grid, 0.0
     dense, along_x = _densify(p, c, step=patch_m / 2, max_gap=max_gap_m)

@@ -42,6 +42,7 @@ from scipy.linalg import expm
 
 from mission.airframe import Airframe
 from mission.cog import component_cogs, hexacopter_centre
+from mission.coverage import coverage_grid
 from mission.kinematics import servo_to_link
 
 __all__ = [
@@ -51,7 +52,6 @@ __all__ = [
     "ServoPlant",
     "SliderPlant",
     "coverage_fraction",
-    "coverage_grid_mask",
 ]
 
 G = 9.80665
@@ -631,7 +631,8 @@ class ArmPlant:
         if require_brush_on:
             ok &= cp["duty"] > 0
         return coverage_fraction(np.stack([cp["x_s"], cp["y_s"]], axis=-1), ok, pan.width_m,
-                                 pan.length_m, brush_width_m or self.af.brush.width_m)
+                                 pan.length_m, brush_width_m or self.af.brush.width_m,
+                                 patch_m=self.af.brush.d_n_m)
 
     def joint_torques(self) -> tuple[float, float]:
         """Generalised force J_pᵀ F (N·m) of the current contact force on (q1, q2): the torque
@@ -650,64 +651,12 @@ class ArmPlant:
 
 
 # ---- pure numpy ------------------------------------------------------------------------------
-def coverage_grid_mask(points_s: np.ndarray, in_contact: np.ndarray, width_m: float,
-                       length_m: float, brush_width_m: float, cell_m: float = 0.005,
-                       max_gap_m: float = 0.05) -> np.ndarray:
-    """Cells (ny, nx) of a panel swept by the brush, as a bool grid.
-
-    ``points_s`` (N, 2): brush contact points (x_S along the bottom edge, y_S up the slope, m)
-    in time order; ``in_contact`` (N,) bool. Consecutive contact points less than ``max_gap_m``
-    apart are joined by the brush footprint swept between them: the brush lies across the arm
-    plane, so it covers |x − x_path(y)| ≤ W_b/2 (``brush_width_m``) along the path, a capsule
-    of radius W_b/2 around each segment. Cell centres inside any capsule count.
-    """
-    nx = max(1, round(width_m / cell_m))
-    ny = max(1, round(length_m / cell_m))
-    p = np.asarray(points_s, dtype=float).reshape(-1, 2)
-    c = np.asarray(in_contact, dtype=bool).reshape(-1)
-    if p.shape[0] != c.shape[0]:
-        raise ValueError(f"points_s has {p.shape[0]} rows but in_contact {c.shape[0]}")
-    mask = np.zeros((ny, nx), dtype=bool)
-    if not c.any():
-        return mask
-    a, b = p[:-1], p[1:]
-    join = c[:-1] & c[1:] & (np.linalg.norm(b - a, axis=1) <= max_gap_m)
-    seg_a = np.concatenate([a[join], p[c]])      # joined segments plus every contact point
-    seg_b = np.concatenate([b[join], p[c]])
-    xc = (np.arange(nx) + 0.5) * (width_m / nx)
-    yc = (np.arange(ny) + 0.5) * (length_m / ny)
-    r = brush_width_m / 2
-    r2 = r * r
-    # per segment only its bounding box of cells; chunks keep the arrays small
-    for k in range(0, seg_a.shape[0], 256):
-        A, B = seg_a[k:k + 256], seg_b[k:k + 256]
-        lo = np.minimum(A, B) - r
-        hi = np.maximum(A, B) + r
-        i0 = np.searchsorted(xc, lo[:, 0])
-        i1 = np.searchsorted(xc, hi[:, 0], side="right")
-        j0 = np.searchsorted(yc, lo[:, 1])
-        j1 = np.searchsorted(yc, hi[:, 1], side="right")
-        for s in range(A.shape[0]):
-            if i1[s] <= i0[s] or j1[s] <= j0[s]:
-                continue
-            X, Y = np.meshgrid(xc[i0[s]:i1[s]], yc[j0[s]:j1[s]])
-            d = B[s] - A[s]
-            L2 = float(d @ d)
-            if L2 > 0:
-                tt = np.clip(((X - A[s, 0]) * d[0] + (Y - A[s, 1]) * d[1]) / L2, 0.0, 1.0)
-            else:
-                tt = np.zeros_like(X)
-            dx = X - (A[s, 0] + tt * d[0])
-            dy = Y - (A[s, 1] + tt * d[1])
-            mask[j0[s]:j1[s], i0[s]:i1[s]] |= dx * dx + dy * dy <= r2
-    return mask
-
-
 def coverage_fraction(points_s: np.ndarray, in_contact: np.ndarray, width_m: float,
-                      length_m: float, brush_width_m: float, cell_m: float = 0.005,
-                      max_gap_m: float = 0.05) -> float:
-    """Cleaned fraction (0..1) of a W_S × L_S panel (m) from its brush contact path
-    (see :func:`coverage_grid_mask`)."""
-    return float(coverage_grid_mask(points_s, in_contact, width_m, length_m, brush_width_m,
-                                    cell_m, max_gap_m).mean())
+                      length_m: float, brush_width_m: float, patch_m: float = 0.01,
+                      cell_m: float = 0.005, max_gap_m: float = 0.05) -> float:
+    """Cleaned fraction (0..1) of a W_S × L_S panel (m) from its brush contact path, by the one
+    footprint model of :func:`mission.coverage.coverage_grid` (the flight summary's too):
+    ``brush_width_m`` across the stroke, ``patch_m`` along it."""
+    return coverage_grid(points_s, in_contact, width_m, length_m, brush_width_m, cell_m=cell_m,
+                         patch_m=patch_m, max_gap_m=max_gap_m)[1]
 

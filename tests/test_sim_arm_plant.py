@@ -15,7 +15,6 @@ from sim_bridge.arm_plant import (
     ServoPlant,
     SliderPlant,
     coverage_fraction,
-    coverage_grid_mask,
 )
 from sim_bridge.vehicle import Hexacopter
 from sim_bridge.world import Panel
@@ -280,9 +279,10 @@ def test_coverage_fraction_of_known_paths() -> None:
     assert f > 0.97
     # not in contact: nothing cleaned; a gap too long is not bridged
     assert coverage_fraction(one, np.zeros(400, bool), W, L, b) == 0.0
+    # two points too far apart to be joined: two footprints, W_b across, patch along
     two = np.array([[0.2, 0.2], [0.8, 0.2]])
-    m = coverage_grid_mask(two, np.ones(2, bool), W, L, b, max_gap_m=0.05)
-    assert m.sum() * 0.005 ** 2 == pytest.approx(2 * math.pi * 0.05 ** 2, rel=0.1)
+    f2 = coverage_fraction(two, np.ones(2, bool), W, L, b, patch_m=0.02, max_gap_m=0.05)
+    assert f2 * W * L == pytest.approx(2 * b * 0.02, rel=0.15)
     with pytest.raises(ValueError, match="rows"):
         coverage_fraction(two, np.ones(3, bool), W, L, b)
 
