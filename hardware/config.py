@@ -18,7 +18,6 @@ properties below give SI (rad, s, m) once.
 from __future__ import annotations
 
 import math
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -33,6 +32,7 @@ from hardware.interfaces import (
     SLIDER_STALL_TIMEOUT_S,
 )
 from mission.errors import FieldProblem, HardwareConfigError
+from mission.tomlfile import read_preset_or_file, validation_problems
 
 __all__ = [
     "BCM_TO_HEADER",
@@ -330,29 +330,12 @@ def hardware_preset_path(name: str) -> Path:
     return Path(str(resources.files("hardware") / "presets" / f"{name}.toml"))
 
 
-def _validation_problems(file: str, err: ValidationError) -> list[FieldProblem]:
-    out = []
-    for e in err.errors():
-        loc = [str(p) for p in e["loc"] if not str(p).startswith(("function-", "literal["))]
-        field = ".".join(loc) or "(file)"
-        value: Any = e.get("input")
-        if isinstance(value, dict):
-            value = "{…}"
-        reason = e["msg"]
-        if e["type"] == "extra_forbidden":
-            reason = "unknown key"
-        elif e["type"] == "missing":
-            reason, value = "missing field", None
-        out.append(FieldProblem(file=file, field=field, value=value, reason=reason))
-    return out
-
-
 def parse_hardware_config(data: dict[str, Any], file: str = "(hardware config)") -> HardwareConfig:
     """Validate a parsed TOML table; raises :class:`HardwareConfigError` with every problem."""
     try:
         cfg = HardwareConfig.model_validate({**data, "source": file})
     except ValidationError as exc:
-        raise HardwareConfigError(_validation_problems(file, exc)) from None
+        raise HardwareConfigError(validation_problems(file, exc)) from None
     problems = pin_map_problems(cfg, file)
     if problems:
         raise HardwareConfigError(problems)
@@ -366,22 +349,7 @@ def load_hardware_config(name_or_path: str | Path | None = None) -> HardwareConf
     :func:`hardware.factory.open_hardware`. Raises :class:`HardwareConfigError` naming the file,
     field, value and reason of every problem.
     """
-    text = str(DEFAULT_HARDWARE if name_or_path is None else name_or_path)
-    if text in HARDWARE_PRESETS:
-        path = hardware_preset_path(text)
-    else:
-        path = Path(text)
-        if not path.exists():
-            raise HardwareConfigError([FieldProblem(
-                file=text, field="(hardware config)", value=text,
-                reason="no such file, and not a preset name "
-                       f"(presets: {', '.join(HARDWARE_PRESETS)})")])
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise HardwareConfigError([FieldProblem(file=str(path), field="(syntax)", value=None,
-                                                reason=f"not valid TOML: {exc}")]) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise HardwareConfigError([FieldProblem(file=str(path), field="(file)", value=None,
-                                                reason=f"cannot read: {exc}")]) from None
+    path, data = read_preset_or_file(
+        DEFAULT_HARDWARE if name_or_path is None else name_or_path, HARDWARE_PRESETS,
+        hardware_preset_path, HardwareConfigError, "hardware config")
     return parse_hardware_config(data, str(path))

@@ -16,16 +16,16 @@ from the slider), z down, angles measured from +x towards +z.
 from __future__ import annotations
 
 import math
-import tomllib
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from mission.errors import AirframeError, FieldProblem
+from mission.errors import AirframeError
+from mission.tomlfile import read_preset_or_file, validation_problems
 
 __all__ = [
     "DEFAULT_AIRFRAME",
@@ -299,23 +299,6 @@ def preset_path(name: str) -> Path:
     return Path(str(resources.files("mission") / "presets" / f"{name}.toml"))
 
 
-def _problems_from_validation(file: str, err: ValidationError) -> list[FieldProblem]:
-    out = []
-    for e in err.errors():
-        field = ".".join(str(p) for p in e["loc"]) or "(file)"
-        value: Any = e.get("input")
-        if isinstance(value, dict):
-            value = "{…}"
-        reason = e["msg"]
-        if e["type"] == "extra_forbidden":
-            reason = "unknown key"
-        elif e["type"] == "missing":
-            reason = "missing field"
-            value = None
-        out.append(FieldProblem(file=file, field=field, value=value, reason=reason))
-    return out
-
-
 def load_airframe(name_or_path: str | Path | None = None) -> Airframe:
     """Load an airframe by preset name or TOML path; ``None`` gives the default preset.
 
@@ -323,25 +306,10 @@ def load_airframe(name_or_path: str | Path | None = None) -> Airframe:
     """
     if name_or_path is None:
         name_or_path = DEFAULT_AIRFRAME
-    text_name = str(name_or_path)
-    if text_name in PRESETS:
-        path = preset_path(text_name)
-    else:
-        path = Path(text_name)
-        if not path.exists():
-            raise AirframeError([FieldProblem(
-                file=text_name, field="(airframe)", value=text_name,
-                reason=f"no such file, and not a preset name (presets: {', '.join(PRESETS)})")])
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise AirframeError([FieldProblem(file=str(path), field="(syntax)", value=None,
-                                          reason=f"not valid TOML: {exc}")]) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise AirframeError([FieldProblem(file=str(path), field="(file)", value=None,
-                                          reason=f"cannot read: {exc}")]) from None
+    path, data = read_preset_or_file(name_or_path, PRESETS, preset_path, AirframeError,
+                                     "airframe")
     try:
         af = Airframe.model_validate({**data, "source": str(path)})
     except ValidationError as exc:
-        raise AirframeError(_problems_from_validation(str(path), exc)) from None
+        raise AirframeError(validation_problems(str(path), exc)) from None
     return af
