@@ -490,6 +490,12 @@ class MissionExecutor:
                 await self._step(self._reach(lifted, yaw, 2 * self.cfg.position_tolerance_m,
                                              self.cfg.settle_timeout_s, station=True))
                 await self._step(self.arm.move_to(np.asarray(st.q_a[0]), self.cfg.arm_timeout_s))
+            # the arm keeps the brush on the planned point against the vehicle's pose error
+            # while it settles and brushes (ArmController.set_station, pose_correction.py)
+            station = getattr(self.arm, "set_station", None)
+            if station is not None:
+                station(target, yaw, float(getattr(pp, "tilt_rad", 0.0) or 0.0),
+                        np.asarray(st.q_a[0], dtype=float))
             await self._step(self._reach(target, yaw, self.cfg.position_tolerance_m,
                                          self.cfg.settle_timeout_s, settle_s=self.cfg.settle_s,
                                          station=True))

@@ -4,7 +4,11 @@ One :class:`ArmController` owns the machine's devices (``hardware.interfaces.Har
 the service runs. Its :meth:`ArmController.run` task ticks at a fixed rate (absolute schedule on
 the event loop's clock, so it runs unchanged on the lockstep virtual-time loop):
 
-1. the servo set-points: the plan's q_a(t) while a stroke is followed (On-During), a rate-limited
+1. the servo set-points: the plan's q_a(t) while a stroke is followed (On-During), corrected
+   each tick for the body's measured lean (roll, pitch, yaw from ATTITUDE: the IK of the planned
+   brush point moved into F_M, companion/pose_correction.py; low-passed, rate-limited, bounded,
+   the plan's q_a as fallback; the measured *position* is not used by default: on the GPS-based
+   estimate it made coverage worse, see ``correct_position``), a rate-limited
    move towards a target pose (unfold, stow), or held;
 2. the slider set-point from the law selected by ``--law``: the dynamic law (25) while hovering
    over a panel (the state it was derived for), the static law (2)+(4) elsewhere, or ``off``
@@ -164,6 +168,18 @@ class ArmController:
         #: retract (mission.compensation); empty = the plain static law (2)+(4) everywhere
         self.contact_loads: dict[str, tuple[float, float]] = {}
         self._contact_cache: tuple[np.ndarray, str, float, float] | None = None
+        #: closed-loop brush placement (companion/pose_correction.py): the station the executor
+        #: holds over a stroke, (target local NED (3,) m, yaw rad, panel tilt rad, anchor q_a)
+        self.pose_correction = True
+        self.max_correction_m = 0.08
+        self.correction_tau_s = 0.3
+        self.correction_rate = 0.6
+        self.max_joint_correction = 0.15  # rad
+        self.correct_position = False
+        self._station: tuple[np.ndarray, float, float, np.ndarray] | None = None
+        self._dq_corr = np.zeros(2)
+        self.corr_ok = 0
+        self.corr_fallback = 0
         self._cpu = cpu_clock
         self.stats = TickStats(self.dt, [], [])
         self.keep_stats = False
@@ -192,12 +208,14 @@ class ArmController:
 
     async def move_to(self, q_a: np.ndarray, timeout: float) -> None:
         """Move the servos to link angles ``q_a`` (rad) at the servo speed limit."""
+        self.set_station(None)
         fut = self._new_motion("move", target=np.asarray(q_a, dtype=float).copy())
         await self._await_motion(fut, timeout)
 
     async def stow(self, timeout: float) -> None:
         """Stow the arm (allowed also while the pilot has control); brush off."""
         self._brush_on = False
+        self.set_station(None)
         fut = self._new_motion("move", target=self.q_stow.copy(), uncontrolled_ok=True)
         await self._await_motion(fut, timeout)
 
@@ -214,6 +232,7 @@ class ArmController:
         m = self._motion
         tau = self._tau if (m is not None and m.kind == "follow") else self._stopped_tau
         self._stopped_tau = 0.0
+        self.set_station(None)
         if m is not None and not m.fut.done():
             m.fut.cancel()
         self._motion = None
@@ -233,6 +252,56 @@ class ArmController:
             if loop.time() >= t_end:
                 return False
             await asyncio.sleep(self.dt)
+
+    def set_station(self, target_ned: np.ndarray | None, yaw: float = 0.0,
+                    tilt_rad: float = 0.0, q_anchor: np.ndarray | None = None) -> None:
+        """The hover set-point (local NED, m) and yaw (rad) the vehicle holds over a stroke, or
+        None. While set and a stroke is followed, the servos are corrected for the measured
+        attitude (``correct_position``: and position) error, so that the brush stays on the
+        point it would have with the vehicle level on its set-point (pose_correction.py);
+        ``q_anchor``: the stroke's first planned q_a (kept for the record)."""
+        if target_ned is None:
+            self._station = None
+            self._dq_corr = np.zeros(2)
+            return
+        qa = self.q_cmd.copy() if q_anchor is None else np.asarray(q_anchor, float).copy()
+        self._station = (np.asarray(target_ned, float).copy(), float(yaw), float(tilt_rad), qa)
+
+    def _pose_corrected(self, q_plan: np.ndarray, in_control: bool) -> np.ndarray:
+        """q_a to command for the planned ``q_plan`` (2,) rad: the pose-corrected IK solution
+        (companion.pose_correction.corrected_qa), low-passed and rate-limited, or q_plan."""
+        from companion.pose_correction import brush_point_ned, corrected_qa
+
+        st = self._station
+        v = self.vehicle
+        if st is None or not self.pose_correction or not in_control:
+            return q_plan
+        pos = v.position()
+        att = v.attitude()
+        yaw_f = getattr(v, "yaw", None)
+        yaw = yaw_f() if callable(yaw_f) else None
+        if pos is None or att is None or yaw is None:
+            return q_plan
+        target_hover, yaw_plan, _tilt, _qa = st
+        p_target = brush_point_ned(self.af, q_plan, target_hover, (0.0, 0.0, yaw_plan))
+        if not self.correct_position:
+            pos = target_hover   # attitude only: undo the arm's rotation with the body's lean
+        pc = corrected_qa(self.af, p_target, pos, (att[0], att[1], yaw), q_plan,
+                          max_shift_m=self.max_correction_m)
+        want = pc.q_a - q_plan if pc.ok else np.zeros(2)
+        if float(np.max(np.abs(want))) > self.max_joint_correction:
+            want = np.zeros(2)   # near the workspace edge: a small shift asks a big swing
+            pc = type(pc)(q_plan, False, pc.shift_m, pc.lateral_m, "joint correction")
+        if pc.ok:
+            self.corr_ok += 1
+        else:
+            self.corr_fallback += 1
+        # first-order filter against estimate noise, then the servos' (loaded) speed limit
+        a = min(1.0, self.dt / max(self.correction_tau_s, 1e-9))
+        step = (want - self._dq_corr) * a
+        lim = self.correction_rate * self.dt
+        self._dq_corr = self._dq_corr + np.clip(step, -lim, lim)
+        return q_plan + self._dq_corr
 
     def set_brush(self, on: bool) -> None:
         self._brush_on = bool(on)
@@ -318,11 +387,13 @@ class ArmController:
             t = np.asarray(st.t, dtype=float)
             q = np.asarray(st.q_a, dtype=float)
             tau_c = min(max(tau, float(t[0])), float(t[-1]))
-            self.q_cmd = np.array([np.interp(tau_c, t, q[:, 0]), np.interp(tau_c, t, q[:, 1])])
+            q_plan = np.array([np.interp(tau_c, t, q[:, 0]), np.interp(tau_c, t, q[:, 1])])
+            self.q_cmd = self._pose_corrected(q_plan, in_control)
             # the plan's d_c(t) is the static law (2)+(4) along these very q_a(t)
             self._plan_dc = float(np.interp(tau_c, t, np.asarray(st.d_c, dtype=float)))
             self._tau = tau_c
             if tau >= float(t[-1]) and not m.fut.done():
+                self.set_station(None)  # the stroke's end: hold the last commanded angles
                 m.fut.set_result(float(t[-1]))
         else:
             # On-During for unfolding and stowing too: the joints move no faster than the

@@ -161,6 +161,11 @@ class AutopilotVehicle:
         a = self.ap.telemetry.attitude
         return None if a is None else (float(a.roll), float(a.pitch), float(a.pitchspeed))
 
+    def yaw(self) -> float | None:
+        """Latest yaw from ATTITUDE (rad, NED, clockwise from north), None before any."""
+        a = self.ap.telemetry.attitude
+        return None if a is None else float(a.yaw)
+
     def battery(self) -> tuple[float, float] | None:
         b = self.ap.telemetry.battery
         if b is None or b.current_a is None:
