@@ -140,9 +140,9 @@ def test_rooftop_every_panel_cleaned_and_summary_keys(rooftop):
         assert (flight / name).stat().st_size > 0, name
 
 
-@pytest.mark.xfail(strict=False, reason="measured 50-90 % per panel: the simulated vehicle "
-                   "holds its hover point to 5-10 cm under the brush's contact forces, about "
-                   "one brush width; see the F2 report")
+@pytest.mark.xfail(strict=True, reason="issue 6 not met yet: measured 89-92 % per panel on "
+                   "rooftop-3 (yaw swings under compressive brush loads move the brush across "
+                   "the stroke; up strokes end short; skimming contact)")
 @pytest.mark.slow
 def test_rooftop_every_panel_at_least_98_percent(rooftop):
     s, _ = rooftop
@@ -209,33 +209,43 @@ def test_compensation_lowers_cog_shift(by_law):
 @pytest.mark.slow
 def test_compensation_lowers_motor_imbalance(by_law):
     """The issue's "clearly lower than off" (at most 0.8x) on the metrics of
-    companion/sim_metrics.py, as measured on this tiny mission (rooftop-3: bench/compensation.py):
-    RMS front-rear rotor differential η free (off 0.137, static 0.020, dynamic 0.009) and while
-    brushing (off 0.089, static with the contact-moment reference (2c) 0.055)."""
+    companion/sim_metrics.py, as measured on this tiny mission (seed 0; rooftop-3:
+    bench/compensation.py): RMS front-rear rotor differential η free (off 0.136, static 0.019,
+    dynamic 0.008) and while brushing (off 0.106, static with the contact-moment reference (2c)
+    0.046, dynamic 0.049, with the arm correcting the measured attitude)."""
     off, st, dy = by_law["off"][1], by_law["static"][1], by_law["dynamic"][1]
     assert off["samples_free"] > 500 and off["samples_brushing"] > 500
-    assert st["motor_imbalance_free_rms"] < 0.5 * off["motor_imbalance_free_rms"]
-    assert dy["motor_imbalance_free_rms"] < 0.5 * off["motor_imbalance_free_rms"]
-    assert st["motor_imbalance_brushing_rms"] < 0.8 * off["motor_imbalance_brushing_rms"]
-    # what is true of the dynamic law (25) in contact: it reads the contact moment's pitch as a
-    # CoG error and over-corrects, the rotors end up holding a nose-down moment (η < 0) where
-    # off holds a nose-up one (measured 0.114 vs 0.089 RMS: not lower than off)
+    for law in (st, dy):
+        assert law["motor_imbalance_free_rms"] < 0.5 * off["motor_imbalance_free_rms"]
+        assert law["motor_imbalance_brushing_rms"] < 0.8 * off["motor_imbalance_brushing_rms"]
+    # the dynamic law (25) reads the contact moment's pitch as a CoG error and slightly
+    # over-corrects: the rotors hold a small nose-down moment (η < 0) where off holds a nose-up one
     assert dy["motor_imbalance_brushing_mean"] < 0 < off["motor_imbalance_brushing_mean"]
 
 
 @pytest.mark.slow
 def test_compensation_and_pitch_error(by_law):
     """Pitch error against the autopilot's own target. Free (at a panel, no contact) the
-    compensation lowers it (measured 0.80x static, 0.71x dynamic: less than the issue's
-    "clearly", so asserted at 0.9x); while brushing it is the same for every law (~0.41 deg):
-    the attitude loop's integrator takes up any steady moment, what is left comes from the
-    contact force's fast changes, which a 13 mm/s counterweight cannot follow."""
+    compensation lowers it (measured 0.81x static, 0.73x dynamic: less than the issue's
+    "clearly", so asserted at 0.9x). While brushing the static law is a little lower than off
+    (0.41 vs 0.46 deg) and the dynamic law higher (0.56 deg): the attitude loop's integrator takes
+    up any steady moment, what is left comes from the contact force's fast changes, which a
+    13 mm/s counterweight cannot follow, and (25) feeds those pitch changes back into the slider."""
     off, st, dy = by_law["off"][1], by_law["static"][1], by_law["dynamic"][1]
     assert st["rms_pitch_err_free_deg"] < 0.9 * off["rms_pitch_err_free_deg"]
     assert dy["rms_pitch_err_free_deg"] < 0.9 * off["rms_pitch_err_free_deg"]
-    for law in (st, dy):
-        assert law["rms_pitch_err_brushing_deg"] == pytest.approx(
-            off["rms_pitch_err_brushing_deg"], rel=0.15)
+    assert st["rms_pitch_err_brushing_deg"] < off["rms_pitch_err_brushing_deg"]
+    assert off["rms_pitch_err_brushing_deg"] < dy["rms_pitch_err_brushing_deg"] < (
+        1.5 * off["rms_pitch_err_brushing_deg"])
+
+
+@pytest.mark.slow
+def test_compensation_cleans_more(by_law):
+    """Without compensation the arm's moment tips the vehicle and the brush loses the panel:
+    measured 65 % cleaned with off against 95 % (static) and 97 % (dynamic)."""
+    off, st, dy = (by_law[k][0]["panels"][0]["cleaned_fraction"]
+                   for k in ("off", "static", "dynamic"))
+    assert st > off + 0.2 and dy > off + 0.2
 
 
 @pytest.mark.slow
