@@ -134,3 +134,24 @@ def test_report_cli_redraws_plots(tmp_path: Path):
         p = tmp_path / name
         assert p.exists() and p.stat().st_size > 10_000
     assert main(["report", str(tmp_path / "nope")]) == 2
+
+
+def test_summary_table_fits_an_80_column_terminal(capsys, monkeypatch):
+    """The per-panel table is readable in a plain terminal: nothing cut to an ellipsis, and a
+    skipped panel's reason printed in full below it."""
+    from companion.cli.fly import print_summary
+
+    monkeypatch.setenv("COLUMNS", "80")
+    row = {"id": "R1", "status": "cleaned", "reason": "", "cleaned_fraction": 0.913,
+           "strokes_done": 10, "strokes_planned": 10, "max_pitch_err_deg": 12.4,
+           "rms_pitch_err_deg": 1.75, "max_cog_shift_pct": 13.06, "mean_cog_shift_pct": 0.78,
+           "duration_s": 1414.0, "energy_j": 147600.0}
+    skipped = {**row, "id": "R2", "status": "skipped", "cleaned_fraction": 0.0,
+               "reason": "position accuracy 2.0 m > 0.05 m"}
+    print_summary({"mission": "rooftop-3", "law": "dynamic", "flavor": "arducopter",
+                   "panels": [row, skipped], "panels_cleaned": 1, "panels_skipped": 1,
+                   "faults": {}})
+    out = capsys.readouterr().out
+    assert "…" not in out
+    assert "R2: position accuracy 2.0 m > 0.05 m" in out
+    assert "1414" in out and "147.6" in out and "91.3" in out

@@ -426,23 +426,31 @@ def _progress_task(plan: Any) -> Any:
 
 def print_summary(summary: dict[str, Any]) -> None:
     """The flight summary as a rich table (per panel) and a few overall lines."""
+    from rich import box
     from rich.console import Console
     from rich.table import Table
 
     con = Console()
+    # two-line headers and no outer edge: the table fits an 80-column terminal
     tab = Table(title=f"panelsweep: {summary.get('mission', '')}  "
-                      f"(law {summary.get('law', '?')}, {summary.get('flavor', '')})")
-    for col in ("panel", "status", "cleaned", "strokes", "max e_θ°", "rms e_θ°", "max CoG %",
-                "mean CoG %", "time s", "energy kJ"):
-        tab.add_column(col, justify="right" if col not in ("panel", "status") else "left")
+                      f"(law {summary.get('law', '?')}, {summary.get('flavor', '')})",
+                box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True)
+    for col in ("panel", "status", "clean\n%", "stroke", "e_θmax\n°", "e_θrms\n°",
+                "CoGmax\n%Lx*", "CoGavg\n%Lx*", "time\ns", "energy\nkJ"):
+        tab.add_column(col, justify="right" if col not in ("panel", "status") else "left",
+                       no_wrap=True)
+    reasons = []
     for p in summary.get("panels", []):
-        status = p["status"] + (f" ({p['reason']})" if p.get("reason") else "")
-        tab.add_row(p["id"], status, f"{p['cleaned_fraction'] * 100:.1f}%",
+        if p.get("reason"):
+            reasons.append(f"{p['id']}: {p['reason']}")
+        tab.add_row(p["id"], p["status"], f"{p['cleaned_fraction'] * 100:.1f}",
                     f"{p.get('strokes_done', 0)}/{p.get('strokes_planned', 0)}",
                     f"{p['max_pitch_err_deg']:.2f}", f"{p['rms_pitch_err_deg']:.2f}",
                     f"{p['max_cog_shift_pct']:.2f}", f"{p['mean_cog_shift_pct']:.2f}",
                     f"{p['duration_s']:.0f}", f"{p['energy_j'] / 1000:.1f}")
     con.print(tab)
+    for line in reasons:
+        con.print(line)
     faults = summary.get("faults") or {}
     con.print(f"panels cleaned {summary.get('panels_cleaned', 0)}, skipped "
               f"{summary.get('panels_skipped', 0)}"
