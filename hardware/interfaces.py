@@ -41,6 +41,7 @@ __all__ = [
     "Imu",
     "ImuSample",
     "JointServo",
+    "RateLimitedCommand",
     "Slider",
     "SliderStatus",
     "checked_command",
@@ -280,3 +281,37 @@ def stall_fault(name: str, duty: float, since_count_s: float,
         return None
     return DeviceFault(name, "stall", f"no encoder count for {since_count_s * 1000:.0f} ms at "
                                       f"duty {duty:+.2f} (jammed belt, dead motor or encoder)")
+
+
+class RateLimitedCommand:
+    """The set-point bookkeeping every :class:`JointServo` backend shares (pi and sim): the
+    rate limit (rad/s), the angle last commanded and when. Subclasses set ``name``, call
+    :meth:`_init_command` and pass each clamped target through :meth:`_next_command`."""
+
+    name: str
+
+    def _init_command(self, speed_rad_s: float) -> None:
+        self._speed = float(speed_rad_s)
+        self._cmd: float | None = None
+        self._t_cmd = 0.0
+
+    def _next_command(self, target: float, now: float) -> float:
+        """The angle to command at ``now`` (s) towards ``target`` (rad): the target itself for
+        the first set-point, else one :func:`rate_limit_step`. Does not record it."""
+        if self._cmd is None:
+            return float(target)
+        return float(rate_limit_step(self._cmd, target, self._speed, now - self._t_cmd))
+
+    def _record_command(self, q: float, now: float) -> None:
+        self._cmd, self._t_cmd = q, now
+
+    def set_speed_limit(self, rad_s: float) -> None:
+        """Limit how fast the commanded angle moves towards a new set-point (rad/s, > 0)."""
+        r = float(rad_s)
+        if not (math.isfinite(r) and r > 0):
+            raise HardwareError(f"{self.name}: speed limit {rad_s!r} rad/s must be > 0")
+        self._speed = r
+
+    def commanded_angle(self) -> float:
+        """The link angle (rad) currently commanded; before the first set-point, NaN."""
+        return math.nan if self._cmd is None else self._cmd

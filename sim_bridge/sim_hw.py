@@ -42,9 +42,9 @@ from hardware.interfaces import (
     HardwareSet,
     HomingError,
     ImuSample,
+    RateLimitedCommand,
     SliderStatus,
     checked_command,
-    rate_limit_step,
     stall_fault,
     stall_timer_restarts,
 )
@@ -74,7 +74,7 @@ def _loop_or_monotonic() -> float:
         return time.monotonic()
 
 
-class SimJointServo:
+class SimJointServo(RateLimitedCommand):
     """A joint servo of the simulated machine (``hardware.interfaces.JointServo``)."""
 
     def __init__(self, name: str, plant: ServoPlant, clock: Callable[[], float],
@@ -83,9 +83,7 @@ class SimJointServo:
         self.plant = plant
         self._clock = clock
         self._sync = sync
-        self._speed = float(speed_rad_s)
-        self._cmd: float | None = None
-        self._t_cmd = 0.0
+        self._init_command(speed_rad_s)
         self._closed = False
 
     def set_angle(self, q_rad: float) -> float:
@@ -94,24 +92,10 @@ class SimJointServo:
                                  self.plant.q_lo, self.plant.q_hi, "angle")
         self._sync()
         now = self._clock()
-        if self._cmd is None:
-            new = target
-        else:
-            new = rate_limit_step(self._cmd, target, self._speed, now - self._t_cmd)
-        self._cmd, self._t_cmd = new, now
+        new = self._next_command(target, now)
+        self._record_command(new, now)
         self.plant.command(new)
         return new
-
-    def set_speed_limit(self, rad_s: float) -> None:
-        """Limit how fast the commanded angle moves towards a new set-point (rad/s, > 0)."""
-        r = float(rad_s)
-        if not (math.isfinite(r) and r > 0):
-            raise HardwareError(f"{self.name}: speed limit {rad_s!r} rad/s must be > 0")
-        self._speed = r
-
-    def commanded_angle(self) -> float:
-        """The link angle (rad) currently commanded; before the first set-point, NaN."""
-        return math.nan if self._cmd is None else self._cmd
 
     def close(self) -> None:
         """Stop accepting set-points; the servo holds its last angle."""

@@ -19,7 +19,6 @@ generating on its own, pigpiod keeps its hardware PWM after the client disconnec
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 
@@ -30,6 +29,7 @@ from hardware.interfaces import (  # the step rule is shared with the sim backen
     MAX_STEP_DT_S,
     DeviceFault,
     HardwareError,
+    RateLimitedCommand,
     checked_command,
     rate_limit_step,
 )
@@ -51,7 +51,7 @@ __all__ = [
     "rate_limit_step",
 ]
 
-class RateLimitedServo:
+class RateLimitedServo(RateLimitedCommand):
     """Clamping, rate limiting and calibration common to both servo backends.
 
     ``index`` 0 is joint 1 (q_1), 1 is joint 2 (q_2). Subclasses write the pulse in
@@ -68,10 +68,8 @@ class RateLimitedServo:
         self._pmax = cal.pulse_max_us if cal.pulse_max_us is not None else af.servo.pulse_max_us
         self._direction = cal.direction
         self._offset = cal.offset_rad
-        self._speed = float(speed_rad_s)
+        self._init_command(speed_rad_s)
         self._clock = clock
-        self._cmd: float | None = None
-        self._t_cmd = 0.0
         self._pulse_us: float | None = None
         self._closed = False
 
@@ -81,29 +79,16 @@ class RateLimitedServo:
         target = checked_command(self.name, "set_angle", self._closed, q_rad, "set-point",
                                  self._q_lo, self._q_hi, "angle")
         now = self._clock()
-        if self._cmd is None:
-            new = target
-        else:
-            new = float(rate_limit_step(self._cmd, target, self._speed, now - self._t_cmd))
+        new = self._next_command(target, now)
         us = float(link_to_pulse_us(new, self._q_r, self._pmin, self._pmax, self._direction,
                                     self._offset))
         try:
             self._write_pulse_us(us)
         except OSError as exc:
             raise DeviceFault(self.name, "servo output write failed", str(exc)) from exc
-        self._cmd, self._t_cmd, self._pulse_us = new, now, us
+        self._record_command(new, now)
+        self._pulse_us = us
         return new
-
-    def set_speed_limit(self, rad_s: float) -> None:
-        """Limit how fast the commanded angle moves towards a new set-point (rad/s, > 0)."""
-        r = float(rad_s)
-        if not (math.isfinite(r) and r > 0):
-            raise HardwareError(f"{self.name}: speed limit {rad_s!r} rad/s must be > 0")
-        self._speed = r
-
-    def commanded_angle(self) -> float:
-        """The link angle (rad) currently commanded; before the first set-point, NaN."""
-        return math.nan if self._cmd is None else self._cmd
 
     def close(self) -> None:
         """Stop accepting set-points; the pulse keeps running so the servo holds."""
