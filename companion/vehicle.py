@@ -357,6 +357,20 @@ class Readiness:
 # --------------------------------------------------------------------------------------------
 # the facade
 # --------------------------------------------------------------------------------------------
+
+# telemetry messages kept as they come: message type -> Telemetry field (SI record)
+_RECORD_FIELD = {
+    "ATTITUDE": "attitude",
+    "LOCAL_POSITION_NED": "local_position",
+    "GLOBAL_POSITION_INT": "global_position",
+    "HOME_POSITION": "home",
+    "GPS_GLOBAL_ORIGIN": "origin",
+    "BATTERY_STATUS": "battery",
+    "GPS_RAW_INT": "gps",
+    "EKF_STATUS_REPORT": "ekf",
+}
+
+
 class Autopilot:
     """Facade over a :class:`MavLink` to ArduCopter or PX4.
 
@@ -507,32 +521,16 @@ class Autopilot:
             self._on_heartbeat(m)
         elif mtype == "STATUSTEXT":
             self._on_statustext(m, t)
-        else:
-            rec = mavlink_to_si(m, t)
-            if mtype == "ATTITUDE":
-                tm.attitude = rec
-            elif mtype == "LOCAL_POSITION_NED":
-                tm.local_position = rec
-            elif mtype == "GLOBAL_POSITION_INT":
-                tm.global_position = rec
-            elif mtype == "HOME_POSITION":
-                tm.home = rec
-            elif mtype == "GPS_GLOBAL_ORIGIN":
-                tm.origin = rec
-            elif mtype == "BATTERY_STATUS":
-                tm.battery = rec
-            elif mtype == "SYS_STATUS":
-                tm.sensors_health = int(m.onboard_control_sensors_health)
-                if tm.battery is None or tm.battery.source != "BATTERY_STATUS":
-                    tm.battery = rec
-            elif mtype == "GPS_RAW_INT":
-                tm.gps = rec
-            elif mtype == "EKF_STATUS_REPORT":
-                tm.ekf = rec
-            elif mtype == "EXTENDED_SYS_STATE":
-                tm.landed_state = int(m.landed_state)
-            elif mtype == "SERVO_OUTPUT_RAW":
-                tm.servo_pwm_us, tm.servo_t = rec, t
+        elif mtype in _RECORD_FIELD:
+            setattr(tm, _RECORD_FIELD[mtype], mavlink_to_si(m, t))
+        elif mtype == "SYS_STATUS":
+            tm.sensors_health = int(m.onboard_control_sensors_health)
+            if tm.battery is None or tm.battery.source != "BATTERY_STATUS":
+                tm.battery = mavlink_to_si(m, t)
+        elif mtype == "EXTENDED_SYS_STATE":
+            tm.landed_state = int(m.landed_state)
+        elif mtype == "SERVO_OUTPUT_RAW":
+            tm.servo_pwm_us, tm.servo_t = mavlink_to_si(m, t), t
 
     def _on_heartbeat(self, m: Any) -> None:
         if m.get_srcComponent() != self.link.target_component:
