@@ -302,6 +302,8 @@ class SimAutopilot:
         self._batt_low_since: float | None = None
         self._consumed_mah = 0.0
         self._link_down = False
+        self._booting_until = -math.inf   # reboot: silent until then (s, loop time)
+        self._ekf_ready_at = -math.inf    # reboot: the EKF has no position before then
         self._tasks: list[asyncio.Task[Any]] = []
         self._bg: set[asyncio.Task[Any]] = set()
         self._interval_changed = asyncio.Event()
@@ -439,6 +441,8 @@ class SimAutopilot:
         return bool(self._truth().landed)
 
     def _ekf_ok(self) -> bool:
+        if self._now < self._ekf_ready_at:
+            return False   # rebooted: the EKF is initialising again
         try:
             ok = bool(self.world.sensors.ekf_position_ok())
         except Exception:
@@ -619,10 +623,11 @@ class SimAutopilot:
         ``link_down(t)`` drops all traffic both ways, ``take_mode_change()`` is the pilot's
         RC mode switch."""
         faults = getattr(self.world, "faults", None)
+        booting = self._now < self._booting_until   # a rebooting autopilot is silent
         if faults is None:
-            self._link_down = False
+            self._link_down = booting
             return
-        down = bool(faults.link_down())   # on the world's own clock
+        down = bool(faults.link_down()) or booting   # on the world's own clock
         if down != self._link_down:
             self._link_down = down
             log.info("link %s", "lost" if down else "restored")
@@ -1168,6 +1173,7 @@ class SimAutopilot:
             M.MAV_CMD_DO_SET_HOME: self._cmd_set_home,
             M.MAV_CMD_DO_FLIGHTTERMINATION: self._cmd_terminate,
             M.MAV_CMD_MISSION_START: self._cmd_mission_start,
+            M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self._cmd_reboot,
         }
 
     def _cmd_arm(self, ch: Channel, c: _Cmd) -> int:
@@ -1472,6 +1478,108 @@ class SimAutopilot:
     def _cmd_mission_start(self, ch: Channel, c: _Cmd) -> int:
         # no mission is stored: refuse as the firmware does with an empty mission
         return M.MAV_RESULT_FAILED if not self.px4 else M.MAV_RESULT_DENIED
+
+    # ---------- reboot and battery swap
+    REBOOT_S = 4.0
+    """Silence from a reboot to the first HEARTBEAT of the new boot (s): a Pixhawk-class board
+    takes a few seconds; longer than a companion's usual 3 s link timeout, so the client sees
+    the link drop and come back."""
+
+    @property
+    def rebooting(self) -> bool:
+        """True while the autopilot is rebooting (silent on every link)."""
+        return self._now < self._booting_until
+
+    def _reboot_refusal(self) -> str | None:
+        if self.armed:
+            return "armed"
+        if not self.landed:
+            return "in the air"
+        return None
+
+    def reboot(self) -> None:
+        """Reboot the autopilot (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN param1 = 1, or a power
+        cycle): only disarmed on the ground, else RuntimeError naming why.
+
+        What lives in RAM starts over, as on ArduCopter / PX4: silent on every link for
+        :attr:`REBOOT_S`; the boot clock from zero; the boot mode, disarmed; every latched
+        failsafe cleared and the consumed charge back to 0 mAh; the EKF initialising again (no
+        position, so no origin or home and no position modes, for ``world.sensors.ekf_delay_s``
+        after the boot; home is set again where the EKF first has a position); every link's
+        message intervals forgotten (back to the SRn_* stream rates: a client must ask for its
+        telemetry again) and its sequence numbers from 0; set-point, speed and GCS-heartbeat
+        state gone. Parameters are kept (they live in EEPROM). The local frame stays about
+        ``world.origin`` (a real EKF takes its new origin at its first position after boot).
+        """
+        why = self._reboot_refusal()
+        if why is not None:
+            raise RuntimeError(f"reboot refused: the vehicle is {why}")
+        try:
+            now = asyncio.get_running_loop().time()
+        except RuntimeError:   # called outside the loop (synchronous tests)
+            now = self._now
+        self._now = now
+        self._booting_until = now + self.REBOOT_S
+        ekf_delay = float(getattr(getattr(self.world, "sensors", None), "ekf_delay_s", 3.0))
+        self._ekf_ready_at = self._booting_until + ekf_delay
+        self._t0 = now
+        self._link_down = True
+        self.mode = "HOLD" if self.px4 else "STABILIZE"
+        self._auto_armed = False
+        self._home_ned = None
+        self._origin_set = False
+        self._nav = {"kind": "hold"}
+        self._applied_target = "unset"
+        self.world.vehicle.set_target(None)
+        self._landed_since = None
+        self._was_airborne = False
+        self._last_guided_cmd_t = 0.0
+        self._speed_xy = None
+        self._speed_z = {}
+        self._last_setpoint_t = -1e9
+        self._offboard_target = None
+        self._gcs_last_hb = None
+        self.failsafe.clear()
+        self._batt_low_since = None
+        self._consumed_mah = 0.0
+        for ch in self.channels:
+            ch.intervals.clear()
+            ch.disabled.clear()
+            ch.group_rates.clear()
+            ch.next_due.clear()
+            ch.mav.seq = 0
+            ch.reset_parser()
+            if not self.px4:
+                for g, suffix in _STREAM_PARAM.items():
+                    hz = self.params.get(f"SR{ch.index % 3}_{suffix}", 0.0) or 0.0
+                    if hz > 0:
+                        ch.group_rates[g] = hz
+        self._interval_changed.set()
+        log.info("rebooting: silent for %.1f s, EKF position from t=%.1f", self.REBOOT_S,
+                 self._ekf_ready_at)
+
+    def swap_battery(self, soc: float = 1.0) -> None:
+        """A battery change between sorties: disarmed on the ground only (RuntimeError
+        otherwise, nothing changed); the pack full again (``world.swap_battery``) and the
+        autopilot, which the pack powers, rebooted (:meth:`reboot`: the latched battery
+        failsafe and the consumed charge cleared, the EKF and the links starting over)."""
+        why = self._reboot_refusal()
+        if why is not None:
+            raise RuntimeError(f"battery swap refused: the vehicle is {why}")
+        self.world.swap_battery(soc)
+        self.reboot()
+
+    def _cmd_reboot(self, ch: Channel, c: _Cmd) -> Any:
+        # GCS_MAVLINK::handle_preflight_reboot: param1 1 = reboot (3 = into the bootloader,
+        # not simulated); refused while armed (ArduPilot FAILED, PX4 DENIED); the ACK goes out
+        # before the reboot
+        if not _finite(c.p[0]) or c.p[0] != 1.0:
+            return M.MAV_RESULT_UNSUPPORTED
+        why = self._reboot_refusal()
+        if why is not None:
+            self.statustext(M.MAV_SEVERITY_WARNING, f"Reboot refused: {why}")
+            return M.MAV_RESULT_DENIED if self.px4 else M.MAV_RESULT_FAILED
+        return M.MAV_RESULT_ACCEPTED, self.reboot
 
     # ------------------------------------------------------------------ set-points
     def _on_sp_local(self, ch: Channel, m: Any) -> None:

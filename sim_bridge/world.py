@@ -195,6 +195,21 @@ class World:
             self.arm.add_panel(p)
         return p
 
+    def swap_battery(self, soc: float = 1.0) -> None:
+        """The operator fits a fresh pack (state of charge ``soc``, 0..1): only on the ground
+        with the motors stopped. Raises RuntimeError otherwise (nobody changes a pack in the
+        air or with the props spinning). The energy drawn so far (``vehicle.battery.energy_j``)
+        is kept: it is the flight's, not the pack's. The autopilot powered by the pack reboots
+        with it: :meth:`sim_bridge.autopilot.SimAutopilot.swap_battery` does both."""
+        if not 0.0 < soc <= 1.0:
+            raise ValueError(f"swap_battery soc must be in (0, 1], got {soc!r}")
+        st = self.vehicle.state
+        if st.armed:
+            raise RuntimeError("battery swap refused: the vehicle is armed (disarm first)")
+        if not st.landed:
+            raise RuntimeError("battery swap refused: the vehicle is in the air")
+        self.vehicle.battery.set_soc(soc)
+
     def on_step(self, hook: Callable[[World], None]) -> None:
         """Call ``hook(world)`` after every physics step (keep it cheap)."""
         self._hooks.append(hook)
