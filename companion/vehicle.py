@@ -62,6 +62,7 @@ __all__ = [
     "PX4_MODES",
     "ArmingError",
     "Attitude",
+    "AttitudeTarget",
     "Autopilot",
     "Battery",
     "EkfStatus",
@@ -84,6 +85,7 @@ __all__ = [
     "decode_mode",
     "encode_mode",
     "mavlink_to_si",
+    "quaternion_to_euler",
 ]
 
 log = logging.getLogger(__name__)
@@ -140,12 +142,21 @@ DEFAULT_RATES_HZ: dict[str, float] = {
     "HOME_POSITION": 0.5,
     "EKF_STATUS_REPORT": 2.0,  # ArduPilot only (asked of ArduCopter only)
     "SERVO_OUTPUT_RAW": 10.0,  # motor outputs: the rotor imbalance the CoG law removes
+    # the attitude controller's target, at the ATTITUDE rate so that pitch minus target pitch
+    # pairs samples at most one period apart. ArduCopter: NAV_CONTROLLER_OUTPUT (nav_roll,
+    # nav_pitch = AC_AttitudeControl's target, every Copter version); PX4: ATTITUDE_TARGET
+    # (vehicle_attitude_setpoint; PX4 sends NAV_CONTROLLER_OUTPUT for fixed-wing only)
+    "NAV_CONTROLLER_OUTPUT": 50.0,  # ArduPilot only
+    "ATTITUDE_TARGET": 50.0,  # PX4 only
 }
-_ARDUPILOT_ONLY = frozenset({"EKF_STATUS_REPORT"})
+_ARDUPILOT_ONLY = frozenset({"EKF_STATUS_REPORT", "NAV_CONTROLLER_OUTPUT"})
+_PX4_ONLY = frozenset({"ATTITUDE_TARGET"})
 _TELEMETRY_TYPES = ("HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT",
                     "HOME_POSITION", "GPS_GLOBAL_ORIGIN", "SYS_STATUS", "BATTERY_STATUS",
                     "GPS_RAW_INT", "EKF_STATUS_REPORT", "EXTENDED_SYS_STATE", "STATUSTEXT",
-                    "SERVO_OUTPUT_RAW")
+                    "SERVO_OUTPUT_RAW", "NAV_CONTROLLER_OUTPUT", "ATTITUDE_TARGET")
+# ATTITUDE_TARGET.type_mask bit 7: the quaternion is not valid (rate/thrust-only target)
+_ATT_TARGET_ATTITUDE_IGNORE = 128
 
 
 # --------------------------------------------------------------------------------------------
@@ -207,6 +218,19 @@ class Attitude:
     rollspeed: float
     pitchspeed: float
     yawspeed: float
+
+
+@dataclass(frozen=True)
+class AttitudeTarget:
+    """The autopilot's attitude-controller target: body FRD in NED, ZYX Euler (rad); ``t`` loop
+    time (s) of reception; ``source``: NAV_CONTROLLER_OUTPUT (ArduCopter, deg on the wire) or
+    ATTITUDE_TARGET (quaternion)."""
+
+    t: float
+    roll: float
+    pitch: float
+    yaw: float
+    source: str
 
 
 @dataclass(frozen=True)
@@ -316,6 +340,7 @@ class Telemetry:
     """Latest value of each telemetry record (None until first received)."""
 
     attitude: Attitude | None = None
+    attitude_target: AttitudeTarget | None = None
     local_position: LocalPosition | None = None
     global_position: GlobalPosition | None = None
     home: Home | None = None
@@ -368,6 +393,7 @@ _RECORD_FIELD = {
     "BATTERY_STATUS": "battery",
     "GPS_RAW_INT": "gps",
     "EKF_STATUS_REPORT": "ekf",
+    "NAV_CONTROLLER_OUTPUT": "attitude_target",
 }
 
 
@@ -410,6 +436,7 @@ class Autopilot:
         self._requested: set[str] = set()
         self._target: tuple[np.ndarray, float, np.ndarray | None] | None = None
         self._stream_always = False
+        self._keep_available = False
         self.setpoints_sent = 0
         self._tasks: list[asyncio.Task[Any]] = []
         self._sub: Subscription | None = None
@@ -471,7 +498,8 @@ class Autopilot:
         """
         self.interval_rounds += 1
         for name, hz in self.rates_hz.items():
-            if hz <= 0 or (name in _ARDUPILOT_ONLY and self.flavor is not Flavor.ARDUCOPTER):
+            if hz <= 0 or (name in _ARDUPILOT_ONLY and self.flavor is not Flavor.ARDUCOPTER) \
+                    or (name in _PX4_ONLY and self.flavor is not Flavor.PX4):
                 continue
             interval_us = round(1e6 / hz)
             try:
@@ -531,6 +559,9 @@ class Autopilot:
             tm.landed_state = int(m.landed_state)
         elif mtype == "SERVO_OUTPUT_RAW":
             tm.servo_pwm_us, tm.servo_t = mavlink_to_si(m, t), t
+        elif mtype == "ATTITUDE_TARGET":
+            if not int(m.type_mask) & _ATT_TARGET_ATTITUDE_IGNORE:
+                tm.attitude_target = mavlink_to_si(m, t)
 
     def _on_heartbeat(self, m: Any) -> None:
         if m.get_srcComponent() != self.link.target_component:
@@ -623,6 +654,23 @@ class Autopilot:
             raise VehicleError("no LOCAL_POSITION_NED received yet")
         return lp.pos_ned.copy()
 
+    def attitude_target(self, max_age_s: float | None = None
+                        ) -> tuple[float, float, float] | None:
+        """The autopilot's latest attitude target (roll rad, pitch rad, reception loop time s),
+        ZYX Euler of body FRD in NED, or None if none arrived within ``max_age_s`` (default:
+        three periods of the requested rate, at least 0.2 s): a stale target is no reference
+        for a pitch error."""
+        at = self.telemetry.attitude_target
+        if at is None:
+            return None
+        if max_age_s is None:
+            name = "ATTITUDE_TARGET" if self.flavor is Flavor.PX4 else "NAV_CONTROLLER_OUTPUT"
+            hz = self.rates_hz.get(name, 0.0)
+            max_age_s = max(0.2, 3.0 / hz) if hz > 0 else 1.0
+        if asyncio.get_running_loop().time() - at.t > max_age_s:
+            return None
+        return at.roll, at.pitch, at.t
+
     def yaw(self) -> float:
         """Latest yaw (rad, from north, clockwise)."""
         att = self.telemetry.attitude
@@ -708,7 +756,9 @@ class Autopilot:
         without a live stream). ArduCopter: switch to GUIDED.
         """
         flavor = self._flavor()
-        if self._target is None:
+        if self._target is None or not self.in_control:
+            # from the pilot's (or AUTO's) hands: hold where the vehicle is now, never fly back
+            # to a set-point left over from before a takeover
             self._hold_target()
         if flavor is Flavor.PX4 and not self.in_control:
             self._stream_always = True
@@ -719,6 +769,15 @@ class Autopilot:
                 self._stream_always = False
         else:
             await self.set_mode(self.control_mode, timeout=timeout)
+
+    def keep_control_available(self, on: bool) -> None:
+        """While ``on`` and the pilot (not the companion) flies, keep the companion's control
+        mode available to the pilot's mode switch: PX4 refuses OFFBOARD unless a set-point
+        stream above 2 Hz is already running, so the set-point task streams a hold set-point
+        that follows the vehicle's current position and yaw (switching back holds where the
+        pilot left the vehicle). PX4 ignores set-points in every other mode, so this does not
+        fight the pilot. ArduCopter's GUIDED needs no stream: nothing is sent there."""
+        self._keep_available = bool(on)
 
     # ---- arming ------------------------------------------------------------------------
     async def arm(self, timeout: float = 30.0, confirm_s: float = 3.0,
@@ -967,6 +1026,10 @@ class Autopilot:
             # stream only while we fly (or prime OFFBOARD): never fight the pilot's mode
             if self._target is not None and (self.in_control or self._stream_always):
                 self._send_setpoint()
+            elif (self._keep_available and self.flavor is Flavor.PX4 and self.armed
+                  and self.telemetry.local_position is not None
+                  and self.telemetry.attitude is not None):
+                self._hold_target()  # follows the pilot: sent now, so OFFBOARD stays possible
             next_t += period
             await asyncio.sleep(max(0.0, next_t - loop.time()))
 
@@ -1062,7 +1125,9 @@ def mavlink_to_si(m: Any, t: float) -> Any:
     :class:`GlobalPosition`; HOME_POSITION (degE7, mm, local m) -> :class:`Home`;
     GPS_GLOBAL_ORIGIN -> :class:`Origin`; BATTERY_STATUS / SYS_STATUS (mV, cA, %) ->
     :class:`Battery`; GPS_RAW_INT (eph cm) -> :class:`GpsInfo`; EKF_STATUS_REPORT ->
-    :class:`EkfStatus`. ``t``: loop time (s) of reception.
+    :class:`EkfStatus`; NAV_CONTROLLER_OUTPUT (nav_roll, nav_pitch, nav_bearing deg) and
+    ATTITUDE_TARGET (quaternion) -> :class:`AttitudeTarget`. ``t``: loop time (s) of
+    reception.
     """
     mt = m.get_type()
     if mt == "ATTITUDE":
@@ -1099,11 +1164,30 @@ def mavlink_to_si(m: Any, t: float) -> Any:
         flags = int(m.flags)
         return EkfStatus(t, flags, bool(flags & mavlink2.EKF_POS_HORIZ_ABS),
                          bool(flags & mavlink2.EKF_CONST_POS_MODE))
+    if mt == "NAV_CONTROLLER_OUTPUT":
+        return AttitudeTarget(t, math.radians(m.nav_roll), math.radians(m.nav_pitch),
+                              math.radians(m.nav_bearing), "NAV_CONTROLLER_OUTPUT")
+    if mt == "ATTITUDE_TARGET":
+        r, p, y = quaternion_to_euler(*(float(v) for v in m.q))
+        return AttitudeTarget(t, r, p, y, "ATTITUDE_TARGET")
     if mt == "SERVO_OUTPUT_RAW":
         return np.array([getattr(m, f"servo{i}_raw", 0) or 0 for i in range(1, 17)], float)
     if mt == "EXTENDED_SYS_STATE":
         return int(m.landed_state)
     raise ValueError(f"no SI conversion for {mt}")
+
+
+def quaternion_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Unit quaternion (w, x, y, z; MAVLink's order, body FRD to NED) -> ZYX Euler (roll,
+    pitch, yaw; rad). Not normalised on input: divided by its norm here."""
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not n > 0 or not math.isfinite(n):
+        raise ValueError(f"not a rotation quaternion: {(w, x, y, z)!r}")
+    w, x, y, z = w / n, x / n, y / n, z / n
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(min(max(2 * (w * y - z * x), -1.0), 1.0))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
 
 
 _MSG_IDS: dict[str, int] = {cls.msgname: mid for mid, cls in mavlink2.mavlink_map.items()}

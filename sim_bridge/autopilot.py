@@ -56,6 +56,7 @@ __all__ = [
     "Channel",
     "LinkStats",
     "SimAutopilot",
+    "euler_to_quaternion",
     "px4_custom_mode",
 ]
 
@@ -112,7 +113,9 @@ _MAGIC_FORCE_DISARM = 21196.0
 
 # legacy REQUEST_DATA_STREAM groups (ArduPilot's STREAM_* tables, the messages we can build)
 _STREAM_GROUPS: dict[int, tuple[int, ...]] = {
-    M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT),
+    # NAV_CONTROLLER_OUTPUT rides in EXTENDED_STATUS on ArduPilot (STREAM_EXTENDED_STATUS_msgs)
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT,
+                                        M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                  M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
@@ -277,7 +280,14 @@ class SimAutopilot:
             M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._msg_servo_output_raw,
             M.MAVLINK_MSG_ID_VFR_HUD: self._msg_vfr_hud,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._msg_autopilot_version,
+            # the attitude controller's target: both firmwares send ATTITUDE_TARGET on request;
+            # ArduCopter also NAV_CONTROLLER_OUTPUT (nav_roll/nav_pitch = the same target),
+            # PX4 only for fixed-wing (position_controller_status), so not for this hexacopter
+            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self._msg_attitude_target,
         }
+        if not self.px4:
+            self._builders[M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT] = \
+                self._msg_nav_controller_output
         # vehicle-side state
         boot_mode = "HOLD" if self.px4 else "STABILIZE"
         self.mode = boot_mode
@@ -1891,6 +1901,49 @@ class SimAutopilot:
         return M.MAVLink_attitude_message(self._boot_ms(), r, p, y, float(w[0]), float(w[1]),
                                           float(w[2]))
 
+    def _att_target(self) -> tuple[float, float, float] | None:
+        """The vehicle's attitude-controller target (roll, pitch, yaw; rad, ZYX Euler, NED),
+        None for a plant that does not expose one."""
+        tgt = getattr(self.world.vehicle, "att_target", None)
+        if tgt is None:
+            return None
+        r, p, y = (float(v) for v in tgt)
+        return r, p, y
+
+    def _msg_attitude_target(self) -> Any:
+        # ArduCopter / PX4 send the attitude controller's target quaternion; this plant keeps no
+        # target body rates, so their ignore bits are set rather than sending zeros as data
+        tgt = self._att_target()
+        if tgt is None:
+            return None
+        q = euler_to_quaternion(*tgt)
+        thrust = float(np.mean(self._truth().motors)) if self.armed else 0.0
+        mask = (M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                | M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
+        return M.MAVLink_attitude_target_message(self._boot_ms(), mask, list(q), 0.0, 0.0, 0.0,
+                                                 min(max(thrust, 0.0), 1.0))
+
+    def _msg_nav_controller_output(self) -> Any:
+        # GCS_MAVLINK_Copter::send_nav_controller_output: nav_roll / nav_pitch / nav_bearing =
+        # attitude_control->get_att_target_euler_cd() in deg; bearing and distance to the
+        # position target, altitude error = target minus current height (m)
+        tgt = self._att_target()
+        if tgt is None:
+            return None
+        r, p, y = (math.degrees(v) for v in tgt)
+        est = self._est()
+        target = self._applied_target
+        pos = getattr(target, "pos_ned", None) if target != "unset" else None
+        wp_bearing, wp_dist, alt_err = 0, 0, 0.0
+        if pos is not None and np.all(np.isfinite(np.asarray(pos, float))):
+            d = np.asarray(pos, float) - est.pos_ned
+            wp_dist = _u16(math.hypot(d[0], d[1]))
+            wp_bearing = round(math.degrees(math.atan2(d[1], d[0]))) % 360
+            alt_err = -float(d[2])
+        return M.MAVLink_nav_controller_output_message(
+            r, p, round(y) % 360, wp_bearing, wp_dist, alt_err, 0.0, 0.0)
+
     def _msg_global_position_int(self) -> Any:
         est = self._est()
         if self._origin_set:
@@ -2006,6 +2059,17 @@ class SimAutopilot:
         return M.MAVLink_autopilot_version_message(
             caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x1209, 0x5741,
             0x5053_494D_0000_0000 | self.sysid)
+
+
+def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float,
+                                                                         float]:
+    """ZYX Euler angles (rad, body FRD in NED) -> unit quaternion (w, x, y, z), MAVLink's
+    order for ATTITUDE_TARGET.q."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
 def _rotate(v: np.ndarray, yaw: float) -> np.ndarray:
