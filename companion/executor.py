@@ -588,16 +588,18 @@ class MissionExecutor:
         if r.action is Action.STOW_WAIT:
             self._phase(Phase.PAUSED, r.statustext(), r.severity)
             self._ctx(Phase.PAUSED, False)
-            await self.arm.stow(self.cfg.arm_timeout_s)
-            self.resume_event.clear()
-            while True:
-                await self._wait_control(airborne=True)
-                if self.cfg.auto_resume or self.resume_event.is_set():
-                    break
-                landed = getattr(self.v, "landed", None)
-                if landed is not None and landed():
-                    raise _EndMission("none", "landed by the pilot")
-                await asyncio.sleep(self.cfg.poll_s)
+            # PX4 accepts the pilot's switch back to OFFBOARD only with a set-point stream
+            # already running: keep one (a hold where the pilot flies the vehicle) while paused
+            available = getattr(self.v, "keep_control_available", None)
+            if available is not None:
+                available(True)
+            try:
+                await self.arm.stow(self.cfg.arm_timeout_s)
+                self.resume_event.clear()
+                await self._wait_resume()
+            finally:
+                if available is not None:
+                    available(False)
             self._notify("PS control back, resuming", Severity.NOTICE)
             self._drain()
             return False
@@ -621,6 +623,19 @@ class MissionExecutor:
                 raise PanelAborted(r.message.split(":")[0], status="skipped", retry=False)
             return False
         return False
+
+    async def _wait_resume(self) -> None:
+        """Paused: return once the vehicle is under companion control again (the pilot's mode
+        switch gives it back) and the resume is allowed (``auto_resume`` or the operator's
+        resume). A vehicle the pilot landed ends the mission."""
+        landed = getattr(self.v, "landed", None)
+        while True:
+            if self.v.link_ok and self.v.in_control:
+                if self.cfg.auto_resume or self.resume_event.is_set():
+                    return
+            if self.v.link_ok and landed is not None and landed():
+                raise _EndMission("none", "landed by the pilot")
+            await asyncio.sleep(self.cfg.poll_s)
 
     def _drain(self) -> None:
         """Drop reactions that queued up while paused (they describe the pause itself)."""

@@ -228,12 +228,6 @@ class AutopilotVehicle:
         if not self.ap.in_control:
             await self.ap.take_control()
 
-    async def take_control(self, timeout: float = 5.0) -> None:
-        """Back into GUIDED / OFFBOARD holding the current position (PX4: the hold set-point
-        streams before OFFBOARD is asked for), confirmed from the HEARTBEAT; raises the
-        facade's ModeChangeError when refused."""
-        await self.ap.take_control(timeout=timeout)
-
     def keep_control_available(self, on: bool) -> None:
         """While paused: keep the pilot's switch back to OFFBOARD possible (PX4 hold stream)."""
         self.ap.keep_control_available(on)
