@@ -38,6 +38,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from companion.journal import Journal, StrokeKey, route_panels
+from companion.pose_correction import cross_track_error, panel_inward_normal
 from companion.supervisor import Action, Fault, Reaction, Severity
 
 __all__ = [
@@ -122,10 +123,15 @@ class ExecutorConfig:
     max_position_accuracy_m: float = 0.10
     poll_s: float = 0.1
     reposition_lift_m: float = 0.04       # lift the brush off the panel between strokes
-    # per panel id: how far below the planned hover point to fly while brushing (m, down), so
-    # the bristles press with the airframe's nominal contact force (the plan puts the brush
-    # exactly on the surface)
-    press_down_m: dict[str, float] = field(default_factory=dict)
+    # across the stroke (the body's y axis) the planar arm cannot correct the hover error: a
+    # stroke starts only once the vehicle holds its line within this (half the planner's
+    # 30 mm minimum overlap: no stripe between neighbouring strokes)
+    cross_track_tolerance_m: float = 0.015
+    # per panel id: how far to fly the hover point into the panel along its normal while
+    # brushing (m), so the brush presses with its holder at mid travel (the plan puts the
+    # brush point exactly on the surface). Along the normal, not straight down: a vertical
+    # offset would also move the contact point down the slope by press·sin(tilt).
+    press_m: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -289,10 +295,12 @@ class MissionExecutor:
         self._st_target = None if target is None else np.asarray(target, float).copy()
 
     async def _reach(self, target: np.ndarray, yaw: float, tol: float, timeout: float,
-                     settle_s: float = 0.0, station: bool = False) -> None:
+                     settle_s: float = 0.0, station: bool = False,
+                     cross_tol: float | None = None) -> None:
         """Send the set-point and wait until within ``tol`` m (and slow, for ``settle_s``).
         ``station``: this is a hover point over the panel (the supervisor's position-error
-        reference while brushing)."""
+        reference while brushing). ``cross_tol``: also within this horizontally across the
+        heading ``yaw`` (m)."""
         self._station(target if station else None)
         await self.v.goto(target, yaw)
         t_end = self._now() + timeout
@@ -301,6 +309,8 @@ class MissionExecutor:
             p, vel = self.v.position(), self.v.velocity()
             now = self._now()
             ok = p is not None and float(np.linalg.norm(p - target)) <= tol
+            if ok and cross_tol is not None:
+                ok = abs(cross_track_error(p - target, yaw)) <= cross_tol
             if ok and settle_s > 0:
                 ok = vel is None or float(np.linalg.norm(vel)) <= self.cfg.speed_tolerance_m_s
             if ok:
@@ -479,14 +489,17 @@ class MissionExecutor:
             st = seg.strokes[key.stroke]
             self.status.stroke = f"{key.stroke + 1}/{len(seg.strokes)}"
             target = self.v.to_local(np.asarray(st.hover_ned_m, dtype=float))
-            target[2] += self.cfg.press_down_m.get(str(pp.id), 0.0)
+            inward = panel_inward_normal(yaw, float(getattr(pp, "tilt_rad", 0.0) or 0.0))
+            press = self.cfg.press_m.get(str(pp.id), 0.0)
+            target += press * inward
             phase = Phase.SETTLE if n == 0 else Phase.REPOSITION
             self._phase(phase)
             self._ctx(phase, False)
             if n > 0:
                 # lift the brush off, move across above the next stroke, then down again
-                lifted = target.copy()
-                lifted[2] -= self.cfg.reposition_lift_m
+                # off the panel along its normal, by the press and a clearance: dragged
+                # sideways in contact, the brush twists the vehicle in yaw
+                lifted = target - (press + self.cfg.reposition_lift_m) * inward
                 await self._step(self._reach(lifted, yaw, 2 * self.cfg.position_tolerance_m,
                                              self.cfg.settle_timeout_s, station=True))
                 await self._step(self.arm.move_to(np.asarray(st.q_a[0]), self.cfg.arm_timeout_s))
@@ -498,7 +511,8 @@ class MissionExecutor:
                         np.asarray(st.q_a[0], dtype=float))
             await self._step(self._reach(target, yaw, self.cfg.position_tolerance_m,
                                          self.cfg.settle_timeout_s, settle_s=self.cfg.settle_s,
-                                         station=True))
+                                         station=True,
+                                         cross_tol=self.cfg.cross_track_tolerance_m))
             # On-During: the counterweight at its (contact-moment) set-point before the stroke
             wait = getattr(self.arm, "wait_slider", None)
             if wait is not None:

@@ -31,6 +31,8 @@ __all__ = [
     "body_rotation",
     "brush_point_ned",
     "corrected_qa",
+    "cross_track_error",
+    "panel_inward_normal",
     "penetration_force",
 ]
 
@@ -108,3 +110,19 @@ def penetration_force(depth_m: float, stiffness_n_m: float) -> float:
     """Bristle normal force k·δ (N) of a penetration δ = ``depth_m`` (m, along the panel normal,
     > 0 into the panel) with bristle stiffness k (N/m); 0 out of contact."""
     return max(0.0, float(depth_m)) * float(stiffness_n_m)
+
+
+def panel_inward_normal(yaw: float, tilt: float) -> np.ndarray:
+    """Unit vector (3,) in NED pointing *into* a panel of slope ``tilt`` (rad) that the vehicle
+    faces up-slope with heading ``yaw`` (rad, the planner's ψ_S + π/2): horizontal part along
+    the heading (sin tilt), vertical part down (cos tilt)."""
+    st = math.sin(tilt)
+    return np.array([math.cos(yaw) * st, math.sin(yaw) * st, math.cos(tilt)])
+
+
+def cross_track_error(err_ned: np.ndarray, yaw: float) -> float:
+    """Horizontal component (m) of a position error ``err_ned`` (3,) along the body's y axis
+    at heading ``yaw`` (rad): across the arm plane, the part the planar arm cannot correct."""
+    e = np.asarray(err_ned, dtype=float)
+    return float(-math.sin(yaw) * e[0] + math.cos(yaw) * e[1])
+

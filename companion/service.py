@@ -44,6 +44,7 @@ from companion.summary import (
     reference_length_x,
 )
 from companion.supervisor import Fault, Limits, Observation, Reaction, Supervisor
+from mission.compensation import brush_normal_force
 
 __all__ = [
     "AutopilotVehicle",
@@ -406,15 +407,12 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
     """
     af = mission.airframe
     flight_dir.mkdir(parents=True, exist_ok=True)
-    if not cfg.executor.press_down_m:
-        # half the nominal bristle preload δ = F_n / k along the panel normal, flown as a
-        # vertical offset: without it the brush skims and loses contact with every centimetre
-        # of altitude noise; the full preload presses the vehicle off station through the
-        # contact friction (measured in the simulator: 65-75 %, 85 %, 50-60 % coverage at
-        # 0, 0.5 and 1 x the preload)
-        delta = 0.5 * af.brush.contact_force_n / af.brush.contact_stiffness_n_m
-        cfg.executor.press_down_m = {str(p.id): delta / max(math.cos(float(p.tilt_rad)), 0.2)
-                                     for p in getattr(mission, "panels", [])}
+    if not cfg.executor.press_m:
+        # into the panel along its normal by the airframe's nominal press: with the
+        # spring-loaded holder its mid travel, so an altitude error of a few centimetres either
+        # way neither lifts the brush off nor rams it (airframe brush.nominal_press_m)
+        cfg.executor.press_m = {str(p.id): af.brush.nominal_press_m
+                                for p in getattr(mission, "panels", [])}
     log = ControlLog(flight_dir / "control.csv")
     events = EventLog(flight_dir / "events.jsonl")
     limits = cfg.limits or Limits.for_airframe(af, max_position_accuracy_m=(
@@ -424,12 +422,12 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
     arm = ArmController(af, hw, vehicle, law=cfg.law, rate_hz=cfg.rate_hz, log=log,
                         pitch_source=cfg.pitch_source)
     if cfg.law == "static":
-        # the nominal bristle load the press-down gives: penetration along the panel normal
-        # δ = press_down · cos β, force k δ (N); the static law cancels its moment, eq (2c)
-        k = af.brush.contact_stiffness_n_m
+        # the nominal load the press gives along the panel normal (airframe brush model);
+        # the static law cancels its moment, eq (2c)
         arm.contact_loads = {
-            str(p.id): (k * cfg.executor.press_down_m.get(str(p.id), 0.0)
-                        * math.cos(float(p.tilt_rad)), float(p.tilt_rad))
+            str(p.id): (
+                float(brush_normal_force(af, cfg.executor.press_m.get(str(p.id), 0.0))[0]),
+                float(p.tilt_rad))
             for p in getattr(mission, "panels", [])}
     def report(fault: Fault, detail: str) -> None:
         r = sup.record(loop.time(), fault, detail)

@@ -87,6 +87,35 @@ class Brush(_Section):
     contact_friction: NonNeg = Field(description="brush-panel Coulomb friction coefficient")
     contact_force_n: NonNeg = Field(description="nominal brush normal force on the panel")
     contact_stiffness_n_m: Pos = Field(description="bristle stiffness normal to the panel")
+    mount_travel_m: NonNeg = Field(
+        default=0.0, description="travel of the spring-loaded brush holder along the panel "
+        "normal (0: the brush is rigid on link 4 and only the bristles give)")
+    mount_preload_n: NonNeg = Field(
+        default=0.0, description="the holder spring's force at the start of its travel")
+    mount_stiffness_n_m: NonNeg = Field(
+        default=0.0, description="the holder spring's rate over its travel")
+
+    @model_validator(mode="after")
+    def _mount(self) -> Brush:
+        if self.mount_travel_m > 0 and self.mount_preload_n + self.mount_stiffness_n_m <= 0:
+            raise ValueError("brush.mount_travel_m > 0 needs mount_preload_n or "
+                             "mount_stiffness_n_m > 0 (a holder with no spring gives no force)")
+        return self
+
+    @property
+    def compliant(self) -> bool:
+        """True when the brush rides on a spring-loaded holder (``mount_travel_m`` > 0)."""
+        return self.mount_travel_m > 0
+
+    @property
+    def nominal_press_m(self) -> float:
+        """Penetration the companion flies the brush into the panel along its normal (m): with a
+        holder, the bristles' preload deflection plus half the holder's travel (the force then
+        changes least with a position error either way); rigid, half the bristle deflection at
+        ``contact_force_n``."""
+        if self.compliant:
+            return self.mount_preload_n / self.contact_stiffness_n_m + self.mount_travel_m / 2
+        return 0.5 * self.contact_force_n / self.contact_stiffness_n_m
 
 
 class Slider(_Section):

@@ -34,7 +34,8 @@ import numpy as np
 
 from mission.airframe import Airframe
 
-__all__ = ["G", "contact_cog_offset_x", "contact_force_body", "contact_reference_x"]
+__all__ = ["G", "brush_normal_force", "contact_cog_offset_x", "contact_force_body",
+           "contact_reference_x"]
 
 G = 9.80665
 
@@ -77,3 +78,28 @@ def contact_reference_x(af: Airframe, q_a: np.ndarray, force_n: np.ndarray | flo
     from mission.cog import cog_reference
 
     return cog_reference(af) + contact_cog_offset_x(af, q_a, force_n, tilt_rad)
+
+
+def brush_normal_force(af: Airframe, depth_m: np.ndarray | float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Static normal force (N) of the panel on the brush, and the holder's deflection (m), for
+    the brush point ``depth_m`` (m, any shape) below the panel surface along its normal.
+
+    The bristles (``contact_stiffness_n_m`` k_b) sit in series with the spring-loaded holder
+    (travel T, preload F_0, rate k_m; airframe ``brush.mount_*``). Below the preload only the
+    bristles give (F = k_b δ); then the holder moves, s = (δ − F_0/k_b) / (1 + k_m/k_b),
+    F = F_0 + k_m s; past its travel (s = T, on its stop) the bristles carry the rest,
+    F = k_b (δ − T). Continuous in δ; a rigid brush (T = 0) is F = k_b δ. Not above the surface
+    (δ ≤ 0): no force.
+    """
+    b = af.brush
+    d = np.asarray(depth_m, dtype=float)
+    kb = b.contact_stiffness_n_m
+    if not b.compliant:
+        return kb * np.maximum(d, 0.0), np.zeros_like(d)
+    f0, km, T = b.mount_preload_n, b.mount_stiffness_n_m, b.mount_travel_m
+    s = np.clip((d - f0 / kb) / (1.0 + km / kb), 0.0, T)
+    f = np.where(s <= 0.0, kb * np.maximum(d, 0.0),
+                 np.where(s >= T, kb * (d - T), f0 + km * s))
+    return f, s
+

@@ -106,6 +106,7 @@ class Cleaning:
     lateral_speed_m_s: float = 0.2
     transit_speed_m_s: float = 2.0
     min_overlap_m: float = 0.0
+    end_overrun_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -308,6 +309,7 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
               if head_spec is not None else None)
     brush_w = cleaning.brush_width_m if cleaning else _raw_brush_width(data, af)
     probs.extend(_overlap_check(f, data, cleaning, brush_w, lines))
+    probs.extend(_overrun_check(f, data, cleaning, af, lines))
     first_line: dict[str, int] = {}
     if isinstance(raw_panels, list):
         for i, rp in enumerate(raw_panels):
@@ -364,6 +366,22 @@ def _overlap_check(f: str, data: dict, cleaning: Cleaning | None, brush_w: float
                          f"must be less than {where} W_b = {brush_w:g} m: neighbouring strokes "
                          "would never advance across the panel",
                          _line_of(lines, ("cleaning", "min_overlap_m"))
+                         or _line_of(lines, ("cleaning",)))]
+
+
+def _overrun_check(f: str, data: dict, cleaning: Cleaning | None, af: Airframe | None,
+                   lines: dict[Path_, int]) -> list[FieldProblem]:
+    """cleaning.end_overrun_m must be less than d_n/2: past that the brush point itself would
+    leave the panel at the stroke ends."""
+    c = data.get("cleaning")
+    raw = c.get("end_overrun_m") if isinstance(c, dict) else None
+    e = cleaning.end_overrun_m if cleaning is not None else _num(raw)
+    if e is None or af is None or not e >= af.brush.d_n_m / 2:
+        return []
+    return [FieldProblem(f, "cleaning.end_overrun_m", raw if raw is not None else e,
+                         f"must be less than half the brush length d_n/2 = "
+                         f"{af.brush.d_n_m / 2:g} m: the brush point would leave the panel",
+                         _line_of(lines, ("cleaning", "end_overrun_m"))
                          or _line_of(lines, ("cleaning",)))]
 
 
@@ -428,7 +446,9 @@ def _cleaning(c: CleaningSpec, af: Airframe) -> Cleaning:
         lateral_speed_m_s=c.lateral_speed_m_s,
         transit_speed_m_s=c.transit_speed_m_s,
         min_overlap_m=(2 * HOVER_ACCURACY_M if c.min_overlap_m == "auto"
-                       else float(c.min_overlap_m)))
+                       else float(c.min_overlap_m)),
+        end_overrun_m=(min(2 * HOVER_ACCURACY_M, 0.25 * af.brush.d_n_m)
+                       if c.end_overrun_m == "auto" else float(c.end_overrun_m)))
 
 
 def _panel(ps: PanelSpec, origin: Geodetic, line: int) -> Panel:

@@ -5,7 +5,9 @@ Paper section IV-A4 (eqs 15-19, Fig. 10), completed where the paper leaves thing
 1. **Strokes** (17): n = ⌈W_S/W_b⌉ strokes at x_i across the width, the overlap W_e spread over
    the gaps (with ``cleaning.min_overlap_m`` = o the strip W_S + o, so neighbours overlap by at
    least o and a cross-track hover error up to o/2 leaves no stripe: ``mission.panels``);
-   the brush point travels u ∈ [d_n/2, L_S − d_n/2] up the slope; odd strokes up, even
+   the brush point travels u ∈ [d_n/2 − e, L_S − d_n/2 + e] up the slope (e =
+   ``cleaning.end_overrun_m``, auto 30 mm: the brush overhangs the bottom and top edges so an
+   along-track hover error leaves no unbrushed band there); odd strokes up, even
    strokes down (counted over the whole panel, so the arm path is continuous).
 2. **Brush path in the arm plane** (19): with the drone at (x_i, Δp_y, Δp_z) in F_S and heading
    ψ = ψ_S + π/2, every stroke of a segment maps to the *same* straight line in F_M: direction
@@ -550,9 +552,16 @@ def plan_mission(mission: Mission, progress: ProgressFn | None = None,
     return plan
 
 
+def _stroke_patch(af, cl: Cleaning) -> float:
+    """The brush length the stroke ends are laid out with, m: d_n less the overrun at both
+    ends, so the brush point travels u ∈ [d_n/2 − e, L_S − d_n/2 + e]."""
+    return af.brush.d_n_m - 2 * cl.end_overrun_m
+
+
 def _settings(cl: Cleaning) -> dict:
     return {"brush_width_m": cl.brush_width_m, "passes": cl.passes,
-            "stroke_speed_m_s": cl.stroke_speed_m_s, "hover_offset_y_m": cl.hover_offset_y_m,
+            "stroke_speed_m_s": cl.stroke_speed_m_s, "end_overrun_m": cl.end_overrun_m,
+            "hover_offset_y_m": cl.hover_offset_y_m,
             "hover_offset_z_m": cl.hover_offset_z_m, "cog_bounds_m": list(cl.cog_bounds_m),
             "max_brush_tilt_deg": math.degrees(cl.max_brush_tilt_rad),
             "min_margin_m": cl.min_margin_m, "slider_speed_fraction": cl.slider_speed_fraction,
@@ -564,7 +573,7 @@ def _settings(cl: Cleaning) -> dict:
 def _plan_chunk(mission: Mission, fld: WorkspaceField, panels: list[Panel],
                 cache: dict) -> list[PanelPlan]:
     af, cl = fld.af, mission.cleaning
-    d_n = af.brush.d_n_m
+    d_n = _stroke_patch(af, cl)
     choices = [_choose(fld, p, cl, d_n, cache) for p in panels]
     good = [i for i, ch in enumerate(choices) if ch.ok]
     result: list[PanelPlan | None] = [None] * len(panels)
@@ -592,7 +601,7 @@ def _plan_feasible(mission, fld, panels, choices, result, where) -> None:
                      uniq[:, 4].astype(int))
     Lx = L_x_star(af)
     centre = hexacopter_centre(af)
-    d_n = af.brush.d_n_m
+    d_n = _stroke_patch(af, mission.cleaning)
     specs = []
     for i, (panel, ch) in enumerate(zip(panels, choices)):
         u = inv[i]

@@ -129,6 +129,13 @@ class CleaningSpec(_Spec):
         "the outer ones past the side edges, half of it), m: covers the hover point's "
         "cross-track position error; 'auto' = twice the stated hover accuracy "
         "(mission.loader.HOVER_ACCURACY_M); 0 = the paper's (17) exactly; less than W_b")
+    end_overrun_m: Annotated[float, Field(ge=0, le=1)] | Literal["auto"] = Field(
+        default="auto", description="how far each stroke runs past the paper's ends "
+        "(u = d_n/2 and L_S − d_n/2) along the slope, so the brush overhangs the bottom and top "
+        "edges by this much, m: covers the hover point's along-track error (the GPS's slowly "
+        "wandering bias, the bristle friction's push); 'auto' = twice the stated hover "
+        "accuracy (mission.loader.HOVER_ACCURACY_M); 0 = the paper's ends; less than d_n/2 "
+        "(the brush point stays on the panel)")
     lateral_speed_m_s: Pos = Field(
         default=0.2, description="drone speed when it steps sideways between strokes")
     transit_speed_m_s: Pos = Field(default=2.0, description="drone speed between panels")

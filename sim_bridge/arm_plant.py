@@ -22,7 +22,9 @@
   power-on (``slider.encoder_counts_per_rev`` per revolution).
 - The brush: its motor draws ``brush.motor_power_w`` × duty. In contact with a panel surface the
   bristles push back with k δ + c δ̇ (``brush.contact_stiffness_n_m``, penetration δ along the
-  panel normal) and Coulomb friction μ F_n against the sliding direction
+  panel normal; with a spring-loaded holder, ``brush.mount_*``, the static part is
+  :func:`mission.compensation.brush_normal_force`) and Coulomb friction μ F_n against the
+  sliding direction
   (``brush.contact_friction``); the force acts on the airframe at the brush point. The contact
   path on each panel is recorded in the panel frame F_S (x along the bottom edge, y up the slope)
   for :func:`coverage_fraction`.
@@ -42,6 +44,7 @@ from scipy.linalg import expm
 
 from mission.airframe import Airframe
 from mission.cog import component_cogs, hexacopter_centre
+from mission.compensation import brush_normal_force
 from mission.coverage import coverage_grid
 from mission.kinematics import servo_to_link
 
@@ -295,6 +298,8 @@ class ArmPlant:
         ipb = getattr(af.slider, "I_p_body_kgm2", None)
         self._I_p_body = af.slider.I_p_kgm2 if ipb is None else ipb
         self._k_c = af.brush.contact_stiffness_n_m
+        self._press_force = (lambda d: self._k_c * d) if not af.brush.compliant else (
+            lambda d: float(brush_normal_force(af, d)[0]))
         self._c_c = float(contact_damping_ns_m)
         self._mu_c = af.brush.contact_friction
         self._half_w = af.brush.width_m / 2
@@ -569,9 +574,10 @@ class ArmPlant:
                 continue
             n = pan.normal_ned
             vn = vel[0] * n[0] + vel[1] * n[1] + vel[2] * n[2]
-            fn = max(self._k_c * (-h) - self._c_c * vn, 0.0)
+            f_static = self._press_force(-h)
+            fn = max(f_static - self._c_c * vn, 0.0)
             for k in range(3):
-                Fs[k] += self._k_c * (-h) * n[k]
+                Fs[k] += f_static * n[k]
             vt = (vel[0] - vn * n[0], vel[1] - vn * n[1], vel[2] - vn * n[2])
             vtn = math.sqrt(vt[0] ** 2 + vt[1] ** 2 + vt[2] ** 2)
             ff = self._mu_c * fn / max(vtn, 0.02)  # regularised Coulomb friction

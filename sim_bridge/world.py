@@ -58,7 +58,7 @@ class Panel:
     tilt_rad: float
     width_m: float
     length_m: float
-    max_depth_m: float = 0.10
+    max_depth_m: float = 0.20
     _axes: tuple[tuple[float, ...], ...] = field(default=(), repr=False, compare=False)
 
     def __post_init__(self) -> None:

@@ -103,3 +103,25 @@ def test_every_airframe_parameter_carries_its_unit():
                for key in type(sub).model_fields
                if key not in unitless and not key.endswith(units)]
     assert not missing, missing
+
+
+def test_brush_holder_without_a_spring_is_refused(tmp_path):
+    src = load_airframe("f550").source
+    text = open(src).read().replace("mount_preload_n = 0.5", "mount_preload_n = 0.0").replace(
+        "mount_stiffness_n_m = 10.0", "mount_stiffness_n_m = 0.0")
+    p = tmp_path / "nospring.toml"
+    p.write_text(text)
+    with pytest.raises(AirframeError) as ei:
+        load_airframe(p)
+    msg = str(ei.value)
+    assert str(p) in msg and "mount_travel_m" in msg and "no spring" in msg
+
+
+def test_nominal_press_is_mid_travel_with_a_holder_and_half_preload_without():
+    af = load_airframe("f550")
+    assert af.brush.compliant
+    assert af.brush.nominal_press_m == pytest.approx(0.5 / 300.0 + 0.100 / 2)
+    bench = load_airframe("paper-bench")
+    assert not bench.brush.compliant
+    assert bench.brush.nominal_press_m == pytest.approx(0.5 * 3.0 / 300.0)
+

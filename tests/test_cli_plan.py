@@ -24,7 +24,7 @@ def test_plan_writes_json_plot_qgc(tmp_path, capsys):
     assert [p["id"] for p in d["panels"]] == ["R1", "R2", "R3"]
     for p in d["panels"]:
         assert p["feasible"] is True and p["reason"] is None
-        assert p["segments"] == 1 and p["strokes"] >= 5
+        assert p["segments"] == 2 and p["strokes"] >= 10  # the 30 mm end overrun
         assert p["duration_s"] > 0 and p["max_cog_shift_pct"] > 0 and p["margin_mm"] > 0
         for h in p["hover_points"]:
             assert len(h["ned_m"]) == 3 and {"lat", "lon", "alt_m"} <= set(h)

@@ -111,6 +111,10 @@ def test_good_file_loads_in_si(tmp_path):
      "cleaning.min_overlap_m", "lots", 5, "'auto'"),
     ("  transit_alt_m: 8", "  transit_alt_m: 8\n  min_overlap_m: .inf",
      "cleaning.min_overlap_m", math.inf, 5, "finite number"),
+    ("  transit_alt_m: 8", "  transit_alt_m: 8\n  end_overrun_m: 0.08",
+     "cleaning.end_overrun_m", 0.08, 5, "less than half the brush length d_n/2"),
+    ("  transit_alt_m: 8", "  transit_alt_m: 8\n  end_overrun_m: -0.01",
+     "cleaning.end_overrun_m", -0.01, 5, "greater than or equal to 0"),
 ])
 def test_each_problem_names_file_line_field_value_reason(tmp_path, old, new, field, value, line,
                                                           reason):
@@ -216,3 +220,14 @@ def test_min_overlap_default_is_twice_the_stated_hover_accuracy_and_0_is_the_pap
     assert load_mission(p).cleaning.min_overlap_m == 0.0
     p.write_text(GOOD.replace("  transit_alt_m: 8", "  transit_alt_m: 8\n  min_overlap_m: 0.025"))
     assert load_mission(p).cleaning.min_overlap_m == pytest.approx(0.025)
+
+
+def test_end_overrun_default_is_twice_the_stated_hover_accuracy_and_0_is_the_paper(tmp_path):
+    from mission.loader import HOVER_ACCURACY_M, load_mission
+
+    p = tmp_path / "m.yaml"
+    p.write_text(GOOD)
+    assert load_mission(p).cleaning.end_overrun_m == pytest.approx(2 * HOVER_ACCURACY_M)
+    p.write_text(GOOD.replace("  transit_alt_m: 8", "  transit_alt_m: 8\n  end_overrun_m: 0"))
+    assert load_mission(p).cleaning.end_overrun_m == 0.0
+

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from mission.cog import cog_shift_x, hexacopter_centre, static_law
 from mission.kinematics import forward_kinematics
@@ -24,6 +25,9 @@ def mission(panels, **cleaning):
     data = {"name": "t", "origin": {"lat": 24.45, "lon": 54.37, "alt_m": 12.0},
             "cleaning": {"transit_alt_m": 8, **cleaning}, "panels": panels}
     return mission_from_dict(data)
+
+
+_mission = mission
 
 
 def panel(pid="A", east=1.0, north=2.0, up=0.3, az=180, tilt=20, w=0.65, L=0.42):
@@ -53,14 +57,39 @@ def brush_world(m, pp, stroke):
     return stroke.hover_ned_m + pB[:, :1] * fwd + pB[:, 1:] * np.array([0, 0, 1.0]), fk
 
 
-def test_rooftop_plans_fully_with_one_segment(rooftop):
+def test_rooftop_plans_fully(rooftop):
+    """With the auto 30 mm end overrun the 0.42 m panels need two segments (the longest stroke
+    one hover point sweeps at 20° is ~0.30 m); with the paper's ends one segment does."""
     m, plan = rooftop
+    assert m.cleaning.end_overrun_m == pytest.approx(0.030)
     assert [p.feasible for p in plan.panels] == [True, True, True]
     for p in plan.panels:
-        assert len(p.segments) == 1
+        assert len(p.segments) == 2
         assert p.margin_mm >= m.cleaning.min_margin_m * 1000 - 1e-9
         assert p.duration_s > 0 and 0 < p.max_cog_shift_pct < 100
     assert sorted(plan.route) == ["R1", "R2", "R3"]
+    data = yaml.safe_load((EXAMPLES / "rooftop-3.yaml").read_text())
+    data["cleaning"]["end_overrun_m"] = 0.0
+    paper = plan_mission(mission_from_dict(data))
+    assert [len(p.segments) for p in paper.panels] == [1, 1, 1]
+
+
+@pytest.mark.parametrize("e", [0.0, 0.01, 0.03])
+def test_strokes_run_past_the_ends_by_the_overrun(e):
+    """The brush point travels u ∈ [d_n/2 − e, L_S − d_n/2 + e] (surface distance up the
+    slope): the brush (d_n long along the slope) overhangs both edges by e."""
+    m = mission([panel(L=0.42)], end_overrun_m=e)
+    plan = plan_mission(m)
+    pp = plan.panels[0]
+    d_n = m.airframe.brush.d_n_m
+    lo = min(float(seg.u_range_m[0]) for seg in pp.segments)
+    hi = max(float(seg.u_range_m[1]) for seg in pp.segments)
+    assert lo == pytest.approx(d_n / 2 - e, abs=1e-9)
+    assert hi == pytest.approx(0.42 - d_n / 2 + e, abs=1e-9)
+    ca = math.cos(math.radians(20))
+    u = np.concatenate([st.brush_panel[:, 1] / ca for st in pp.strokes])
+    assert u.min() == pytest.approx(d_n / 2 - e, abs=1e-6)
+    assert u.max() == pytest.approx(0.42 - d_n / 2 + e, abs=1e-6)
 
 
 def test_brush_lies_on_the_panel_along_every_stroke(rooftop, row):
@@ -118,8 +147,9 @@ def test_long_panels_split_into_segments(row):
     assert pp.feasible and len(pp.segments) >= 3
     d_n = m.airframe.brush.d_n_m
     u = [s.u_range_m for s in pp.segments]
-    assert u[0][0] == pytest.approx(d_n / 2)
-    assert u[-1][1] == pytest.approx(1.7 - d_n / 2)
+    e = m.cleaning.end_overrun_m
+    assert u[0][0] == pytest.approx(d_n / 2 - e)
+    assert u[-1][1] == pytest.approx(1.7 - d_n / 2 + e)
     for a, b in itertools.pairwise(u):
         assert a[1] == pytest.approx(b[0])                 # contiguous
     # each segment hovers one segment length further up the slope (same x)
@@ -200,6 +230,10 @@ def test_uncleanable_panel_reported_rest_plans():
 
 
 def test_fixed_hover_offsets_are_used_or_refused():
+    # the paper's ends: one segment whatever the offsets, so the margins compare like for like
+    def mission(panels, **kw):
+        return _mission(panels, end_overrun_m=0.0, **kw)
+
     auto = plan_mission(mission([panel()])).panels[0]
     dy, dz = auto.segments[0].hover_offset_m
     fixed = plan_mission(mission([panel()], hover_offset_y_m=round(dy, 3),
@@ -259,8 +293,9 @@ def test_json_round_trip_identical(rooftop):
     h = d["hover_points"][0]
     assert set(h) >= {"ned_m", "lat", "lon", "alt_m"}
     # 0.65 m panel, 0.10 m brush, auto overlap 2 x 15 mm: (0.65 + 0.03) strip, 10 strokes
-    # (the paper's (17) without the overlap gives 7)
-    assert d["strokes"] == len(d["hover_points"]) == 10 and d["segments"] == 1
+    # (the paper's (17) without the overlap gives 7), in each of the 2 segments the auto
+    # 30 mm end overrun needs
+    assert d["strokes"] == len(d["hover_points"]) == 20 and d["segments"] == 2
 
 
 def test_hover_lat_lon_match_ned(rooftop):

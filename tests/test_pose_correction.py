@@ -65,3 +65,27 @@ def test_implausible_correction_falls_back_to_the_plan(af):
     pc = corrected_qa(af, target, hover + np.array([0.0, 0.0, 0.12]), (0.0, 0.0, 0.0), q_ref)
     assert not pc.ok and "cm" in pc.reason
     assert np.array_equal(pc.q_a, q_ref)
+
+
+def test_panel_inward_normal_points_into_the_slope_the_vehicle_faces():
+    from companion.pose_correction import panel_inward_normal
+
+    # facing north (yaw 0) a panel rising to the north: into it is north and down
+    n = panel_inward_normal(0.0, math.radians(20))
+    assert n == pytest.approx([math.sin(math.radians(20)), 0.0, math.cos(math.radians(20))])
+    assert np.linalg.norm(n) == pytest.approx(1.0)
+    # facing east a flat panel: straight down
+    assert panel_inward_normal(math.pi / 2, 0.0) == pytest.approx([0.0, 0.0, 1.0], abs=1e-12)
+    e = panel_inward_normal(math.pi / 2, math.radians(30))
+    assert e == pytest.approx([0.0, 0.5, math.cos(math.radians(30))], abs=1e-12)
+
+
+def test_cross_track_error_is_the_body_y_component():
+    from companion.pose_correction import cross_track_error
+
+    assert cross_track_error(np.array([0.3, 0.02, -0.5]), 0.0) == pytest.approx(0.02)
+    assert cross_track_error(np.array([0.02, 0.3, 0.1]), math.pi / 2) == pytest.approx(-0.02)
+    yaw = math.radians(20)
+    along = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    across = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    assert cross_track_error(0.1 * along + 0.01 * across, yaw) == pytest.approx(0.01)

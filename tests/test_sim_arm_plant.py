@@ -27,6 +27,12 @@ def af():
     return load_airframe("f550")
 
 
+@pytest.fixture(scope="module")
+def rigid(af):
+    """The f550 with its brush rigid on link 4 (no spring-loaded holder): bristles only."""
+    return af.model_copy(update={"brush": af.brush.model_copy(update={"mount_travel_m": 0.0})})
+
+
 def frictionless(af):
     return af.model_copy(update={"slider": af.slider.model_copy(update={"mu_f": 0.0})})
 
@@ -208,7 +214,8 @@ def _flat_panel_under(arm: ArmPlant, depth: float, tilt: float = 0.0) -> Panel:
                  length_m=1.0)
 
 
-def test_brush_contact_force_only_on_contact(af) -> None:
+def test_brush_contact_force_only_on_contact(rigid) -> None:
+    af = rigid
     arm = ArmPlant(af)
     arm.add_panel(_flat_panel_under(arm, -0.01))  # 1 cm above the brush: no contact
     for k in range(40):
@@ -230,7 +237,8 @@ def test_brush_contact_force_only_on_contact(af) -> None:
     assert cp["y_s"][-1] == pytest.approx(0.5, abs=1e-9)
 
 
-def test_brush_friction_opposes_sliding(af) -> None:
+def test_brush_friction_opposes_sliding(rigid) -> None:
+    af = rigid
     arm = ArmPlant(af)
     pan = _flat_panel_under(arm, 0.01, tilt=math.radians(20))
     arm.add_panel(pan)
@@ -343,7 +351,8 @@ def test_predicted_kinematic_samples_match_the_forward_kinematics(af) -> None:
     assert worst_c < 2e-6
 
 
-def test_ramming_a_panel_stalls_the_servo_at_its_stall_torque(af) -> None:
+def test_ramming_a_panel_stalls_the_servo_at_its_stall_torque(rigid) -> None:
+    af = rigid
     arm = ArmPlant(af)
     arm.add_panel(_flat_panel_under(arm, 0.0))  # the surface right at the brush
     q0 = arm.q_a
@@ -376,3 +385,46 @@ def test_joint_load_from_the_brush_jacobian_is_As_joint_torques(af) -> None:
     tau = arm.joint_torques()  # mission.workspace.joint_torques (A's J_pᵀ F)
     assert (arm.servos[0].load_torque, arm.servos[1].load_torque) == pytest.approx(tau,
                                                                                     rel=1e-5)
+
+
+def test_spring_loaded_holder_takes_the_position_error(af) -> None:
+    """The f550's holder (100 mm travel, 0.5 N preload, 10 N/m behind 300 N/m bristles): the
+    force at the plant's contact follows mission.compensation.brush_normal_force and changes by
+    less than 0.5 N over ±30 mm about the nominal press, where the bristles alone would go from
+    nothing to 24 N."""
+    from mission.compensation import brush_normal_force
+
+    press = af.brush.nominal_press_m
+    assert press == pytest.approx(0.5 / 300 + 0.05)
+    forces = []
+    for depth in (press - 0.03, press, press + 0.03):
+        arm = ArmPlant(af)
+        arm.add_panel(_flat_panel_under(arm, depth))
+        for k in range(40):
+            arm.step(k * DT, DT)
+        assert arm.in_contact
+        f_model = float(brush_normal_force(af, depth)[0])
+        assert arm.normal_force == pytest.approx(f_model, rel=1e-6)
+        forces.append(arm.normal_force)
+    assert forces[1] == pytest.approx(1.0, abs=0.02)      # mid travel: 0.5 N + 10 N/m x 50 mm
+    assert forces[2] - forces[0] < 0.65
+    assert forces[0] > 0.6
+
+
+def test_holder_force_curve_is_continuous_and_monotonic(af) -> None:
+    from mission.compensation import brush_normal_force
+
+    d = np.linspace(-0.01, 0.15, 16001)
+    f, s = brush_normal_force(af, d)
+    assert np.all(np.diff(f) >= -1e-12) and np.all(np.diff(s) >= -1e-12)
+    assert np.max(np.abs(np.diff(f))) < 300 * 1e-5 + 1e-9   # no jump: at most k_b per step
+    assert f[d <= 0].max() == 0.0
+    assert s.max() == pytest.approx(af.brush.mount_travel_m)
+    # on its stop the bristles carry the rest
+    f_end = float(brush_normal_force(af, 0.14)[0])
+    travel_end = 0.1 + (0.5 + 10 * 0.1) / 300
+    assert f_end == pytest.approx(1.5 + 300 * (0.14 - travel_end), rel=1e-9)
+    # a rigid brush is k_b δ
+    rigid = af.model_copy(update={"brush": af.brush.model_copy(update={"mount_travel_m": 0.0})})
+    assert float(brush_normal_force(rigid, 0.01)[0]) == pytest.approx(3.0)
+
