@@ -38,7 +38,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from companion.journal import Journal, StrokeKey, route_panels
-from companion.pose_correction import cross_track_error, panel_inward_normal
+from companion.pose_correction import brush_point_ned, cross_track_error, panel_inward_normal
 from companion.supervisor import Action, Fault, Reaction, Severity
 
 __all__ = [
@@ -83,6 +83,7 @@ class VehicleIO(Protocol):
     def position(self) -> np.ndarray | None: ...          # estimated NED, m
     def velocity(self) -> np.ndarray | None: ...          # NED, m/s
     def position_accuracy(self) -> float | None: ...      # m (GPS eph / h_acc)
+    def yaw(self) -> float | None: ...                    # measured heading, rad
     def to_local(self, mission_ned: np.ndarray) -> np.ndarray: ...
 
 
@@ -296,11 +297,13 @@ class MissionExecutor:
 
     async def _reach(self, target: np.ndarray, yaw: float, tol: float, timeout: float,
                      settle_s: float = 0.0, station: bool = False,
-                     cross_tol: float | None = None) -> None:
+                     cross_tol: float | None = None, lever_m: float = 0.0) -> None:
         """Send the set-point and wait until within ``tol`` m (and slow, for ``settle_s``).
         ``station``: this is a hover point over the panel (the supervisor's position-error
-        reference while brushing). ``cross_tol``: also within this horizontally across the
-        heading ``yaw`` (m)."""
+        reference while brushing). ``cross_tol``: also the brush, ``lever_m`` ahead of the
+        vehicle, within this of its line across the heading ``yaw`` (m): the position error
+        across plus the heading error times the lever (a sideways step leaves the weak yaw
+        loop a few degrees off for seconds: 3° is 25 mm at the brush)."""
         self._station(target if station else None)
         await self.v.goto(target, yaw)
         t_end = self._now() + timeout
@@ -310,7 +313,10 @@ class MissionExecutor:
             now = self._now()
             ok = p is not None and float(np.linalg.norm(p - target)) <= tol
             if ok and cross_tol is not None:
-                ok = abs(cross_track_error(p - target, yaw)) <= cross_tol
+                yaw_m = self.v.yaw() if hasattr(self.v, "yaw") else None
+                dpsi = 0.0 if yaw_m is None else math.remainder(float(yaw_m) - yaw, math.tau)
+                ok = abs(cross_track_error(p - target, yaw) + lever_m * math.sin(dpsi)) \
+                    <= cross_tol
             if ok and settle_s > 0:
                 ok = vel is None or float(np.linalg.norm(vel)) <= self.cfg.speed_tolerance_m_s
             if ok:
@@ -512,7 +518,8 @@ class MissionExecutor:
             await self._step(self._reach(target, yaw, self.cfg.position_tolerance_m,
                                          self.cfg.settle_timeout_s, settle_s=self.cfg.settle_s,
                                          station=True,
-                                         cross_tol=self.cfg.cross_track_tolerance_m))
+                                         cross_tol=self.cfg.cross_track_tolerance_m,
+                                         lever_m=self._brush_lever(st)))
             # On-During: the counterweight at its (contact-moment) set-point before the stroke
             wait = getattr(self.arm, "wait_slider", None)
             if wait is not None:
@@ -521,6 +528,16 @@ class MissionExecutor:
             if self._low_battery:
                 await self._low_battery_end(pp)
         await self._retract(pp)
+
+    def _brush_lever(self, st: Any) -> float:
+        """Horizontal distance (m) from the vehicle to the brush point at a stroke's start
+        (FK of its first planned q_a); 0 when the arm model is not known."""
+        af = getattr(self.arm, "af", None)
+        if af is None:
+            return 0.0
+        b = brush_point_ned(af, np.asarray(st.q_a[0], dtype=float), np.zeros(3),
+                            (0.0, 0.0, 0.0))
+        return float(math.hypot(b[0], b[1]))
 
     async def _low_battery_end(self, pp: Any) -> None:
         """The stroke is finished: retract, stow, and end the mission with RTL."""

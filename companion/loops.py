@@ -513,7 +513,13 @@ class ArmController:
             self.hw.brush.set_duty(brush)
         except DeviceFault:
             pass
-        pitch_err = float(pitch) if pitch is not None else math.nan
+        # against the autopilot's own attitude target (NAV_CONTROLLER_OUTPUT / ATTITUDE_TARGET);
+        # unknown (NaN) without a fresh one: absolute pitch holds the lean the autopilot
+        # commands to keep station, which is no error of ours
+        tgt_f = getattr(self.vehicle, "attitude_target", None)
+        tgt = tgt_f() if callable(tgt_f) else None
+        pitch_err = (float(pitch) - float(tgt[1]) if pitch is not None and tgt is not None
+                     else math.nan)
         snap.t, snap.q_cmd, snap.d_sp, snap.d_c, snap.duty = now, (q[0], q[1]), d_sp, d_c, duty
         snap.pitch, snap.roll, snap.pitch_rate, snap.pitch_err = pitch, roll, rate or 0.0, \
             pitch_err

@@ -140,13 +140,49 @@ def test_rooftop_every_panel_cleaned_and_summary_keys(rooftop):
         assert (flight / name).stat().st_size > 0, name
 
 
-@pytest.mark.xfail(strict=True, reason="issue 6 not met yet: measured 89-92 % per panel on "
-                   "rooftop-3 (yaw swings under compressive brush loads move the brush across "
-                   "the stroke; up strokes end short; skimming contact)")
 @pytest.mark.slow
 def test_rooftop_every_panel_at_least_98_percent(rooftop):
+    """The issue's bar, from the simulator's contact record (measured 100 / 100 / 100 %; 91 /
+    92 / 89 % with a rigid brush pressed 5 mm, strokes started off their line and no end
+    overrun)."""
     s, _ = rooftop
     assert min(p["cleaned_fraction"] for p in s["panels"]) >= 0.98
+
+
+def stroke_contact(flight: Path) -> dict[str, dict[str, np.ndarray]]:
+    """Per stroke key: the simulator's contact samples (t, x_s, u_s, force) between its
+    stroke_start and stroke_done events."""
+    ev = read_events(flight / "events.jsonl")
+    start = {e["key"]: e["t"] for e in ev if e["kind"] == "stroke_start"}
+    done = {e["key"]: e["t"] for e in ev if e["kind"] == "stroke_done"}
+    rows = np.genfromtxt(flight / "contact.csv", delimiter=",", names=True, dtype=None,
+                         encoding="utf-8")
+    out = {}
+    for key, t0 in start.items():
+        m = ((rows["t"] >= t0) & (rows["t"] <= done.get(key, t0)) & (rows["force"] > 0)
+             & (rows["panel"] == key.split("/")[0]))
+        out[key] = {k: np.asarray(rows[k], float)[m] for k in ("t", "x_s", "u_s", "force")}
+        out[key]["duration"] = np.array(done.get(key, t0) - t0)
+    return out
+
+
+@pytest.mark.slow
+def test_rooftop_every_stroke_stays_on_its_line_in_contact(rooftop):
+    """Each stroke keeps the panel under the brush (the spring-loaded holder at mid travel
+    takes the ~2 cm altitude wander: contact > 95 % of the stroke, the force within the
+    holder's 0.5-1.5 N) and stays on its line (the stroke starts once the vehicle holds it
+    within 15 mm across, heading error at the brush included, and the brush is lifted off
+    before the sideways step: measured spread across a stroke ≤ 3.9 cm; 5-8 cm when strokes
+    started off their line and dragged the brush sideways)."""
+    _, flight = rooftop
+    strokes = stroke_contact(flight)
+    assert len(strokes) == 54
+    for key, c in strokes.items():
+        gaps = np.diff(c["t"])
+        in_contact = c["t"][-1] - c["t"][0] - gaps[gaps > 0.3].sum()
+        assert in_contact / float(c["duration"]) > 0.95, key
+        assert 0.3 < np.median(c["force"]) < 1.6, key
+        assert np.ptp(c["x_s"]) < 0.045, key
 
 
 @pytest.mark.slow
