@@ -18,9 +18,10 @@ off, brush off) and may be called more than once, also from ``finally`` blocks o
 
 from __future__ import annotations
 
+import asyncio
 import math
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -31,6 +32,7 @@ __all__ = [
     "SERVO_SPEED_RAD_S",
     "SLIDER_HOMING_BACKOFF_M",
     "SLIDER_HOMING_DUTY",
+    "SLIDER_HOMING_POLL_S",
     "SLIDER_STALL_MIN_DUTY",
     "SLIDER_STALL_TIMEOUT_S",
     "Brush",
@@ -43,6 +45,7 @@ __all__ = [
     "JointServo",
     "RateLimitedCommand",
     "Slider",
+    "SliderLogic",
     "SliderStatus",
     "checked_command",
     "closing_all",
@@ -59,6 +62,8 @@ SLIDER_HOMING_DUTY = 0.6
 """Duty magnitude the slider homes with (towards the start switch), in (0, 1]."""
 SLIDER_HOMING_BACKOFF_M = 0.005
 """How far homing backs off the start switch, m."""
+SLIDER_HOMING_POLL_S = 0.002
+"""Poll period of the slider's homing loop, s."""
 SLIDER_STALL_TIMEOUT_S = 0.4
 """A slider driven at ≥ SLIDER_STALL_MIN_DUTY with no encoder count this long has stalled, s."""
 SLIDER_STALL_MIN_DUTY = 0.25
@@ -315,3 +320,199 @@ class RateLimitedCommand:
     def commanded_angle(self) -> float:
         """The link angle (rad) currently commanded; before the first set-point, NaN."""
         return math.nan if self._cmd is None else self._cmd
+
+
+class SliderLogic:
+    """The slider behaviour every :class:`Slider` backend shares (pi and sim): ``drive`` cut at the
+    limit switches, the stall detector and its latched fault, the homing sequence (eq 4) and the
+    ``status`` reading (d_c = L_c/2 + counts · metres per count, eq 1).
+
+    Subclasses set ``name``, call :meth:`_init_slider` and supply the hooks: :meth:`_write_motor`
+    (the raw motor write), :meth:`_encoder_counts` and :meth:`_last_count_t` (the encoder),
+    :meth:`_switch_pressed` (the reported switch state) and :meth:`_limit_hit` (the cut-off's view
+    of a switch); optionally :meth:`_exclusive` (what keeps the backend's own switch cut-off out
+    while the state changes: the Pi's pin-callback lock) and :meth:`_catch_up` (bring the sensors
+    up to the clock before a command or reading: the sim's plant sync). ``_wrong_way_m`` (m):
+    travel against the drive after which homing calls the motor or encoder wired the wrong way
+    round; None where that cannot happen.
+    """
+
+    name: str
+    _wrong_way_m: float | None = None
+
+    def _init_slider(self, clock: Callable[[], float], metres_per_count: float, d_c_min_m: float,
+                     homing_duty: float, homing_backoff_m: float, stall_timeout_s: float,
+                     stall_min_duty: float) -> None:
+        """Clock (s), encoder scale (m per count), d_c at the start stop (m, L_c/2), homing duty
+        (in (0, 1]) and back-off (m), stall timeout (s) and smallest duty it watches."""
+        self._clock = clock
+        self._m_per_count = metres_per_count
+        self._d_min = d_c_min_m
+        self.homing_duty = homing_duty
+        self.homing_backoff_m = homing_backoff_m
+        self.stall_timeout_s = stall_timeout_s
+        self.stall_min_duty = stall_min_duty
+        self._duty = 0.0
+        self._t_drive = -math.inf
+        self._zero = 0
+        self._homed = False
+        self._fault: DeviceFault | None = None
+        self._closed = False
+
+    # ---- hooks -----------------------------------------------------------------------------------
+    def _write_motor(self, duty: float) -> None:
+        """Put the signed duty (positive: d_c grows) on the motor."""
+        raise NotImplementedError
+
+    def _encoder_counts(self) -> int:
+        """The raw encoder count (not relative to the homing zero)."""
+        raise NotImplementedError
+
+    def _last_count_t(self) -> float:
+        """Clock time (s) of the last encoder count, −inf before the first."""
+        raise NotImplementedError
+
+    def _switch_pressed(self, direction: int) -> bool:
+        """The reported state of the end (+1) or start (−1) switch (True = pressed)."""
+        raise NotImplementedError
+
+    def _limit_hit(self, direction: int) -> bool:
+        """Whether the end (+1) or start (−1) switch stops a drive towards it now."""
+        raise NotImplementedError
+
+    def _exclusive(self) -> AbstractContextManager[object]:
+        """Held while the slider's state changes; by default nothing."""
+        return nullcontext()
+
+    def _catch_up(self) -> None:
+        """Bring the sensors up to the clock before a command or reading; by default nothing."""
+
+    # ---- the Slider interface --------------------------------------------------------------------
+    def drive(self, duty: float) -> None:
+        """Signed duty in [-1, 1]; positive moves the counterweight away from the start (d_c up).
+        A limit switch in the direction of motion forces 0. Raises the latched stall fault."""
+        d = checked_command(self.name, "drive", self._closed, duty, "duty", -1.0, 1.0)
+        self._catch_up()
+        with self._exclusive():
+            self._check_stall()
+            if self._fault is not None:
+                self._apply(0.0)
+                if d != 0.0:
+                    f = self._fault
+                    raise DeviceFault(f.device, f.kind, f.detail)
+                return
+            self._apply(self._allowed(d))
+
+    def status(self) -> SliderStatus:
+        """Position d_c (m; L_c/2 at the start stop once homed, eq 1 and 4), counts since the
+        homing zero, the switches, the duty applied. Runs the stall detector. After close: the
+        last reading with duty 0."""
+        self._catch_up()
+        with self._exclusive():
+            if not self._closed:
+                self._check_stall()
+            counts = self._encoder_counts() - self._zero
+            return SliderStatus(t=self._clock(),
+                                position_m=self._d_min + counts * self._m_per_count,
+                                counts=counts, at_start=self._switch_pressed(-1),
+                                at_end=self._switch_pressed(+1),
+                                duty=0.0 if self._closed else self._duty, homed=self._homed)
+
+    async def home(self, timeout_s: float = 60.0) -> None:
+        """Drive to the start switch, zero the encoder at d_c = L_c/2 (eq 4), back off by
+        ``homing_backoff_m`` (m).
+
+        Raises :class:`HomingError` on timeout (s) or a stall; the motor is off afterwards
+        whatever happens (also on cancellation).
+        """
+        if self._closed:
+            raise HardwareError(f"{self.name}: home after close()")
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        duty = self.homing_duty
+        with self._exclusive():
+            self._fault = None
+            self._homed = False
+        try:
+            await self._run_until(lambda: self._switch_pressed(-1), -duty, deadline, timeout_s,
+                                  "start switch not reached")
+            with self._exclusive():
+                self._apply(0.0)
+                self._zero = self._encoder_counts()
+                self._homed = True
+            target = self._d_min + self.homing_backoff_m
+            await self._run_until(
+                lambda: (not self._switch_pressed(-1)) and self.status().position_m >= target,
+                +duty, deadline, timeout_s, "could not back off the start switch")
+        finally:
+            with self._exclusive():
+                self._apply(0.0)
+
+    # ---- extras ----------------------------------------------------------------------------------
+    @property
+    def fault(self) -> DeviceFault | None:
+        """The latched stall fault, if any."""
+        return self._fault
+
+    def clear_fault(self) -> None:
+        """Forget a latched stall (after the operator freed the slider)."""
+        with self._exclusive():
+            self._fault = None
+            self._t_drive = self._clock()
+
+    # ---- shared internals ------------------------------------------------------------------------
+    async def _run_until(self, done: Callable[[], bool], duty: float, deadline: float,
+                         timeout_s: float, what: str) -> None:
+        loop = asyncio.get_running_loop()
+        wrong_way = (None if self._wrong_way_m is None
+                     else max(10, round(self._wrong_way_m / self._m_per_count)))
+        # read only where checked: a sim encoder read is not free of side effects (dropouts)
+        c0 = self._encoder_counts() if wrong_way is not None else 0
+        while True:
+            self._catch_up()
+            if done():
+                return
+            with self._exclusive():
+                self._check_stall()
+                if self._fault is not None:
+                    raise HomingError(self.name, "stalled while homing", self._fault.detail)
+                if wrong_way is not None:
+                    moved = self._encoder_counts() - c0
+                    if moved * math.copysign(1, duty) < -wrong_way:
+                        raise HomingError(self.name, "encoder counts against the drive",
+                                          f"{moved:+d} counts at duty {duty:+.2f}: "
+                                          "set slider.invert_encoder or slider.invert_motor")
+                # re-apply each poll: a switch bounce may have cut the motor
+                self._apply(self._allowed(duty))
+            if loop.time() > deadline:
+                raise HomingError(self.name, "homing timeout", f"{what} in {timeout_s:g} s")
+            await asyncio.sleep(SLIDER_HOMING_POLL_S)
+
+    def _allowed(self, d: float) -> float:
+        if d > 0 and self._limit_hit(+1):
+            return 0.0
+        if d < 0 and self._limit_hit(-1):
+            return 0.0
+        return d
+
+    def _apply(self, d: float) -> None:
+        with self._exclusive():
+            if stall_timer_restarts(self._duty, d, self.stall_min_duty):
+                self._t_drive = self._clock()  # stall timing starts when motion is asked for
+            self._duty = d
+            self._write_motor(d)
+
+    def _stop_if_moving(self, direction: int) -> None:
+        """The switch cut-off: motor off if it drives towards the end (+1) or start (−1)."""
+        with self._exclusive():
+            if not self._closed and self._duty * direction > 0:
+                self._apply(0.0)
+
+    def _check_stall(self) -> None:
+        if self._fault is not None:
+            return
+        since = self._clock() - max(self._last_count_t(), self._t_drive)
+        self._fault = stall_fault(self.name, self._duty, since, self.stall_timeout_s,
+                                  self.stall_min_duty)
+        if self._fault is not None:
+            self._apply(0.0)

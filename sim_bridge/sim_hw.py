@@ -35,18 +35,14 @@ from hardware.interfaces import (
     SERVO_SPEED_RAD_S,
     SLIDER_HOMING_BACKOFF_M,
     SLIDER_HOMING_DUTY,
+    SLIDER_HOMING_POLL_S,
     SLIDER_STALL_MIN_DUTY,
     SLIDER_STALL_TIMEOUT_S,
-    DeviceFault,
-    HardwareError,
     HardwareSet,
-    HomingError,
     ImuSample,
     RateLimitedCommand,
-    SliderStatus,
+    SliderLogic,
     checked_command,
-    stall_fault,
-    stall_timer_restarts,
 )
 from mission.airframe import Airframe, load_airframe
 from sim_bridge.arm_plant import ArmPlant, ServoPlant, SliderPlant
@@ -63,8 +59,8 @@ __all__ = [
     "standalone_sim_hardware",
 ]
 
-HOMING_POLL_S = 0.002
-"""Poll period of the homing loop, s (as the Pi driver)."""
+HOMING_POLL_S = SLIDER_HOMING_POLL_S
+"""Poll period of the homing loop, s (the Pi driver's: both home with SliderLogic)."""
 
 
 def _loop_or_monotonic() -> float:
@@ -102,8 +98,10 @@ class SimJointServo(RateLimitedCommand):
         self._closed = True
 
 
-class SimSlider:
-    """The counterweight slider of the simulated machine (``hardware.interfaces.Slider``)."""
+class SimSlider(SliderLogic):
+    """The counterweight slider of the simulated machine (``hardware.interfaces.Slider``):
+    ``drive``, ``status``, ``home`` and the stall detector are
+    :class:`~hardware.interfaces.SliderLogic`'s (the Pi driver's), run after a plant sync."""
 
     def __init__(self, plant: SliderPlant, af: Airframe, clock: Callable[[], float],
                  sync: Callable[[], None], *, name: str = "slider",
@@ -112,80 +110,20 @@ class SimSlider:
                  prehomed: bool = False) -> None:
         self.name = name
         self.plant = plant
-        self._clock = clock
         self._sync = sync
-        self._m_per_count = af.slider.metres_per_count
-        self._d_min = af.slider.d_c_min_m
-        self.homing_duty = homing_duty or SLIDER_HOMING_DUTY
-        self.homing_backoff_m = (homing_backoff_m if homing_backoff_m is not None
-                                 else SLIDER_HOMING_BACKOFF_M)
-        self.stall_timeout_s = (stall_timeout_s if stall_timeout_s is not None
-                                else SLIDER_STALL_TIMEOUT_S)
-        self.stall_min_duty = stall_min_duty or SLIDER_STALL_MIN_DUTY
-        self._duty = 0.0
-        self._zero = 0
-        self._homed = False
-        self._fault: DeviceFault | None = None
-        self._closed = False
+        self._init_slider(
+            clock, af.slider.metres_per_count, af.slider.d_c_min_m,
+            homing_duty or SLIDER_HOMING_DUTY,
+            homing_backoff_m if homing_backoff_m is not None else SLIDER_HOMING_BACKOFF_M,
+            stall_timeout_s if stall_timeout_s is not None else SLIDER_STALL_TIMEOUT_S,
+            stall_min_duty or SLIDER_STALL_MIN_DUTY)
         self._last_counts = plant.counts()
         self._t_last_count = -math.inf
-        self._t_drive = -math.inf
         plant.guard = self._guard
         if prehomed:
             # as if homed at boot: the encoder zero put where the start stop would read L_c/2
             self._zero = plant.counts() - round((plant.d - self._d_min) / self._m_per_count)
             self._homed = True
-
-    # ---- the Slider interface ----------------------------------------------------------------
-    def drive(self, duty: float) -> None:
-        """Signed duty in [-1, 1]; positive moves the counterweight away from the start (d_c up).
-        A limit switch in the direction of motion forces 0. Raises the latched stall fault."""
-        d = checked_command(self.name, "drive", self._closed, duty, "duty", -1.0, 1.0)
-        self._sync()
-        self._check_stall()
-        if self._fault is not None:
-            self._apply(0.0)
-            if d != 0.0:
-                f = self._fault
-                raise DeviceFault(f.device, f.kind, f.detail)
-            return
-        self._apply(self._allowed(d))
-
-    def status(self) -> SliderStatus:
-        """Position d_c (m; L_c/2 at the start switch once homed), counts since the homing
-        zero, the switches, the duty applied. Runs the stall detector."""
-        self._sync()
-        if not self._closed:
-            self._check_stall()
-        counts = self.plant.counts() - self._zero
-        return SliderStatus(t=self._clock(), position_m=self._d_min + counts * self._m_per_count,
-                            counts=counts, at_start=self.plant.at_start(),
-                            at_end=self.plant.at_end(), duty=self._duty, homed=self._homed)
-
-    async def home(self, timeout_s: float = 60.0) -> None:
-        """Drive to the start switch, zero the encoder at d_c = L_c/2 (eq 4), back off.
-
-        Raises :class:`HomingError` on timeout or a stall; the motor is off afterwards whatever
-        happens (also on cancellation).
-        """
-        if self._closed:
-            raise HardwareError(f"{self.name}: home after close()")
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        self._fault = None
-        self._homed = False
-        try:
-            await self._run_until(self.plant.at_start, -self.homing_duty, deadline, timeout_s,
-                                  "start switch not reached")
-            self._apply(0.0)
-            self._zero = self.plant.counts()
-            self._homed = True
-            target = self._d_min + self.homing_backoff_m
-            await self._run_until(
-                lambda: (not self.plant.at_start()) and self.status().position_m >= target,
-                +self.homing_duty, deadline, timeout_s, "could not back off the start switch")
-        finally:
-            self._apply(0.0)
 
     def close(self) -> None:
         """Motor off. Safe to call more than once."""
@@ -193,46 +131,25 @@ class SimSlider:
             self._apply(0.0)
             self._closed = True
 
-    # ---- extras ---------------------------------------------------------------------------------
-    @property
-    def fault(self) -> DeviceFault | None:
-        """The latched stall fault, if any."""
-        return self._fault
+    # ---- the SliderLogic hooks ------------------------------------------------------------------
+    def _catch_up(self) -> None:
+        self._sync()
 
-    def clear_fault(self) -> None:
-        """Forget a latched stall (after the operator freed the slider)."""
-        self._fault = None
-        self._t_drive = self._clock()
-
-    # ---- internals ------------------------------------------------------------------------------
-    async def _run_until(self, done: Callable[[], bool], duty: float, deadline: float,
-                         timeout_s: float, what: str) -> None:
-        loop = asyncio.get_running_loop()
-        while True:
-            self._sync()
-            if done():
-                return
-            self._check_stall()
-            if self._fault is not None:
-                raise HomingError(self.name, "stalled while homing", self._fault.detail)
-            self._apply(self._allowed(duty))
-            if loop.time() > deadline:
-                raise HomingError(self.name, "homing timeout", f"{what} in {timeout_s:g} s")
-            await asyncio.sleep(HOMING_POLL_S)
-
-    def _allowed(self, d: float) -> float:
-        if d > 0 and self.plant.at_end():
-            return 0.0
-        if d < 0 and self.plant.at_start():
-            return 0.0
-        return d
-
-    def _apply(self, d: float) -> None:
-        if stall_timer_restarts(self._duty, d, self.stall_min_duty):
-            self._t_drive = self._clock()  # stall timing starts when motion is asked for
-        self._duty = d
+    def _write_motor(self, d: float) -> None:
         self.plant.duty = d
 
+    def _encoder_counts(self) -> int:
+        return self.plant.counts()
+
+    def _last_count_t(self) -> float:
+        return self._t_last_count
+
+    def _switch_pressed(self, direction: int) -> bool:
+        return self.plant.at_end() if direction > 0 else self.plant.at_start()
+
+    _limit_hit = _switch_pressed  # the plant's switches do not bounce
+
+    # ---- internals ------------------------------------------------------------------------------
     def _guard(self) -> None:
         """Run by the plant after every physics step: the switch cut-off and the count clock."""
         c = self.plant.counts()
@@ -240,15 +157,6 @@ class SimSlider:
             self._last_counts = c
             self._t_last_count = self._clock()
         if (self._duty > 0 and self.plant.at_end()) or (self._duty < 0 and self.plant.at_start()):
-            self._apply(0.0)
-
-    def _check_stall(self) -> None:
-        if self._fault is not None:
-            return
-        since = self._clock() - max(self._t_last_count, self._t_drive)
-        self._fault = stall_fault(self.name, self._duty, since, self.stall_timeout_s,
-                                  self.stall_min_duty)
-        if self._fault is not None:
             self._apply(0.0)
 
 

@@ -27,23 +27,19 @@ deploy/WIRING.md, so released pins stay off).
 
 from __future__ import annotations
 
-import asyncio
 import math
 import threading
 import time
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 
 import numpy as np
 
 from hardware.config import SliderConfig
-from hardware.interfaces import (  # the stall rule is shared with the sim backend
-    DeviceFault,
+from hardware.interfaces import (  # drive/status/home/stall are shared with the sim backend
+    SLIDER_HOMING_POLL_S,
     HardwareError,
-    HomingError,
-    SliderStatus,
-    checked_command,
-    stall_fault,
-    stall_timer_restarts,
+    SliderLogic,
 )
 from hardware.pi import require
 from mission.airframe import Airframe
@@ -58,8 +54,8 @@ __all__ = [
     "quadrature_delta",
 ]
 
-#: Poll period of the homing loop, s.
-HOMING_POLL_S = 0.002
+#: Poll period of the homing loop, s (the shared one).
+HOMING_POLL_S = SLIDER_HOMING_POLL_S
 #: Travel against the commanded direction after which homing calls the wiring wrong, m.
 WRONG_WAY_M = 0.002
 
@@ -186,25 +182,22 @@ class LimitSwitch:
         self._dev.close()
 
 
-class PiSlider:
-    """The :class:`hardware.interfaces.Slider` on the Pi (see the module docstring)."""
+class PiSlider(SliderLogic):
+    """The :class:`hardware.interfaces.Slider` on the Pi (see the module docstring); ``drive``,
+    ``status``, ``home`` and the stall detector are :class:`~hardware.interfaces.SliderLogic`'s,
+    run under the lock the pin callbacks take."""
+
+    _wrong_way_m = WRONG_WAY_M
 
     def __init__(self, cfg: SliderConfig, af: Airframe, *, pin_factory=None,
                  clock: Callable[[], float] = time.monotonic, name: str = "slider"):
         gz = require("gpiozero")
         self.name = name
         self._cfg = cfg
-        self._clock = clock
+        self._init_slider(clock, af.slider.metres_per_count, af.slider.d_c_min_m,
+                          cfg.homing_duty, cfg.homing_backoff_m, cfg.stall_timeout_s,
+                          cfg.stall_min_duty)
         self._lock = threading.RLock()
-        self._m_per_count = af.slider.metres_per_count
-        self._d_min = af.slider.d_c_min_m
-        self._d_max = af.slider.d_c_max_m
-        self._duty = 0.0
-        self._t_drive = -math.inf
-        self._zero = 0
-        self._homed = False
-        self._fault: DeviceFault | None = None
-        self._closed = False
         self._motor = None
         self._enc: QuadratureDecoder | None = None
         self._start: LimitSwitch | None = None
@@ -235,69 +228,6 @@ class PiSlider:
                 raise
             raise HardwareError(f"{name}: cannot open its pins: {exc}") from exc
 
-    # --- the Slider interface --------------------------------------------------------------
-    def drive(self, duty: float) -> None:
-        """Signed duty in [-1, 1]; positive moves the counterweight away from the start (d_c up).
-        A limit switch in the direction of motion forces 0. Raises the latched stall fault."""
-        d = checked_command(self.name, "drive", self._closed, duty, "duty", -1.0, 1.0)
-        with self._lock:
-            self._check_stall()
-            if self._fault is not None:
-                self._apply(0.0)
-                if d != 0.0:
-                    f = self._fault
-                    raise DeviceFault(f.device, f.kind, f.detail)
-                return
-            self._apply(self._allowed(d))
-
-    def status(self) -> SliderStatus:
-        """Position d_c (m; L_c/2 at the start stop once homed), counts since the homing zero,
-        debounced switches, the duty applied. Runs the stall detector. After close: the last
-        reading with duty 0."""
-        with self._lock:
-            counts = self._enc.counts - self._zero
-            if self._closed:  # pins released: the last reading, motor off
-                return SliderStatus(
-                    t=self._clock(), position_m=float(counts_to_position_m(
-                        counts, self._m_per_count, self._d_min)),
-                    counts=counts, at_start=self._start.last(), at_end=self._end.last(),
-                    duty=0.0, homed=self._homed)
-            self._check_stall()
-            return SliderStatus(
-                t=self._clock(), position_m=float(counts_to_position_m(
-                    counts, self._m_per_count, self._d_min)),
-                counts=counts, at_start=self._start.pressed(), at_end=self._end.pressed(),
-                duty=self._duty, homed=self._homed)
-
-    async def home(self, timeout_s: float = 60.0) -> None:
-        """Drive to the start switch, zero the encoder at d_c = L_c/2 (eq 4), back off.
-
-        Raises :class:`HomingError` on timeout or a stall; the motor is off afterwards whatever
-        happens (also on cancellation).
-        """
-        if self._closed:
-            raise HardwareError(f"{self.name}: home after close()")
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        duty = self._cfg.homing_duty
-        with self._lock:
-            self._fault = None
-            self._homed = False
-        try:
-            await self._run_until(lambda: self._start.pressed(), -duty, deadline, timeout_s,
-                                  "start switch not reached")
-            with self._lock:
-                self._apply(0.0)
-                self._zero = self._enc.counts
-                self._homed = True
-            target = self._d_min + self._cfg.homing_backoff_m
-            await self._run_until(
-                lambda: (not self._start.pressed()) and self.status().position_m >= target,
-                +duty, deadline, timeout_s, "could not back off the start switch")
-        finally:
-            with self._lock:
-                self._apply(0.0)
-
     def close(self) -> None:
         """Motor off, then release every pin. Safe to call more than once."""
         if self._closed:
@@ -312,76 +242,39 @@ class PiSlider:
 
     # --- extras ---------------------------------------------------------------------------
     @property
-    def fault(self) -> DeviceFault | None:
-        """The latched stall fault, if any."""
-        return self._fault
-
-    @property
     def encoder_errors(self) -> int:
         """Quadrature transitions that skipped a state (missed edges)."""
         return self._enc.errors
 
-    def clear_fault(self) -> None:
-        """Forget a latched stall (after the operator freed the slider)."""
-        with self._lock:
-            self._fault = None
-            self._t_drive = self._clock()
+    # --- the SliderLogic hooks ------------------------------------------------------------
+    def _exclusive(self) -> AbstractContextManager[object]:
+        return self._lock  # the pin callbacks (switch cut-off) take it too
+
+    def _write_motor(self, d: float) -> None:
+        v = -d if self._cfg.invert_motor else d
+        if v == 0.0:
+            self._motor.stop()
+        else:
+            self._motor.value = v
+
+    def _encoder_counts(self) -> int:
+        return self._enc.counts
+
+    def _last_count_t(self) -> float:
+        return self._enc.t_last_count
+
+    def _switch(self, direction: int) -> LimitSwitch:
+        return self._end if direction > 0 else self._start
+
+    def _switch_pressed(self, direction: int) -> bool:
+        sw = self._switch(direction)
+        return sw.last() if self._closed else sw.pressed()  # released pins: the last state
+
+    def _limit_hit(self, direction: int) -> bool:
+        sw = self._switch(direction)
+        return sw.raw() or sw.pressed()  # a raw press stops it before the debounce settles
 
     # --- internals --------------------------------------------------------------------------
-    async def _run_until(self, done: Callable[[], bool], duty: float, deadline: float,
-                         timeout_s: float, what: str) -> None:
-        loop = asyncio.get_running_loop()
-        c0 = self._enc.counts
-        wrong_way = max(10, round(WRONG_WAY_M / self._m_per_count))
-        while not done():
-            with self._lock:
-                self._check_stall()
-                if self._fault is not None:
-                    f = self._fault
-                    raise HomingError(self.name, "stalled while homing", f.detail)
-                if (self._enc.counts - c0) * math.copysign(1, duty) < -wrong_way:
-                    raise HomingError(self.name, "encoder counts against the drive",
-                                      f"{self._enc.counts - c0:+d} counts at duty {duty:+.2f}: "
-                                      "set slider.invert_encoder or slider.invert_motor")
-                # re-apply each poll: a switch bounce may have cut the motor
-                self._apply(self._allowed(duty))
-            if loop.time() > deadline:
-                raise HomingError(self.name, "homing timeout", f"{what} in {timeout_s:g} s")
-            await asyncio.sleep(HOMING_POLL_S)
-
-    def _allowed(self, d: float) -> float:
-        if d > 0 and (self._end.raw() or self._end.pressed()):
-            return 0.0
-        if d < 0 and (self._start.raw() or self._start.pressed()):
-            return 0.0
-        return d
-
-    def _apply(self, d: float) -> None:
-        with self._lock:
-            if stall_timer_restarts(self._duty, d, self._cfg.stall_min_duty):
-                self._t_drive = self._clock()  # stall timing starts when motion is asked for
-            self._duty = d
-            v = -d if self._cfg.invert_motor else d
-            if v == 0.0:
-                self._motor.stop()
-            else:
-                self._motor.value = v
-
-    def _stop_if_moving(self, direction: int) -> None:
-        """Pin callback of a raw switch press: cut the motor if it drives into that switch."""
-        with self._lock:
-            if not self._closed and self._duty * direction > 0:
-                self._apply(0.0)
-
-    def _check_stall(self) -> None:
-        if self._fault is not None:
-            return
-        since = self._clock() - max(self._enc.t_last_count, self._t_drive)
-        self._fault = stall_fault(self.name, self._duty, since, self._cfg.stall_timeout_s,
-                                  self._cfg.stall_min_duty)
-        if self._fault is not None:
-            self._apply(0.0)
-
     def _release_all(self) -> None:
         for dev in (self._motor, self._enc, self._start, self._end):
             if dev is not None:
