@@ -437,29 +437,39 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
     from companion.journal import Journal
     from companion.service import AutopilotVehicle, run_service
     from hardware.factory import open_hardware
+    from hardware.interfaces import HardwareError
     from mission.errors import PanelsweepError
     from sim_bridge.sim_hw import standalone_sim_hardware
 
     if not cfg.connect:
         raise PanelsweepError("--connect = None: a real flight needs the autopilot link URL "
                               "(e.g. udpin://127.0.0.1:14551), or use --sim")
+    backend = cfg.hardware or "pi"
+    # the machine first: a missing library or device ends the run before anything else
+    if backend == "sim":
+        hw = standalone_sim_hardware(mission.airframe)  # arm simulated, vehicle real
+    else:
+        try:
+            hw = open_hardware(cfg.hardware_config, mission.airframe, backend="pi")
+        except HardwareError as exc:
+            raise HardwareError(f"--hardware {backend}: {exc} (without the machine: "
+                                "--hardware sim)") from None
     flight_dir = _flight_dir(cfg, mission.name)
     flight_dir.mkdir(parents=True, exist_ok=True)
     journal = Journal.open(_journal_path(cfg, flight_dir, mission.name), plan, mission.name,
                            fresh=cfg.fresh)
-    backend = cfg.hardware or "pi"
-    if backend == "sim":
-        hw = standalone_sim_hardware(mission.airframe)  # arm simulated, vehicle real
-    else:
-        hw = open_hardware(cfg.hardware_config, mission.airframe, backend="pi")
     resume = asyncio.Event()
     loop = asyncio.get_running_loop()
     try:
         loop.add_signal_handler(signal.SIGUSR1, resume.set)  # operator: "resume"
     except (NotImplementedError, RuntimeError):
         pass
-    link, ap, ground = await _connect(cfg.connect, flight_dir,
-                                      None if cfg.flavor is None else cfg.flavor)
+    try:
+        link, ap, ground = await _connect(cfg.connect, flight_dir,
+                                          None if cfg.flavor is None else cfg.flavor)
+    except BaseException:
+        hw.close()   # no autopilot, no flight: leave the machine safe (run_service does later)
+        raise
     vehicle = AutopilotVehicle(ap, tuple(mission.origin),
                                rotors=mission.airframe.hexacopter.rotors, ground=ground)
     await vehicle.start()
@@ -546,7 +556,8 @@ def print_summary(summary: dict[str, Any]) -> None:
               + "".join(f"; {k}: {v}" for k, v in (summary.get("skipped") or {}).items()))
     con.print("faults: " + (", ".join(f"{k} x{v}" for k, v in faults.items()) or "none"))
     if "flight_time_s" in summary:
-        con.print(f"flight {summary['flight_time_s']:.0f} s (simulated), cleaning "
+        clock = "simulated" if summary.get("sim") else "wall clock"
+        con.print(f"flight {summary['flight_time_s']:.0f} s ({clock}), cleaning "
                   f"{summary.get('cleaning_time_s', 0):.0f} s, energy "
                   f"{summary.get('energy_j', 0) / 1000:.1f} kJ, RMS pitch error "
                   f"{summary.get('rms_pitch_err_deg', 0):.3f} deg")

@@ -89,6 +89,8 @@ def _run(args: argparse.Namespace) -> int:
 async def _serve(args: argparse.Namespace, listen: list[str], params: dict[str, float],
                  mission: object) -> int:
     import asyncio
+    import contextlib
+    import signal
 
     from rich.console import Console
     from rich.live import Live
@@ -130,9 +132,16 @@ async def _serve(args: argparse.Namespace, listen: list[str], params: dict[str, 
             return t
 
         t_end = None if args.duration is None else loop.time() + args.duration
+        # Ctrl-C or SIGTERM (a supervisor, a test harness): stop cleanly, sockets closed and
+        # the link counters printed, exit 0
+        stop = asyncio.Event()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+                loop.add_signal_handler(sig, stop.set)
         with Live(status(), console=console, refresh_per_second=4, transient=False) as live:
-            while t_end is None or loop.time() < t_end:
-                await asyncio.sleep(min(0.5 * args.speedup, 1.0))
+            while not stop.is_set() and (t_end is None or loop.time() < t_end):
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(stop.wait(), min(0.5 * args.speedup, 1.0))
                 live.update(status())
     finally:
         await cm.__aexit__(None, None, None)
