@@ -473,6 +473,9 @@ class SliderLogic:
             if done():
                 return
             with self._exclusive():
+                if self._closed:
+                    # closed under a running homing: the motor stays off (close() cut it)
+                    raise HomingError(self.name, "closed while homing", what)
                 self._check_stall()
                 if self._fault is not None:
                     raise HomingError(self.name, "stalled while homing", self._fault.detail)
@@ -500,7 +503,8 @@ class SliderLogic:
             if stall_timer_restarts(self._duty, d, self.stall_min_duty):
                 self._t_drive = self._clock()  # stall timing starts when motion is asked for
             self._duty = d
-            self._write_motor(d)
+            if not self._closed:  # close() cut the motor and released it
+                self._write_motor(d)
 
     def _stop_if_moving(self, direction: int) -> None:
         """The switch cut-off: motor off if it drives towards the end (+1) or start (−1)."""

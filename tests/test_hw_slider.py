@@ -346,3 +346,26 @@ def test_failed_open_releases_what_it_took():
     blocker.close()
     sl = PiSlider(cfg.slider, test_airframe(), pin_factory=f, clock=Clock())  # nothing leaked
     sl.close()
+
+
+def test_close_while_homing_stops_the_homing_and_the_motor():
+    cfg, af = test_config(), test_airframe()
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        f = mock_factory()
+        sl = PiSlider(cfg.slider, af, pin_factory=f, clock=loop.time)
+        rig = SliderRig(f, cfg, af, 0.3)
+        rtask = asyncio.create_task(rig.run())
+        home = asyncio.create_task(sl.home(timeout_s=10.0))
+        await asyncio.sleep(0.1)
+        assert motor_duty(f, cfg) < 0  # it was driving towards the start
+        sl.close()
+        with pytest.raises(HomingError, match="closed while homing"):
+            await home
+        p = rig.pos
+        await asyncio.sleep(0.2)
+        assert rig.pos == p  # the loop did not drive the motor again after close()
+        rtask.cancel()
+
+    run(main())
