@@ -15,6 +15,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from test_fly_sim import OnBrush, events, fly, strokes_done
 from test_sim_pymavlink import airborne, hb_where, run, session, wait_ekf
 
+from sim_bridge.server import start_sim
 from sim_bridge.world import World
 
 
@@ -178,3 +179,47 @@ def test_second_sortie_after_swap_resumes_from_the_journal(tmp_path):
     gap = ev[i_start]["t"] - ev[i_end]["t"]
     assert gap >= 4.0 + 3.0 - 0.1
     assert s["completed"] is True and s["panels"][0]["status"] == "cleaned"
+
+
+# ---- the companion's side: reboot over its own link and wait for the new boot ----------------
+def test_companion_reboot_waits_for_fresh_ekf_home_and_battery_and_refusal_is_an_error(tmp_path):
+    from companion.cli.fly import _connect, reboot_autopilot
+    from mission.errors import PanelsweepError
+
+    async def main():
+        world = World(seed=2)
+        async with start_sim("arducopter", ["udpin:127.0.0.1:0"], world=world) as sim:
+            port = sim.address()[1]
+            link, ap, ground = await _connect(f"udpout://127.0.0.1:{port}", tmp_path,
+                                              "arducopter")
+            try:
+                await ap.wait_ready(20.0)
+                loop = asyncio.get_running_loop()
+                # armed: refused, and said so
+                await ap.set_mode("GUIDED")
+                await ap.arm()
+                with pytest.raises(PanelsweepError, match="refused"):
+                    await reboot_autopilot(ap)
+                assert not sim.autopilot.rebooting
+                await ap.disarm()
+                rounds = ap.interval_rounds
+                t0 = loop.time()
+                t_boot = await reboot_autopilot(ap)
+                # back only after the silence; ready only after the EKF's delay from the boot
+                assert t_boot - t0 >= sim.autopilot.REBOOT_S - 0.05
+                assert loop.time() - t0 >= sim.autopilot.REBOOT_S + world.sensors.ekf_delay_s
+                assert ap.interval_rounds > rounds   # the intervals were asked for again
+                tm = ap.telemetry
+                for name in ("battery", "gps", "home", "ekf"):
+                    assert getattr(tm, name).t >= t_boot, name
+                assert tm.ekf.pos_horiz_abs
+                assert sim.autopilot.time_boot_s < loop.time() - t0 + 0.1
+                # and the vehicle flies again
+                await ap.set_mode("GUIDED")
+                await ap.arm()
+                assert ap.armed
+            finally:
+                await ap.close()
+                await ground.close()
+                await link.close()
+    run(main())
