@@ -464,6 +464,10 @@ class ArmController:
             except DeviceFault:
                 pass
         roll, pitch, rate = self._pitch()
+        # the autopilot's own attitude target (NAV_CONTROLLER_OUTPUT / ATTITUDE_TARGET), None
+        # without a fresh one
+        tgt_f = getattr(v, "attitude_target", None)
+        tgt = tgt_f() if callable(tgt_f) else None
         phase, panel, stroke, over = self._ctx
         # law selection: dynamic only while hovering over a panel and not held static
         if self.law_name == "off":
@@ -492,7 +496,12 @@ class ArmController:
             self._law_count += 1
             if self._law_count >= self._law_every or self._d_dyn is None:
                 self._law_count = 0
-                self._d_dyn = law.setpoint(q, pitch or 0.0, rate or 0.0, now)
+                # in flight the attitude loop is closed and leans the vehicle on purpose (to
+                # hold station against the brush): (25) is fed the part of the pitch the
+                # autopilot did not ask for, pitch − target, the witness of an unbalanced
+                # moment; on the hook bench (no target) that is the pitch itself
+                p_in = (pitch or 0.0) - (float(tgt[1]) if tgt is not None else 0.0)
+                self._d_dyn = law.setpoint(q, p_in, rate or 0.0, now)
             d_sp = self._d_dyn
         # slider PID on the encoder
         duty = 0.0
@@ -513,11 +522,8 @@ class ArmController:
             self.hw.brush.set_duty(brush)
         except DeviceFault:
             pass
-        # against the autopilot's own attitude target (NAV_CONTROLLER_OUTPUT / ATTITUDE_TARGET);
-        # unknown (NaN) without a fresh one: absolute pitch holds the lean the autopilot
-        # commands to keep station, which is no error of ours
-        tgt_f = getattr(self.vehicle, "attitude_target", None)
-        tgt = tgt_f() if callable(tgt_f) else None
+        # against the autopilot's own attitude target; unknown (NaN) without a fresh one:
+        # absolute pitch holds the lean the autopilot commands to keep station, no error of ours
         pitch_err = (float(pitch) - float(tgt[1]) if pitch is not None and tgt is not None
                      else math.nan)
         snap.t, snap.q_cmd, snap.d_sp, snap.d_c, snap.duty = now, (q[0], q[1]), d_sp, d_c, duty

@@ -169,7 +169,7 @@ def stroke_contact(flight: Path) -> dict[str, dict[str, np.ndarray]]:
 @pytest.mark.slow
 def test_rooftop_every_stroke_stays_on_its_line_in_contact(rooftop):
     """Each stroke keeps the panel under the brush (the spring-loaded holder at mid travel
-    takes the ~2 cm altitude wander: contact > 95 % of the stroke, the force within the
+    takes the ~2 cm altitude wander: contact > 90 % of the stroke, the force within the
     holder's 0.5-1.5 N) and stays on its line (the stroke starts once the vehicle holds it
     within 15 mm across, heading error at the brush included, and the brush is lifted off
     before the sideways step: measured spread across a stroke ≤ 3.9 cm; 5-8 cm when strokes
@@ -180,7 +180,9 @@ def test_rooftop_every_stroke_stays_on_its_line_in_contact(rooftop):
     for key, c in strokes.items():
         gaps = np.diff(c["t"])
         in_contact = c["t"][-1] - c["t"][0] - gaps[gaps > 0.3].sum()
-        assert in_contact / float(c["duration"]) > 0.95, key
+        # measured ≥ 92 %: a stroke from the bottom edge starts with the brush point 4 cm in
+        # (d_n/2 less the 30 mm overrun), so a GPS bias down the slope starts it off the edge
+        assert in_contact / float(c["duration"]) > 0.90, key
         assert 0.3 < np.median(c["force"]) < 1.6, key
         assert np.ptp(c["x_s"]) < 0.045, key
 
@@ -244,44 +246,44 @@ def test_compensation_lowers_cog_shift(by_law):
 
 @pytest.mark.slow
 def test_compensation_lowers_motor_imbalance(by_law):
-    """The issue's "clearly lower than off" (at most 0.8x) on the metrics of
-    companion/sim_metrics.py, as measured on this tiny mission (seed 0; rooftop-3:
-    bench/compensation.py): RMS front-rear rotor differential η free (off 0.136, static 0.019,
-    dynamic 0.008) and while brushing (off 0.106, static with the contact-moment reference (2c)
-    0.046, dynamic 0.049, with the arm correcting the measured attitude)."""
+    """The issue's "clearly lower than off" on the metrics of companion/sim_metrics.py, as
+    measured on this tiny mission (seed 0; rooftop-3: bench/compensation.py): RMS front-rear
+    rotor differential η free (off 0.135, static 0.009, dynamic 0.007) and while brushing (off
+    0.099, static with the contact-moment reference (2c) 0.012, dynamic 0.057)."""
     off, st, dy = by_law["off"][1], by_law["static"][1], by_law["dynamic"][1]
     assert off["samples_free"] > 500 and off["samples_brushing"] > 500
     for law in (st, dy):
-        assert law["motor_imbalance_free_rms"] < 0.5 * off["motor_imbalance_free_rms"]
-        assert law["motor_imbalance_brushing_rms"] < 0.8 * off["motor_imbalance_brushing_rms"]
-    # the dynamic law (25) reads the contact moment's pitch as a CoG error and slightly
-    # over-corrects: the rotors hold a small nose-down moment (η < 0) where off holds a nose-up one
+        assert law["motor_imbalance_free_rms"] < 0.2 * off["motor_imbalance_free_rms"]
+    assert st["motor_imbalance_brushing_rms"] < 0.2 * off["motor_imbalance_brushing_rms"]
+    assert dy["motor_imbalance_brushing_rms"] < 0.8 * off["motor_imbalance_brushing_rms"]
+    # the dynamic law (25) drives the pitch error to zero, which the attitude loop's integrator
+    # does too: while brushing the two share the contact moment arbitrarily and the slider
+    # ends up over-correcting (η < 0) where off leaves the arm's and the brush's nose-up one
     assert dy["motor_imbalance_brushing_mean"] < 0 < off["motor_imbalance_brushing_mean"]
 
 
 @pytest.mark.slow
 def test_compensation_and_pitch_error(by_law):
-    """Pitch error against the autopilot's own target. Free (at a panel, no contact) the
-    compensation lowers it (measured 0.81x static, 0.73x dynamic: less than the issue's
-    "clearly", so asserted at 0.9x). While brushing the static law is a little lower than off
-    (0.41 vs 0.46 deg) and the dynamic law higher (0.56 deg): the attitude loop's integrator takes
-    up any steady moment, what is left comes from the contact force's fast changes, which a
-    13 mm/s counterweight cannot follow, and (25) feeds those pitch changes back into the slider."""
+    """Pitch error against the autopilot's own target (sim_metrics). Free (at a panel, no
+    contact: the arm moving between strokes) compensation lowers it clearly: measured off 0.88,
+    static 0.55 (0.62x), dynamic 0.46 deg (0.53x). While brushing the attitude loop's integrator
+    takes up the steady moment whatever the law, and what is left comes from the contact force's
+    fast changes, which a 13 mm/s counterweight cannot follow: static 0.42 vs off 0.51 deg
+    (0.82x), dynamic 0.50 deg (no better than off)."""
     off, st, dy = by_law["off"][1], by_law["static"][1], by_law["dynamic"][1]
-    assert st["rms_pitch_err_free_deg"] < 0.9 * off["rms_pitch_err_free_deg"]
-    assert dy["rms_pitch_err_free_deg"] < 0.9 * off["rms_pitch_err_free_deg"]
-    assert st["rms_pitch_err_brushing_deg"] < off["rms_pitch_err_brushing_deg"]
-    assert off["rms_pitch_err_brushing_deg"] < dy["rms_pitch_err_brushing_deg"] < (
-        1.5 * off["rms_pitch_err_brushing_deg"])
+    assert st["rms_pitch_err_free_deg"] < 0.75 * off["rms_pitch_err_free_deg"]
+    assert dy["rms_pitch_err_free_deg"] < 0.65 * off["rms_pitch_err_free_deg"]
+    assert st["rms_pitch_err_brushing_deg"] < 0.9 * off["rms_pitch_err_brushing_deg"]
+    assert dy["rms_pitch_err_brushing_deg"] < 1.1 * off["rms_pitch_err_brushing_deg"]
 
 
 @pytest.mark.slow
-def test_compensation_cleans_more(by_law):
-    """Without compensation the arm's moment tips the vehicle and the brush loses the panel:
-    measured 65 % cleaned with off against 95 % (static) and 97 % (dynamic)."""
-    off, st, dy = (by_law[k][0]["panels"][0]["cleaned_fraction"]
-                   for k in ("off", "static", "dynamic"))
-    assert st > off + 0.2 and dy > off + 0.2
+def test_every_law_cleans_the_panel(by_law):
+    """The spring-loaded brush holder takes the tilt the uncompensated arm's moment causes, so
+    coverage no longer depends on the law (measured 100 % each; with a rigid brush pressed 5 mm
+    off cleaned 65 % against 95-97 % compensated)."""
+    for law in ("off", "static", "dynamic"):
+        assert by_law[law][0]["panels"][0]["cleaned_fraction"] >= 0.98, law
 
 
 @pytest.mark.slow
