@@ -15,7 +15,7 @@ shorter than the brush (no stroke (17) exists); a transit altitude below a panel
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +37,7 @@ __all__ = [
     "Panel",
     "load_mission",
     "mission_from_dict",
+    "select_panels",
 ]
 
 TRANSIT_CLEARANCE_M = 2.0
@@ -205,6 +206,22 @@ def _dedupe(problems: list[FieldProblem]) -> list[FieldProblem]:
 
 
 # ---- public API ---------------------------------------------------------------------------------
+
+def select_panels(mission: Mission, ids: list[str] | tuple[str, ...]) -> Mission:
+    """The mission restricted to the panels ``ids`` (in the mission's order), e.g. to clean
+    again the one a gust spoiled. Unknown ids raise :class:`MissionError` naming each; an empty
+    selection is the whole mission."""
+    want = [str(i) for i in ids]
+    if not want:
+        return mission
+    have = [str(p.id) for p in mission.panels]
+    bad = [i for i in want if i not in have]
+    if bad:
+        raise MissionError([FieldProblem(mission.source, "panels", i,
+                                         f"no panel with this id in the mission "
+                                         f"(ids: {', '.join(have)})") for i in bad])
+    return replace(mission, panels=[p for p in mission.panels if str(p.id) in want])
+
 
 def load_mission(path: str | Path) -> Mission:
     """Load and validate a mission file; raise :class:`MissionError` listing every problem."""

@@ -324,3 +324,14 @@ def test_fault_option_injects_into_the_simulator(tmp_path: Path):
     assert rc == 1 and s["completed"] is False  # exit 1: the mission did not complete
     assert s["faults"]["low_battery"] == 1
     assert main(["fly", "--sim", str(mission), "--fault", "x:nope"]) == 2
+
+
+def test_unknown_panel_id_is_exit_2_and_nothing_flies(tmp_path: Path, capsys):
+    from companion.cli import main
+
+    rc = main(["fly", "--sim", str(ROOT / "examples" / "rooftop-3.yaml"), "--quiet",
+               "--panels", "R2,R9", "--flight-dir", str(tmp_path / "f")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "rooftop-3.yaml" in err and "'R9'" in err and "no panel with this id" in err
+    assert not (tmp_path / "f").exists()

@@ -231,3 +231,20 @@ def test_end_overrun_default_is_twice_the_stated_hover_accuracy_and_0_is_the_pap
     p.write_text(GOOD.replace("  transit_alt_m: 8", "  transit_alt_m: 8\n  end_overrun_m: 0"))
     assert load_mission(p).cleaning.end_overrun_m == 0.0
 
+
+
+def test_select_panels_keeps_the_named_ones_in_mission_order_and_names_unknown_ids():
+    from mission.errors import MissionError
+    from mission.loader import load_mission, select_panels
+
+    m = load_mission(Path(__file__).resolve().parents[1] / "examples" / "row-12.yaml")
+    sub = select_panels(m, ["P05", "P01"])
+    assert [p.id for p in sub.panels] == ["P01", "P05"]
+    assert sub.origin == m.origin and sub.cleaning == m.cleaning
+    assert select_panels(m, []) is m
+    with pytest.raises(MissionError) as ei:
+        select_panels(m, ["P01", "P99", "Q"])
+    probs = ei.value.problems
+    assert [p.value for p in probs] == ["P99", "Q"]
+    assert all(p.file == m.source and p.field == "panels" and "no panel with this id" in p.reason
+               for p in probs)

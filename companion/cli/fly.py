@@ -63,6 +63,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="T:KIND[:ARG]",
                    help="--sim: inject a fault at simulated time T s (e.g. 120:slider_jam, "
                         "90:pilot_mode_change:LOITER, 60:low_battery); repeatable")
+    p.add_argument("--panels", default="", metavar="ID[,ID...]",
+                   help="fly only these panels of the mission (default: all)")
     p.add_argument("--seed", type=int, default=0, help="--sim: random seed of the simulator")
     p.add_argument("--sorties", type=whole("--sorties"), default=3, metavar="N",
                    help="--sim: up to N sorties: after a low-battery RTL the simulated pack is "
@@ -117,6 +119,7 @@ class FlyConfig:
     max_sim_s: float = 3600.0
     max_tilt_deg: float = 15.0
     max_position_error_m: float = 0.25
+    panels: tuple[str, ...] = ()
 
     @classmethod
     def from_args(cls, a: argparse.Namespace) -> FlyConfig:
@@ -126,7 +129,8 @@ class FlyConfig:
                    on_device_fault=a.on_device_fault, rate=a.rate, flight_dir=a.flight_dir,
                    journal=a.journal, fresh=a.fresh, gps_error_m=a.gps_error_m,
                    faults=list(a.fault), seed=a.seed, quiet=a.quiet, sorties=a.sorties,
-                   max_tilt_deg=a.max_tilt_deg, max_position_error_m=a.max_position_error)
+                   max_tilt_deg=a.max_tilt_deg, max_position_error_m=a.max_position_error,
+                   panels=tuple(x.strip() for x in a.panels.split(",") if x.strip()))
 
 
 def _parse_fault(spec: str) -> tuple[float, str, list[str]]:
@@ -189,10 +193,10 @@ def fly_mission(cfg: FlyConfig, *, progress: bool | None = None,
     ``world_hook(world)`` (sim only) is called once the simulated world exists (tests use it
     to inject faults at chosen moments).
     """
-    from mission.loader import load_mission
+    from mission.loader import load_mission, select_panels
     from mission.planner import plan_mission
 
-    mission = load_mission(cfg.mission)
+    mission = select_panels(load_mission(cfg.mission), cfg.panels)
     plan = plan_mission(mission)
     show = (not cfg.quiet) if progress is None else progress
     if cfg.sim:
