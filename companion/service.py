@@ -481,10 +481,14 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
                 raise RuntimeError(f"service task {bad.get_name()} ended: {exc!r}") from exc
             result = ex_task.result()
             strokes_run += [str(k) for k in ex._strokes_run]
+            progressed = bool(ex._strokes_run)
             # let the vehicle come home while the loop keeps logging (RTL / land)
             await _wait_landed(vehicle, timeout=cfg.executor.goto_timeout_s * 2)
+            # another sortie only while each one cleans something: a pack that cannot finish
+            # one stroke would otherwise swap forever
             if (result.completed or between_sorties is None or sorties >= max_sorties
-                    or result.ended_by != "rtl" or not journal.remaining(plan)):
+                    or result.ended_by != "rtl" or not journal.remaining(plan)
+                    or not progressed):
                 break
             # another sortie (the simulator swaps the battery): resume from the journal
             events.write(loop.time(), "sortie_end", sortie=sorties, reason=result.ended_by)

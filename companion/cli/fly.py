@@ -66,9 +66,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--panels", default="", metavar="ID[,ID...]",
                    help="fly only these panels of the mission (default: all)")
     p.add_argument("--seed", type=int, default=0, help="--sim: random seed of the simulator")
-    p.add_argument("--sorties", type=whole("--sorties"), default=3, metavar="N",
-                   help="--sim: up to N sorties: after a low-battery RTL the simulated pack is "
-                        "swapped on the ground and the mission resumes from the journal")
+    p.add_argument("--sorties", type=whole("--sorties"), default=None, metavar="N",
+                   help="--sim: up to N sorties (default: as many as the mission needs, while "
+                        "each one cleans something): after a low-battery RTL the simulated pack "
+                        "is swapped on the ground and the mission resumes from the journal")
     p.add_argument("--max-tilt-deg", type=finite("--max-tilt-deg", positive=True),
                    default=15.0, metavar="DEG",
                    help="supervisor: tilt bound with the arm out (default 15)")
@@ -115,8 +116,8 @@ class FlyConfig:
     seed: int = 0
     quiet: bool = False
     wind_ned: tuple[float, float, float] | None = None
-    sorties: int = 3
-    max_sim_s: float = 3600.0
+    sorties: int | None = None          # None: as many as needed (while each one progresses)
+    max_sim_s: float | None = None      # None: 1800 s + 3 x the plan's duration
     max_tilt_deg: float = 15.0
     max_position_error_m: float = 0.25
     panels: tuple[str, ...] = ()
@@ -288,7 +289,9 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
             return await _swap_battery(ap, ground, world.swap_battery)
 
         try:
-            res = await _bounded(cfg.max_sim_s, run_service(
+            limit = (cfg.max_sim_s if cfg.max_sim_s is not None
+                     else 1800.0 + 3.0 * float(plan.duration_s))
+            res = await _bounded(limit, run_service(
                 plan=plan, mission=mission, vehicle=vehicle, hw=hw, journal=journal,
                 flight_dir=flight_dir, cfg=_service_config(cfg, mission.airframe),
                 contact_writer=contact,
@@ -296,7 +299,8 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
                 meta={"flavor": cfg.flavor, "sim": True, "gps_error_m": cfg.gps_error_m,
                       "seed": cfg.seed, "sim_energy_j": None},
                 progress=_progress_task(plan) if show else None,
-                between_sorties=swap_battery, max_sorties=cfg.sorties))
+                between_sorties=swap_battery,
+                max_sorties=cfg.sorties if cfg.sorties is not None else 10**6))
         finally:
             await vehicle.close()
             await ap.close()
