@@ -282,3 +282,69 @@ def test_window_masks_exclude_contact_and_its_release_transient():
     assert not free[(t > 4.55) & (t < 5.0)].any()     # just before contact
     assert not free[(t >= 8.0) & (t < 10.95)].any()   # release transient
     assert free[(t > 1.05) & (t < 4.45)].all() and free[t > 11.05].all()
+
+
+class _LeaningVehicle:
+    """Holds a 3° nose-down lean the autopilot asked for; ``target`` None: no target known."""
+
+    in_control = True
+    link_ok = True
+
+    def __init__(self, target):
+        self._target = target
+
+    def attitude(self):
+        return 0.0, -0.0524, 0.0
+
+    def attitude_target(self):
+        return self._target
+
+    def position(self):
+        return None
+
+    def target(self):
+        return None
+
+    def battery(self):
+        return 16.0, 10.0
+
+    def motor_imbalance(self):
+        return float("nan")
+
+
+class _RecordingLaw:
+    def __init__(self):
+        self.pitch = []
+
+    def setpoint(self, q_a, pitch=0.0, pitch_rate=0.0, t=0.0):
+        self.pitch.append(pitch)
+        return 0.2
+
+    def reset(self):
+        pass
+
+
+@pytest.mark.parametrize("target, law_in, err", [((0.0, -0.0524), 0.0, 0.0),
+                                                  (None, -0.0524, None)])
+def test_dynamic_law_and_pitch_error_use_pitch_minus_the_autopilots_target(target, law_in, err):
+    """In flight the autopilot leans the vehicle on purpose: (25) is fed pitch − target and the
+    logged pitch error is the same difference; without a target the law gets the pitch (hook
+    bench) and the error is unknown (NaN)."""
+    import math as _m
+
+    from companion.loops import ArmController
+    from sim_bridge.sim_hw import standalone_sim_hardware
+
+    af = load_airframe("f550")
+    hw = standalone_sim_hardware(af)
+    arm = ArmController(af, hw, _LeaningVehicle(target), law="dynamic")
+    rec = _RecordingLaw()
+    arm.dynamic = rec
+    arm.set_context("clean", "P", "1/1", True)
+    arm.tick(0.0)
+    assert rec.pitch == [pytest.approx(law_in)]
+    if err is None:
+        assert _m.isnan(arm.snap.pitch_err)
+    else:
+        assert arm.snap.pitch_err == pytest.approx(err)
+    hw.close()
