@@ -7,8 +7,9 @@ the event loop's clock, so it runs unchanged on the lockstep virtual-time loop):
 1. the servo set-points: the plan's q_a(t) while a stroke is followed (On-During), corrected
    each tick for the body's measured lean (roll, pitch, yaw from ATTITUDE: the IK of the planned
    brush point moved into F_M, companion/pose_correction.py; low-passed, rate-limited, bounded,
-   the plan's q_a as fallback; the measured *position* is not used by default: on the GPS-based
-   estimate it made coverage worse, see ``correct_position``), a rate-limited
+   the plan's q_a as fallback; of the measured *position* error only the part along the
+   stroke, ``correct_along_track``: the full error made coverage worse with a rigid brush,
+   chasing the altitude estimate, see ``correct_position``), a rate-limited
    move towards a target pose (unfold, stow), or held;
 2. the slider set-point from the law selected by ``--law``: the dynamic law (25) while hovering
    over a panel (the state it was derived for), the static law (2)+(4) elsewhere, or ``off``
@@ -176,6 +177,10 @@ class ArmController:
         self.correction_rate = 0.6
         self.max_joint_correction = 0.15  # rad
         self.correct_position = False
+        #: the along-stroke part of the measured position error only (the bristles' friction
+        #: pushes the vehicle back 1-3 cm on an up stroke): the arm runs the brush along its
+        #: line by it; across is not in the arm's plane, along the normal the holder takes it
+        self.correct_along_track = True
         self._station: tuple[np.ndarray, float, float, np.ndarray] | None = None
         self._dq_corr = np.zeros(2)
         self.corr_ok = 0
@@ -285,7 +290,11 @@ class ArmController:
         target_hover, yaw_plan, _tilt, _qa = st
         p_target = brush_point_ned(self.af, q_plan, target_hover, (0.0, 0.0, yaw_plan))
         if not self.correct_position:
-            pos = target_hover   # attitude only: undo the arm's rotation with the body's lean
+            if self.correct_along_track:
+                fwd = np.array([math.cos(yaw_plan), math.sin(yaw_plan), 0.0])
+                pos = target_hover + float((np.asarray(pos, float) - target_hover) @ fwd) * fwd
+            else:
+                pos = target_hover   # attitude only: undo the arm's rotation with the lean
         pc = corrected_qa(self.af, p_target, pos, (att[0], att[1], yaw), q_plan,
                           max_shift_m=self.max_correction_m)
         want = pc.q_a - q_plan if pc.ok else np.zeros(2)
