@@ -119,6 +119,10 @@ class ExecutorConfig:
     arm_timeout_s: float = 60.0           # a full slider traverse at 80 % speed takes ~35 s
     ready_timeout_s: float = 120.0
     hold_timeout_s: float = 10.0
+    # a stroke held (tilt / CoG bound) this many times aborts its panel: a bound that trips
+    # again as soon as the stroke goes on is a machine fault (a slider not following), not a
+    # gust, and would otherwise cycle hold / resume for ever
+    max_holds_per_stroke: int = 3
     back_off_wait_s: float = 8.0          # wait this long for a position fault to clear
     retries: int = 1                      # re-tries of a panel after a back-off
     max_position_accuracy_m: float = 0.10
@@ -575,6 +579,7 @@ class MissionExecutor:
                       yaw: float) -> None:
         """Brush one stroke (On-During), resuming after a hold where it stopped."""
         offset = 0.0
+        holds = 0
         self._event(self._now(), "stroke_start", key=str(key))
         self._notify(f"PS panel {pp.id} stroke {self.status.stroke}", Severity.INFO)
         while True:
@@ -586,6 +591,17 @@ class MissionExecutor:
                 break
             except _Interrupted as i:
                 offset = self.arm.freeze()
+                if i.reaction.action is Action.HOLD_STATIC:
+                    holds += 1
+                    if holds > self.cfg.max_holds_per_stroke:
+                        self.arm.set_brush(False)
+                        self._notify(f"PS {i.reaction.fault.value} held "
+                                     f"{holds - 1} times on this stroke: abort panel",
+                                     Severity.ERROR)
+                        raise PanelAborted(
+                            f"{i.reaction.fault.value} tripped {holds} times on stroke {key}: "
+                            "the machine cannot keep it in bounds", status="aborted",
+                            retry=False) from None
                 resumed = await self._handle_interruption(i.reaction, stroke=st)
                 if not resumed:
                     raise PanelAborted(f"{i.reaction.fault.value}", retry=True,

@@ -157,9 +157,9 @@ def test_sim_tilt_holds_static_then_resumes(tmp_path):
     ("limit_switch_stuck", ("start",), {"limit_switch"}),
 ])
 def test_sim_slider_faults_abort_the_panel_and_continue(tmp_path, kind, args, faults):
-    # the fault clears after the abort, so the next panel can be cleaned
+    # the fault clears during the abort's retract, so the next panel can be cleaned
     hook = OnBrush(kind, *args, delay=2.0, then=(kind, (*args, False)) if kind != "encoder_dropout"
-                   else (kind, (False,)), then_after=30.0)
+                   else (kind, (False,)), then_after=8.0)
     if kind == "limit_switch_stuck":
         hook.then = (kind, ("start", True, False))
     s = fly(tmp_path, panels=2, hook=hook)
@@ -170,6 +170,20 @@ def test_sim_slider_faults_abort_the_panel_and_continue(tmp_path, kind, args, fa
     p1, p2 = s["panels"]
     assert p1["status"] == "aborted" and p1["reason"]
     assert p2["status"] == "cleaned"
+
+
+@pytest.mark.slow
+def test_a_jam_that_stays_aborts_each_panel_instead_of_holding_for_ever(tmp_path):
+    """The slider stays jammed: the first panel aborts on the stall; on the next one the
+    latched fault keeps the counterweight where it stuck, the CoG bound trips as soon as the
+    stroke goes on, and after max_holds_per_stroke holds the panel is aborted too (it used to
+    cycle hold / resume until the flight's time bound)."""
+    s = fly(tmp_path, panels=2, hook=OnBrush("slider_jam", delay=2.0), max_sim_s=900.0)
+    assert s["completed"] is True
+    p1, p2 = s["panels"]
+    assert p1["status"] == "aborted" and p2["status"] == "aborted"
+    assert "tripped 4 times" in p2["reason"]
+    assert s["faults"].get("cog_bound", 0) >= 4
 
 
 @pytest.mark.slow
