@@ -181,6 +181,8 @@ class ArmController:
         #: pushes the vehicle back 1-3 cm on an up stroke): the arm runs the brush along its
         #: line by it; across is not in the arm's plane, along the normal the holder takes it
         self.correct_along_track = True
+        self.along_track_tau_s = 2.0   # its own low-pass: the push is slow, estimate noise not
+        self._along_f = 0.0
         self._station: tuple[np.ndarray, float, float, np.ndarray] | None = None
         self._dq_corr = np.zeros(2)
         self.corr_ok = 0
@@ -265,6 +267,7 @@ class ArmController:
         attitude (``correct_position``: and position) error, so that the brush stays on the
         point it would have with the vehicle level on its set-point (pose_correction.py);
         ``q_anchor``: the stroke's first planned q_a (kept for the record)."""
+        self._along_f = 0.0
         if target_ned is None:
             self._station = None
             self._dq_corr = np.zeros(2)
@@ -292,7 +295,10 @@ class ArmController:
         if not self.correct_position:
             if self.correct_along_track:
                 fwd = np.array([math.cos(yaw_plan), math.sin(yaw_plan), 0.0])
-                pos = target_hover + float((np.asarray(pos, float) - target_hover) @ fwd) * fwd
+                e = float((np.asarray(pos, float) - target_hover) @ fwd)
+                self._along_f += (e - self._along_f) * min(
+                    1.0, self.dt / max(self.along_track_tau_s, 1e-9))
+                pos = target_hover + self._along_f * fwd
             else:
                 pos = target_hover   # attitude only: undo the arm's rotation with the lean
         pc = corrected_qa(self.af, p_target, pos, (att[0], att[1], yaw), q_plan,

@@ -233,15 +233,16 @@ def by_law(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[dict, di
 def test_compensation_lowers_cog_shift(by_law):
     """The summary's CoG shift (from the hexacopter centre, % of L_x*, while brushing). The
     dynamic law keeps the CoG at the centre; the static law, with the contact-moment reference
-    (2c), puts it ahead of the centre *on purpose* while brushing (c_x* ~ 5 cm = 8.6 % of L_x*
-    for a 1.5 N preload on a 20 deg panel), so its shift is smaller than off's but not small."""
+    (2c), puts it ahead of the centre *on purpose* while brushing (measured mean 4.8 % of L_x*
+    for the holder's 1.0 N on a 20 deg panel; off 11.5 %, max 15.8 %), so its shift is smaller
+    than off's but not small."""
     s_off, s_st, s_dy = by_law["off"][0], by_law["static"][0], by_law["dynamic"][0]
     p_off, p_st, p_dy = s_off["panels"][0], s_st["panels"][0], s_dy["panels"][0]
     assert p_off["max_cog_shift_pct"] > 10.0  # off really lets the CoG go
     assert p_dy["max_cog_shift_pct"] < 0.2 * p_off["max_cog_shift_pct"]
     assert p_dy["mean_cog_shift_pct"] < 0.2 * p_off["mean_cog_shift_pct"]
     assert p_st["max_cog_shift_pct"] < 0.7 * p_off["max_cog_shift_pct"]
-    assert 4.0 < p_st["mean_cog_shift_pct"] < 10.0
+    assert 3.0 < p_st["mean_cog_shift_pct"] < 8.0
 
 
 @pytest.mark.slow
@@ -249,7 +250,7 @@ def test_compensation_lowers_motor_imbalance(by_law):
     """The issue's "clearly lower than off" on the metrics of companion/sim_metrics.py, as
     measured on this tiny mission (seed 0; rooftop-3: bench/compensation.py): RMS front-rear
     rotor differential η free (off 0.135, static 0.009, dynamic 0.007) and while brushing (off
-    0.099, static with the contact-moment reference (2c) 0.012, dynamic 0.057)."""
+    0.100, static with the contact-moment reference (2c) 0.012, dynamic 0.056)."""
     off, st, dy = by_law["off"][1], by_law["static"][1], by_law["dynamic"][1]
     assert off["samples_free"] > 500 and off["samples_brushing"] > 500
     for law in (st, dy):
@@ -264,12 +265,16 @@ def test_compensation_lowers_motor_imbalance(by_law):
 
 @pytest.mark.slow
 def test_compensation_and_pitch_error(by_law):
-    """Pitch error against the autopilot's own target (sim_metrics). Free (at a panel, no
-    contact: the arm moving between strokes) compensation lowers it clearly: measured off 0.88,
-    static 0.55 (0.62x), dynamic 0.46 deg (0.53x). While brushing the attitude loop's integrator
-    takes up the steady moment whatever the law, and what is left comes from the contact force's
-    fast changes, which a 13 mm/s counterweight cannot follow: static 0.42 vs off 0.51 deg
-    (0.82x), dynamic 0.50 deg (no better than off)."""
+    """Pitch error against the autopilot's own target. The summary's per-panel RMS (the
+    companion's ATTITUDE against NAV_CONTROLLER_OUTPUT over the panel): off 0.47, static 0.32
+    (0.67x), dynamic 0.40 deg (0.86x). On the simulator's truth (sim_metrics), free (at a panel,
+    no contact: the arm moving between strokes) off 0.88, static 0.54 (0.62x), dynamic 0.46 deg
+    (0.52x); while brushing the attitude loop's integrator takes up the steady moment whatever
+    the law, and what is left comes from the contact force's fast changes, which a 13 mm/s
+    counterweight cannot follow: static 0.43 vs off 0.50 deg (0.85x), dynamic 0.48 (0.95x)."""
+    s_off, s_st, s_dy = (by_law[k][0]["panels"][0] for k in ("off", "static", "dynamic"))
+    assert s_st["rms_pitch_err_deg"] < 0.75 * s_off["rms_pitch_err_deg"]
+    assert s_dy["rms_pitch_err_deg"] < s_off["rms_pitch_err_deg"]
     off, st, dy = by_law["off"][1], by_law["static"][1], by_law["dynamic"][1]
     assert st["rms_pitch_err_free_deg"] < 0.75 * off["rms_pitch_err_free_deg"]
     assert dy["rms_pitch_err_free_deg"] < 0.65 * off["rms_pitch_err_free_deg"]
