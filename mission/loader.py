@@ -29,6 +29,7 @@ from mission.geodesy import Geodetic, geodetic_to_ned
 from mission.schema import MAX_PANEL_DISTANCE_M, CleaningSpec, MissionSpec, PanelSpec
 
 __all__ = [
+    "ALONG_TRACK_ACCURACY_M",
     "HOVER_ACCURACY_M",
     "PROP_RADIUS_M",
     "TRANSIT_CLEARANCE_M",
@@ -52,6 +53,13 @@ HOVER_ACCURACY_M = 0.015
 fix (2 cm horizontal RMS, of which the slowly wandering part moves neighbouring strokes
 together) holding station against the brush's ~2 N contact force. ``cleaning.min_overlap_m:
 auto`` is twice this: two neighbouring strokes off by it in opposite directions still meet."""
+
+
+ALONG_TRACK_ACCURACY_M = 0.02
+"""Stated accuracy of the brush along a stroke, m: the RTK fix's slowly wandering bias (~1.3 cm
+per axis, which neighbouring strokes share, so the top and bottom edges see it whole) and what
+the arm's along-stroke correction leaves of the bristles' push. ``cleaning.end_overrun_m: auto``
+is twice this (40 mm), at most d_n/2 − 10 mm (the brush point starts 10 mm inside the edge)."""
 
 
 @dataclass(frozen=True)
@@ -464,7 +472,7 @@ def _cleaning(c: CleaningSpec, af: Airframe) -> Cleaning:
         transit_speed_m_s=c.transit_speed_m_s,
         min_overlap_m=(2 * HOVER_ACCURACY_M if c.min_overlap_m == "auto"
                        else float(c.min_overlap_m)),
-        end_overrun_m=(min(2 * HOVER_ACCURACY_M, 0.25 * af.brush.d_n_m)
+        end_overrun_m=(min(2 * ALONG_TRACK_ACCURACY_M, 0.5 * af.brush.d_n_m - 0.01)
                        if c.end_overrun_m == "auto" else float(c.end_overrun_m)))
 
 

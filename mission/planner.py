@@ -6,7 +6,7 @@ Paper section IV-A4 (eqs 15-19, Fig. 10), completed where the paper leaves thing
    the gaps (with ``cleaning.min_overlap_m`` = o the strip W_S + o, so neighbours overlap by at
    least o and a cross-track hover error up to o/2 leaves no stripe: ``mission.panels``);
    the brush point travels u ∈ [d_n/2 − e, L_S − d_n/2 + e] up the slope (e =
-   ``cleaning.end_overrun_m``, auto 30 mm: the brush overhangs the bottom and top edges so an
+   ``cleaning.end_overrun_m``, auto 40 mm: the brush overhangs the bottom and top edges so an
    along-track hover error leaves no unbrushed band there); odd strokes up, even
    strokes down (counted over the whole panel, so the arm path is continuous).
 2. **Brush path in the arm plane** (19): with the drone at (x_i, Δp_y, Δp_z) in F_S and heading

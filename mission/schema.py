@@ -133,9 +133,9 @@ class CleaningSpec(_Spec):
         default="auto", description="how far each stroke runs past the paper's ends "
         "(u = d_n/2 and L_S − d_n/2) along the slope, so the brush overhangs the bottom and top "
         "edges by this much, m: covers the hover point's along-track error (the GPS's slowly "
-        "wandering bias, the bristle friction's push); 'auto' = twice the stated hover "
-        "accuracy (mission.loader.HOVER_ACCURACY_M); 0 = the paper's ends; less than d_n/2 "
-        "(the brush point stays on the panel)")
+        "wandering bias, the bristle friction's push); 'auto' = twice the stated along-track "
+        "accuracy (mission.loader.ALONG_TRACK_ACCURACY_M, 40 mm); 0 = the paper's ends; less "
+        "than d_n/2 (the brush point stays on the panel)")
     lateral_speed_m_s: Pos = Field(
         default=0.2, description="drone speed when it steps sideways between strokes")
     transit_speed_m_s: Pos = Field(default=2.0, description="drone speed between panels")

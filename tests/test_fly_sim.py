@@ -180,8 +180,8 @@ def test_rooftop_every_stroke_stays_on_its_line_in_contact(rooftop):
     for key, c in strokes.items():
         gaps = np.diff(c["t"])
         in_contact = c["t"][-1] - c["t"][0] - gaps[gaps > 0.3].sum()
-        # measured ≥ 92 %: a stroke from the bottom edge starts with the brush point 4 cm in
-        # (d_n/2 less the 30 mm overrun), so a GPS bias down the slope starts it off the edge
+        # measured ≥ 92 %: a stroke from the bottom edge starts with the brush point 3 cm in
+        # (d_n/2 less the 40 mm overrun), so a GPS bias down the slope starts it off the edge
         assert in_contact / float(c["duration"]) > 0.90, key
         assert 0.3 < np.median(c["force"]) < 1.6, key
         assert np.ptp(c["x_s"]) < 0.045, key

@@ -222,12 +222,13 @@ def test_min_overlap_default_is_twice_the_stated_hover_accuracy_and_0_is_the_pap
     assert load_mission(p).cleaning.min_overlap_m == pytest.approx(0.025)
 
 
-def test_end_overrun_default_is_twice_the_stated_hover_accuracy_and_0_is_the_paper(tmp_path):
-    from mission.loader import HOVER_ACCURACY_M, load_mission
+def test_end_overrun_default_is_twice_the_stated_along_track_accuracy_and_0_is_the_paper(
+        tmp_path):
+    from mission.loader import ALONG_TRACK_ACCURACY_M, load_mission
 
     p = tmp_path / "m.yaml"
     p.write_text(GOOD)
-    assert load_mission(p).cleaning.end_overrun_m == pytest.approx(2 * HOVER_ACCURACY_M)
+    assert load_mission(p).cleaning.end_overrun_m == pytest.approx(2 * ALONG_TRACK_ACCURACY_M)
     p.write_text(GOOD.replace("  transit_alt_m: 8", "  transit_alt_m: 8\n  end_overrun_m: 0"))
     assert load_mission(p).cleaning.end_overrun_m == 0.0
 

@@ -58,10 +58,10 @@ def brush_world(m, pp, stroke):
 
 
 def test_rooftop_plans_fully(rooftop):
-    """With the auto 30 mm end overrun the 0.42 m panels need two segments (the longest stroke
+    """With the auto 40 mm end overrun the 0.42 m panels need two segments (the longest stroke
     one hover point sweeps at 20° is ~0.30 m); with the paper's ends one segment does."""
     m, plan = rooftop
-    assert m.cleaning.end_overrun_m == pytest.approx(0.030)
+    assert m.cleaning.end_overrun_m == pytest.approx(0.040)
     assert [p.feasible for p in plan.panels] == [True, True, True]
     for p in plan.panels:
         assert len(p.segments) == 2
@@ -294,7 +294,7 @@ def test_json_round_trip_identical(rooftop):
     assert set(h) >= {"ned_m", "lat", "lon", "alt_m"}
     # 0.65 m panel, 0.10 m brush, auto overlap 2 x 15 mm: (0.65 + 0.03) strip, 10 strokes
     # (the paper's (17) without the overlap gives 7), in each of the 2 segments the auto
-    # 30 mm end overrun needs
+    # 40 mm end overrun needs
     assert d["strokes"] == len(d["hover_points"]) == 20 and d["segments"] == 2
 
 
