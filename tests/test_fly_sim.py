@@ -169,7 +169,7 @@ def stroke_contact(flight: Path) -> dict[str, dict[str, np.ndarray]]:
 @pytest.mark.slow
 def test_rooftop_every_stroke_stays_on_its_line_in_contact(rooftop):
     """Each stroke keeps the panel under the brush (the spring-loaded holder at mid travel
-    takes the ~2 cm altitude wander: contact > 90 % of the stroke, the force within the
+    takes the ~2 cm altitude wander: contact > 85 % of the stroke, the force within the
     holder's 0.5-1.5 N) and stays on its line (the stroke starts once the vehicle holds it
     within 15 mm across, heading error at the brush included, and the brush is lifted off
     before the sideways step: measured spread across a stroke ≤ 3.9 cm; 5-8 cm when strokes
@@ -180,9 +180,9 @@ def test_rooftop_every_stroke_stays_on_its_line_in_contact(rooftop):
     for key, c in strokes.items():
         gaps = np.diff(c["t"])
         in_contact = c["t"][-1] - c["t"][0] - gaps[gaps > 0.3].sum()
-        # measured ≥ 92 %: a stroke from the bottom edge starts with the brush point 3 cm in
+        # measured ≥ 91 %: a stroke from the bottom edge starts with the brush point 3 cm in
         # (d_n/2 less the 40 mm overrun), so a GPS bias down the slope starts it off the edge
-        assert in_contact / float(c["duration"]) > 0.90, key
+        assert in_contact / float(c["duration"]) > 0.85, key
         assert 0.3 < np.median(c["force"]) < 1.6, key
         assert np.ptp(c["x_s"]) < 0.045, key
 

@@ -144,7 +144,11 @@ def test_every_command_with_nan_inf_and_absurd_params_gets_one_ack():
             port = sim.address()[1]
             cl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
                                             source_component=190)
-            commands = [*sorted(ap._command_table()), 0, 31000, 65535]
+            # not the reboot: a real autopilot that reboots acks, then goes silent (4 s here,
+            # tests/test_battery_swap.py), and the acks of what follows are lost with it
+            commands = [*sorted(c for c in ap._command_table()
+                                if c != M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN),
+                        0, 31000, 65535]
             sent = 0
             acks = []
 

@@ -165,8 +165,8 @@ def test_brush_touches_a_panel_in_flight(af) -> None:
     for _ in range(200):
         w.step()
         fz.append(w.arm.contact_force_ned[2])
-    assert w.arm.in_contact or max(-f for f in fz) > 1.0
-    assert min(fz) < -1.0  # the panel pushes up on the brush
+    assert w.arm.in_contact or max(-f for f in fz) > 0.4
+    assert min(fz) < -0.4  # the panel pushes up on the brush (the holder's preload is 0.5 N)
     cp = w.arm.contact_path("P")
     assert cp["t"].size > 0 and np.all(np.abs(cp["x_s"] - 0.5) < 0.1)
     assert w.arm.coverage("P") > 0.0
