@@ -348,3 +348,57 @@ def test_dynamic_law_and_pitch_error_use_pitch_minus_the_autopilots_target(targe
     else:
         assert arm.snap.pitch_err == pytest.approx(err)
     hw.close()
+
+
+class _OffsetVehicle(_LeaningVehicle):
+    """Level, on heading ``yaw``, its measured position ``offset`` (3,) m from ``target``."""
+
+    def __init__(self, target, offset, yaw):
+        super().__init__(None)
+        self._pos = np.asarray(target, float) + np.asarray(offset, float)
+        self._yaw = yaw
+
+    def attitude(self):
+        return 0.0, 0.0, 0.0
+
+    def position(self):
+        return self._pos
+
+    def yaw(self):
+        return self._yaw
+
+
+@pytest.mark.parametrize("along_on, along_left_mm", [(True, 0.0), (False, 20.0)])
+def test_arm_runs_the_brush_along_its_line_by_the_measured_along_track_error(along_on,
+                                                                              along_left_mm):
+    """The vehicle measured 20 mm ahead along the stroke, 10 mm to the side and 10 mm low: the
+    arm takes out the along-stroke 20 mm (low-passed) and leaves the side (not in its plane) and
+    the height (the holder's) alone."""
+    import math as _m
+
+    from companion.loops import ArmController
+    from companion.pose_correction import brush_point_ned
+    from mission.kinematics import inverse_kinematics
+    from sim_bridge.sim_hw import standalone_sim_hardware
+
+    af = load_airframe("f550")
+    hw = standalone_sim_hardware(af)
+    yaw = _m.radians(30)
+    fwd = np.array([_m.cos(yaw), _m.sin(yaw), 0.0])
+    side = np.array([-_m.sin(yaw), _m.cos(yaw), 0.0])
+    target = np.array([5.0, 3.0, -1.0])
+    offset = 0.02 * fwd + 0.01 * side + np.array([0.0, 0.0, 0.01])
+    arm = ArmController(af, hw, _OffsetVehicle(target, offset, yaw), law="static")
+    arm.correct_along_track = along_on
+    ik = inverse_kinematics(af, np.array([0.45, 0.20]))
+    q_plan = np.asarray(ik.q[0, :2] if ik.ok[0] else ik.q[np.argmax(ik.ok), :2], float)
+    arm.set_station(target, yaw, _m.radians(20), q_plan)
+    for _ in range(600):   # 12 s at 50 Hz: the 2 s low-pass and the rate limit have settled
+        q = arm._pose_corrected(q_plan, True)
+    planned = brush_point_ned(af, q_plan, target, (0.0, 0.0, yaw))
+    got = brush_point_ned(af, q, target + offset, (0.0, 0.0, yaw))
+    d = got - planned
+    assert float(d @ fwd) * 1000 == pytest.approx(along_left_mm, abs=1.0)
+    assert float(d @ side) == pytest.approx(0.01, abs=1e-6)   # across: not in the arm's plane
+    assert d[2] == pytest.approx(0.01, abs=1e-3)              # height: left to the holder
+    hw.close()
