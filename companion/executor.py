@@ -506,8 +506,8 @@ class MissionExecutor:
             self._phase(phase)
             self._ctx(phase, False)
             if n > 0:
-                # lift the brush off, move across above the next stroke, then down again
-                # off the panel along its normal, by the press and a clearance: dragged
+                # lift the brush off the panel along its normal (by the press and a
+                # clearance), move across above the next stroke, then down again: dragged
                 # sideways in contact, the brush twists the vehicle in yaw
                 lifted = target - (press + self.cfg.reposition_lift_m) * inward
                 await self._step(self._reach(lifted, yaw, 2 * self.cfg.position_tolerance_m,

@@ -23,6 +23,7 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as M
+from test_fly_sim import PANEL, TINY
 
 from companion.link import read_tlog
 from companion.summary import read_events
@@ -30,24 +31,8 @@ from companion.summary import read_events
 ROOT = Path(__file__).resolve().parents[1]
 
 # one panel of two strokes (the narrowest a 0.10 m brush cleans) on the tiny mission's site
-MISSION = """\
-name: external
-origin: {lat: 24.4539, lon: 54.3773, alt_m: 12.0}
-airframe: f550
-cleaning:
-  passes: 1
-  stroke_speed_m_s: max
-  hover_offset_y_m: auto
-  hover_offset_z_m: auto
-  transit_alt_m: 3.0
-panels:
-  - id: E1
-    corner: {east_m: 1.0, north_m: 2.0, up_m: 0.3}
-    azimuth_deg: 180
-    tilt_deg: 20
-    width_m: 0.10
-    length_m: 0.15
-"""
+MISSION = (TINY.replace("name: tiny", "name: external")
+           + PANEL.format(pid="E1", east=1.0, w=0.10, length=0.15))
 
 
 def _cli(*args: str, **kw) -> subprocess.Popen:

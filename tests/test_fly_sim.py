@@ -36,14 +36,15 @@ PANEL = """\
     azimuth_deg: 180
     tilt_deg: 20
     width_m: {w}
-    length_m: 0.25
+    length_m: {length}
 """
 
 
 def tiny_mission(d: Path, panels: int = 1) -> Path:
     """A mission of ``panels`` small panels (0.30 × 0.25 m, then 0.20 × 0.25 m) in a row."""
     text = TINY + "".join(PANEL.format(pid=f"T{i + 1}", east=1.0 + 0.6 * i,
-                                       w=0.30 if i == 0 else 0.20) for i in range(panels))
+                                       w=0.30 if i == 0 else 0.20, length=0.25)
+                         for i in range(panels))
     d.mkdir(parents=True, exist_ok=True)
     p = d / "tiny.yaml"
     p.write_text(text)

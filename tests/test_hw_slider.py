@@ -235,18 +235,24 @@ def test_homing_with_a_jammed_belt_reports_the_stall():
     run(main())
 
 
+async def _homing_under_way(cfg, af):
+    """A slider 0.3 m out, its rig running and home() 0.1 s into driving towards the start."""
+    loop = asyncio.get_running_loop()
+    f = mock_factory()
+    sl = PiSlider(cfg.slider, af, pin_factory=f, clock=loop.time)
+    rig = SliderRig(f, cfg, af, 0.3)
+    rtask = asyncio.create_task(rig.run())
+    home = asyncio.create_task(sl.home(timeout_s=10.0))
+    await asyncio.sleep(0.1)
+    assert motor_duty(f, cfg) < 0  # it was driving towards the start
+    return f, sl, rig, rtask, home
+
+
 def test_cancelled_homing_leaves_motor_off():
     cfg, af = test_config(), test_airframe()
 
     async def main():
-        loop = asyncio.get_running_loop()
-        f = mock_factory()
-        sl = PiSlider(cfg.slider, af, pin_factory=f, clock=loop.time)
-        rig = SliderRig(f, cfg, af, 0.3)
-        rtask = asyncio.create_task(rig.run())
-        home = asyncio.create_task(sl.home(timeout_s=10.0))
-        await asyncio.sleep(0.1)
-        assert motor_duty(f, cfg) < 0  # it was driving towards the start
+        f, sl, rig, rtask, home = await _homing_under_way(cfg, af)
         home.cancel()
         with pytest.raises(asyncio.CancelledError):
             await home
@@ -352,14 +358,7 @@ def test_close_while_homing_stops_the_homing_and_the_motor():
     cfg, af = test_config(), test_airframe()
 
     async def main():
-        loop = asyncio.get_running_loop()
-        f = mock_factory()
-        sl = PiSlider(cfg.slider, af, pin_factory=f, clock=loop.time)
-        rig = SliderRig(f, cfg, af, 0.3)
-        rtask = asyncio.create_task(rig.run())
-        home = asyncio.create_task(sl.home(timeout_s=10.0))
-        await asyncio.sleep(0.1)
-        assert motor_duty(f, cfg) < 0  # it was driving towards the start
+        _f, sl, rig, rtask, home = await _homing_under_way(cfg, af)
         sl.close()
         with pytest.raises(HomingError, match="closed while homing"):
             await home
