@@ -357,6 +357,9 @@ def _two_link_ik(base: np.ndarray, target: np.ndarray, a: float, b: float, sign:
         c = (rho ** 2 + a ** 2 - b ** 2) / (2.0 * a * rho)
     ok = (rho > 0) & (np.abs(c) <= 1.0)
     q = _angle(r) + sign * np.arccos(np.where(ok, c, np.nan))
+    if bool(np.all(ok)):
+        # every point reached: no reason strings to build (the common case, and the costly part)
+        return q, ok, np.full(np.shape(ok), "", dtype=object)
     lo, hi = abs(a - b), a + b
     rho_mm = np.round(rho * 1000, 1)
     reason = np.where(

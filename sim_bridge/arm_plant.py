@@ -44,7 +44,6 @@ from scipy.linalg import expm
 
 from mission.airframe import Airframe
 from mission.cog import component_cogs, hexacopter_centre
-from mission.compensation import brush_normal_force
 from mission.coverage import coverage_grid
 from mission.kinematics import servo_to_link
 
@@ -299,7 +298,7 @@ class ArmPlant:
         self._I_p_body = af.slider.I_p_kgm2 if ipb is None else ipb
         self._k_c = af.brush.contact_stiffness_n_m
         self._press_force = (lambda d: self._k_c * d) if not af.brush.compliant else (
-            lambda d: float(brush_normal_force(af, d)[0]))
+            _compliant_force(af))
         self._c_c = float(contact_damping_ns_m)
         self._mu_c = af.brush.contact_friction
         self._half_w = af.brush.width_m / 2
@@ -657,6 +656,27 @@ class ArmPlant:
 
 
 # ---- pure numpy ------------------------------------------------------------------------------
+def _compliant_force(af: Airframe) -> Callable[[float], float]:
+    """``mission.compensation.brush_normal_force`` for one depth δ > 0 (m) in plain floats, the
+    same operations in the same order (the numpy version costs ~20 µs a call, every physics
+    step in contact); tests/test_sim_arm_plant.py holds the two equal."""
+    b = af.brush
+    kb, f0, km, T = (b.contact_stiffness_n_m, b.mount_preload_n, b.mount_stiffness_n_m,
+                     b.mount_travel_m)
+    lo, gain = f0 / kb, 1.0 + km / kb
+
+    def force(d: float) -> float:
+        s = (d - lo) / gain
+        s = T if s > T else s
+        if s <= 0.0:
+            return kb * (d if d > 0.0 else 0.0)
+        if s >= T:
+            return kb * (d - T)
+        return f0 + km * s
+
+    return force
+
+
 def coverage_fraction(points_s: np.ndarray, in_contact: np.ndarray, width_m: float,
                       length_m: float, brush_width_m: float, patch_m: float = 0.01,
                       cell_m: float = 0.005, max_gap_m: float = 0.05) -> float:

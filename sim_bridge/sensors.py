@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import replace
 
 import numpy as np
 
@@ -194,10 +193,14 @@ class Sensors:
         st: VehicleState = self.vehicle.state  # type: ignore[attr-defined]
         e = self.position_error_ned()
         nz = self._imu_sample()
-        return replace(st, pos_ned=st.pos_ned + np.array(e),
-                       vel_ned=st.vel_ned.copy(),
-                       rpy=st.rpy + np.array(nz[:3]),
-                       omega_body=st.omega_body + np.array(nz[3:]))
+        # the fields spelled out (dataclasses.replace introspects the class on every call, and
+        # the autopilot asks for an estimate per message built)
+        return VehicleState(t=st.t, pos_ned=st.pos_ned + np.array(e), vel_ned=st.vel_ned.copy(),
+                            acc_ned=st.acc_ned, rpy=st.rpy + np.array(nz[:3]),
+                            omega_body=st.omega_body + np.array(nz[3:]), motors=st.motors,
+                            battery_v=st.battery_v, battery_a=st.battery_a,
+                            battery_remaining=st.battery_remaining, energy_j=st.energy_j,
+                            armed=st.armed, landed=st.landed)
 
     def _imu_sample(self) -> tuple[float, ...]:
         g = self._rng_imu.gauss

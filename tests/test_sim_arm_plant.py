@@ -428,3 +428,19 @@ def test_holder_force_curve_is_continuous_and_monotonic(af) -> None:
     rigid = af.model_copy(update={"brush": af.brush.model_copy(update={"mount_travel_m": 0.0})})
     assert float(brush_normal_force(rigid, 0.01)[0]) == pytest.approx(3.0)
 
+
+
+def test_plain_float_brush_force_equals_the_mission_model(af) -> None:
+    """The arm plant's per-step brush force (plain floats, for speed) is exactly
+    mission.compensation.brush_normal_force over the bristles, the holder's travel and its stop."""
+    from mission.compensation import brush_normal_force
+    from sim_bridge.arm_plant import _compliant_force
+
+    assert af.brush.compliant
+    force = _compliant_force(af)
+    depths = np.concatenate([np.linspace(-0.01, 0.15, 3001), [0.0, 1e-12,
+                             af.brush.mount_preload_n / af.brush.contact_stiffness_n_m]])
+    ref, _ = brush_normal_force(af, depths)
+    got = np.array([force(float(d)) for d in depths])
+    assert np.array_equal(got, ref)
+    assert got.max() > af.brush.mount_preload_n  # past the preload and onto the stop

@@ -131,6 +131,24 @@ def test_ekf_readiness_delay(af) -> None:
     assert st.pos_ned == pytest.approx(w.vehicle.state.pos_ned, abs=0.2)
 
 
+def test_estimate_is_the_truth_but_for_position_attitude_and_rates(af) -> None:
+    """Every other field of the estimate is the truth's (a field added to VehicleState must be
+    carried over by Sensors.estimated_state, which spells the fields out for speed)."""
+    import dataclasses
+
+    w = World(af, seed=3)
+    takeoff(w, 2.0, 6.0)
+    truth, est = w.vehicle.state, w.sensors.estimated_state()
+    noisy = {"pos_ned", "vel_ned", "rpy", "omega_body"}
+    for f in dataclasses.fields(truth):
+        a, b = getattr(truth, f.name), getattr(est, f.name)
+        if f.name in noisy:
+            assert np.all(np.isfinite(b)) and np.shape(a) == np.shape(b), f.name
+        else:
+            assert np.array_equal(a, b), f.name
+    assert est.pos_ned is not truth.pos_ned and est.vel_ned is not truth.vel_ned
+
+
 def test_panels_from_a_mission(af) -> None:
     m = load_mission(EXAMPLES / "rooftop-3.yaml")
     w = World.from_mission(m)
