@@ -155,3 +155,29 @@ def test_summary_table_fits_an_80_column_terminal(capsys, monkeypatch):
     assert "…" not in out
     assert "R2: position accuracy 2.0 m > 0.05 m" in out
     assert "1414" in out and "147.6" in out and "91.3" in out
+
+
+def test_report_json_is_json_only(tmp_path: Path, capsys):
+    """`report --json DIR` prints one JSON document on stdout (the plots written are in it),
+    so a script can pipe it into a JSON parser."""
+    from companion.cli import main
+
+    _fake_flight(tmp_path)
+    s = build_summary(mission="m", panels=[PanelInfo("A", 0.6, 1.0, 0.1, 6, status="cleaned")],
+                      log=read_control_csv(tmp_path / "control.csv"),
+                      contact=read_contact_csv(tmp_path / "contact.csv"), faults={},
+                      lx_star_m=reference_length_x(load_airframe("f550")),
+                      contact_source="sim")
+    (tmp_path / "summary.json").write_text(json.dumps(s))
+    capsys.readouterr()
+    assert main(["report", "--json", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    doc = json.loads(out)   # the whole of stdout
+    assert doc["summary"]["panels"][0]["id"] == "A"
+    assert sorted(Path(p).name for p in doc["plots"]) == ["brush_paths.png", "timeseries.png"]
+    assert all(Path(p).exists() for p in doc["plots"])
+    # without a summary.json: still one JSON document, summary null
+    (tmp_path / "summary.json").unlink()
+    assert main(["report", "--json", str(tmp_path)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["summary"] is None and [Path(p).name for p in doc["plots"]] == ["timeseries.png"]

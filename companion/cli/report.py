@@ -13,7 +13,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Redraw timeseries.png (pitch error, slider, CoG shift) and brush_paths.png "
                     "from the files a flight wrote (control.csv, contact.csv, summary.json).")
     p.add_argument("flight_dir", metavar="FLIGHT_DIR")
-    p.add_argument("--json", action="store_true", help="print the summary JSON instead of a table")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object {\"summary\": the flight's summary or null, "
+                        "\"plots\": [PNG paths written]} on stdout and nothing else")
     p.set_defaults(func=_run)
 
 
@@ -32,9 +34,12 @@ def _run(args: argparse.Namespace) -> int:
     paths = plot_flight(d)
     summary = json.loads((d / "summary.json").read_text()) if (d / "summary.json").exists() \
         else None
-    if args.json and summary is not None:
-        print(json.dumps(summary, indent=1))
-    elif summary is not None:
+    if args.json:
+        # stdout is one JSON document and nothing else, so `report --json DIR | jq` works: the
+        # plots written go into it (and the flight's summary, null when it wrote none)
+        print(json.dumps({"summary": summary, "plots": [str(p) for p in paths]}, indent=1))
+        return 0
+    if summary is not None:
         from companion.cli.fly import print_summary
 
         print_summary(summary)
