@@ -1,11 +1,17 @@
 """Flight plots from a flight directory (the paper's Fig. 16-21, for a flight).
 
 * ``timeseries.png``: pitch error (Fig. 17), slider set-point and position with the motor duty
-  (Fig. 16), horizontal CoG shift in % of L_x* (Fig. 19), against time; cleaning shaded.
-* ``brush_paths.png``: per panel, the cleaned cells and the brush contact path over the panel
-  in its frame F_S.
+  (Fig. 16), horizontal CoG shift in % of L_x* (Fig. 19), against time; each panel's time shaded
+  and named, brushing shaded darker, each sortie's take-off marked. The pitch-error axis is
+  scaled to the time over the panels (approach to retract): transit and take-off manoeuvres
+  lean the vehicle by up to 25° on purpose and would flatten the part that matters; samples
+  outside the axis are counted in a note, not drawn.
+* ``brush_paths.png``: per panel, the cleaned area, the area the brush missed (red) and the
+  brush contact path over the panel in its frame F_S.
 
-Everything is redrawn from the files on disk (``panelsweep report FLIGHT_DIR``).
+Everything is redrawn from the files on disk (``panelsweep report FLIGHT_DIR``). The
+``*_figure`` functions return the matplotlib figure (the tests read its axes); ``plot_*`` save
+it.
 """
 
 from __future__ import annotations
@@ -18,7 +24,21 @@ import numpy as np
 
 from companion.summary import coverage_grid, read_contact_csv, read_control_csv
 
-__all__ = ["plot_brush_paths", "plot_flight", "plot_timeseries"]
+__all__ = [
+    "MISSED_COLOUR",
+    "OVER_PANEL_PHASES",
+    "brush_paths_figure",
+    "plot_brush_paths",
+    "plot_flight",
+    "plot_timeseries",
+    "timeseries_figure",
+]
+
+#: phases with the vehicle at a panel and the arm out: the pitch error that matters
+OVER_PANEL_PHASES = ("approach", "settle", "clean", "reposition", "hold", "back_off", "retract")
+#: the colour of the panel area the brush never touched
+MISSED_COLOUR = "#d62728"
+_CLEANED_COLOUR = "#9ecae1"
 
 
 def _plt():
@@ -43,73 +63,152 @@ def plot_flight(flight_dir: str | Path) -> list[Path]:
     return out
 
 
-def plot_timeseries(log: dict[str, np.ndarray], summary: dict[str, Any], path: Path) -> Path:
-    """Pitch error (deg), slider d_c (cm) and duty, CoG shift (% L_x*) against time (s)."""
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) indices of each run of True in ``mask``."""
+    if mask.size == 0 or not np.any(mask):
+        return []
+    m = mask.astype(int)
+    starts = np.flatnonzero(np.diff(np.concatenate([[0], m])) == 1)
+    ends = np.flatnonzero(np.diff(np.concatenate([m, [0]])) == -1)
+    return list(zip(starts.tolist(), ends.tolist()))
+
+
+def _pitch_limit_deg(err_deg: np.ndarray, over: np.ndarray) -> float:
+    """Half-range of the pitch-error axis (deg): 1.25 x the 99.9th percentile of |e_θ| over the
+    panels (at least 1°); all the data when the flight never reached a panel."""
+    sel = np.isfinite(err_deg) & over
+    if not np.any(sel):
+        sel = np.isfinite(err_deg)
+    if not np.any(sel):
+        return 1.0
+    return float(max(1.0, 1.25 * np.percentile(np.abs(err_deg[sel]), 99.9)))
+
+
+def timeseries_figure(log: dict[str, np.ndarray], summary: dict[str, Any]) -> Any:
+    """The timeseries figure (4 axes sharing time in s): pitch error (deg), slider d_c (cm),
+    slider duty, CoG shift (% L_x*)."""
     plt = _plt()
     t = log["t"]
     lx = float(summary.get("lx_star_m", 0.5848))
-    fig, ax = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
-    clean = log["phase"] == "clean"
+    phase = log["phase"]
+    panel = log["panel"]
+    over = np.isin(phase, OVER_PANEL_PHASES)
+    clean = phase == "clean"
+    fig, ax = plt.subplots(4, 1, figsize=(11, 9.5), sharex=True)
+    # each panel's time (approach to retract) lightly, brushing darker, the id on top
+    spans = [(s, e, str(panel[s])) for s, e in _runs(over & (panel != ""))]
     for a in ax:
-        _shade(a, t, clean)
-    ax[0].plot(t, np.degrees(log["pitch_err"]), lw=0.8, color="C0")
+        for s, e, _pid in spans:
+            a.axvspan(t[s], t[e], color="0.93", lw=0)
+        for s, e in _runs(clean):
+            a.axvspan(t[s], t[e], color="0.80", lw=0)
+    # sorties: every take-off (the first one included)
+    takeoffs = [s for s, _e in _runs(phase == "takeoff")]
+    last, prev_end = None, -1
+    for s, e, pid in spans:
+        # one label per visit, not per segment of the same visit; a take-off starts a new one
+        if pid != last or any(prev_end < k < s for k in takeoffs):
+            ax[0].annotate(pid, (t[s], 1.0), xycoords=("data", "axes fraction"),
+                           xytext=(2, -2), textcoords="offset points", va="top", fontsize=8)
+        last, prev_end = pid, e
+    for k, s in enumerate(takeoffs):
+        for a in ax:
+            a.axvline(t[s], color="k", lw=0.8, ls=":")
+        ax[3].annotate(f"sortie {k + 1}", (t[s], 0.0), xycoords=("data", "axes fraction"),
+                       xytext=(2, 2), textcoords="offset points", fontsize=8)
+    # pitch error: over the panels in colour and setting the scale, elsewhere in grey
+    err = np.degrees(log["pitch_err"])
+    lim = _pitch_limit_deg(err, over)
+    ax[0].plot(t, np.where(over, np.nan, err), lw=0.6, color="0.6",
+               label="transit / take-off / return")
+    ax[0].plot(t, np.where(over, err, np.nan), lw=0.8, color="C0", label="at a panel")
+    ax[0].axhline(0.0, color="k", lw=0.5)
+    ax[0].set_ylim(-lim, lim)
+    outside = np.isfinite(err) & (np.abs(err) > lim)
+    if np.any(outside):
+        ax[0].text(0.99, 0.02, f"{int(outside.sum())} samples beyond ±{lim:.1f}° not shown "
+                   f"(max |e_θ| {np.nanmax(np.abs(err)):.1f}°, "
+                   f"{int((outside & ~over).sum())} of them away from the panels)",
+                   transform=ax[0].transAxes, ha="right", va="bottom", fontsize=7, color="0.3")
     ax[0].set_ylabel("pitch error e_θ (deg)")
-    ax[1].plot(t, log["d_c_sp"] * 100, lw=0.8, color="C1", label="set-point d_c,d")
-    ax[1].plot(t, log["d_c"] * 100, lw=0.8, color="C2", label="measured d_c")
+    ax[0].legend(loc="upper right", fontsize=8)
+    # slider: measured under the set-point, the set-point dashed on top so it stays visible
+    ax[1].plot(t, log["d_c"] * 100, lw=1.8, color="C2", alpha=0.8, label="measured d_c")
+    ax[1].plot(t, log["d_c_sp"] * 100, lw=1.0, color="k", ls="--", zorder=3,
+               label="set-point d_c,d")
     ax[1].set_ylabel("slider (cm)")
     ax[1].legend(loc="upper right", fontsize=8)
     ax[2].plot(t, log["duty"], lw=0.6, color="C3")
     ax[2].set_ylabel("slider duty u_c")
     ax[3].plot(t, log["cog_x"] / lx * 100, lw=0.8, color="C4")
     ax[3].set_ylabel("CoG shift p̃_x (% L_x*)")
-    ax[3].set_xlabel("time (s)")
+    clock = "simulated" if summary.get("sim") else "flight"
+    ax[3].set_xlabel(f"time ({clock} s)")
     title = f"{summary.get('mission', '')}  law={summary.get('law', '?')}"
-    fig.suptitle(title + "  (shaded: brushing)")
+    fig.suptitle(title + "  (light: at a panel, dark: brushing, dotted: take-off)")
     fig.tight_layout()
+    return fig
+
+
+def plot_timeseries(log: dict[str, np.ndarray], summary: dict[str, Any], path: Path) -> Path:
+    """Write :func:`timeseries_figure` to ``path``."""
+    fig = timeseries_figure(log, summary)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _plt().close(fig)
     return path
 
 
-def plot_brush_paths(panels: list[dict[str, Any]], contact: dict[str, dict[str, np.ndarray]],
-                     path: Path) -> Path:
-    """Per panel: cleaned cells (grey) and the brush contact path (blue) in F_S (m)."""
+def brush_paths_figure(panels: list[dict[str, Any]],
+                       contact: dict[str, dict[str, np.ndarray]]) -> Any:
+    """Per panel (one axis each, F_S in m): cleaned area (blue), missed area (red), the brush
+    contact path (dark blue); the legend names them."""
     plt = _plt()
+    from matplotlib.colors import ListedColormap
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     n = max(1, len(panels))
-    fig, axs = plt.subplots(1, n, figsize=(3.2 * n + 1, 4.5), squeeze=False)
+    fig, axs = plt.subplots(1, n, figsize=(max(6.0, 3.2 * n + 1), 5.0), squeeze=False)
+    cmap = ListedColormap([MISSED_COLOUR, _CLEANED_COLOUR])
     for a, p in zip(axs[0], panels):
         w, length = float(p["width_m"]), float(p["length_m"])
         ct = contact.get(p["id"])
-        a.add_patch(plt.Rectangle((0, 0), w, length, fill=False, color="k", lw=1.2))
         if ct is not None and ct["x_s"].size:
             pts = np.stack([ct["x_s"], ct["u_s"]], axis=1)
-            grid, _frac = coverage_grid(pts, ct["force"] > 0, w, length,
-                                        float(p["brush_width_m"]),
-                                        patch_m=float(p.get("brush_length_m", 0.01)))
-            a.imshow(grid, origin="lower", extent=(0, w, 0, length), cmap="Greys", vmin=0,
-                     vmax=2.5, alpha=0.9)
+            grid, frac = coverage_grid(pts, ct["force"] > 0, w, length,
+                                       float(p["brush_width_m"]),
+                                       patch_m=float(p.get("brush_length_m", 0.01)))
+        else:
+            grid = np.zeros((max(1, round(length / 0.005)), max(1, round(w / 0.005))), bool)
+            frac = 0.0
+        a.imshow(grid.astype(float), origin="lower", extent=(0, w, 0, length), cmap=cmap,
+                 vmin=0, vmax=1, interpolation="nearest")
+        if ct is not None and ct["x_s"].size:
             on = ct["force"] > 0
-            a.plot(np.where(on, ct["x_s"], np.nan), np.where(on, ct["u_s"], np.nan), lw=0.7,
-                   color="C0")
-        a.set_title(f"{p['id']}: {p.get('cleaned_fraction', 0) * 100:.1f}% ({p['status']})",
-                    fontsize=9)
+            a.plot(np.where(on, ct["x_s"], np.nan), np.where(on, ct["u_s"], np.nan), lw=0.5,
+                   color="#08306b")
+        a.add_patch(plt.Rectangle((0, 0), w, length, fill=False, color="k", lw=1.2))
+        cleaned = float(p.get("cleaned_fraction", frac))  # the summary's number when it has one
+        a.set_title(f"{p['id']}: {cleaned * 100:.1f}% cleaned\n"
+                    f"{(1 - cleaned) * 100:.1f}% missed ({p['status']})", fontsize=9)
         a.set_xlim(-0.05 * w - 0.05, 1.05 * w + 0.05)
         a.set_ylim(-0.05 * length - 0.05, 1.05 * length + 0.05)
         a.set_aspect("equal")
         a.set_xlabel("x_S (m)")
-    axs[0][0].set_ylabel("y_S (m)")
-    fig.suptitle("brush contact path over each panel (grey: cleaned)")
-    fig.tight_layout()
+    axs[0][0].set_ylabel("u_S up the slope (m)")
+    handles = [Patch(color=_CLEANED_COLOUR, label="cleaned"),
+               Patch(color=MISSED_COLOUR, label="missed (never brushed)"),
+               Line2D([], [], color="#08306b", lw=1, label="brush contact path")]
+    fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.suptitle("brush contact over each panel")
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return fig
+
+
+def plot_brush_paths(panels: list[dict[str, Any]], contact: dict[str, dict[str, np.ndarray]],
+                     path: Path) -> Path:
+    """Write :func:`brush_paths_figure` to ``path``."""
+    fig = brush_paths_figure(panels, contact)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _plt().close(fig)
     return path
-
-
-def _shade(ax: Any, t: np.ndarray, mask: np.ndarray) -> None:
-    if t.size < 2 or not np.any(mask):
-        return
-    m = mask.astype(int)
-    starts = np.flatnonzero(np.diff(np.concatenate([[0], m])) == 1)
-    ends = np.flatnonzero(np.diff(np.concatenate([m, [0]])) == -1)
-    for s, e in zip(starts, ends):
-        ax.axvspan(t[s], t[e], color="0.9", lw=0)

@@ -91,3 +91,29 @@ def test_large_mission_plans_with_progress(tmp_path):
     assert "250/250 panels planned" in r.stdout and "more panels not shown" in r.stdout
     d = json.loads(out.read_text())
     assert len(d["panels"]) == 250 and len(d["route"]) == 250
+
+
+def test_plan_figure_details_every_panel_with_a_stroke_legend():
+    """plan.png has one detail per cleanable panel (not only the first), their strokes drawn
+    as arrows, and a legend that says what the arrow colours mean."""
+    import matplotlib.pyplot as plt
+
+    from companion.cli.plan import plan_figure
+    from mission.loader import load_mission
+    from mission.planner import plan_mission
+
+    mission = load_mission(EXAMPLES / "rooftop-3.yaml")
+    plan = plan_mission(mission)
+    fig = plan_figure(mission, plan)
+    try:
+        details = [a for a in fig.axes if (a.get_gid() or "").startswith("panel:")]
+        assert [a.get_gid() for a in details] == ["panel:R1", "panel:R2", "panel:R3"]
+        for a, pp in zip(details, plan.panels):
+            arrows = [t for t in a.texts if getattr(t, "arrow_patch", None) is not None]
+            assert len(arrows) == pp.n_strokes
+            assert pp.id in a.get_title()
+        labels = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
+        assert any(lab.startswith("up stroke") for lab in labels)
+        assert "down stroke" in labels and "brush footprint W_b" in labels
+    finally:
+        plt.close(fig)

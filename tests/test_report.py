@@ -181,3 +181,80 @@ def test_report_json_is_json_only(tmp_path: Path, capsys):
     assert main(["report", "--json", str(tmp_path)]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["summary"] is None and [Path(p).name for p in doc["plots"]] == ["timeseries.png"]
+
+
+def _spiky_flight(d: Path) -> None:
+    """Two sorties over panel A (take-off, transit, over the panel, return each), with 25°
+    pitch-error spikes in transit and |e_θ| <= 2° at the panel."""
+    log = ControlLog(d / "control.csv")
+    t = 0.0
+    for _sortie in range(2):
+        for phase, dur in (("takeoff", 4.0), ("transit", 4.0), ("approach", 2.0),
+                           ("clean", 8.0), ("retract", 2.0), ("return", 4.0)):
+            for ti in np.arange(t, t + dur, 0.05):
+                e = 2 * math.sin(ti) if phase not in ("transit", "takeoff", "return") else \
+                    (25.0 if int(ti * 20) % 40 == 0 else 1.0)
+                log.write({"t": float(ti), "phase": phase,
+                           "panel": "A" if phase in ("approach", "clean", "retract") else "",
+                           "stroke": "", "q1": 1.0, "q2": 1.1, "d_c_sp": 0.10 + 0.01 * ti / 40,
+                           "d_c": 0.1, "duty": 0.0, "pitch": 0.0, "roll": 0.0,
+                           "pitch_rate": 0.0, "pitch_err": math.radians(e), "cog_x": 0.01,
+                           "brush": 1.0, "n": 0.0, "e": 0.0, "d": -2.0, "pos_err": 0.01,
+                           "battery_v": 16.0, "battery_a": 10.0, "motor_imbalance": 0.05,
+                           "law": "static"})
+            t += dur
+    log.close()
+
+
+def test_timeseries_scaled_to_the_panels_sorties_and_setpoint_marked(tmp_path: Path):
+    import matplotlib.pyplot as plt
+
+    from companion.plots import timeseries_figure
+
+    _spiky_flight(tmp_path)
+    fig = timeseries_figure(read_control_csv(tmp_path / "control.csv"), {"sim": True})
+    try:
+        a0, a1 = fig.axes[0], fig.axes[1]
+        lo, hi = a0.get_ylim()
+        # the 25° transit spikes do not set the scale; the panel's ±2° fills it
+        assert 2.0 < hi < 3.0 and lo == -hi
+        note = " ".join(t.get_text() for t in a0.texts)
+        assert "beyond ±" in note and "max |e_θ| 25.0°" in note and "away from the panels" in note
+        assert {t.get_text() for t in a0.get_legend().get_texts()} == {
+            "transit / take-off / return", "at a panel"}
+        # every sortie's take-off marked and named
+        sorties = sorted(t.get_text() for t in fig.axes[3].texts)
+        assert sorties == ["sortie 1", "sortie 2"]
+        assert sum(1 for t in a0.texts if t.get_text() == "A") == 2   # one label per visit
+        # the set-point is drawn on top of the measured position, dashed
+        lines = {ln.get_label(): ln for ln in a1.get_lines()}
+        sp, meas = lines["set-point d_c,d"], lines["measured d_c"]
+        assert sp.get_linestyle() == "--" and sp.get_zorder() > meas.get_zorder()
+        assert "simulated s" in fig.axes[3].get_xlabel()
+    finally:
+        plt.close(fig)
+
+
+def test_brush_paths_show_the_missed_area(tmp_path: Path):
+    """A skipped stroke shows as the missed colour over 1/6 of the panel, with a legend."""
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgb
+
+    from companion.plots import MISSED_COLOUR, brush_paths_figure
+
+    pts, c = _strokes(skip=(2,))
+    contact = {"A": {"t": np.arange(len(c)) * 0.01, "x_s": pts[:, 0], "u_s": pts[:, 1],
+                     "force": np.where(c, 1.0, 0.0)}}
+    panel = {"id": "A", "width_m": 0.6, "length_m": 1.0, "brush_width_m": 0.1,
+             "status": "cleaned", "cleaned_fraction": 5 / 6}
+    fig = brush_paths_figure([panel], contact)
+    try:
+        labels = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
+        assert labels == ["cleaned", "missed (never brushed)", "brush contact path"]
+        img = fig.axes[0].get_images()[0]
+        rgba = img.cmap(img.norm(np.asarray(img.get_array())))[..., :3]
+        missed = np.all(np.isclose(rgba, to_rgb(MISSED_COLOUR), atol=0.01), axis=-1)
+        assert missed.mean() == pytest.approx(1 / 6, abs=0.01)
+        assert "16.7% missed" in fig.axes[0].get_title()
+    finally:
+        plt.close(fig)

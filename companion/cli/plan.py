@@ -16,7 +16,7 @@ if TYPE_CHECKING:  # annotations only: --help stays fast
     from mission.loader import Mission
     from mission.plan_io import Plan
 
-__all__ = ["plot_plan", "register"]
+__all__ = ["MAX_PANEL_DETAILS", "plan_figure", "plot_plan", "register"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -108,69 +108,79 @@ def _table(console, mission, plan) -> None:
                       f"({bad} not cleanable in all)")
 
 
+#: panels drawn in detail in plan.png; a farm's further panels are counted in a note
+MAX_PANEL_DETAILS = 24
+
+
 def plot_plan(mission: Mission, plan: Plan, path: str) -> None:
-    """Write a PNG: the route (top view), the first feasible panel's strokes in F_S, and W_c with
-    the brush path in the manipulator plane F_M (x forward, z down)."""
+    """Write :func:`plan_figure` as a PNG."""
+    import matplotlib.pyplot as plt
+
+    fig = plan_figure(mission, plan)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plan_figure(mission: Mission, plan: Plan):  # -> matplotlib Figure (lazy import)
+    """The plan picture: the route (top view), W_c with the brush path in the manipulator plane
+    F_M (x forward, z down) for the first cleanable panel, and one detail per cleanable panel
+    (up to :data:`MAX_PANEL_DETAILS`): its strokes in F_S with their direction, each stroke's
+    brush footprint, and a legend."""
+    import math
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     from mission.cog import hexacopter_centre
+    from mission.panels import panel_surface_ned
     from mission.planner import workspace_field
 
-    fig, ax = plt.subplots(1, 3, figsize=(17, 5.5))
+    feas = [p for p in plan.panels if p.feasible]
+    shown = feas[:MAX_PANEL_DETAILS]
+    ncol = max(1, min(6, len(shown)))
+    nrow = math.ceil(len(shown) / ncol) if shown else 0
+    fig = plt.figure(figsize=(max(12.0, 2.6 * ncol), 5.5 + 3.4 * nrow))
+    gs = fig.add_gridspec(1 + nrow, 2 * ncol, height_ratios=[5.0] + [3.4] * nrow)
     # route, top view (east right, north up)
-    a = ax[0]
+    a = fig.add_subplot(gs[0, :ncol])
+    a.set_gid("route")
     for pnl in mission.panels:
-        from mission.panels import panel_surface_ned
-
         c = panel_surface_ned(pnl.corner_ned_m, pnl.azimuth_rad, pnl.tilt_rad,
                               np.array([0, pnl.width_m, pnl.width_m, 0, 0]),
                               np.array([0, 0, pnl.length_m, pnl.length_m, 0]))
         ok = plan.panel(pnl.id).feasible
         a.fill(c[:, 1], c[:, 0], color="tab:blue" if ok else "tab:red", alpha=0.35)
+        if len(mission.panels) <= 60:
+            a.annotate(str(pnl.id), (float(np.mean(c[:4, 1])), float(np.mean(c[:4, 0]))),
+                       ha="center", va="center", fontsize=7)
+    handles = [Patch(color="tab:blue", alpha=0.35, label="panel (planned)"),
+               Patch(color="tab:red", alpha=0.35, label="panel (not cleanable)")]
     if plan.waypoints:
         w = np.stack([wp.ned_m for wp in plan.waypoints])
-        a.plot(w[:, 1], w[:, 0], "-", color="0.3", lw=0.8, label="route (transit)")
-        a.plot(0, 0, "k^", label="origin / home")
+        a.plot(w[:, 1], w[:, 0], "-", color="0.3", lw=0.8)
+        a.plot(0, 0, "k^")
+        handles += [Line2D([], [], color="0.3", lw=0.8, label="route (transit)"),
+                    Line2D([], [], color="k", marker="^", ls="", label="origin / home")]
     a.set_aspect("equal")
     a.set_xlabel("east m")
     a.set_ylabel("north m")
-    a.set_title("route (blue: planned, red: not cleanable)")
-    a.legend(loc="best", fontsize=8)
-    feas = [p for p in plan.panels if p.feasible]
+    a.set_title("route (top view)")
+    a.legend(handles=handles, loc="best", fontsize=8)
     if not feas:
-        ax[1].text(0.5, 0.5, "no panel cleanable", ha="center")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        return
+        a.text(0.5, 0.5, "no panel cleanable", ha="center", transform=a.transAxes)
+        fig.tight_layout()
+        return fig
     pp = feas[0]
-    pnl = next(p for p in mission.panels if p.id == pp.id)
-    # panel strokes in F_S (x along the width, u up the slope)
-    a = ax[1]
-    a.add_patch(plt.Rectangle((0, 0), pnl.width_m, pnl.length_m, fc="lightsteelblue",
-                              ec="k", alpha=0.5))
-    W_b = plan.settings["brush_width_m"]
-    ca = np.cos(pnl.tilt_rad)
-    for s in pp.strokes:
-        x, u = s.brush_panel[:, 0], s.brush_panel[:, 1] / ca
-        a.annotate("", xy=(x[-1], u[-1]), xytext=(x[0], u[0]),
-                   arrowprops={"arrowstyle": "->", "color": "tab:red" if s.direction == "up"
-                               else "tab:green"})
-        a.add_patch(plt.Rectangle((x[0] - W_b / 2, min(u[0], u[-1])), W_b, abs(u[-1] - u[0]),
-                                  fc="none", ec="0.5", lw=0.4, ls=":"))
-    a.set_xlim(-0.05, pnl.width_m + 0.05)
-    a.set_ylim(-0.05, pnl.length_m + 0.05)
-    a.set_aspect("equal")
-    a.set_xlabel("x_S m (along the bottom edge)")
-    a.set_ylabel("u m (up the slope)")
-    a.set_title(f"panel {pp.id}: {pp.n_strokes} strokes, {len(pp.segments)} segment(s)")
     # manipulator plane: W_c of the kept configuration and the brush path
-    a = ax[2]
+    a = fig.add_subplot(gs[0, ncol:])
+    a.set_gid("workspace")
     fld = workspace_field(mission.airframe, mission.cleaning.cog_bounds_m)
-    from mission.kinematics import IK_LABELS
+    from mission.kinematics import IK_LABELS, forward_kinematics
 
     slot = [IK_LABELS[k] for k in fld.configs].index(pp.ik_config)
     pts = fld.points()
@@ -178,26 +188,60 @@ def plot_plan(mission: Mission, plan: Plan, path: str) -> None:
                cmap="Blues", alpha=0.8)
     a.contour(pts[..., 0], pts[..., 1], fld.sdf[slot], levels=[0], colors="k", linewidths=0.8)
     line = pp.arm_line_M
-    a.plot(line[:, 0], line[:, 1], "r-", lw=2.5, label="brush path (every stroke)")
+    a.plot(line[:, 0], line[:, 1], "r-", lw=2.5, label=f"brush path ({pp.id}, every stroke)")
     s0 = pp.strokes[0]
-    from mission.kinematics import forward_kinematics
-
-    for q in s0.q_a[:: max(1, len(s0.q_a) // 4)]:
+    J = mission.airframe.joint_positions
+    for k, q in enumerate(s0.q_a[:: max(1, len(s0.q_a) // 4)]):
         fk = forward_kinematics(mission.airframe, q)
-        J = mission.airframe.joint_positions
         el = fk.elbows
         a.plot([J[0, 0], el[0, 0], fk.tip[0], el[1, 0], J[1, 0]],
-               [J[0, 1], el[0, 1], fk.tip[1], el[1, 1], J[1, 1]], "-", color="0.4", lw=0.8)
-        a.plot([fk.tip[0], fk.brush[0]], [fk.tip[1], fk.brush[1]], "-", color="tab:orange", lw=2)
+               [J[0, 1], el[0, 1], fk.tip[1], el[1, 1], J[1, 1]], "-", color="0.4", lw=0.8,
+               label="arm links (stroke 1)" if k == 0 else None)
+        a.plot([fk.tip[0], fk.brush[0]], [fk.tip[1], fk.brush[1]], "-", color="tab:orange",
+               lw=2, label="brush" if k == 0 else None)
     hc = hexacopter_centre(mission.airframe)
     a.plot(hc[0], hc[1], "ks", label="hexacopter centre")
     a.invert_yaxis()
     a.set_aspect("equal")
     a.set_xlabel("x_M m (forward)")
     a.set_ylabel("z_M m (down)")
-    a.set_title(f"W_c (shade: margin mm), margin {pp.margin_mm:.0f} mm, "
-                f"brush tilt ≤ {pp.max_tilt_error_deg:.0f}°")
-    a.legend(loc="lower left", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    a.set_title(f"W_c of {pp.id} (shade: margin mm), margin {pp.margin_mm:.0f} mm, "
+                f"brush tilt ≤ {pp.max_tilt_error_deg:.0f}°", fontsize=9)
+    a.legend(loc="lower left", fontsize=7)
+    # one detail per cleanable panel: strokes in F_S (x along the bottom edge, u up the slope)
+    by_id = {str(p.id): p for p in mission.panels}
+    W_b = plan.settings["brush_width_m"]
+    for k, pp in enumerate(shown):
+        pnl = by_id[str(pp.id)]
+        a = fig.add_subplot(gs[1 + k // ncol, 2 * (k % ncol): 2 * (k % ncol) + 2])
+        a.set_gid(f"panel:{pp.id}")
+        a.add_patch(plt.Rectangle((0, 0), pnl.width_m, pnl.length_m, fc="lightsteelblue",
+                                  ec="k", alpha=0.5))
+        ca = np.cos(pnl.tilt_rad)
+        for s in pp.strokes:
+            x, u = s.brush_panel[:, 0], s.brush_panel[:, 1] / ca
+            a.annotate("", xy=(x[-1], u[-1]), xytext=(x[0], u[0]),
+                       arrowprops={"arrowstyle": "->", "lw": 0.8,
+                                   "color": "tab:red" if s.direction == "up" else "tab:green"})
+            a.add_patch(plt.Rectangle((x[0] - W_b / 2, min(u[0], u[-1])), W_b,
+                                      abs(u[-1] - u[0]), fc="none", ec="0.5", lw=0.4, ls=":"))
+        a.set_xlim(-0.05, pnl.width_m + 0.05)
+        a.set_ylim(-0.1, pnl.length_m + 0.1)
+        a.set_aspect("equal")
+        a.tick_params(labelsize=7)
+        a.set_title(f"{pp.id}: {pp.n_strokes} strokes, {len(pp.segments)} seg, "
+                    f"{pp.duration_s / 60:.1f} min", fontsize=8)
+        if k % ncol == 0:
+            a.set_ylabel("u m (up the slope)", fontsize=8)
+        a.set_xlabel("x_S m", fontsize=8)
+    stroke_handles = [Line2D([], [], color="tab:red", marker=">", label="up stroke (arrow: "
+                             "brush direction)"),
+                      Line2D([], [], color="tab:green", marker=">", label="down stroke"),
+                      Patch(fc="none", ec="0.5", ls=":", label="brush footprint W_b"),
+                      Patch(fc="lightsteelblue", ec="k", alpha=0.5, label="panel surface")]
+    more = len(feas) - len(shown)
+    fig.legend(handles=stroke_handles, loc="lower center", ncol=4, fontsize=8, frameon=False,
+               title=(f"{more} more cleanable panels not drawn" if more else None),
+               title_fontsize=8)
+    fig.tight_layout(rect=(0, 0.05 if nrow else 0, 1, 1))
+    return fig
