@@ -19,7 +19,7 @@ import math
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -193,10 +193,17 @@ class Servo(_Section):
 
 
 class CogBounds(_Section):
-    """Allowed horizontal CoG shift (A3, section III-B)."""
+    """Allowed horizontal CoG shift (A3, section III-B) and the point the static law (2) holds
+    the CoG over (``mission.cog.cog_reference``)."""
 
     eps_lower_m: float
     eps_upper_m: float
+    reference: Literal["x_M", "initial-pose"] = Field(
+        default="x_M", description="CoG reference p̄_d of (2) and A3: x_M, the hexacopter centre "
+        "(section III-B2, flight), or the CoG of reference_pose_servo_deg with the slider at "
+        "slider.d_c_initial_m (section III-A: the unperturbed system at t = 0; the hook bench)")
+    reference_pose_servo_deg: tuple[float, float] = Field(
+        default=(105.0, 115.0), description="servo angles of the initial pose (section VI-A)")
 
     @model_validator(mode="after")
     def _ordered(self) -> CogBounds:

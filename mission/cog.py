@@ -8,10 +8,12 @@ counterweight). Component CoGs p̄_k are in F_M (x forward, z down), m:
 * brush p̄_n = tip + d_n/2 (cos ψ_n, sin ψ_n), ψ_n = q4 + α_n (MODEL-NOTES typo 6)
 * counterweight p̄_c = p̄_{M1} + (−d_x − d_c, h_c), p̄_{M1} = J1 (the joint-1 servo)
 
-The CoG *reference* of the workspace and the static law is the hexacopter centre, which lies at
-x = x_M in F_M (section III-B2: "the horizontal position of the CoG reference is chosen to be
-p̄_x = x_M"; MODEL-NOTES: the hexacopter centre is 50 mm behind the base, p_B^M,x = −50 mm).
-So the hexacopter centre in F_M is p_B^M = (x_M, −h_M) and the body-frame CoG of (1) is
+The CoG *reference* of the workspace and the static law (:func:`cog_reference`) is by default
+the hexacopter centre, which lies at x = x_M in F_M (section III-B2: "the horizontal position of
+the CoG reference is chosen to be p̄_x = x_M"; MODEL-NOTES: the hexacopter centre is 50 mm behind
+the base, p_B^M,x = −50 mm); an airframe may instead hold the CoG of its initial pose
+(``cog.reference = "initial-pose"``, section III-A's p̄_d at t = 0: the hook bench). The
+hexacopter centre in F_M is p_B^M = (x_M, −h_M) and the body-frame CoG of (1) is
 p̄_BM^B = p̄ − p_B^M.
 
 ``compensator=False`` everywhere means the machine without the CoG compensation mechanism (the
@@ -24,7 +26,7 @@ import numpy as np
 
 from mission.airframe import Airframe
 from mission.errors import KinematicsError
-from mission.kinematics import FK, PAPER_BRANCH, forward_kinematics
+from mission.kinematics import FK, PAPER_BRANCH, forward_kinematics, servo_to_link
 
 __all__ = [
     "COMPONENTS",
@@ -133,8 +135,17 @@ def cog_split(af: Airframe, q_a: np.ndarray, d_c: np.ndarray | float,
 
 
 def cog_reference(af: Airframe) -> float:
-    """x of the CoG reference p̄_d in F_M, m: x_M, the hexacopter centre (section III-B2, eq 2)."""
-    return float(af.base.x_M_m)
+    """x of the CoG reference p̄_d in F_M, m, that the static law (2) and A3 use.
+
+    ``af.cog.reference = "x_M"``: the hexacopter centre (section III-B2: "we set the reference as
+    p̄_d = −p_M^B"), the flight choice. ``"initial-pose"``: the CoG of the unperturbed system at
+    t = 0 (section III-A), i.e. of ``af.cog.reference_pose_servo_deg`` with the counterweight at
+    ``af.slider.d_c_initial_m`` — the hook bench, which hangs level in that pose (section VI-A).
+    """
+    if af.cog.reference == "x_M":
+        return float(af.base.x_M_m)
+    q0 = servo_to_link(np.radians(np.asarray(af.cog.reference_pose_servo_deg, dtype=float)))
+    return float(system_cog(af, q0, af.slider.d_c_initial_m)[0])
 
 
 def cog_shift_x(af: Airframe, q_a: np.ndarray, d_c: np.ndarray | float,

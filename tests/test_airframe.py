@@ -97,7 +97,7 @@ def test_every_airframe_parameter_carries_its_unit():
              "_kgm2", "_n_m", "_ns_m", "_w", "_us", "_n", "_wh", "_s", "_a", "_ah", "_mah", "_hz",
              "_pa", "_m_s", "_m2", "_j", "_g_w", "_nms")
     unitless = {"name", "description", "contact_friction", "mu_f", "gear_efficiency",
-                "encoder_counts_per_rev", "rotors", "cells"}
+                "encoder_counts_per_rev", "rotors", "cells", "reference"}
     missing = [f"{section}.{key}" for section in type(af).model_fields
                if hasattr(type(sub := getattr(af, section)), "model_fields")
                for key in type(sub).model_fields

@@ -31,9 +31,11 @@ def test_arm_pose_json_paper_initial_configuration(capsys):
     af = load_airframe("paper-bench")
     d = float(static_law(af, servo_to_link(np.radians([105.0, 115.0]))))
     assert rec["slider_cm"] == pytest.approx(d * 100, abs=1e-3)
-    # the 100 g bench counterweight saturates and cannot hold the CoG over the hexacopter
-    assert rec["slider_saturated"] and rec["in_workspace"] is False
-    assert rec["reasons"][0].startswith("A3:")
+    # the bench's static law holds the CoG of this very pose (section III-A: p̄_d at t = 0),
+    # the same law panelsweep rig drives: the slider stays at its 7.5 cm start
+    assert rec["cog_reference"] == "initial-pose"
+    assert rec["slider_cm"] == pytest.approx(7.5, abs=1e-6) and not rec["slider_saturated"]
+    assert rec["in_workspace"] is True and rec["cog_shift_mm"] == pytest.approx(0.0, abs=1e-3)
 
 
 def test_arm_pose_default_airframe_is_inside_wc_and_table_prints(capsys):
@@ -114,15 +116,34 @@ def test_workspace_json_and_plot(capsys, tmp_path):
                       "--plot", str(png), "--json", "--fig8")
     assert rc == 0
     res = json.loads(out)
-    assert {"area_m2", "constrained_area_m2", "forward_reach_mm"} <= res.keys()
-    assert res["slider_length_m"] == 0.8 and res["x_M_m"] == 0.0
+    assert {"area_m2", "constrained_area_m2", "forward_reach_mm", "grid_n", "convergence",
+            "baselines", "gain_vs_no_slider_mm", "gain_vs_fixed_start_mm"} <= res.keys()
+    assert res["slider_length_m"] == 0.8 and res["x_M_m"] == 0.0 and res["grid_n"] == 120
     assert 0 < res["constrained_area_m2"] < res["area_m2"]
-    assert len(res["fig8"]) == 6
+    assert len(res["fig8"]) == 10 and len(res["fig8_gains"]) == 4
+    assert {g["grid_n"] for g in res["fig8_gains"]} == {120}
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     rc, out, _ = _run(capsys, "workspace", "--no-slider", "--grid", "120", "--json")
     bare = json.loads(out)
-    assert bare["slider_length_m"] is None
+    assert bare["slider_length_m"] is None and "baselines" not in bare
     assert bare["forward_reach_mm"] < res["forward_reach_mm"]
+
+
+def test_workspace_json_reports_converged_gains_against_both_baselines(capsys):
+    """The flight build at x_M = -50 mm, 400 mm rail: the converged reach gain against no rail
+    and no counterweight and against the counterweight fixed at the rail's start (test_workspace
+    checks the same numbers through the library; 3 mm = the grid's residual plus rounding)."""
+    rc, out, _ = _run(capsys, "workspace", "--grid", "200", "--json")
+    res = json.loads(out)
+    assert rc == 0 and res["airframe"] == "f550"
+    assert res["gain_vs_no_slider_mm"] == pytest.approx(634.0, abs=3.0)
+    assert res["gain_vs_fixed_start_mm"] == pytest.approx(370.0, abs=3.0)
+    b = res["baselines"]
+    assert b["no_slider"]["forward_reach_mm"] == pytest.approx(-16.0, abs=2.0)
+    assert b["fixed_start"]["forward_reach_mm"] < res["forward_reach_mm"]
+    c = res["convergence"]
+    assert c["grid_n"] == 200 and c["half_grid_n"] == 100
+    assert c["W_c_area_relative_change"] < 5e-3
 
 
 def test_airframe_option_takes_a_toml_path_as_well_as_a_preset(capsys, tmp_path):

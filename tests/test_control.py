@@ -127,7 +127,9 @@ def test_static_law_is_eq_2_and_4():
 
 
 def test_static_law_saturates_per_eq_4():
-    law = StaticLaw(AF)  # 100 g cannot hold the CoG under the hexacopter: pinned at the end
+    # 100 g cannot hold the CoG under the hexacopter (x_M, the flight reference; paper-bench's
+    # own reference is its initial pose's CoG): pinned at the end
+    law = StaticLaw(AF, reference_x=AF.base.x_M_m)
     _, hi = cog.slider_limits(AF)
     assert law.setpoint(Q0) == pytest.approx(hi)
     assert law.unsaturated(Q0) > hi

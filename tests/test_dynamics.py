@@ -53,9 +53,11 @@ def test_dynamic_law_reduces_to_static_law_at_level_rest(af, pivot):
         # static law (2) with the CoG reference above the pivot (x_M + pivot_x in F_M)
         d_star = cog.static_slider_setpoint(af, q, reference_x=af.base.x_M_m + pivot[0])
         assert u == pytest.approx(float(d_star), abs=1e-9)
-        # and the default pivot is the paper's flight reference p̄_d = −p_M^B
+        # and the default pivot is the paper's flight reference p̄_d = −p_M^B (x_M; the
+        # bench airframe's own static law holds its initial pose's CoG instead)
         if pivot == (0.0, 0.0):
-            assert u == pytest.approx(float(cog.static_slider_setpoint(af, q)), abs=1e-9)
+            assert u == pytest.approx(float(cog.static_slider_setpoint(
+                af, q, reference_x=af.base.x_M_m)), abs=1e-9)
 
 
 def test_dynamic_law_differs_from_static_when_tilted_or_moving():

@@ -44,7 +44,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             "(default f550)")
         p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
-    pose = sub.add_parser("pose", help="passive angles, brush, CoG, static-law slider, W_c")
+    pose = sub.add_parser("pose", help="passive angles, brush, CoG, static-law slider, W_c "
+                          "(the same law and W_c test as panelsweep rig)")
     pose.add_argument("q1", type=finite("Q1"), metavar="Q1", help="servo 1 angle, deg")
     pose.add_argument("q2", type=finite("Q2"), metavar="Q2", help="servo 2 angle, deg")
     pose.add_argument("--branch", type=_branch, default=1,
@@ -66,12 +67,13 @@ def pose_record(af: Airframe, q_link: np.ndarray, branch: int = 1) -> dict:
     """JSON-ready description of one configuration (link angles q_link (2,) rad)."""
     import numpy as np
 
-    from mission.cog import saturate_slider, static_slider_setpoint, system_cog
+    from mission.cog import cog_reference, saturate_slider, static_slider_setpoint, system_cog
     from mission.kinematics import forward_kinematics
     from mission.workspace import explain_infeasible, joint_torques, servo_degrees
 
     q_link = np.asarray(q_link, dtype=float)
     fk = forward_kinematics(af, q_link, branch)
+    ref = cog_reference(af)
     d_star = float(static_slider_setpoint(af, q_link, branch))
     d_c = float(saturate_slider(af, d_star))
     cog = system_cog(af, q_link, d_c, branch)
@@ -87,7 +89,9 @@ def pose_record(af: Airframe, q_link: np.ndarray, branch: int = 1) -> dict:
         "tip_cm": [round(float(v) * 100, 4) for v in fk.tip],
         "psi_n_deg": round(math.degrees(float(fk.psi_n)), 4),
         "cog_cm": [round(float(v) * 100, 4) for v in cog],
-        "cog_shift_mm": round(float(cog[0] - af.base.x_M_m) * 1000, 3),
+        "cog_reference": af.cog.reference,
+        "cog_reference_x_cm": round(ref * 100, 4),
+        "cog_shift_mm": round(float(cog[0] - ref) * 1000, 3),
         "slider_cm": round(d_c * 100, 4),
         "slider_unsaturated_cm": round(d_star * 100, 4),
         "slider_saturated": bool(abs(d_c - d_star) > 1e-12),
@@ -126,7 +130,11 @@ def _cmd_pose(args: argparse.Namespace) -> int:
               f"({x:.2f}, {-z:.2f})]")
     t.add_row("brush angle ψ_n", f"{rec['psi_n_deg']:.2f}°")
     t.add_row("system CoG p̄ (x, z) F_M", f"({rec['cog_cm'][0]:.2f}, {rec['cog_cm'][1]:.2f}) cm")
-    t.add_row("CoG offset p̄_x − x_M", f"{rec['cog_shift_mm']:.1f} mm")
+    what = ("x_M, the hexacopter centre" if rec["cog_reference"] == "x_M" else
+            "the initial pose's CoG, section III-A")
+    t.add_row("CoG reference of the static law", f"x = {rec['cog_reference_x_cm']:.2f} cm "
+              f"({what})")
+    t.add_row("CoG offset p̄_x − reference", f"{rec['cog_shift_mm']:.1f} mm")
     sat = " (saturated, eq 4)" if rec["slider_saturated"] else ""
     t.add_row("static-law slider d_c", f"{rec['slider_cm']:.2f} cm{sat}  "
               f"[d_c* = {rec['slider_unsaturated_cm']:.2f} cm]")
