@@ -341,3 +341,26 @@ def test_param_file_checked_like_any_file(tmp_path):
     for bad in (math.nan, math.inf, "x"):
         with pytest.raises(ParamError):
             s.set("PS_SLD_KI", bad)
+
+
+def test_shipped_qgc_actions_file_maps_to_every_request():
+    """deploy/qgc-mavlink-actions.json is QGC's MavlinkActions format and each button sends a
+    command the companion maps to the request its label names (params QGC leaves out are 0)."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    doc = json.loads((root / "deploy" / "qgc-mavlink-actions.json").read_text())
+    assert doc["fileType"] == "MavlinkActions" and doc["version"] == 1
+    got = {}
+    for a in doc["actions"]:
+        assert {"label", "description", "mavCmd"} <= set(a) and a["compId"] == 191
+        got[a["label"]] = request_for(a["mavCmd"], float(a.get("param1", 0.0)))
+    assert got == {"PS start/resume": Request.START, "PS pause": Request.PAUSE,
+                   "PS resume": Request.RESUME, "PS skip panel": Request.SKIP,
+                   "PS abort (RTL)": Request.ABORT}
+    guide = (root / "deploy" / "OPERATOR.md").read_text()
+    for line in ("long MISSION_START", "long DO_PAUSE_CONTINUE 0", "long DO_PAUSE_CONTINUE 1",
+                 "long USER_1", "long NAV_RETURN_TO_LAUNCH", "set target_component 191"):
+        assert line in guide
+    for name in ("MISSION_START", "DO_PAUSE_CONTINUE", "USER_1", "NAV_RETURN_TO_LAUNCH"):
+        assert getattr(mav, "MAV_CMD_" + name) in gcs.COMMAND_MAP
