@@ -22,6 +22,8 @@ rail and the counterweight removed, Fig. 8 left).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from mission.airframe import Airframe
@@ -75,6 +77,8 @@ def component_cogs(af: Airframe, q_a: np.ndarray, d_c: np.ndarray | float,
                    ) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     """CoG of every component of K in F_M (eq 1): ``(masses (K,) kg, positions (..., K, 2) m,
     names)``. ``q_a`` (..., 2) link angles rad; ``d_c`` (...) counterweight position, m."""
+    if np.shape(q_a) == (2,) and np.ndim(d_c) == 0:
+        return _component_cogs_point(af, q_a, float(d_c), branch, compensator)
     fk = forward_kinematics(af, q_a, branch)
     q = fk.q
     L = af.link_lengths
@@ -99,6 +103,30 @@ def component_cogs(af: Airframe, q_a: np.ndarray, d_c: np.ndarray | float,
             [J[0, 0] - af.slider.d_x_m - d, np.full(shape, J[0, 1] + af.slider.h_c_m)], axis=-1)
     masses, names = component_masses(af, compensator)
     return masses, np.stack([pos[n] for n in names], axis=-2), names
+
+
+def _component_cogs_point(af: Airframe, q_a: np.ndarray, d_c: float, branch: int,
+                          compensator: bool) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """:func:`component_cogs` of one configuration with plain floats (the supervisor and the
+    static law ask at every tick); the same terms in the same order as the batch path."""
+    fk = forward_kinematics(af, q_a, branch)
+    q1, q2, q3, q4 = fk.q.tolist()
+    a = af.arm
+    (j1x, j1z), (j2x, j2z) = af.joint_positions.tolist()
+    (e1x, e1z), (e2x, e2z) = fk.elbows.tolist()
+    rail = af.slider.rail_cog_m
+    pos = {
+        "base": (0.0, 0.0), "servo1": (j1x, j1z), "servo2": (j2x, j2z),
+        "rail": (float(rail[0]), float(rail[1])),
+        "link1": (j1x + 0.5 * a.L1_m * math.cos(q1), j1z + 0.5 * a.L1_m * math.sin(q1)),
+        "link2": (j2x + 0.5 * a.L2_m * math.cos(q2), j2z + 0.5 * a.L2_m * math.sin(q2)),
+        "link3": (e1x + 0.5 * a.L3_m * math.cos(q3), e1z + 0.5 * a.L3_m * math.sin(q3)),
+        "link4": (e2x + 0.5 * a.L4_m * math.cos(q4), e2z + 0.5 * a.L4_m * math.sin(q4)),
+        "brush": tuple(fk.brush_cog.tolist()),
+        "counterweight": (j1x - af.slider.d_x_m - d_c, j1z + af.slider.h_c_m),
+    }
+    masses, names = component_masses(af, compensator)
+    return masses, np.array([pos[n] for n in names]), names
 
 
 def system_cog(af: Airframe, q_a: np.ndarray, d_c: np.ndarray | float,

@@ -62,6 +62,7 @@ PAPER_CONFIG = 0
 (checked by tests/test_kinematics.py on the section VI poses)."""
 
 _TWO_PI = 2.0 * math.pi
+_SMALL_BATCH = 8   # up to this many poses FK goes point by point (numpy's per-call cost dominates)
 
 
 # ---- thin result types --------------------------------------------------------------------
@@ -155,6 +156,13 @@ def forward_kinematics(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BRANCH
     """
     q = _check_qa(q_a)
     _check_branch(branch)
+    if q.shape == (2,):
+        return _fk_point(af, float(q[0]), float(q[1]), branch)
+    if q.ndim == 2 and len(q) <= _SMALL_BATCH:
+        # a handful of poses (the dynamic law's finite differences): point by point is cheaper
+        pts = [_fk_point(af, a, b, branch) for a, b in q.tolist()]
+        return FK(**{f: np.array([getattr(p, f) for p in pts]) for f in
+                     ("q", "elbows", "tip", "brush", "brush_cog", "psi_n", "ok")}, branch=branch)
     qp, ok, elbows, tip = _passive(af, q, branch)
     psi = qp[..., 1] + af.alpha_n
     e_psi = np.stack([np.cos(psi), np.sin(psi)], axis=-1)
@@ -162,6 +170,32 @@ def forward_kinematics(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BRANCH
     return FK(q=np.concatenate([q, qp], axis=-1), elbows=elbows, tip=tip,
               brush=tip + d_n * e_psi, brush_cog=tip + 0.5 * d_n * e_psi, psi_n=psi, ok=ok,
               branch=branch)
+
+
+def _fk_point(af: Airframe, q1: float, q2: float, branch: int) -> FK:
+    """:func:`forward_kinematics` of one configuration in plain floats: the same equations as
+    :func:`_passive` (5-8) without a dozen tiny numpy temporaries (the companion's control loop
+    and the simulator ask for single poses at 50 Hz). Agrees with the batch path to rounding
+    (tests/test_kinematics.py)."""
+    L1, L2, L3, L4 = af.arm.L1_m, af.arm.L2_m, af.arm.L3_m, af.arm.L4_m
+    (j1x, j1z), (j2x, j2z) = af.joint_positions.tolist()
+    e1x, e1z = j1x + L1 * math.cos(q1), j1z + L1 * math.sin(q1)
+    e2x, e2z = j2x + L2 * math.cos(q2), j2z + L2 * math.sin(q2)
+    dx, dz = e2x - e1x, e2z - e1z
+    d = math.hypot(dx, dz)
+    c = (L3 ** 2 + d ** 2 - L4 ** 2) / (2.0 * L3 * d) if d > 0 else math.nan
+    ok = d > 0 and abs(c) <= 1.0
+    q3 = math.atan2(dz, dx) - branch * (math.acos(c) if ok else math.nan)
+    tx, tz = e1x + L3 * math.cos(q3), e1z + L3 * math.sin(q3)
+    q4 = math.atan2(tz - e2z, tx - e2x)
+    q3 = math.pi - (math.pi - q3) % _TWO_PI   # wrap_angle
+    psi = q4 + af.alpha_n
+    cp, sp = math.cos(psi), math.sin(psi)
+    d_n = af.brush.d_n_m
+    return FK(q=np.array([q1, q2, q3, q4]), elbows=np.array([[e1x, e1z], [e2x, e2z]]),
+              tip=np.array([tx, tz]), brush=np.array([tx + d_n * cp, tz + d_n * sp]),
+              brush_cog=np.array([tx + 0.5 * d_n * cp, tz + 0.5 * d_n * sp]),
+              psi_n=np.float64(psi), ok=np.bool_(ok), branch=branch)
 
 
 def brush_position(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BRANCH) -> np.ndarray:
@@ -189,6 +223,8 @@ def inverse_kinematics(af: Airframe, p_brush: np.ndarray) -> IK:
     (MODEL-NOTES typo 4): q3, q4 follow once the tip and q_a are fixed.
     """
     p = _check_points(p_brush)
+    if p.shape == (2,):
+        return _ik_point(af, float(p[0]), float(p[1]))
     L = af.link_lengths
     J = af.joint_positions
     L_e, delta = brush_effective_link(af)
@@ -206,6 +242,64 @@ def inverse_kinematics(af: Airframe, p_brush: np.ndarray) -> IK:
         tip = p - d_n * _unit(psi)
         _close_chain1(J, L, tip, s2, q2, q4, ok2, why2, q_out, ok_out, reason)
     return IK(q=q_out, ok=ok_out, branch=_branch_labels(q_out, ok_out), reason=reason)
+
+
+def _wrap(a: float) -> float:
+    return math.pi - (math.pi - a) % _TWO_PI
+
+
+def _two_link_point(bx: float, bz: float, tx: float, tz: float, a: float, b: float,
+                    sign: int) -> float:
+    """:func:`_two_link_ik` for one target in plain floats: the angle q (rad), NaN out of reach."""
+    rx, rz = tx - bx, tz - bz
+    rho = math.hypot(rx, rz)
+    if not rho > 0:
+        return math.nan
+    c = (rho ** 2 + a ** 2 - b ** 2) / (2.0 * a * rho)
+    if not abs(c) <= 1.0:
+        return math.nan
+    return math.atan2(rz, rx) + sign * math.acos(c)
+
+
+def _ik_point(af: Airframe, px: float, pz: float) -> IK:
+    """:func:`inverse_kinematics` of one brush point in plain floats (the companion's pose
+    correction solves one per control tick); the same equations and configuration order, the
+    batch path's reason strings where a chain does not reach. Agrees with the batch path to
+    rounding (tests/test_kinematics.py)."""
+    L1, L2, L3 = af.arm.L1_m, af.arm.L2_m, af.arm.L3_m
+    (j1x, j1z), (j2x, j2z) = af.joint_positions.tolist()
+    L_e, delta = brush_effective_link(af)
+    d_n, alpha = af.brush.d_n_m, af.alpha_n
+    q_out = np.full((4, 4), np.nan)
+    ok_out = [False] * 4
+    branch = [0] * 4
+    reason: list[str] = [""] * 4
+    p = np.array([px, pz])
+    for s2 in (1, -1):
+        q2 = _two_link_point(j2x, j2z, px, pz, L2, L_e, s2)
+        why2 = "" if q2 == q2 else str(_two_link_ik(
+            np.array([j2x, j2z]), p, L2, L_e, s2, "chain 2 (L2, L4 + brush)")[2])
+        e2x, e2z = j2x + L2 * math.cos(q2), j2z + L2 * math.sin(q2)
+        q4 = math.atan2(pz - e2z, px - e2x) - delta
+        psi = q4 + alpha
+        tx, tz = px - d_n * math.cos(psi), pz - d_n * math.sin(psi)
+        for s1 in (1, -1):
+            k = IK_CONFIGS.index((s1, s2))
+            q1 = _two_link_point(j1x, j1z, tx, tz, L1, L3, s1)
+            if q1 == q1 and q2 == q2:
+                e1x, e1z = j1x + L1 * math.cos(q1), j1z + L1 * math.sin(q1)
+                q3 = math.atan2(tz - e1z, tx - e1x)
+                row = (_wrap(q1), _wrap(q2), _wrap(q3), _wrap(q4))
+                q_out[k] = row
+                ok_out[k] = True
+                branch[k] = 1 if math.sin(row[2] - row[3]) >= 0 else -1
+            elif why2:
+                reason[k] = why2
+            else:
+                reason[k] = str(_two_link_ik(np.array([j1x, j1z]), np.array([tx, tz]), L1, L3,
+                                             s1, "chain 1 (L1, L3) to the tip")[2])
+    return IK(q=q_out, ok=np.array(ok_out), branch=np.array(branch),
+              reason=np.array(reason, dtype=object))
 
 
 def inverse_kinematics_pose(af: Airframe, p_brush: np.ndarray, psi_n: np.ndarray) -> PoseIK:

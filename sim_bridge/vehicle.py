@@ -17,21 +17,24 @@ AP_MotorsMatrix hexa-X with its motor order and yaw factors) in physical units: 
 estimated position from the navigation source (the EKF of ``sim_bridge.sensors``), so GPS error
 moves the true vehicle, and the true attitude and rates (the IMU is good enough for that).
 
-Everything in the step is scalar Python math on floats (no numpy in the inner loop): with
-~10 µs per step the plant runs hundreds of times faster than real time at 400 Hz.
+Everything in the step is scalar Python math on floats (no numpy in the inner loop);
+``bench/sim_speed.py`` prints what a physics step costs. The battery and the wind are in
+``sim_bridge.battery`` and ``sim_bridge.wind`` (imported here too).
 """
 
 from __future__ import annotations
 
 import math
-import random
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from mission.airframe import Airframe
+from sim_bridge.battery import Battery, lipo_ocv
 from sim_bridge.contracts import PositionTarget, VehicleState
+from sim_bridge.rigid import inv_sym3, orthonormalise
+from sim_bridge.wind import Wind
 
 __all__ = [
     "HEXA_X_MOTORS",
@@ -50,11 +53,6 @@ G = 9.80665
 # in ArduPilot's motor numbering (SERVO_OUTPUT_RAW servo1..servo6).
 HEXA_X_MOTORS: tuple[tuple[float, int], ...] = (
     (90.0, -1), (-90.0, 1), (-30.0, -1), (150.0, 1), (30.0, 1), (-150.0, -1))
-
-# Normalised LiPo open-circuit curve (state of charge -> (V - V_empty) / (V_full - V_empty)).
-_LIPO_SOC = (0.0, 0.05, 0.10, 0.20, 0.40, 0.60, 0.80, 0.90, 1.0)
-_LIPO_V = (0.0, 0.143, 0.257, 0.343, 0.429, 0.529, 0.686, 0.814, 1.0)
-
 
 @dataclass
 class ControllerGains:
@@ -101,134 +99,6 @@ class ControllerGains:
     rate_max_rp: float = 3.5
     rate_max_y: float = 1.5
     rate_integrators: bool = True
-
-
-def lipo_ocv(soc: float, cell_empty_v: float, cell_full_v: float) -> float:
-    """Open-circuit voltage of one LiPo cell (V) at state of charge ``soc`` in [0, 1]."""
-    s = min(max(soc, 0.0), 1.0)
-    for i in range(1, len(_LIPO_SOC)):
-        if s <= _LIPO_SOC[i]:
-            s0, s1 = _LIPO_SOC[i - 1], _LIPO_SOC[i]
-            v0, v1 = _LIPO_V[i - 1], _LIPO_V[i]
-            frac = v0 + (v1 - v0) * (s - s0) / (s1 - s0)
-            return cell_empty_v + frac * (cell_full_v - cell_empty_v)
-    return cell_full_v
-
-
-class Battery:
-    """A LiPo pack: open-circuit voltage from the state of charge, sag I·R under load.
-
-    ``step(power_w, dt)`` draws electrical power P (W) for dt (s): the current solves
-    P = (E − I R) I, the terminal voltage is E − I R, charge and energy are integrated.
-    """
-
-    def __init__(self, af: Airframe, soc: float = 1.0) -> None:
-        b = af.battery
-        self.cells = b.cells
-        self.capacity_c = b.capacity_mah * 3.6  # coulomb
-        self.cell_full_v = b.cell_full_v
-        self.cell_empty_v = b.cell_empty_v
-        self.r_ohm = b.internal_resistance_ohm * b.cells
-        self.soc = float(soc)
-        self._ocv_soc = math.nan
-        self._ocv = 0.0
-        self.current_a = 0.0
-        self.energy_j = 0.0
-        self.voltage_v = self.open_circuit_v()
-
-    def open_circuit_v(self) -> float:
-        """Pack open-circuit voltage (V) (cached: the state of charge moves by ppm per step)."""
-        if not abs(self.soc - self._ocv_soc) <= 1e-5:  # (NaN at start: compute)
-            self._ocv_soc = self.soc
-            self._ocv = self.cells * lipo_ocv(self.soc, self.cell_empty_v, self.cell_full_v)
-        return self._ocv
-
-    def set_soc(self, soc: float) -> None:
-        """Set the state of charge (0..1), e.g. for a low-battery fault."""
-        self.soc = min(max(float(soc), 0.0), 1.0)
-        self.voltage_v = self.open_circuit_v() - self.current_a * self.r_ohm
-
-    def step(self, power_w: float, dt: float) -> None:
-        """Draw ``power_w`` (W) for ``dt`` (s)."""
-        e = self.open_circuit_v()
-        p = max(power_w, 0.0)
-        if self.r_ohm > 0:
-            disc = e * e - 4.0 * self.r_ohm * p
-            # beyond the pack's maximum power the current is capped at E/(2R)
-            i = (e - math.sqrt(disc)) / (2 * self.r_ohm) if disc > 0 else e / (2 * self.r_ohm)
-        else:
-            i = p / e if e > 0 else 0.0
-        self.current_a = i
-        self.voltage_v = e - i * self.r_ohm
-        self.energy_j += self.voltage_v * i * dt
-        self.soc = max(self.soc - i * dt / self.capacity_c, 0.0)
-
-
-class Wind:
-    """Wind velocity (m/s, NED): a mean, first-order Gauss-Markov turbulence and timed gusts.
-
-    Turbulence per axis: dw = −w/τ dt + σ √(2/τ) dW (std σ = ``turbulence_m_s``, τ =
-    ``tau_s``; vertical half as strong), seeded, updated at ``UPDATE_HZ``. Gusts:
-    ``add_gust(vel_ned, t_start, duration)`` adds a constant velocity for the interval
-    [t_start, t_start + duration).
-    """
-
-    def __init__(self, mean_ned: Sequence[float] = (0.0, 0.0, 0.0), turbulence_m_s: float = 0.0,
-                 tau_s: float = 2.0, seed: int = 0) -> None:
-        self.mean = tuple(float(v) for v in mean_ned)
-        if len(self.mean) != 3:
-            raise ValueError(f"wind mean_ned must have 3 components, got {mean_ned!r}")
-        self.sigma = float(turbulence_m_s)
-        self.tau = float(tau_s)
-        self._rng = random.Random(seed)
-        self._turb = [0.0, 0.0, 0.0]
-        self._t_last = 0.0
-        self._next = 0.0
-        self._gusts: list[tuple[float, float, tuple[float, float, float]]] = []
-        self.current = self.mean
-
-    def add_gust(self, vel_ned: Sequence[float], t_start: float, duration_s: float) -> None:
-        """Add a gust of ``vel_ned`` (m/s) from ``t_start`` for ``duration_s`` (s)."""
-        v = tuple(float(x) for x in vel_ned)
-        if len(v) != 3:
-            raise ValueError(f"gust vel_ned must have 3 components, got {vel_ned!r}")
-        self._gusts.append((t_start, t_start + duration_s, v))  # type: ignore[arg-type]
-
-    UPDATE_HZ = 50.0
-    """Rate of the turbulence update (exact Gauss-Markov discretisation over the interval)."""
-
-    def step(self, t: float, dt: float) -> tuple[float, float, float]:
-        """Advance to time t (s) by dt (s); returns the wind velocity (m/s, NED)."""
-        if not self._gusts and (self.sigma <= 0 or t < self._next):
-            return self.current
-        wn, we, wd = self.mean
-        tb = self._turb
-        if self.sigma > 0:
-            if t >= self._next:
-                h = t - self._t_last
-                self._t_last = t
-                self._next = t + 1.0 / self.UPDATE_HZ
-                phi = math.exp(-h / self.tau)
-                s = self.sigma * math.sqrt(max(1.0 - phi * phi, 0.0))
-                g = self._rng.gauss
-                tb[0] = tb[0] * phi + s * g(0.0, 1.0)
-                tb[1] = tb[1] * phi + s * g(0.0, 1.0)
-                tb[2] = tb[2] * phi + 0.5 * s * g(0.0, 1.0)
-            wn += tb[0]
-            we += tb[1]
-            wd += tb[2]
-        if self._gusts:
-            live = []
-            for t0, t1, v in self._gusts:
-                if t < t1:
-                    live.append((t0, t1, v))
-                    if t >= t0:
-                        wn += v[0]
-                        we += v[1]
-                        wd += v[2]
-            self._gusts = live
-        self.current = (wn, we, wd)
-        return self.current
 
 
 def sqrt_controller(error: float, p: float, accel_max: float) -> float:
@@ -397,7 +267,7 @@ class Hexacopter:
         Ixy = -mh * hx * hy - mp * px * py
         Iyz = -mh * hy * hz - mp * py * pz
         self._J = (Ixx, Ixy, Ixz, Ixy, Iyy, Iyz, Ixz, Iyz, Izz)
-        self._Ji = _inv_sym3(Ixx, Ixy, Ixz, Iyy, Iyz, Izz)
+        self._Ji = inv_sym3(Ixx, Ixy, Ixz, Iyy, Iyz, Izz)
         if not hasattr(self, "_J_ctrl"):
             # the controller's fixed nominal inertia (what the tuning was done with)
             self._J_ctrl = (Ixx, Iyy, Izz)
@@ -814,7 +684,7 @@ class Hexacopter:
             self._renorm += 1
             if self._renorm >= 50:
                 self._renorm = 0
-                self._R = R = _orthonormalise(R)
+                self._R = R = orthonormalise(R)
         # ground: the body origin cannot go below z = 0 (home on the ground)
         if v[2] >= 0.0 and p[2] - (R[6] * r[0] + R[7] * r[1] + R[8] * r[2]) >= 0.0:
             yaw = self._yaw()
@@ -911,32 +781,3 @@ class Hexacopter:
             self._f_cmd = [f] * 6
             self._reset_integrators()
         self._publish()
-
-
-def _orthonormalise(R: Sequence[float]) -> list[float]:
-    """Gram-Schmidt on the columns of a row-major 3×3 rotation (removes integration drift)."""
-    x = [R[0], R[3], R[6]]
-    n = math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
-    x = [v / n for v in x]
-    y = [R[1], R[4], R[7]]
-    d = x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
-    y = [y[k] - d * x[k] for k in range(3)]
-    n = math.sqrt(y[0] ** 2 + y[1] ** 2 + y[2] ** 2)
-    y = [v / n for v in y]
-    z = [x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]]
-    return [x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2]]
-
-
-def _inv_sym3(a: float, b: float, c: float, d: float, e: float, f: float) -> tuple[float, ...]:
-    """Inverse of the symmetric 3×3 [[a, b, c], [b, d, e], [c, e, f]] (row-major 9-tuple)."""
-    A = d * f - e * e
-    B = c * e - b * f
-    C = b * e - c * d
-    det = a * A + b * B + c * C
-    if det <= 0:
-        raise ValueError(f"inertia matrix is not positive definite (det {det!r})")
-    D = a * f - c * c
-    E = b * c - a * e
-    F = a * d - b * b
-    k = 1.0 / det
-    return (A * k, B * k, C * k, B * k, D * k, E * k, C * k, E * k, F * k)

@@ -116,3 +116,20 @@ def test_fast_grid_path_matches_component_sum():
         d_none, bare = setpoint_and_shift(af, fk, compensator=False)
         assert np.all(np.isnan(d_none))
         assert bare == pytest.approx(cog_shift_x(af, q, 0.0, compensator=False), abs=1e-14)
+
+
+def test_single_pose_path_is_the_batch_path():
+    """component_cogs of one pose (plain floats, what the supervisor asks every tick) equals the
+    batch path to rounding, with and without the compensator, NaN where the arm cannot close."""
+    rng = np.random.default_rng(4)
+    q = rng.uniform(-math.pi, math.pi, size=(40, 2))
+    d = rng.uniform(0.0, 0.2, size=40)
+    short = AF.model_copy(update={"arm": AF.arm.model_copy(update={"L3_m": 0.2, "L4_m": 0.2})})
+    for af in (AF, short):
+        for comp in (True, False):
+            m, batch, names = component_cogs(af, q, d, compensator=comp)
+            for i in range(len(q)):
+                m1, one, n1 = component_cogs(af, q[i], float(d[i]), compensator=comp)
+                assert n1 == names and np.array_equal(m1, m) and one.shape == batch[i].shape
+                assert np.allclose(one, batch[i], rtol=0, atol=1e-14, equal_nan=True)
+    assert np.isnan(component_cogs(short, q, d)[1]).any()

@@ -89,6 +89,24 @@ def test_fk_vectorised_matches_pointwise_and_flags_unassembled():
             assert one.brush == pytest.approx(fk.brush[idx], abs=1e-15)
     # Table 2 always closes (R + L1 + L2 < L3 + L4); short distal links do not
     short = AF.model_copy(update={"arm": AF.arm.model_copy(update={"L3_m": 0.2, "L4_m": 0.2})})
+    # the single-pose path (plain floats) is the batch path to rounding, every field, both
+    # branches, and NaN where the chains do not close
+    for af in (AF, short):
+        for branch in (1, -1):
+            batch = forward_kinematics(af, q, branch)
+            few = forward_kinematics(af, q[0], branch)          # (5, 2): the small-batch path
+            for name in ("q", "elbows", "tip", "brush", "brush_cog", "psi_n", "ok"):
+                a, b = getattr(few, name), getattr(batch, name)[0]
+                assert a.shape == b.shape and a.dtype == b.dtype, name
+                assert np.allclose(a, b, rtol=0, atol=1e-14, equal_nan=True), name
+            for idx in np.ndindex(7, 5):
+                one = forward_kinematics(af, q[idx], branch)
+                assert bool(one.ok) == bool(batch.ok[idx]) and one.branch == branch
+                for name in ("q", "elbows", "tip", "brush", "brush_cog", "psi_n"):
+                    a, b = np.asarray(getattr(one, name)), getattr(batch, name)[idx]
+                    assert a.shape == b.shape, name
+                    assert np.array_equal(np.isnan(a), np.isnan(b)), name
+                    assert np.allclose(a, b, rtol=0, atol=1e-14, equal_nan=True), name
     qp, ok = passive_angles(short, np.array([[math.pi, 0.0], [math.pi / 2, math.pi / 2]]))
     assert list(ok) == [False, True]
     assert np.all(np.isnan(qp[0])) and np.all(np.isfinite(qp[1]))
@@ -176,3 +194,27 @@ def test_ik_chain1_reason_when_only_the_tip_is_out_of_reach():
     grid = inverse_kinematics(AF, g)
     assert np.array_equal(grid.reason == "", grid.ok)
     assert np.array_equal(np.isfinite(grid.q).all(axis=-1), grid.ok)
+
+
+def test_ik_single_point_path_is_the_batch_path():
+    """One brush point (the plain-float path the control loop uses) gives the batch path's
+    configurations to rounding, the same ok, branch labels and reasons: reachable, one chain
+    out of reach, the other chain out of reach, too close, and a grid across the workspace."""
+    xs, zs = np.meshgrid(np.linspace(-0.1, 0.7, 17), np.linspace(-0.7, 0.2, 19), indexing="ij")
+    pts = np.concatenate([np.stack([xs, zs], axis=-1).reshape(-1, 2),
+                          [[2.0, 0.0], [0.0, 0.0], [0.45, -0.05], [0.52, -0.46]]])
+    batch = inverse_kinematics(AF, pts)
+    assert batch.ok.any() and not batch.ok.all()
+    kinds = set()
+    for i, p in enumerate(pts):
+        one = inverse_kinematics(AF, p)
+        assert one.q.shape == (4, 4) and one.ok.shape == (4,)
+        assert np.array_equal(one.ok, batch.ok[i])
+        assert np.array_equal(one.branch, batch.branch[i])
+        assert np.array_equal(np.isnan(one.q), np.isnan(batch.q[i]))
+        fin = np.isfinite(one.q)
+        assert np.allclose(wrap_angle(one.q[fin] - batch.q[i][fin]), 0.0, atol=1e-12)
+        assert [str(r) for r in one.reason] == [str(r) for r in batch.reason[i]]
+        kinds |= {str(r).split(" for ")[0] + (" chain 1" if "chain 1" in str(r) else "")
+                  for r in one.reason if r}
+    assert len(kinds) >= 3, kinds   # out of reach (both chains) and too close were exercised

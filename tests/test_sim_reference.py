@@ -8,6 +8,10 @@ np.cos) that a closed loop carries on: the trajectory sampled at 1 Hz within 2 c
 0.01 rad (joints) / 3 mm (counterweight) / 0.3 N (brush force) / 0.001 (charge), the summary's
 times within 1 s, energy within 0.5 %, pitch errors within 0.05° RMS / 0.3° max, the CoG shift
 within 0.1 % of L_x*, and the panel's cleaned fraction within 0.3 %.
+
+A commit that changes what the flight computes on purpose (a controller gain, an executor
+rule) re-records the reference with ``python tests/sim_reference.py --record`` and says so in its
+message; a speed-up never needs to.
 """
 
 from __future__ import annotations
