@@ -10,16 +10,24 @@ the summary's old metrics (absolute pitch by phase; (max-min)/mean PWM), max CoG
 L_x*), energy, cleaning time, cleaned fraction, panels cleaned; then the ratios static/off,
 dynamic/off, dynamic/static.
 
-    /work/venv/bin/python bench/compensation.py [MISSION.yaml] [--wind N E D] [--json OUT]
+The default mission is the one-panel test mission (``tests/sim_reference.py``: 0.30 x 0.25 m,
+five strokes); ``--quick`` narrows its panel to 0.1 m (two strokes); the three laws fly in parallel
+processes (``--jobs``, default one per core). The rooftop demo (three panels, 54 strokes, about
+half an hour simulated per law) is ``bench/compensation.py examples/rooftop-3.yaml``.
+
+    /work/venv/bin/python bench/compensation.py [MISSION.yaml] [--quick] [--jobs N]
+                                                [--wind N E D] [--json OUT]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,9 +85,25 @@ def run(mission: str, law: str, wind: tuple[float, float, float] | None, seed: i
     }
 
 
+def _default_mission(d: Path, quick: bool) -> str:
+    """The tests' one-panel reference mission (0.1 m wide, two strokes, with ``quick``)."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from sim_reference import MISSION
+
+    text = MISSION.replace("width_m: 0.3", "width_m: 0.1") if quick else MISSION
+    p = d / ("tiny-2-strokes.yaml" if quick else "tiny.yaml")
+    p.write_text(text)
+    return str(p)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("mission", nargs="?", default=str(ROOT / "examples" / "rooftop-3.yaml"))
+    ap.add_argument("mission", nargs="?", default=None,
+                    help="mission file (default: the one-panel test mission)")
+    ap.add_argument("--quick", action="store_true",
+                    help="the default mission's panel narrowed to 0.1 m (two strokes)")
+    ap.add_argument("--jobs", type=int, default=min(len(LAWS), os.cpu_count() or 1),
+                    help="laws flown at once, one process each (default: one per core)")
     ap.add_argument("--wind", nargs=3, type=float, metavar=("N", "E", "D"), default=None,
                     help="mean wind, m/s NED (default calm)")
     ap.add_argument("--seed", type=int, default=0)
@@ -87,13 +111,20 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     wind = tuple(a.wind) if a.wind else None
     res = {}
-    for law in LAWS:
-        res[law] = run(a.mission, law, wind, a.seed)
-        r = res[law]
-        print(f"  flew law={law:8s} {r['sim_time_s']:.0f} s simulated in {r['wall_s']:.1f} s "
-              f"wall, {r['panels_cleaned']} panels cleaned", flush=True)
-    print(f"\ncompensation benchmark: {Path(a.mission).name}, seed {a.seed}, wind "
-          f"{wind or 'calm'}")
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as d:
+        mission = a.mission or _default_mission(Path(d), a.quick)
+        with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
+            futs = {law: pool.submit(run, mission, law, wind, a.seed) for law in LAWS}
+            for law in LAWS:
+                res[law] = r = futs[law].result()
+                print(f"  flew law={law:8s} {r['sim_time_s']:.0f} s simulated in "
+                      f"{r['wall_s']:.1f} s wall, {r['panels_cleaned']} panels cleaned",
+                      flush=True)
+    name = Path(a.mission).name if a.mission else ("one-panel test mission, two strokes"
+                                                   if a.quick else "one-panel test mission")
+    print(f"\ncompensation benchmark: {name}, seed {a.seed}, wind {wind or 'calm'}; "
+          f"{time.perf_counter() - t0:.0f} s wall for the three flights ({a.jobs} at once)")
     head = f"{'metric':40s}" + "".join(f"{law:>12s}" for law in LAWS) + \
         f"{'static/off':>12s}{'dyn/off':>10s}{'dyn/static':>12s}"
     print(head)

@@ -8,7 +8,7 @@ so the simulated physics is not counted), the loop's utilisation of one core (CP
 period), the period jitter (p50, p99, max of |period - 10 ms|), and ticks missed.
 The budget: under 10 % of one core here, because a Raspberry Pi 3B+ is several times slower.
 
-    /work/venv/bin/python bench/loop.py [--seconds 60] [--rate 100] [--law dynamic]
+    /work/venv/bin/python bench/loop.py [--seconds 60] [--rate 100] [--law dynamic] [--quick]
 """
 
 from __future__ import annotations
@@ -98,7 +98,10 @@ async def _bench(seconds: float, rate: float, law: str) -> dict:
     jit = np.abs(per - dt)
     return {"ticks": int(cpu.size), "expected": round(wall * rate), "wall_s": wall,
             "cpu_mean_ms": 1e3 * cpu.mean(), "cpu_p99_ms": 1e3 * np.percentile(cpu, 99),
-            "cpu_max_ms": 1e3 * cpu.max(), "utilisation_pct": 100 * cpu.sum() / wall,
+            "cpu_max_ms": 1e3 * cpu.max(),
+            # CPU per tick over the period: on a loaded machine ticks are missed, and CPU over
+            # wall time would then understate what the loop needs
+            "utilisation_pct": 100 * cpu.mean() * rate,
             "jitter_p50_ms": 1e3 * np.percentile(jit, 50),
             "jitter_p99_ms": 1e3 * np.percentile(jit, 99), "jitter_max_ms": 1e3 * jit.max()}
 
@@ -108,7 +111,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--law", choices=("dynamic", "static", "off"), default="dynamic")
+    ap.add_argument("--quick", action="store_true", help="10 s instead of --seconds")
     a = ap.parse_args(argv)
+    if a.quick:
+        a.seconds = 10.0
     r = asyncio.run(_bench(a.seconds, a.rate, a.law))
     print(f"control loop {a.rate:.0f} Hz, law {a.law}, {r['wall_s']:.1f} s real time: "
           f"{r['ticks']} ticks of {r['expected']} scheduled")
@@ -118,7 +124,11 @@ def main(argv: list[str] | None = None) -> int:
           f"{r['utilisation_pct'] / 10:.2f} of the budget)")
     print(f"  period jitter |T - {1e3 / a.rate:.0f} ms|: p50 {r['jitter_p50_ms']:.3f} ms, "
           f"p99 {r['jitter_p99_ms']:.3f} ms, max {r['jitter_max_ms']:.3f} ms")
-    return 0 if r["utilisation_pct"] < 10.0 else 1
+    ok_cpu = r["utilisation_pct"] < 10.0
+    ok_jit = r["jitter_p99_ms"] < 0.1 * 1e3 / a.rate
+    print(f"  verdict: CPU {'OK' if ok_cpu else 'OVER'} (< 10 % of a core), p99 jitter "
+          f"{'OK' if ok_jit else 'OVER'} (< 10 % of the period)")
+    return 0 if ok_cpu and ok_jit else 1
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Plan a generated 10,000-panel solar farm; panels/s batched vs one panel at a time.
 
-    /work/venv/bin/python bench/plan_farm.py [--panels 10000] [--scalar 40]
+    /work/venv/bin/python bench/plan_farm.py [--panels 10000] [--scalar 40] [--quick]
 
 The farm: blocks of rows of 60-cell modules (1.0 m x 1.7 m) on racks, south-facing ±10°, tilts
 20/25/30° per block, 72-cell modules (1.0 x 2.0 m) in some blocks, terrain height varying
@@ -119,7 +119,11 @@ def main() -> None:
     ap.add_argument("--panels", type=int, default=10_000)
     ap.add_argument("--scalar", type=int, default=40, help="subsample planned one at a time")
     ap.add_argument("--no-varied", action="store_true", help="skip the all-different farm")
+    ap.add_argument("--quick", action="store_true",
+                    help="1,000 panels, 10 planned one at a time, the rows farm only")
     args = ap.parse_args()
+    if args.quick:
+        args.panels, args.scalar, args.no_varied = 1000, 10, True
 
     data = farm(args.panels)
     m = mission_from_dict({**data, "panels": data["panels"][:1]})

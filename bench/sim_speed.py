@@ -1,38 +1,53 @@
-"""Real-time factor of the lockstep simulation: simulated seconds per wall second for the full
-plant (vehicle + controller, arm kinematics from mission.cog/kinematics, slider motor, brush contact
-with a panel, sensors) at its physics rate, measured side by side in one run:
+"""Real-time factor of the lockstep simulation: simulated seconds per wall second (``rtf_wall``)
+and per CPU second of this process (``rtf_cpu``), measured side by side in one run:
 
-1. lockstep: ``World.run()`` on ``sim_bridge.clock.run_lockstep`` with a 50 Hz "companion" task
-   driving the simulated hardware (servos swinging, slider P loop, brush on, in contact);
-2. the same plant stepped by ``World.advance`` (no event loop), to show the loop's overhead.
+1. plant: the full plant (vehicle + controller, arm kinematics from mission.cog/kinematics,
+   slider motor, brush contact with a panel, sensors) at its physics rate, ``World.run()`` on
+   ``sim_bridge.clock.run_lockstep`` with a 50 Hz "companion" task driving the simulated
+   hardware (servos swinging, slider P loop, brush on, in contact);
+2. advance: the same plant stepped by ``World.advance`` (no event loop), to show the loop's cost;
+3. flight: the whole coupled simulation, ``fly --sim`` of the one-panel reference mission
+   (``tests/sim_reference.py``): plant, simulated autopilot, MAVLink both ways over loopback
+   UDP, the companion's control loop, executor, supervisor and telemetry, logs and plots
+   (skipped with ``--quick``).
 
-Both the wall-clock ratio and the CPU-time ratio are printed: on a machine shared with other work
-the wall ratio drops while the CPU ratio does not. Issue 4 requires ≥ 20× real time.
+``--baseline REV`` also runs this same script against a git worktree of REV (e.g. the commit
+before the speed-ups, ``48bb8e4``) in a subprocess and prints both with the ratios. On a machine
+shared with other work the wall ratio drops while the CPU ratio does not: ``rtf_cpu`` is the
+figure to compare. Target (issue 12): ``rtf_cpu`` >= 40 for the plant.
 
-    /work/venv/bin/python bench/sim_speed.py [--seconds 30] [--physics-hz 400]
+    python bench/sim_speed.py [--seconds 30] [--quick] [--json OUT] [--baseline REV]
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import json
 import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
+from typing import Any
 
-import numpy as np
-
-from mission.airframe import load_airframe
-from sim_bridge.clock import run_lockstep
-from sim_bridge.contracts import PositionTarget
-from sim_bridge.sim_hw import sim_hardware
-from sim_bridge.world import Panel, World
+ROOT = Path(__file__).resolve().parents[1]
 
 __all__ = ["main"]
 
-REQUIRED = 20.0
+TARGET_RTF_CPU = 40.0
 
 
-def _world(physics_hz: float) -> World:
+def _world(physics_hz: float) -> Any:
+    import numpy as np
+
+    from mission.airframe import load_airframe
+    from sim_bridge.contracts import PositionTarget
+    from sim_bridge.world import Panel, World
+
     w = World(load_airframe("f550"), physics_hz=physics_hz, gps_error_m=0.02,
               turbulence_m_s=0.3, seed=1)
     # on station at 2 m, with a panel 5 mm above the brush so it is in contact
@@ -48,8 +63,10 @@ def _world(physics_hz: float) -> World:
     return w
 
 
-async def _companion(world: World, seconds: float) -> None:
+async def _companion(world: Any, seconds: float) -> None:
     """50 Hz: swing the arm, hold the slider on a moving set-point, brush on."""
+    from sim_bridge.sim_hw import sim_hardware
+
     hw = sim_hardware(world, prehomed=True)
     loop = asyncio.get_running_loop()
     t0 = loop.time()
@@ -68,7 +85,7 @@ async def _companion(world: World, seconds: float) -> None:
         await asyncio.sleep(0.02)
 
 
-async def _lockstep(world: World, seconds: float) -> None:
+async def _lockstep(world: Any, seconds: float) -> None:
     task = asyncio.create_task(world.run())
     try:
         await _companion(world, seconds)
@@ -76,42 +93,118 @@ async def _lockstep(world: World, seconds: float) -> None:
         task.cancel()
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Run both measurements and print the ratios."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per run")
-    ap.add_argument("--physics-hz", type=float, default=400.0, help="physics rate (Hz)")
-    args = ap.parse_args(argv)
+def _timed(fn: Any) -> tuple[float, float]:
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - wall0, time.process_time() - cpu0
 
-    w1 = _world(args.physics_hz)
+
+def _row(sim: float, wall: float, cpu: float, **extra: Any) -> dict[str, Any]:
+    return {"sim_s": round(sim, 3), "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
+            "rtf_wall": round(sim / wall, 2), "rtf_cpu": round(sim / cpu, 2), **extra}
+
+
+def measure(seconds: float, physics_hz: float, flight: bool) -> dict[str, Any]:
+    """Run the measurements; returns {"plant": row, "advance": row, ["flight": row]}."""
+    from sim_bridge.clock import run_lockstep
+    from sim_bridge.sim_hw import sim_hardware
+
+    out: dict[str, Any] = {}
+    w1 = _world(physics_hz)
     s0 = w1.t
-    wall0, cpu0 = time.perf_counter(), time.process_time()
-    run_lockstep(_lockstep(w1, args.seconds))
-    wall1, cpu1 = time.perf_counter() - wall0, time.process_time() - cpu0
-    sim1 = w1.t - s0
+    wall, cpu = _timed(lambda: run_lockstep(_lockstep(w1, seconds)))
+    out["plant"] = _row(w1.t - s0, wall, cpu, in_contact=bool(w1.arm.in_contact),
+                        us_cpu_per_step=round(cpu / ((w1.t - s0) * physics_hz) * 1e6, 1))
 
-    w2 = _world(args.physics_hz)
-    hw2 = sim_hardware(w2, prehomed=True)
-    hw2.slider.drive(0.5)
+    w2 = _world(physics_hz)
+    sim_hardware(w2, prehomed=True).slider.drive(0.5)
     s0 = w2.t
-    wall0, cpu0 = time.perf_counter(), time.process_time()
-    w2.advance(args.seconds)
-    wall2, cpu2 = time.perf_counter() - wall0, time.process_time() - cpu0
-    sim2 = w2.t - s0
+    wall, cpu = _timed(lambda: w2.advance(seconds))
+    out["advance"] = _row(w2.t - s0, wall, cpu,
+                          us_cpu_per_step=round(cpu / ((w2.t - s0) * physics_hz) * 1e6, 1))
 
-    rtf_lock = sim1 / wall1
-    print(f"full plant at {args.physics_hz:g} Hz physics, {args.seconds:g} s simulated, "
-          f"brush in contact: {w1.arm.in_contact}")
-    print(f"{'run':<28}{'sim s':>8}{'wall s':>9}{'sim/wall':>10}{'sim/cpu':>10}")
-    print(f"{'lockstep World.run + 50 Hz':<28}{sim1:8.1f}{wall1:9.2f}{rtf_lock:9.1f}x"
-          f"{sim1 / cpu1:9.1f}x")
-    print(f"{'World.advance (no loop)':<28}{sim2:8.1f}{wall2:9.2f}{sim2 / wall2:9.1f}x"
-          f"{sim2 / cpu2:9.1f}x")
-    print(f"per physics step: {cpu1 / (sim1 * args.physics_hz) * 1e6:.1f} µs CPU (lockstep), "
-          f"{cpu2 / (sim2 * args.physics_hz) * 1e6:.1f} µs CPU (advance)")
-    verdict = "OK" if rtf_lock >= REQUIRED else "BELOW"
-    print(f"real-time factor (lockstep, wall): {rtf_lock:.1f}x  (required >= {REQUIRED:g}x: "
-          f"{verdict})")
+    if flight:
+        sys.path.insert(0, str(ROOT / "tests"))
+        from sim_reference import MISSION  # the mission text of this checkout's tests
+
+        from companion.cli.fly import FlyConfig, fly_mission
+
+        with tempfile.TemporaryDirectory() as d:
+            m = Path(d) / "reference.yaml"
+            m.write_text(MISSION)
+            cfg = FlyConfig(mission=str(m), sim=True, quiet=True, takeoff_alt=2.0, seed=0,
+                            flight_dir=str(Path(d) / "f"))
+            res: dict[str, Any] = {}
+            wall, cpu = _timed(lambda: res.update(fly_mission(cfg, progress=False)))
+        out["flight"] = _row(float(res["sim_time_s"]), wall, cpu,
+                             cleaned_fraction=res["panels"][0]["cleaned_fraction"])
+    return out
+
+
+def _baseline(rev: str, argv: list[str]) -> dict[str, Any]:
+    """This script run against a detached git worktree of ``rev`` (its sim_bridge, companion
+    and mission), in a subprocess; returns its --json output."""
+    with tempfile.TemporaryDirectory() as d:
+        wt = Path(d) / "baseline"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt), rev],
+                       check=True, capture_output=True)
+        try:
+            out = Path(d) / "baseline.json"
+            env = dict(os.environ, PYTHONPATH=str(wt))
+            subprocess.run([sys.executable, __file__, *argv, "--json", str(out)], cwd=wt,
+                           env=env, check=True, stdout=subprocess.DEVNULL)
+            return json.loads(out.read_text())
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(wt)],
+                           check=False, capture_output=True)
+
+
+def _print(now: dict[str, Any], base: dict[str, Any] | None, label: str) -> None:
+    print(f"{'run':<10}{'sim s':>8}{'wall s':>9}{'cpu s':>8}{'rtf_wall':>10}{'rtf_cpu':>9}"
+          + (f"   {label + ' rtf_cpu':>20}{'ratio':>8}" if base else ""))
+    for k, r in now["runs"].items():
+        line = (f"{k:<10}{r['sim_s']:8.1f}{r['wall_s']:9.2f}{r['cpu_s']:8.2f}"
+                f"{r['rtf_wall']:9.1f}x{r['rtf_cpu']:8.1f}x")
+        if base and k in base["runs"]:
+            b = base["runs"][k]
+            line += f"   {b['rtf_cpu']:19.1f}x{r['rtf_cpu'] / b['rtf_cpu']:7.2f}x"
+        print(line)
+    p = now["runs"]["plant"]
+    print(f"per physics step: {p['us_cpu_per_step']:.1f} µs CPU (plant, lockstep), "
+          f"{now['runs']['advance']['us_cpu_per_step']:.1f} µs (advance); brush in contact: "
+          f"{p['in_contact']}")
+    verdict = "OK" if p["rtf_cpu"] >= TARGET_RTF_CPU else "BELOW"
+    print(f"plant rtf_cpu {p['rtf_cpu']:.1f}x (target >= {TARGET_RTF_CPU:g}x: {verdict}); "
+          f"machine: {now['machine']}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run the measurements, print them (and the baseline's, with ratios), write --json."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per plant run")
+    ap.add_argument("--physics-hz", type=float, default=400.0, help="physics rate (Hz)")
+    ap.add_argument("--quick", action="store_true",
+                    help="5 simulated seconds per plant run, no flight")
+    ap.add_argument("--json", metavar="OUT", help="also write the results as JSON")
+    ap.add_argument("--baseline", metavar="REV",
+                    help="also measure git revision REV (a worktree) and print the ratios")
+    args = ap.parse_args(argv)
+    seconds = 5.0 if args.quick else args.seconds
+
+    res = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.processor() or ''}"
+                      f" Python {platform.python_version()}".replace(",  ", ", "),
+           "physics_hz": args.physics_hz,
+           "runs": measure(seconds, args.physics_hz, flight=not args.quick)}
+    base = None
+    if args.baseline:
+        fwd = ["--seconds", str(seconds), "--physics-hz", str(args.physics_hz)]
+        if args.quick:
+            fwd.append("--quick")
+        base = _baseline(args.baseline, fwd)
+        res["baseline"] = {"rev": args.baseline, **base}
+    _print(res, base, args.baseline or "")
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -27,7 +27,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sample", type=int, default=3000, help="points timed in the loop")
     ap.add_argument("--airframe", default="f550")
     ap.add_argument("--repeat", type=int, default=3, help="vectorised runs (best is taken)")
+    ap.add_argument("--quick", action="store_true", help="300 x 300 grid, 500 points, one run")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.n, args.sample, args.repeat = 300, 500, 1
     af = load_airframe(args.airframe)
     q = config_grid(af, args.n)
     flat = q.reshape(-1, 2)
