@@ -181,6 +181,7 @@ class Hexacopter:
         self._lag_dt = self._lag_a = 0.0
         self._t = 0.0
         self._armed = False
+        self._ext_cmd: list[float] | None = None
         self._target: PositionTarget | None = None
         self._hold: tuple[float, float, float] | None = None
         self._yaw_hold: float | None = None
@@ -304,6 +305,19 @@ class Hexacopter:
         self._armed = armed
         self._publish()
 
+    def set_rotor_commands(self, thrust_n: Sequence[float] | None) -> None:
+        """Rotor thrust commands (N, ArduPilot motor order) from an external autopilot, which
+        then replace the built-in controller (``sim_bridge.ardupilot_json``: ArduPilot SITL
+        flies this plant); the rotor lag, thrust ceiling and battery still apply. ``None``
+        hands the rotors back to the built-in controller. Lift-off needs ``set_armed(True)``."""
+        if thrust_n is None:
+            self._ext_cmd = None
+            return
+        cmd = [float(v) for v in thrust_n]
+        if len(cmd) != 6:
+            raise ValueError(f"set_rotor_commands needs 6 thrusts, got {len(cmd)}")
+        self._ext_cmd = cmd
+
     def set_target(self, target: PositionTarget | None) -> None:
         """Track ``target``; ``None`` holds the current (estimated) position and heading.
 
@@ -340,7 +354,11 @@ class Hexacopter:
             raise ValueError(f"dt must be > 0, got {dt!r}")
         self._t += dt
         wind = self.wind.step(self._t, dt)
-        if self._armed:
+        ext = self._ext_cmd
+        if ext is not None:
+            for i in range(6):
+                self._f_cmd[i] = ext[i]
+        elif self._armed:
             self._control(dt)
         else:
             for i in range(6):

@@ -37,6 +37,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="machine backend (default: sim with --sim, pi otherwise)")
     p.add_argument("--hardware-config", metavar="TOML", default=None,
                    help="pin map for --hardware pi")
+    p.add_argument("--physics-for-ardupilot", metavar="[HOST][:PORT]", nargs="?",
+                   const="127.0.0.1:9002", default=None,
+                   help="with --hardware sim and --connect to an ArduPilot SITL started with "
+                        "--model JSON: this process serves the coupled plant (vehicle, arm, "
+                        "slider, brush contact) as SITL's physics on UDP HOST:PORT (default "
+                        "127.0.0.1:9002), so ArduPilot flies the machine the companion drives")
     p.add_argument("--takeoff-alt", type=finite("--takeoff-alt", positive=True),
                    metavar="M", default=None,
                    help="arm and take off to M metres first (sim and test flights)")
@@ -103,6 +109,7 @@ class FlyConfig:
     connect: str | None = None
     hardware: str | None = None
     hardware_config: str | None = None
+    physics_for_ardupilot: str | None = None
     takeoff_alt: float | None = None
     auto_resume: bool = False
     end: str = "rtl"
@@ -126,6 +133,7 @@ class FlyConfig:
     def from_args(cls, a: argparse.Namespace) -> FlyConfig:
         return cls(mission=a.mission, sim=a.sim, flavor=a.flavor, law=a.law, connect=a.connect,
                    hardware=a.hardware, hardware_config=a.hardware_config,
+                   physics_for_ardupilot=a.physics_for_ardupilot,
                    takeoff_alt=a.takeoff_alt, auto_resume=a.auto_resume, end=a.end,
                    on_device_fault=a.on_device_fault, rate=a.rate, flight_dir=a.flight_dir,
                    journal=a.journal, fresh=a.fresh, gps_error_m=a.gps_error_m,
@@ -453,8 +461,22 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
         raise PanelsweepError("--connect = None: a real flight needs the autopilot link URL "
                               "(e.g. udpin://127.0.0.1:14551), or use --sim")
     backend = cfg.hardware or "pi"
+    physics = None
     # the machine first: a missing library or device ends the run before anything else
-    if backend == "sim":
+    if cfg.physics_for_ardupilot is not None:
+        if backend != "sim":
+            raise PanelsweepError(f"--physics-for-ardupilot with --hardware {backend}: the "
+                                  "simulated plant needs --hardware sim")
+        from sim_bridge.ardupilot_json import parse_address, start_coupled_physics
+
+        try:
+            host, port = parse_address(cfg.physics_for_ardupilot)
+            physics = await start_coupled_physics(mission, host, port)
+        except (ValueError, OSError) as exc:
+            raise PanelsweepError(f"--physics-for-ardupilot {cfg.physics_for_ardupilot}: "
+                                  f"{exc}") from None
+        hw = physics.hardware   # arm, slider, brush and IMU on the plant ArduPilot flies
+    elif backend == "sim":
         hw = standalone_sim_hardware(mission.airframe)  # arm simulated, vehicle real
     else:
         try:
@@ -477,6 +499,8 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
                                           None if cfg.flavor is None else cfg.flavor)
     except BaseException:
         hw.close()   # no autopilot, no flight: leave the machine safe (run_service does later)
+        if physics is not None:
+            physics.close()
         raise
     vehicle = AutopilotVehicle(ap, tuple(mission.origin),
                                rotors=mission.airframe.hexacopter.rotors, ground=ground)
@@ -485,8 +509,11 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
         res = await run_service(plan=plan, mission=mission, vehicle=vehicle, hw=hw,
                                 journal=journal, flight_dir=flight_dir,
                                 cfg=_service_config(cfg, mission.airframe),
-                                contact_source="estimate",
-                                meta={"flavor": cfg.flavor, "sim": False},
+                                contact_writer=None if physics is None else (
+                                    lambda path: _write_sim_contact(physics.world, path)),
+                                contact_source="estimate" if physics is None else "sim",
+                                meta={"flavor": cfg.flavor, "sim": False,
+                                      "physics": "ardupilot-json" if physics else None},
                                 progress=_progress_task(plan) if show else None,
                                 resume_event=resume)
     finally:
@@ -494,6 +521,8 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
         await ap.close()
         await ground.close()
         await link.close()
+        if physics is not None:
+            physics.close()
     return res.summary
 
 

@@ -37,6 +37,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="autopilot parameter override, repeatable (e.g. FS_GCS_ENABLE=1)")
     p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1)")
+    p.add_argument("--physics-for-ardupilot", metavar="[HOST][:PORT]", nargs="?",
+                   const="127.0.0.1:9002", default=None,
+                   help="serve only the plant (vehicle, arm, slider, brush contact, wind) as "
+                        "ArduPilot SITL's JSON physics backend on UDP HOST:PORT (default "
+                        "127.0.0.1:9002; SITL: --model JSON --home as printed); ArduPilot flies "
+                        "it with its own EKF and controllers and serves MAVLink itself. The arm "
+                        "holds its initial pose: to drive it, let the companion host the physics "
+                        "(panelsweep fly --hardware sim --physics-for-ardupilot)")
     p.set_defaults(func=_run)
 
 
@@ -66,6 +74,8 @@ def _run(args: argparse.Namespace) -> int:
         raise PanelsweepError(f"--duration = {args.duration!r}: must be a number of seconds > 0")
     if not 1 <= args.sysid <= 255:
         raise PanelsweepError(f"--sysid = {args.sysid}: must be 1..255")
+    if args.physics_for_ardupilot is not None:
+        return _run_physics(args)
     listen = list(args.listen) if args.listen else list(_DEFAULT_LISTEN)
     from sim_bridge.server import parse_endpoint
 
@@ -149,4 +159,78 @@ async def _serve(args: argparse.Namespace, listen: list[str], params: dict[str, 
     console.print()
     console.print(f"done: {s.packets} messages in, {s.malformed} malformed, {s.truncated} "
                   f"truncated, {s.unknown} unknown, {s.not_for_us} for other systems")
+    return 0
+
+
+def _run_physics(args: argparse.Namespace) -> int:
+    """``--physics-for-ardupilot``: the plant as SITL's JSON backend, until Ctrl-C/SIGTERM or
+    ``--duration`` wall seconds (SITL sets the pace: lockstep on its servo frames)."""
+    import asyncio
+
+    from mission.errors import PanelsweepError
+    from sim_bridge.ardupilot_json import parse_address
+
+    given = [name for name, v in (("--listen", args.listen), ("--param", args.param),
+                                  ("--flavor", args.flavor != "arducopter" or None),
+                                  ("--speedup", args.speedup != 1.0 or None)) if v]
+    if given:
+        raise PanelsweepError(f"--physics-for-ardupilot: {', '.join(given)} do not apply (SITL "
+                              "serves MAVLink, holds the parameters and sets the pace: give "
+                              "them to SITL)")
+    try:
+        host, port = parse_address(args.physics_for_ardupilot)
+    except ValueError as exc:
+        raise PanelsweepError(f"--physics-for-ardupilot = {exc}") from None
+    mission = None
+    if args.world is not None:
+        from mission.loader import load_mission
+
+        mission = load_mission(args.world)
+    return asyncio.run(_serve_physics(args, host, port, mission))
+
+
+async def _serve_physics(args: argparse.Namespace, host: str, port: int, mission: object) -> int:
+    import asyncio
+    import contextlib
+    import signal
+
+    from rich.console import Console
+
+    from mission.airframe import load_airframe
+    from mission.errors import PanelsweepError
+    from sim_bridge.ardupilot_json import ArduPilotJsonPhysics, serve_json_physics, sitl_home
+    from sim_bridge.world import World
+
+    console = Console(stderr=True)
+    if mission is not None:
+        world = World.from_mission(mission)
+    else:
+        world = World(load_airframe(args.airframe))
+    physics = ArduPilotJsonPhysics(world)
+    try:
+        transport, proto = await serve_json_physics(physics, host, port)
+    except OSError as exc:
+        raise PanelsweepError(f"--physics-for-ardupilot {host}:{port}: cannot open: {exc}"
+                              ) from None
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+            loop.add_signal_handler(sig, stop.set)
+    console.print(f"JSON physics for ArduPilot SITL on udp {host}:{port}; start SITL with "
+                  f"--model JSON --home {sitl_home(world)} (hexa-X: FRAME_CLASS 2, FRAME_TYPE 1)")
+    max_alt = 0.0
+    try:
+        t_end = None if args.duration is None else loop.time() + args.duration
+        while not stop.is_set() and (t_end is None or loop.time() < t_end):
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), 1.0)
+            max_alt = max(max_alt, -float(world.vehicle.body_position[2]))
+    finally:
+        transport.close()
+    console.print(f"done: {physics.frames} frames ({world.t:.1f} s simulated), "
+                  f"{physics.repeats} repeated, {physics.restarts} SITL restarts, "
+                  f"{physics.bad_packets} bad packets, max altitude {max_alt:.2f} m, "
+                  f"SITL at {proto.peer[0]}:{proto.peer[1]}" if proto.peer else
+                  f"done: no servo packet from SITL reached udp {host}:{port}")
     return 0
