@@ -13,6 +13,7 @@ import asyncio
 import math
 import socket
 import struct
+from pathlib import Path
 
 import pytest
 
@@ -31,6 +32,7 @@ from sim_bridge.vehicle import HEXA_X_MOTORS
 from sim_bridge.world import World
 
 G = 9.80665
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _sim_json_packet(pwm: list[int], count: int, rate: int = 400) -> bytes:
@@ -254,3 +256,72 @@ def test_reply_parser_rejects_what_sim_json_cannot_read():
               b'"position":[0,0,0],"velocity":[0,0,0]}\n')
     with pytest.raises(JsonProtocolError, match="quaternion nor attitude"):
         parse_fdm_reply(no_att)
+
+
+def test_coupled_physics_the_companions_devices_load_the_plant_sitl_flies(tmp_path):
+    """start_coupled_physics: the servos the companion drives move the arm of the plant SITL's
+    frames step, and the arm's moving CoG reaches the vehicle (what makes the CoG law matter
+    when ArduPilot flies it). Frames come over UDP exactly as SIM_JSON sends them."""
+    from mission.loader import load_mission
+    from sim_bridge.ardupilot_json import sitl_home, start_coupled_physics
+
+    async def main():
+        mission = load_mission(ROOT / "examples" / "rooftop-3.yaml")
+        cp = await start_coupled_physics(mission, "127.0.0.1", 0)
+        port = cp.transport.get_extra_info("sockname")[1]
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setblocking(False)
+        sock.bind(("127.0.0.1", 0))
+        loop = asyncio.get_running_loop()
+        w = cp.world
+        try:
+            assert tuple(w.origin) == tuple(mission.origin)
+            assert sitl_home(w).startswith(f"{mission.origin[0]:.7f},{mission.origin[1]:.7f},")
+            cog0 = w.vehicle.composite_cog_body
+            q0 = w.arm.q_a
+            k = 0
+            for step in range(800):                  # 2 s of SITL frames
+                if step % 8 == 0:                    # the companion's 50 Hz control loop
+                    for servo, q in zip(cp.hardware.servos, q0):
+                        servo.set_angle(q - 0.5)
+                k += 1
+                await loop.sock_sendto(sock, _sim_json_packet(_pwm([1000] * 6), k),
+                                       ("127.0.0.1", port))
+                parse_fdm_reply(await asyncio.wait_for(loop.sock_recv(sock, 4096), 2.0))
+            assert w.t == pytest.approx(800 * w.dt)
+            assert cp.physics.frames == 800
+            moved = [abs(a - b) for a, b in zip(w.arm.q_a, q0)]
+            assert min(moved) > 0.3                  # the arm followed the companion's servos
+            assert abs(w.vehicle.composite_cog_body[0] - cog0[0]) > 1e-3   # and moved the CoG
+            assert cp.hardware.servos[0].plant is w.arm.servos[0]
+        finally:
+            sock.close()
+            cp.close()
+            cp.hardware.close()
+
+    asyncio.run(main())
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--hardware", "pi", "--physics-for-ardupilot"], "needs --hardware sim"),
+    (["--hardware", "sim", "--physics-for-ardupilot", "127.0.0.1:99999"], "not 0..65535"),
+])
+def test_fly_physics_for_ardupilot_bad_use_is_one_line(tmp_path, capsys, argv, says):
+    from companion.cli import main
+
+    rc = main(["fly", str(ROOT / "examples" / "rooftop-3.yaml"), "--connect",
+               "udpout://127.0.0.1:9", "--quiet", "--flight-dir", str(tmp_path / "f"),
+               "--journal", str(tmp_path / "j.json"), *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and says in err[0], err
+    assert not (tmp_path / "f").exists()
+
+
+def test_sim_physics_for_ardupilot_refuses_mavlink_options(capsys):
+    from companion.cli import main
+
+    rc = main(["sim", "--physics-for-ardupilot", "--listen", "tcpin:127.0.0.1:5760",
+               "--param", "FS_GCS_ENABLE=1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1
+    assert "--listen, --param do not apply" in err[0]
