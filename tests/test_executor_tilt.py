@@ -1,0 +1,213 @@
+"""The brush is pressed into a tilted panel along the panel's normal (issue 10's tilt bug).
+
+The executor flies each stroke's hover point into the panel by the airframe's nominal press.
+Along the panel normal, the brush point keeps its place on the slope; straight down (what a plan
+that did not carry the panel's tilt gave: the executor read a tilt of 0 for every panel), it
+slides down the slope by press·sin(tilt), 18 mm on a 20° panel with the f550's 52 mm press,
+and the arm's pose correction is handed a station that is off the panel's normal.
+
+The executor runs on the lockstep virtual-time loop against fakes of its two ports: a vehicle
+that is where it is told to be, an arm that records the station it is given and takes a
+stroke's duration to follow it. The reference geometry is the panel frame F_S of
+mission/panels.py, not the executor's own normal.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+import numpy as np
+import pytest
+
+from companion.executor import ExecutorConfig, MissionExecutor
+from companion.journal import Journal
+from mission.cog import hexacopter_centre
+from mission.kinematics import forward_kinematics
+from mission.loader import load_mission
+from mission.panels import brush_on_panel_error, brush_orientation_S, panel_axes_ned
+from mission.planner import plan_mission
+from sim_bridge.clock import run_lockstep
+
+MISSION = """\
+name: tilted
+origin: {lat: 24.4539, lon: 54.3773, alt_m: 12.0}
+airframe: f550
+cleaning:
+  passes: 1
+  stroke_speed_m_s: max
+  hover_offset_y_m: auto
+  hover_offset_z_m: auto
+  transit_alt_m: 3.0
+panels:
+  - id: T1
+    corner: {east_m: 1.0, north_m: 2.0, up_m: 0.3}
+    azimuth_deg: 210
+    tilt_deg: 20
+    width_m: 0.30
+    length_m: 0.25
+"""
+
+
+class Vehicle:
+    """Where it is told to be, at once, level, heading as commanded."""
+
+    link_ok = True
+    in_control = True
+
+    def __init__(self) -> None:
+        self.sp = np.zeros(3)
+        self.yaw_sp = 0.0
+
+    async def wait_ready(self, timeout: float) -> None:
+        return None
+
+    async def takeoff(self, alt_m: float, timeout: float) -> None:
+        self.sp = np.array([0.0, 0.0, -alt_m])
+
+    async def goto(self, ned: np.ndarray, yaw: float) -> None:
+        self.sp, self.yaw_sp = np.array(ned, dtype=float), float(yaw)
+
+    async def rtl(self) -> None:
+        return None
+
+    async def land(self) -> None:
+        return None
+
+    def position(self) -> np.ndarray:
+        return self.sp.copy()
+
+    def velocity(self) -> np.ndarray:
+        return np.zeros(3)
+
+    def position_accuracy(self) -> float:
+        return 0.02
+
+    def yaw(self) -> float:
+        return self.yaw_sp
+
+    def target(self) -> np.ndarray:
+        return self.sp.copy()
+
+    def landed(self) -> bool:
+        return False
+
+    def to_local(self, mission_ned: np.ndarray) -> np.ndarray:
+        return np.array(mission_ned, dtype=float)   # the autopilot's origin is the mission's
+
+
+class Arm:
+    """Records the station and the vehicle's set-point at the start of every stroke."""
+
+    def __init__(self, af: object, vehicle: Vehicle) -> None:
+        self.af = af
+        self.vehicle = vehicle
+        self.station: tuple[np.ndarray, float, float] | None = None
+        self.strokes: list[tuple[object, np.ndarray, tuple[np.ndarray, float, float] | None]] = []
+
+    async def move_to(self, q_a: np.ndarray, timeout: float) -> None:
+        self.station = None
+        await asyncio.sleep(0.5)
+
+    async def stow(self, timeout: float) -> None:
+        self.station = None
+        await asyncio.sleep(0.5)
+
+    async def follow(self, stroke, offset_s: float = 0.0) -> float:
+        self.strokes.append((stroke, self.vehicle.sp.copy(), self.station))
+        await asyncio.sleep(float(stroke.duration_s) - offset_s)
+        return float(stroke.duration_s)
+
+    def freeze(self) -> float:
+        return 0.0
+
+    def set_brush(self, on: bool) -> None:
+        return None
+
+    def set_context(self, phase: str, panel: str, stroke: str, over_panel: bool) -> None:
+        return None
+
+    def force_static(self, on: bool) -> None:
+        return None
+
+    def slider_enabled(self, on: bool) -> None:
+        return None
+
+    def set_station(self, target_ned, yaw: float = 0.0, tilt_rad: float = 0.0,
+                    q_anchor=None) -> None:
+        self.station = (np.array(target_ned, dtype=float), float(yaw), float(tilt_rad))
+
+    async def wait_slider(self, timeout: float) -> bool:
+        return True
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory: pytest.TempPathFactory):
+    d = tmp_path_factory.mktemp("tilt")
+    (d / "m.yaml").write_text(MISSION)
+    mission = load_mission(d / "m.yaml")
+    plan = plan_mission(mission)
+    af = mission.airframe
+    press = float(af.brush.nominal_press_m)
+    vehicle = Vehicle()
+    arm = Arm(af, vehicle)
+    journal = Journal.open(d / "journal.json", plan, mission.name)
+
+    async def run():
+        ex = MissionExecutor(plan, vehicle, arm, journal, asyncio.Queue(),
+                             ExecutorConfig(takeoff_alt_m=3.0, press_m={"T1": press}),
+                             event=lambda t, kind, **kw: None)
+        return await ex.run()
+
+    result = run_lockstep(run())
+    return mission, plan, arm, press, result
+
+
+def test_the_mission_is_flown_whole(flown):
+    mission, plan, arm, _press, result = flown
+    assert result.completed and result.panel_status["T1"]["status"] == "cleaned"
+    assert len(arm.strokes) == plan.panels[0].n_strokes >= 4
+
+
+def test_press_and_station_along_the_panel_normal(flown):
+    """The hover point is moved by the press along the inward normal of the 20° panel (the
+    approach vector a of (18), corrected: (0, s_α, −c_α) in F_S), and the arm is given that
+    very station with the panel's tilt."""
+    mission, _plan, arm, press, _ = flown
+    panel = mission.panels[0]
+    a_ned = brush_orientation_S(panel.tilt_rad)[:, 2] @ panel_axes_ned(panel.azimuth_rad)
+    assert a_ned[2] == pytest.approx(math.cos(math.radians(20)))   # into the panel: down ...
+    for stroke, sp, station in arm.strokes:
+        moved = sp - np.asarray(stroke.hover_ned_m, dtype=float)
+        # ... and up-slope by press·sin 20° = 18 mm
+        assert moved == pytest.approx(press * a_ned, abs=1e-6)
+        assert station is not None
+        target, yaw, tilt = station
+        assert target == pytest.approx(sp, abs=1e-9)
+        assert tilt == pytest.approx(panel.tilt_rad, abs=1e-12)
+
+
+def test_contact_point_does_not_slide_down_the_slope(flown):
+    """Where the brush point (FK of the stroke's first q_a, vehicle level) lies on the panel,
+    u up the slope and depth into it, at the planned hover point and at the pressed station:
+    the same u (within 0.1 mm), the press deeper."""
+    mission, _plan, arm, press, _ = flown
+    af = mission.airframe
+    panel = mission.panels[0]
+    R = panel_axes_ned(panel.azimuth_rad)
+    centre = np.asarray(hexacopter_centre(af), dtype=float)
+
+    def on_panel(p_ned: np.ndarray, q_a: np.ndarray) -> tuple[float, float]:
+        p_S = R @ (np.asarray(p_ned, float) - panel.corner_ned_m)
+        brush_M = np.asarray(forward_kinematics(af, q_a).brush, dtype=float)
+        depth, u = brush_on_panel_error(p_S[1:], brush_M, panel.tilt_rad, centre)
+        return float(depth), float(u)
+
+    for stroke, sp, _station in arm.strokes:
+        q0 = np.asarray(stroke.q_a[0], dtype=float)
+        d_plan, u_plan = on_panel(stroke.hover_ned_m, q0)
+        d_fly, u_fly = on_panel(sp, q0)
+        assert abs(d_plan) < 1e-6                         # the plan puts it on the surface
+        assert u_fly == pytest.approx(u_plan, abs=1e-4)   # a vertical press: 18 mm down-slope
+        assert d_fly == pytest.approx(-press, abs=1e-6)   # pressed in by the press
+
