@@ -40,6 +40,7 @@ import numpy as np
 from companion.journal import Journal, StrokeKey, route_panels
 from companion.pose_correction import brush_point_ned, cross_track_error, panel_inward_normal
 from companion.supervisor import Action, Fault, Reaction, Severity
+from mission.plan_io import PanelPlan, Plan, Segment, Stroke
 
 __all__ = [
     "ArmIO",
@@ -182,7 +183,7 @@ class _EndMission(Exception):
 class MissionExecutor:
     """Runs one plan on one vehicle with one arm. See the module docstring."""
 
-    def __init__(self, plan: Any, vehicle: VehicleIO, arm: ArmIO, journal: Journal,
+    def __init__(self, plan: Plan, vehicle: VehicleIO, arm: ArmIO, journal: Journal,
                  reactions: asyncio.Queue[Reaction], cfg: ExecutorConfig, *,
                  notify: Callable[[str, Severity], Any] | None = None,
                  event: Callable[..., Any] | None = None,
@@ -196,7 +197,7 @@ class MissionExecutor:
         self.reactions = reactions
         self.cfg = cfg
         self._notify = notify or (lambda text, sev: None)
-        self._event = event or (lambda kind, **kw: None)
+        self._event = event or (lambda t, kind, **kw: None)
         self.resume_event = resume_event or asyncio.Event()
         self._sup_active = supervisor_active or (lambda f: False)
         self._report = report or (lambda fault, detail: None)
@@ -369,7 +370,7 @@ class MissionExecutor:
             await self._finish(e.how, e.reason)
         return self.result
 
-    def _set_panel(self, pid: Any, status: str, reason: str = "", persist: bool = True) -> None:
+    def _set_panel(self, pid: str, status: str, reason: str = "", persist: bool = True) -> None:
         self.result.panel_status[str(pid)] = {"status": status, "reason": reason}
         if persist:
             self.journal.mark_panel(str(pid), status, reason)
@@ -414,7 +415,7 @@ class MissionExecutor:
         self._phase(Phase.DONE)
         self._ctx(Phase.DONE, False)
 
-    async def _panel(self, pp: Any) -> None:
+    async def _panel(self, pp: PanelPlan) -> None:
         """Clean one panel: every segment, every stroke not journalled yet."""
         self.status.panel = str(pp.id)
         attempts = 0
@@ -444,7 +445,7 @@ class MissionExecutor:
 
     _device_fault = False
 
-    async def _retract(self, pp: Any) -> None:
+    async def _retract(self, pp: PanelPlan) -> None:
         """Brush off, climb clear of the panel, stow. Never raises (best effort)."""
         self.arm.set_brush(False)
         self._phase(Phase.RETRACT)
@@ -466,7 +467,7 @@ class MissionExecutor:
 
     _yaw = 0.0
 
-    async def _segment(self, pp: Any, si: int, seg: Any, todo: list[StrokeKey]) -> None:
+    async def _segment(self, pp: PanelPlan, si: int, seg: Segment, todo: list[StrokeKey]) -> None:
         if self._low_battery:
             await self._low_battery_end(pp)
         yaw = float(seg.yaw_rad)
@@ -499,7 +500,7 @@ class MissionExecutor:
             st = seg.strokes[key.stroke]
             self.status.stroke = f"{key.stroke + 1}/{len(seg.strokes)}"
             target = self.v.to_local(np.asarray(st.hover_ned_m, dtype=float))
-            inward = panel_inward_normal(yaw, float(getattr(pp, "tilt_rad", 0.0) or 0.0))
+            inward = panel_inward_normal(yaw, pp.pose.tilt_rad)
             press = self.cfg.press_m.get(str(pp.id), 0.0)
             target += press * inward
             phase = Phase.SETTLE if n == 0 else Phase.REPOSITION
@@ -517,7 +518,7 @@ class MissionExecutor:
             # while it settles and brushes (ArmController.set_station, pose_correction.py)
             station = getattr(self.arm, "set_station", None)
             if station is not None:
-                station(target, yaw, float(getattr(pp, "tilt_rad", 0.0) or 0.0),
+                station(target, yaw, pp.pose.tilt_rad,
                         np.asarray(st.q_a[0], dtype=float))
             await self._step(self._reach(target, yaw, self.cfg.position_tolerance_m,
                                          self.cfg.settle_timeout_s, settle_s=self.cfg.settle_s,
@@ -533,7 +534,7 @@ class MissionExecutor:
                 await self._low_battery_end(pp)
         await self._retract(pp)
 
-    def _brush_lever(self, st: Any) -> float:
+    def _brush_lever(self, st: Stroke) -> float:
         """Horizontal distance (m) from the vehicle to the brush point at a stroke's start
         (FK of its first planned q_a); 0 when the arm model is not known."""
         af = getattr(self.arm, "af", None)
@@ -543,7 +544,7 @@ class MissionExecutor:
                             (0.0, 0.0, 0.0))
         return float(math.hypot(b[0], b[1]))
 
-    async def _low_battery_end(self, pp: Any) -> None:
+    async def _low_battery_end(self, pp: PanelPlan) -> None:
         """The stroke is finished: retract, stow, and end the mission with RTL."""
         await self._retract(pp)
         left = [k for k in self.journal.remaining(self.plan) if k.panel_id == str(pp.id)]
@@ -575,7 +576,7 @@ class MissionExecutor:
                                status="aborted", retry=True,
                                free=i.reaction.action is Action.STOW_WAIT) from None
 
-    async def _stroke(self, pp: Any, key: StrokeKey, st: Any, target: np.ndarray,
+    async def _stroke(self, pp: PanelPlan, key: StrokeKey, st: Stroke, target: np.ndarray,
                       yaw: float) -> None:
         """Brush one stroke (On-During), resuming after a hold where it stopped."""
         offset = 0.0
@@ -613,7 +614,7 @@ class MissionExecutor:
         self.status.strokes_done += 1
         self._event(self._now(), "stroke_done", key=str(key))
 
-    async def _handle_interruption(self, r: Reaction, stroke: Any | None) -> bool:
+    async def _handle_interruption(self, r: Reaction, stroke: Stroke | None) -> bool:
         """Carry out ``r``'s action. True: the stroke may resume in place (after a hold)."""
         self.arm.set_brush(False)
         if r.action is not Action.HOLD_STATIC:

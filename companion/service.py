@@ -45,6 +45,7 @@ from companion.summary import (
 )
 from companion.supervisor import Fault, Limits, Observation, Reaction, Supervisor
 from mission.compensation import brush_normal_force
+from mission.plan_io import PanelPlan, Plan
 
 __all__ = [
     "AutopilotVehicle",
@@ -427,8 +428,8 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
         arm.contact_loads = {
             str(p.id): (
                 float(brush_normal_force(af, cfg.executor.press_m.get(str(p.id), 0.0))[0]),
-                float(p.tilt_rad))
-            for p in getattr(mission, "panels", [])}
+                float(p.pose.tilt_rad))
+            for p in plan.panels}
     def report(fault: Fault, detail: str) -> None:
         r = sup.record(loop.time(), fault, detail)
         vehicle.statustext(r.statustext(), int(r.severity))
@@ -600,7 +601,7 @@ async def _wait_landed(vehicle: VehicleView, timeout: float) -> None:
         await asyncio.sleep(0.2)
 
 
-def _estimate_contact(plan: Any, flight_dir: Path) -> None:
+def _estimate_contact(plan: Plan, flight_dir: Path) -> None:
     """Without a contact sensor: the planned brush path of the strokes journalled as done in
     this flight's events, at the plan's samples (``contact_source = estimate``)."""
     import csv
@@ -616,17 +617,11 @@ def _estimate_contact(plan: Any, flight_dir: Path) -> None:
             if str(key) not in done:
                 continue
             bp = np.asarray(st.brush_panel, dtype=float)
-            u = _surface_u(plan, pp, bp)
+            u = _surface_u(pp, bp)
             for ti, (x, uu) in zip(st.t, zip(bp[:, 0], u)):
                 w.writerow([f"{ti:.3f}", pp.id, f"{x:.4f}", f"{uu:.4f}", "1"])
 
 
-def _surface_u(plan: Any, pp: Any, bp: np.ndarray) -> np.ndarray:
+def _surface_u(pp: PanelPlan, bp: np.ndarray) -> np.ndarray:
     """Distance up the slope u = y_S / cos α_S from the plan's horizontal y_S (mission/panels)."""
-    tilt = getattr(pp, "tilt_rad", None)
-    if tilt is None:
-        tilt = plan.settings.get("tilt_rad", {}).get(str(pp.id), 0.0) \
-            if isinstance(plan.settings, dict) else 0.0
-    return bp[:, 1] / max(math.cos(float(tilt)), 1e-6)
-
-
+    return bp[:, 1] / max(math.cos(pp.pose.tilt_rad), 1e-6)

@@ -20,9 +20,11 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PLAN_FORMAT_VERSION", "PanelPlan", "Plan", "Segment", "Stroke", "Waypoint"]
+__all__ = ["PLAN_FORMAT_VERSION", "PanelPlan", "PanelPose", "Plan", "Segment", "Stroke",
+           "Waypoint"]
 
-PLAN_FORMAT_VERSION = 1
+#: 2: every panel carries its pose (``PanelPose``); a version 1 plan is refused (plan again)
+PLAN_FORMAT_VERSION = 2
 
 
 def _arr(a: Any) -> np.ndarray:
@@ -114,9 +116,39 @@ class Segment:
                    yaw_rad=d["yaw_rad"], strokes=[Stroke.from_dict(s) for s in d["strokes"]])
 
 
+@dataclass(frozen=True, eq=False)
+class PanelPose:
+    """Where the panel is (mission-local NED, the frame F_S of ``mission.panels``).
+
+    ``corner_ned_m`` (3,) m: the bottom-left corner, origin of F_S. ``azimuth_rad``: the compass
+    bearing the panel faces (down-slope), clockwise from north. ``tilt_rad``: its slope α_S.
+    ``width_m`` W_S along X_S, ``length_m`` L_S along the slope.
+    """
+
+    corner_ned_m: np.ndarray
+    azimuth_rad: float
+    tilt_rad: float
+    width_m: float
+    length_m: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (SI)."""
+        return {"corner_ned_m": _lst(self.corner_ned_m), "azimuth_rad": float(self.azimuth_rad),
+                "tilt_rad": float(self.tilt_rad), "width_m": float(self.width_m),
+                "length_m": float(self.length_m)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PanelPose:
+        """Inverse of :meth:`to_dict`."""
+        return cls(corner_ned_m=_arr(d["corner_ned_m"]), azimuth_rad=d["azimuth_rad"],
+                   tilt_rad=d["tilt_rad"], width_m=d["width_m"], length_m=d["length_m"])
+
+
 @dataclass(eq=False)
 class PanelPlan:
     """The plan of one panel. ``feasible`` False carries ``reason`` and no segments.
+
+    ``pose``: where the panel is (its tilt is what the executor presses the brush along).
 
     ``margin_mm``: the smallest distance of any planned brush point from W_c's boundary (mm, the
     workspace grid's resolution). ``max_cog_shift_pct``: the largest predicted |p̄_x − x_M|
@@ -129,6 +161,7 @@ class PanelPlan:
 
     id: str
     feasible: bool
+    pose: PanelPose
     reason: str = ""
     segments: list[Segment] = field(default_factory=list)
     duration_s: float = 0.0
@@ -156,6 +189,7 @@ class PanelPlan:
                  for seg in self.segments for s in seg.strokes]
         return {
             "id": self.id, "feasible": self.feasible, "reason": self.reason or None,
+            "pose": self.pose.to_dict(),
             "segments": len(self.segments), "strokes": self.n_strokes,
             "duration_s": float(self.duration_s),
             "max_cog_shift_pct": _opt(self.max_cog_shift_pct), "margin_mm": _opt(self.margin_mm),
@@ -173,7 +207,8 @@ class PanelPlan:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> PanelPlan:
         """Inverse of :meth:`to_dict`."""
-        return cls(id=d["id"], feasible=d["feasible"], reason=d["reason"] or "",
+        return cls(id=d["id"], feasible=d["feasible"], pose=PanelPose.from_dict(d["pose"]),
+                   reason=d["reason"] or "",
                    segments=[Segment.from_dict(s) for s in d["segment_plans"]],
                    duration_s=d["duration_s"], max_cog_shift_pct=d["max_cog_shift_pct"],
                    margin_mm=d["margin_mm"], max_tilt_error_deg=d["max_tilt_error_deg"],
@@ -249,6 +284,9 @@ class Plan:
         """Inverse of :meth:`to_dict`."""
         if d.get("format") != "panelsweep-plan":
             raise ValueError("not a panelsweep plan (missing format: panelsweep-plan)")
+        if d.get("version") != PLAN_FORMAT_VERSION:
+            raise ValueError(f"plan format version {d.get('version')!r}: this panelsweep reads "
+                             f"version {PLAN_FORMAT_VERSION} (plan the mission again)")
         o = d["origin"]
         return cls(mission=d["mission"], origin=(o["lat"], o["lon"], o["alt_m"]),
                    airframe=d["airframe"], transit_alt_m=d["transit_alt_m"],

@@ -63,7 +63,7 @@ from mission.panels import (
     stroke_x,
     yaw_over_panel,
 )
-from mission.plan_io import PanelPlan, Plan, Segment, Stroke, Waypoint
+from mission.plan_io import PanelPlan, PanelPose, Plan, Segment, Stroke, Waypoint
 from mission.workspace import workspace_masks
 
 __all__ = [
@@ -570,6 +570,13 @@ def _settings(cl: Cleaning) -> dict:
             "samples_per_stroke": N_SAMPLES}
 
 
+def _pose(panel: Panel) -> PanelPose:
+    """The panel's pose as the plan carries it (the executor presses along its normal)."""
+    return PanelPose(corner_ned_m=np.asarray(panel.corner_ned_m, dtype=float).copy(),
+                     azimuth_rad=float(panel.azimuth_rad), tilt_rad=float(panel.tilt_rad),
+                     width_m=float(panel.width_m), length_m=float(panel.length_m))
+
+
 def _plan_chunk(mission: Mission, fld: WorkspaceField, panels: list[Panel],
                 cache: dict) -> list[PanelPlan]:
     af, cl = fld.af, mission.cleaning
@@ -579,7 +586,8 @@ def _plan_chunk(mission: Mission, fld: WorkspaceField, panels: list[Panel],
     result: list[PanelPlan | None] = [None] * len(panels)
     for i, ch in enumerate(choices):
         if not ch.ok:
-            result[i] = PanelPlan(id=panels[i].id, feasible=False, reason=ch.reason)
+            result[i] = PanelPlan(id=panels[i].id, feasible=False, pose=_pose(panels[i]),
+                                  reason=ch.reason)
     if good:
         _plan_feasible(mission, fld, [panels[i] for i in good], [choices[i] for i in good],
                        result, good)
@@ -606,7 +614,8 @@ def _plan_feasible(mission, fld, panels, choices, result, where) -> None:
     for i, (panel, ch) in enumerate(zip(panels, choices)):
         u = inv[i]
         if arm["fail"][u]:
-            result[where[i]] = PanelPlan(id=panel.id, feasible=False, reason=arm["fail"][u])
+            result[where[i]] = PanelPlan(id=panel.id, feasible=False, pose=_pose(panel),
+                                         reason=arm["fail"][u])
             continue
         specs.append((i, _layout(mission, panel, ch, arm["line"][u], centre, d_n)))
     # one geodetic conversion for every hover point of the chunk
@@ -751,7 +760,7 @@ def _assemble(panel, ch, sp, lla, t, qa, d_c, shift, tilt_err, margin, line, Lx,
     moved = (np.diff(x) != 0) | (np.diff(seg) != 0)
     dist = np.abs(np.diff(x)) + np.where(np.diff(seg) != 0, ell, 0.0)
     dur = T * len(x) + float(np.sum(np.where(moved, dist / cl.lateral_speed_m_s + SETTLE_S, 0)))
-    return PanelPlan(id=panel.id, feasible=True, segments=segs, duration_s=dur,
+    return PanelPlan(id=panel.id, feasible=True, pose=_pose(panel), segments=segs, duration_s=dur,
                      max_cog_shift_pct=float(np.abs(shift).max() / Lx * 100),
                      margin_mm=margin * 1000, max_tilt_error_deg=math.degrees(tilt_err),
                      ik_config=label, arm_line_M=np.stack([line[0], line[-1]]),
