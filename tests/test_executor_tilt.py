@@ -164,7 +164,7 @@ def flown(tmp_path_factory: pytest.TempPathFactory):
 
 
 def test_the_mission_is_flown_whole(flown):
-    mission, plan, arm, _press, result = flown
+    _mission, plan, arm, _press, result = flown
     assert result.completed and result.panel_status["T1"]["status"] == "cleaned"
     assert len(arm.strokes) == plan.panels[0].n_strokes >= 4
 
@@ -173,8 +173,9 @@ def test_press_and_station_along_the_panel_normal(flown):
     """The hover point is moved by the press along the inward normal of the 20° panel (the
     approach vector a of (18), corrected: (0, s_α, −c_α) in F_S), and the arm is given that
     very station with the panel's tilt."""
-    mission, _plan, arm, press, _ = flown
+    mission, plan, arm, press, _ = flown
     panel = mission.panels[0]
+    yaw_plan = plan.panels[0].segments[0].yaw_rad
     a_ned = brush_orientation_S(panel.tilt_rad)[:, 2] @ panel_axes_ned(panel.azimuth_rad)
     assert a_ned[2] == pytest.approx(math.cos(math.radians(20)))   # into the panel: down ...
     for stroke, sp, station in arm.strokes:
@@ -184,6 +185,7 @@ def test_press_and_station_along_the_panel_normal(flown):
         assert station is not None
         target, yaw, tilt = station
         assert target == pytest.approx(sp, abs=1e-9)
+        assert yaw == yaw_plan
         assert tilt == pytest.approx(panel.tilt_rad, abs=1e-12)
 
 
