@@ -140,7 +140,40 @@ echo $? > fly.rc
     return rec
 
 
+def observations(tlog: Path) -> dict:
+    """What the real autopilot said, from the flight's tlog, for the record (printed with
+    ``pytest -s``; the point of flying it): message types and counts, the GPS fields, home and
+    origin altitudes, seconds from the first heartbeat to armed, the STATUSTEXTs."""
+    from companion.link import read_tlog
+
+    msgs = [m for m in read_tlog(tlog) if m.get_srcSystem() == 1 and m.get_srcComponent() == 1]
+    if not msgs:
+        return {"messages": 0}
+    t0 = msgs[0]._timestamp
+    counts: dict[str, int] = {}
+    for m in msgs:
+        counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    gps = [m for m in msgs if m.get_type() == "GPS_RAW_INT"]
+    armed = [m._timestamp - t0 for m in msgs if m.get_type() == "HEARTBEAT"
+             and m.base_mode & 128]
+    home = [m for m in msgs if m.get_type() == "HOME_POSITION"]
+    origin = [m for m in msgs if m.get_type() == "GPS_GLOBAL_ORIGIN"]
+    return {
+        "messages": counts,
+        "gps_last": None if not gps else {k: getattr(gps[-1], k, None) for k in (
+            "fix_type", "eph", "epv", "h_acc", "v_acc", "satellites_visible", "alt")},
+        "home_alt_m": None if not home else home[-1].altitude / 1000,
+        "home_local_ned": None if not home else (home[-1].x, home[-1].y, home[-1].z),
+        "origin_alt_m": None if not origin else origin[-1].altitude / 1000,
+        "armed_after_s": None if not armed else round(armed[0], 1),
+        "statustext": [m.text for m in msgs if m.get_type() == "STATUSTEXT"][:40],
+    }
+
+
 def _check_flight(rec: dict) -> dict:
+    tlog = rec["fd"] / "flight.tlog"
+    if tlog.exists():
+        print(json.dumps(observations(tlog), indent=1, default=str))
     tail = f"\n--- fly stderr ---\n{rec['err'][-3000:]}\n--- sitl ---\n{rec['sitl'][-2000:]}"
     assert rec["rc"] == 0, f"fly exit {rec['rc']}{tail}"
     s = rec["summary"]
