@@ -1,4 +1,20 @@
 import os
 
+import pytest
+
 # MAVLink 2 everywhere: pymavlink reads this at import time.
 os.environ.setdefault("MAVLINK20", "1")
+
+# Module-scoped fixtures that cost a flight, a bench table or a farm plan: under pytest-xdist
+# (`-n auto`, `--dist loadgroup` from pyproject's addopts) the tests sharing one of them go to one
+# worker, so it is computed once; every other test is spread over the workers one by one.
+_SHARED_FIXTURES = {"rooftop": "rooftop", "by_law": "by_law", "flown": "flown",
+                    "table": "table", "metrics": "table", "row": "row"}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        names = sorted({_SHARED_FIXTURES[n] for n in getattr(item, "fixturenames", ())
+                        if n in _SHARED_FIXTURES})
+        if names:
+            item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}:{names[0]}"))

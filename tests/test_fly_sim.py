@@ -40,10 +40,13 @@ PANEL = """\
 """
 
 
-def tiny_mission(d: Path, panels: int = 1) -> Path:
-    """A mission of ``panels`` small panels (0.30 × 0.25 m, then 0.20 × 0.25 m) in a row."""
+def tiny_mission(d: Path, panels: int = 1, narrow: bool = False) -> Path:
+    """A mission of ``panels`` small panels (0.30 × 0.25 m, then 0.20 × 0.25 m) in a row;
+    ``narrow``: every panel 0.10 m wide, two strokes (for tests of a reaction on the first
+    stroke, which need a stroke after it but not five)."""
     text = TINY + "".join(PANEL.format(pid=f"T{i + 1}", east=1.0 + 0.6 * i,
-                                       w=0.30 if i == 0 else 0.20, length=0.25)
+                                       w=0.10 if narrow else (0.30 if i == 0 else 0.20),
+                                       length=0.25)
                          for i in range(panels))
     d.mkdir(parents=True, exist_ok=True)
     p = d / "tiny.yaml"
@@ -86,9 +89,11 @@ class OnBrush:
             self.t_then = w.t
 
 
-def fly(tmp: Path, *, panels: int = 1, hook: Any = None, **kw: Any) -> dict[str, Any]:
-    """Fly the tiny mission in the simulator; returns the summary (flight dir in tmp/f)."""
-    cfg = FlyConfig(mission=str(tiny_mission(tmp, panels)), sim=True, quiet=True,
+def fly(tmp: Path, *, panels: int = 1, hook: Any = None, narrow: bool = False,
+        **kw: Any) -> dict[str, Any]:
+    """Fly the tiny mission in the simulator (``narrow``: two-stroke panels); returns the
+    summary (flight dir in tmp/f)."""
+    cfg = FlyConfig(mission=str(tiny_mission(tmp, panels, narrow)), sim=True, quiet=True,
                     takeoff_alt=2.0, flight_dir=str(tmp / "f"), **kw)
     return fly_mission(cfg, progress=False, world_hook=hook)
 

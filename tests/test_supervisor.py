@@ -111,7 +111,7 @@ def _first(tmp, fault: str) -> dict:
 @pytest.mark.slow
 def test_sim_link_lost_stows_and_resumes(tmp_path):
     hook = OnBrush("link_loss", 6.0, delay=2.0)
-    s = fly(tmp_path, hook=hook, auto_resume=True)
+    s = fly(tmp_path, hook=hook, auto_resume=True, narrow=True)
     r = _first(tmp_path, "link_lost")
     assert r["action"] == "stow_wait" and r["severity"] == "CRITICAL"
     assert s["faults"]["link_lost"] == 1
@@ -141,7 +141,7 @@ def test_sim_low_battery_finishes_stroke_then_rtl(tmp_path):
 @pytest.mark.slow
 def test_sim_tilt_holds_static_then_resumes(tmp_path):
     hook = OnBrush("wind_gust", (0.0, 6.0, 0.0), 1.5, delay=3.0)
-    s = fly(tmp_path, hook=hook, max_tilt_deg=4.0)
+    s = fly(tmp_path, hook=hook, max_tilt_deg=4.0, narrow=True)
     r = _first(tmp_path, "tilt")
     assert r["action"] == "hold_static" and r["severity"] == "ERROR"
     ph = [e["phase"] for e in events(tmp_path) if e["kind"] == "phase" and e["t"] >= r["t"]]
@@ -162,7 +162,7 @@ def test_sim_slider_faults_abort_the_panel_and_continue(tmp_path, kind, args, fa
                    else (kind, (False,)), then_after=8.0)
     if kind == "limit_switch_stuck":
         hook.then = (kind, ("start", True, False))
-    s = fly(tmp_path, panels=2, hook=hook)
+    s = fly(tmp_path, panels=2, hook=hook, narrow=True)
     got = {r["fault"] for r in reactions(tmp_path)}
     assert got & faults, got
     r = next(r for r in reactions(tmp_path) if r["fault"] in faults)
@@ -197,7 +197,7 @@ def test_sim_slider_fault_lands_when_configured(tmp_path):
 @pytest.mark.slow
 def test_sim_gps_glitch_backs_off_and_retries(tmp_path):
     hook = OnBrush("gps_glitch", (0.0, 1.0, 0.0), 3.0, delay=2.0)
-    s = fly(tmp_path, hook=hook)
+    s = fly(tmp_path, hook=hook, narrow=True)
     r = _first(tmp_path, "position_error")
     assert r["action"] == "back_off" and r["severity"] == "WARNING"
     ev = events(tmp_path)
