@@ -305,6 +305,7 @@ def test_coupled_physics_the_companions_devices_load_the_plant_sitl_flies(tmp_pa
 @pytest.mark.parametrize("argv, says", [
     (["--hardware", "pi", "--physics-for-ardupilot"], "needs --hardware sim"),
     (["--hardware", "sim", "--physics-for-ardupilot", "127.0.0.1:99999"], "not 0..65535"),
+    (["--sim", "--physics-for-ardupilot"], "with --sim: the built-in autopilot"),
 ])
 def test_fly_physics_for_ardupilot_bad_use_is_one_line(tmp_path, capsys, argv, says):
     from companion.cli import main

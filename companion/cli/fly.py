@@ -205,6 +205,12 @@ def fly_mission(cfg: FlyConfig, *, progress: bool | None = None,
     from mission.loader import load_mission, select_panels
     from mission.planner import plan_mission
 
+    if cfg.sim and cfg.physics_for_ardupilot is not None:
+        from mission.errors import PanelsweepError
+
+        raise PanelsweepError("--physics-for-ardupilot with --sim: the built-in autopilot flies "
+                              "its own plant; the JSON physics is for --connect to ArduPilot "
+                              "SITL (--model JSON)")
     mission = select_panels(load_mission(cfg.mission), cfg.panels)
     plan = plan_mission(mission)
     show = (not cfg.quiet) if progress is None else progress
