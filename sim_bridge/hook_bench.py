@@ -15,21 +15,45 @@ e_ss = e[N], mean and variance; and the CoG trajectory p̄(t) of (1) normalised 
 The four conditions of section VI-B:
 
 * ``off-uncompensated``: brush off, the slider never moves (its motor stays off);
-* ``off-compensated``: brush off, the slider is off during the joint motion and then moves to the
-  law's position ("Off": the slider is off while the arm moves);
+* ``off-compensated``: brush off, the slider follows the law. **The paper does not say when the
+  slider moves in this condition** (only that it is the brush-off run "with CoG compensation").
+  The default runs it during the joint motion (``BenchConfig.off_compensated_slider =
+  "during"``) because that is what the paper's numbers support: "the error is minimized when the
+  brush is off" — Off-Compensated has the smallest steady-state error of all four conditions —
+  and a slider that started only after the motion would still be travelling when the steady
+  state is read (it would show On-After's offset). ``"after"`` is available to show that;
 * ``on-during``: brush on, the slider follows the law during the motion;
-* ``on-after``: brush on, the slider starts after the motion has ended.
+* ``on-after``: brush on, the slider stays still until the joint motion is complete and starts
+  ``after_delay_s`` later ("the CoG compensation is done shortly after the joint motion is
+  complete"); the brush spins from the start, so its disturbance acts on the uncompensated bench
+  during the motion.
+
+**The steady-state window.** Every condition of a scenario is recorded for the same time: from
+the start of the joint motion to ``settle_s`` (6 s) after its end; e_ss = e[N] is the last
+sample, the mean and variance are over all N samples (section VI-B's definitions). 6 s is when
+the recommended mode has settled in every scenario: the On-During slider finishes the travel the
+law asks at most 5.1 s after the motion (scenario II, 24 cm against a 13 s motion at 13 mm/s; in
+I, III and IV it arrives with the arm), plus the PID's last millimetre. The On-After slider starts
+its whole 11-30 cm travel only 0.5 s after the motion and needs 8.7-23 s more, so at e[N] it is
+still on its way and On-After
+shows the offset the paper reports ("On-After results in some offset in the same metrics, as well
+as higher variance"), while On-During does not. A longer window hides the offset (at +20 s only
+scenario IV's On-After has not arrived): the paper gives neither its record length nor its joint
+speed.
 
 The law and the slider controller are passed in (the CLI wires :mod:`companion.control`); this
 module depends on :mod:`mission` only (DESIGN.md's dependency rule).
 
-Choices the paper leaves open, made here and stated: the hook is above the CoG of the initial pose
-("initial equilibrium configuration": the bench starts level) at the height of the hexacopter
-centre plus ``af.bench.hook_below_cog_m``; the joint speed is 1°/s, slow enough for the 13.4 mm/s
-slider to carry the 100 g counterweight's travel in every scenario (DESIGN.md: the slider is slow);
-the spinning brush adds a small steady drag-reaction torque and an imbalance vibration about the
-pitch axis (its axis is across the arm plane), which the static law does not know about (the
-paper: "the slider was positioned without accounting for the disturbance caused by the brush").
+Choices the paper leaves open, made here and stated (docs/model-notes.md has the evidence):
+the hook is above the CoG reference of the airframe's static law (``paper-bench``: the CoG of the
+initial pose, so the bench starts level, "initial equilibrium configuration") at the height
+``af.bench.hook_below_cog_m`` (``paper-bench``: 0.35 m above the hexacopter centre, 0.43 m above
+the CoG, which gives the paper's 1°-3° uncompensated tilts); the joint speed is 1°/s, slow
+enough for the 13.4 mm/s slider to carry the 100 g counterweight's travel in most scenarios
+(DESIGN.md: the slider is slow); the spinning brush adds a small steady drag-reaction torque and
+an imbalance vibration about the pitch axis (its axis is across the arm plane), which the static
+law does not know about (the paper: "the slider was positioned without accounting for the
+disturbance caused by the brush").
 """
 
 from __future__ import annotations
@@ -108,7 +132,8 @@ class Condition:
 
 CONDITIONS: dict[str, Condition] = {
     "off-uncompensated": Condition("off-uncompensated", False, "never"),
-    "off-compensated": Condition("off-compensated", False, "after"),
+    # when this slider moves is BenchConfig.off_compensated_slider (the paper does not say)
+    "off-compensated": Condition("off-compensated", False, "during"),
     "on-during": Condition("on-during", True, "during"),
     "on-after": Condition("on-after", True, "after"),
 }
@@ -148,8 +173,9 @@ class BenchConfig:
     imu_noise_deg: float = 0.05         # BNO055 fused-pitch noise, 1σ
     imu_rate_noise_deg_s: float = 0.3   # gyro noise after the fusion filter, 1σ
     pre_roll_s: float = 1.0             # still, brush off: θ_0 is the mean reading here
-    settle_s: float = 15.0              # recorded after the slider should have arrived
+    settle_s: float = 6.0               # steady-state window after the motion (module doc)
     after_delay_s: float = 0.5          # On-After: "shortly after the joint motion is complete"
+    off_compensated_slider: str = "during"  # the paper does not say: see the module doc
     brush_torque_nm: float = 0.005      # steady drag reaction of the spinning brush in air
     brush_vibration_nm: float = 0.02    # imbalance torque amplitude at the spin frequency
     brush_spin_hz: float = 5.0          # 300 rpm spin brush
@@ -170,6 +196,9 @@ class BenchConfig:
             val = getattr(self, nm)
             if not (math.isfinite(val) and val >= 0):
                 raise PanelsweepError(f"bench config: {nm} = {val!r}: must be >= 0")
+        if self.off_compensated_slider not in ("during", "after"):
+            raise PanelsweepError("bench config: off_compensated_slider = "
+                                  f"{self.off_compensated_slider!r}: must be 'during' or 'after'")
         ratio = self.physics_hz / self.imu_hz
         if abs(ratio - round(ratio)) > 1e-9:
             raise PanelsweepError(f"bench config: physics_hz / imu_hz = {ratio}: must be an "
@@ -226,6 +255,7 @@ class BenchResult:
             "d_c_ss_cm": float(100 * self.d_c[-1]),
             "motion_end_s": float(self.motion_end_s),
             "duration_s": float(self.t[-1]),
+            "steady_state_after_motion_s": float(self.t[-1] - self.motion_end_s),
         }
 
 
@@ -233,14 +263,14 @@ class BenchResult:
 # set-up helpers the CLI needs to build the laws for the bench
 # --------------------------------------------------------------------------------------------
 def bench_pivot(af: Airframe, config: BenchConfig | None = None) -> tuple[float, float]:
-    """The hook in F_B (x, z down) relative to the hexacopter centre, m: above the CoG of the
-    initial pose (or at ``config.hook_x_m``), at the height ``af.bench.hook_below_cog_m``."""
+    """The hook in F_B (x, z down) relative to the hexacopter centre, m: above the CoG reference
+    of the airframe's static law (:func:`mission.cog.cog_reference`; ``paper-bench``: the CoG of
+    the initial pose) or at ``config.hook_x_m``, at the height ``af.bench.hook_below_cog_m``."""
     config = config or BenchConfig()
     if config.hook_x_m is not None:
         x = float(config.hook_x_m)
     else:
-        q0 = servo_to_link(np.radians(INITIAL_SERVO_DEG))
-        x = float(cog.cog_in_body(af, q0, af.slider.d_c_initial_m)[0])
+        x = cog.cog_reference(af) - float(cog.hexacopter_centre(af)[0])
     return x, float(af.bench.hook_below_cog_m)
 
 
@@ -320,11 +350,10 @@ def run_hook_bench(af: Airframe, scenario: str, condition: str, law: SetpointLaw
                          else af.servo.max_accel_deg_s2)
     _, _, _, t_motion = joint_profile(q0, q1, np.zeros(1), speed, accel)
     d0 = float(af.slider.d_c_initial_m)
-    q0_ref_x = float(cog.system_cog(af, q0, d0)[0])
-    target = float(cog.static_law(af, q1, reference_x=q0_ref_x))
-    travel_s = abs(target - d0) / (0.8 * af.slider.max_speed_m_s)
+    target = float(cog.static_law(af, q1))        # the airframe's reference (cog_reference)
+    # the same record for every condition: the steady state is read settle_s after the motion
     duration = (config.duration_s if config.duration_s is not None
-                else t_motion + config.after_delay_s + travel_s + config.settle_s)
+                else t_motion + config.settle_s)
     n_pre = round(config.pre_roll_s * config.physics_hz / n_ctrl) * n_ctrl
     n_run = round(duration * config.physics_hz / n_ctrl) * n_ctrl
     n = n_pre + n_run
@@ -345,8 +374,9 @@ def run_hook_bench(af: Airframe, scenario: str, condition: str, law: SetpointLaw
     brush_phase = rng.uniform(0, 2 * math.pi)
     sig_th = math.radians(config.imu_noise_deg)
     sig_rate = math.radians(config.imu_rate_noise_deg_s)
+    when = config.off_compensated_slider if condition == "off-compensated" else cond.slider
     t_slider_on = {"never": math.inf, "during": 0.0,
-                   "after": t_motion + config.after_delay_s}[cond.slider]
+                   "after": t_motion + config.after_delay_s}[when]
 
     # the brush torque on the pitch axis is a known function of time: on the half-step grid too
     if cond.brush_on:
@@ -427,4 +457,4 @@ def run_hook_bench(af: Airframe, scenario: str, condition: str, law: SetpointLaw
         duty=out["duty"][keep], V_m=out["V"][keep], q_a=q_s, cog_M=cog_M, cog_no_slider=cog_ns,
         grav_torque=gravity_torque(model, arm_s, out["th"][keep], d_s),
         motion_end_s=t_motion, pivot=model.pivot,
-        extras={"static_target_m": target, "config": config})
+        extras={"static_target_m": target, "config": config, "slider_runs": when})

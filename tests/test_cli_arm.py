@@ -38,6 +38,35 @@ def test_arm_pose_json_paper_initial_configuration(capsys):
     assert rec["in_workspace"] is True and rec["cog_shift_mm"] == pytest.approx(0.0, abs=1e-3)
 
 
+SECTION_VI_POSES = {"I": (109, 96), "II": (118, 117), "III": (123, 96), "IV": (139, 96)}
+
+
+@pytest.mark.parametrize("scenario", list(SECTION_VI_POSES))
+def test_arm_pose_and_rig_agree_on_the_section_vi_poses(capsys, scenario):
+    """One model, one answer: arm pose's static law and W_c test for Table 3's final poses are
+    the rig's (the rig describes each run's final pose with the same pose_record, and its
+    slider ends at that set-point). Ours: 18.46 / 31.45 / 32.79 / 37.73 cm (IV saturated at the
+    rail end, 40.07 cm asked), all in W_c (IV's residual shift 1.9 mm < ε = 20 mm)."""
+    from companion.cli.rig import _row, run_rig
+    from sim_bridge.hook_bench import BenchConfig
+
+    q = SECTION_VI_POSES[scenario]
+    rc, out, _ = _run(capsys, "arm", "pose", str(q[0]), str(q[1]), "--airframe", "paper-bench",
+                      "--json")
+    rec = json.loads(out)
+    assert rc == 0
+    want = {"I": 18.46, "II": 31.45, "III": 32.79, "IV": 37.73}[scenario]
+    assert rec["slider_cm"] == pytest.approx(want, abs=0.01)
+    assert rec["slider_saturated"] == (scenario == "IV") and rec["in_workspace"] is True
+    af = load_airframe("paper-bench")
+    res = run_rig(af, scenario, "on-during", config=BenchConfig(physics_hz=200.0, settle_s=3.0))
+    fp = _row(res, af)["final_pose"]
+    for k in ("slider_cm", "slider_saturated", "in_workspace", "reasons", "cog_shift_mm"):
+        assert fp[k] == (pytest.approx(rec[k]) if isinstance(rec[k], float) else rec[k]), k
+    if scenario != "II":   # II's slider still lags the law by a few mm 3 s after the motion
+        assert 100 * res.d_c[-1] == pytest.approx(rec["slider_cm"], abs=0.2)
+
+
 def test_arm_pose_default_airframe_is_inside_wc_and_table_prints(capsys):
     rc, out, _ = _run(capsys, "arm", "pose", "105", "115", "--json")
     rec = json.loads(out)

@@ -4,7 +4,21 @@ Runs a scenario of Table 3 (I-IV) under a condition of section VI-B on
 :mod:`sim_bridge.hook_bench` with the slider law and slider PID of :mod:`companion.control` (this
 module is where the two are wired together: sim_bridge may not import companion), and prints the
 paper's tilt metrics (e_ss, mean, variance of e_θ) and the CoG trajectory normalised by L_x*,
-L_z*; ``--plot`` draws the pictures of Fig. 16-21; ``--all`` runs every scenario × condition.
+L_z*; ``--plot`` draws the pictures of Fig. 16-21; ``--all`` runs every scenario × condition and
+sets our figures beside the paper's (uncompensated tilt, final CoG, CoG shifts against both
+baselines: the arm without rail and counterweight, and the counterweight fixed at its start).
+
+The static law is the one ``panelsweep arm pose`` reports (:func:`mission.cog.static_law` about
+the airframe's CoG reference), and each run's final pose is described by the same
+:func:`companion.cli.arm.pose_record`, so both commands say the same about saturation and W_c.
+
+The steady state: every condition of a scenario is recorded from the start of the joint motion
+to 6 s after its end (``BenchConfig.settle_s``), and e_ss = e[N] is the last sample — when the
+On-During slider has arrived in every scenario and the On-After slider, which starts only after
+the motion, has not (:mod:`sim_bridge.hook_bench` gives the numbers). **Off-Compensated: the
+paper does not say when the slider moves**; it moves during the joint motion here
+(``--off-compensated during``, what the paper's numbers support: its Off-Compensated error is
+the smallest of the four), ``--off-compensated after`` shows the alternative.
 """
 
 from __future__ import annotations
@@ -12,7 +26,12 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-__all__ = ["build_law", "register", "run_rig", "run_table"]
+__all__ = ["OFF_COMPENSATED_NOTE", "build_law", "register", "run_rig", "run_table", "summarise"]
+
+OFF_COMPENSATED_NOTE = ("the paper does not say when the slider moves in Off-Compensated; here it "
+                        "moves {when} the joint motion ('during': the paper's Off-Compensated "
+                        "error is its smallest, which a slider still travelling at the read time "
+                        "would not give)")
 
 _SCENARIOS = ("I", "II", "III", "IV")
 _CONDITIONS = ("off-uncompensated", "off-compensated", "on-during", "on-after")
@@ -31,6 +50,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="section VI-B condition (default on-during)")
     p.add_argument("--all", action="store_true",
                    help="run every scenario x condition and print one table")
+    p.add_argument("--off-compensated", choices=("during", "after"), default="during",
+                   help="when the Off-Compensated slider moves: the paper does not say "
+                        "(default during: what its numbers support)")
     p.add_argument("--law", choices=("static", "dynamic"), default="static",
                    help="slider set-point law: static (2)+(4) as in the paper's experiment, or "
                         "the dynamic law (25) on the measured pitch (default static)")
@@ -55,17 +77,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 # wiring (used by the tests too)
 # --------------------------------------------------------------------------------------------
 def build_law(af: Any, law: str, config: Any, omega: float = 1.0) -> Any:
-    """The slider law for the bench: the static law holding the CoG of the initial pose (the
-    t = 0 reference of (2)), or the dynamic law (25) about the hook with the bench's inertia."""
-    import numpy as np
-
+    """The slider law for the bench: the static law (2)+(4) about the airframe's CoG reference
+    (:func:`mission.cog.cog_reference`; ``paper-bench``: the CoG of the initial pose, section
+    III-A's t = 0 reference — the same law ``panelsweep arm pose`` reports), or the dynamic law
+    (25) about the hook with the bench's inertia."""
     from companion.control import DynamicLaw, StaticLaw
-    from mission.kinematics import servo_to_link
-    from sim_bridge.hook_bench import INITIAL_SERVO_DEG, bench_model
+    from sim_bridge.hook_bench import bench_model
 
-    q0 = servo_to_link(np.radians(INITIAL_SERVO_DEG))
     if law == "static":
-        return StaticLaw(af, hold=(q0, af.slider.d_c_initial_m))
+        return StaticLaw(af)
     if law == "dynamic":
         m = bench_model(af, config)
         return DynamicLaw(af, omega=omega, fixed_inertia=m.J_fix, pivot=m.pivot)
@@ -101,13 +121,57 @@ def run_table(af: Any, law: str = "static", *, config: Any = None, omega: float 
     return out
 
 
-def _row(res: Any, af_name: str) -> dict[str, Any]:
+def _row(res: Any, af: Any) -> dict[str, Any]:
+    from companion.cli.arm import pose_record
     from sim_bridge.hook_bench import PAPER
 
     m = res.metrics()
-    return {"scenario": res.scenario, "condition": res.condition, "law": res.law,
-            "airframe": af_name, **m,
-            "paper_d_c_ss_cm": PAPER["d_c_ss_cm"][res.scenario]}
+    row = {"scenario": res.scenario, "condition": res.condition, "law": res.law,
+           "airframe": af.name, **m,
+           "paper_d_c_ss_cm": PAPER["d_c_ss_cm"][res.scenario],
+           "final_pose": pose_record(af, res.q_a[-1])}
+    if res.condition == "off-compensated":
+        row["slider_timing_note"] = OFF_COMPENSATED_NOTE.format(when=res.extras["slider_runs"])
+    return row
+
+
+def summarise(results: list[Any]) -> dict[str, Any]:
+    """Our figures beside the paper's numbers from a run of every scenario × condition:
+    uncompensated tilt |e_ss| (paper 1-3°), the mean final p̄_x On-During and without the slider
+    (Fig. 21: 3.93 %, 38.5 % of L_x*), the largest CoG shift On-During against both baselines —
+    the arm without rail and counterweight (simulated, paper 6.84 %) and the counterweight fixed
+    at its start (Off-Uncompensated; the paper prints no number) — and On-During's 2.05 %."""
+    import numpy as np
+
+    from sim_bridge.hook_bench import PAPER
+
+    by = {(r.scenario, r.condition): r.metrics() for r in results}
+    scen = [s for s in _SCENARIOS if any(k[0] == s for k in by)]
+
+    def col(cond: str, key: str) -> list[float]:
+        return [by[s, cond][key] for s in scen if (s, cond) in by]
+
+    out: dict[str, Any] = {"scenarios": scen}
+    unc = [abs(v) for v in col("off-uncompensated", "e_ss_deg")]
+    if unc:
+        out["uncompensated_abs_e_ss_deg"] = {"ours": [min(unc), max(unc)], "per_scenario": unc,
+                                             "paper": list(PAPER["tilt_reduction_deg"])}
+        out["max_cog_shift_pct_fixed_counterweight"] = {
+            "ours": max(col("off-uncompensated", "max_cog_shift_pct")), "paper": None}
+    dur = col("on-during", "final_cog_x_pct")
+    if dur:
+        out["mean_final_cog_x_pct_on_during"] = {
+            "ours": float(np.mean(dur)), "paper": PAPER["mean_final_cog_x_pct_compensated"]}
+        out["mean_final_cog_x_pct_no_slider"] = {
+            "ours": float(np.mean(col("on-during", "final_cog_x_no_slider_pct"))),
+            "paper": PAPER["mean_final_cog_x_pct_no_slider"]}
+        out["max_cog_shift_pct_on_during"] = {
+            "ours": max(col("on-during", "max_cog_shift_pct")),
+            "paper": PAPER["max_cog_shift_pct_compensated"]}
+        out["max_cog_shift_pct_no_slider"] = {
+            "ours": max(col("on-during", "max_cog_shift_no_slider_pct")),
+            "paper": PAPER["max_cog_shift_pct_no_slider"]}
+    return out
 
 
 def _trajectory(res: Any, every_s: float = 1.0) -> dict[str, list[float]]:
@@ -156,7 +220,9 @@ def _run(args: argparse.Namespace) -> int:
                               ">= 0 kg m^2")
     af = load_airframe(args.airframe)
     config = BenchConfig(joint_speed_deg_s=args.joint_speed, imu_noise_deg=args.noise_deg,
-                         seed=args.seed, coupling_inertia_kgm2=args.coupling_inertia)
+                         seed=args.seed, coupling_inertia_kgm2=args.coupling_inertia,
+                         off_compensated_slider=args.off_compensated)
+    note = OFF_COMPENSATED_NOTE.format(when=args.off_compensated)
     err = Console(stderr=True)
     cols = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed}/"
             "{task.total}"), TimeElapsedColumn())
@@ -168,12 +234,15 @@ def _run(args: argparse.Namespace) -> int:
                 prog.update(task, completed=i, description=f"hook bench {label}")
 
             results = run_table(af, args.law, config=config, omega=args.omega, progress=tick)
-        rows = [_row(r, af.name) for r in results]
+        rows = [_row(r, af) for r in results]
+        summary = summarise(results)
         if args.json:
             print(json.dumps({"law": args.law, "airframe": af.name, "runs": rows,
-                              "paper": PAPER}, indent=1))
+                              "summary": summary, "physics_hz": config.physics_hz,
+                              "steady_state_after_motion_s": config.settle_s,
+                              "off_compensated_timing": note, "paper": PAPER}, indent=1))
         else:
-            _print_table(rows, args.law, af.name)
+            _print_table(rows, args.law, af.name, summary, note)
         if args.plot:
             _plot_all(results, args.plot)
             err.print(f"wrote {args.plot}")
@@ -184,7 +253,7 @@ def _run(args: argparse.Namespace) -> int:
         res = run_rig(af, args.scenario, args.condition, args.law, config=config,
                       omega=args.omega,
                       progress=lambda f: prog.update(task, completed=round(100 * f)))
-    row = _row(res, af.name)
+    row = _row(res, af)
     if args.json:
         print(json.dumps({**row, "cog_trajectory": _trajectory(res), "paper": PAPER}, indent=1))
     else:
@@ -195,31 +264,55 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_table(rows: list[dict[str, Any]], law: str, af_name: str) -> None:
+def _print_table(rows: list[dict[str, Any]], law: str, af_name: str,
+                 summary: dict[str, Any] | None = None, note: str = "") -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from sim_bridge.hook_bench import PAPER
-
     t = Table(title=f"hook bench, {af_name}, law {law} (angles deg, CoG % of L_x*)")
     for col in ("scen.", "condition", "e_ss", "mean", "var deg²", "max|e|", "ΔCoG_x max",
-                "ΔCoG_x no slider", "CoG_x final", "d_c,ss cm", "paper d_c,ss cm"):
+                "ΔCoG_x no slider", "CoG_x final", "d_c,ss cm", "paper d_c,ss cm", "final pose"):
         t.add_column(col, justify="right")
     for r in rows:
+        fp = r["final_pose"]
+        pose = ("in W_c" if fp["in_workspace"] else "outside W_c") + \
+            (", slider saturated" if fp["slider_saturated"] else "")
         t.add_row(r["scenario"], r["condition"], f"{r['e_ss_deg']:.2f}", f"{r['mean_deg']:.2f}",
                   f"{r['var_deg2']:.3f}", f"{r['max_abs_e_deg']:.2f}",
                   f"{r['max_cog_shift_pct']:.2f}", f"{r['max_cog_shift_no_slider_pct']:.2f}",
                   f"{r['final_cog_x_pct']:.2f}", f"{r['d_c_ss_cm']:.1f}",
-                  f"{r['paper_d_c_ss_cm']:.1f}")
+                  f"{r['paper_d_c_ss_cm']:.1f}", pose)
     c = Console()
     if not c.is_terminal:  # piped or captured: do not squeeze the table into 80 columns
-        c = Console(width=140)
+        c = Console(width=160)
     c.print(t)
-    c.print(f"paper: ΔCoG_x max {PAPER['max_cog_shift_pct_compensated']} % with the slider "
-            f"(On-During) vs {PAPER['max_cog_shift_pct_no_slider']} % without; tilt reduced by "
-            f"{PAPER['tilt_reduction_deg'][0]:.0f}-{PAPER['tilt_reduction_deg'][1]:.0f} deg; "
-            "e_theta statistics only plotted (Fig. 14). d_c,ss differs: (2) with Table 2's "
-            "100 g needs ~2.3x the paper's travel (MODEL-NOTES.md).")
+    if summary:
+        s = Table(title="ours beside the paper (docs/model-notes.md explains the differences)")
+        for col in ("figure", "ours", "paper"):
+            s.add_column(col, justify="right")
+        lab = {"uncompensated_abs_e_ss_deg": "uncompensated |e_ss| (deg)",
+               "mean_final_cog_x_pct_on_during": "final p̄_x On-During, mean (% L_x*)",
+               "mean_final_cog_x_pct_no_slider": "final p̄_x without the slider, mean",
+               "max_cog_shift_pct_on_during": "max ΔCoG_x On-During (%)",
+               "max_cog_shift_pct_no_slider": "max ΔCoG_x, arm without rail/counterweight",
+               "max_cog_shift_pct_fixed_counterweight": "max ΔCoG_x, counterweight fixed"}
+        for k, name in lab.items():
+            if k not in summary:
+                continue
+            v = summary[k]
+            ours = v["ours"]
+            o = (f"{ours[0]:.2f}-{ours[1]:.2f}" if isinstance(ours, list) else f"{ours:.2f}")
+            pp = v["paper"]
+            p = ("—" if pp is None else f"{pp[0]:g}-{pp[1]:g}" if isinstance(pp, list)
+                 else f"{pp:g}")
+            s.add_row(name, o, p)
+        c.print(s)
+    after = f"{rows[0]['steady_state_after_motion_s']:.0f} s" if rows else "settle_s"
+    c.print(f"e_theta statistics are only plotted in the paper (Fig. 14); e_ss is read {after} "
+            "after the joint motion. d_c,ss differs: (2) with Table 2's 100 g needs ~2.2x the "
+            "paper's travel (docs/model-notes.md).")
+    if note:
+        c.print(f"Off-Compensated: {note}.")
 
 
 def _print_single(row: dict[str, Any], res: Any) -> None:
