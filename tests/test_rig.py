@@ -381,6 +381,14 @@ def test_all_mode_table_summary_and_figure(table, tmp_path, capsys):
     assert png.stat().st_size > 50_000
 
 
+def test_cli_single_run_table_says_the_timing_and_the_final_pose(capsys):
+    rc = main(["rig", "--scenario", "IV", "--condition", "off-compensated"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "does not say when the slider moves" in out and "moves during the joint" in out
+    assert "final pose: static-law slider 37.73 cm (saturated, eq 4); in W_c" in out
+
+
 def test_cli_errors_are_one_line_exit_2(capsys):
     assert main(["rig"]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -345,6 +345,14 @@ def _print_single(row: dict[str, Any], res: Any) -> None:
                      f"{res.cog_no_slider[i, 0] / L_X_STAR:.4f}", f"{100 * res.d_c[i]:.2f}",
                      f"{np.degrees(res.e[i]):.3f}")
     c.print(traj)
+    fp = row["final_pose"]
+    c.print(f"final pose: static-law slider {fp['slider_cm']:.2f} cm"
+            + (" (saturated, eq 4)" if fp["slider_saturated"] else "")
+            + ("; in W_c" if fp["in_workspace"] else "; outside W_c: " + "; ".join(fp["reasons"]))
+            + f"; e_ss read {row['steady_state_after_motion_s']:.0f} s after the joint motion",
+            highlight=False)
+    if "slider_timing_note" in row:
+        c.print(f"Off-Compensated: {row['slider_timing_note']}.", highlight=False)
 
 
 # --------------------------------------------------------------------------------------------
