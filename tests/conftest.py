@@ -9,7 +9,7 @@ os.environ.setdefault("MAVLINK20", "1")
 # (`-n auto`, `--dist loadgroup` from pyproject's addopts) the tests sharing one of them go to one
 # worker, so it is computed once; every other test is spread over the workers one by one.
 _SHARED_FIXTURES = {"rooftop": "rooftop", "by_law": "by_law", "flown": "flown",
-                    "table": "table", "metrics": "table", "row": "row"}
+                    "table": "table", "metrics": "table", "row": "row", "fig8": "fig8"}
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
