@@ -44,6 +44,7 @@ import numpy as np
 
 from companion.control import DynamicLaw, OffLaw, SliderPID, StaticLaw
 from hardware.interfaces import DeviceFault, HardwareSet
+from mission.frames import heading_vector
 
 __all__ = ["ArmController", "ArmStopped", "Snapshot", "TickStats", "stow_pose"]
 
@@ -294,7 +295,7 @@ class ArmController:
         p_target = brush_point_ned(self.af, q_plan, target_hover, (0.0, 0.0, yaw_plan))
         if not self.correct_position:
             if self.correct_along_track:
-                fwd = np.array([math.cos(yaw_plan), math.sin(yaw_plan), 0.0])
+                fwd = heading_vector(yaw_plan)
                 e = float((np.asarray(pos, float) - target_hover) @ fwd)
                 self._along_f += (e - self._along_f) * min(
                     1.0, self.dt / max(self.along_track_tau_s, 1e-9))

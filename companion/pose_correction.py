@@ -18,12 +18,13 @@ Pure numpy functions; no state (the caller filters and rate-limits).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from mission.cog import hexacopter_centre
+from mission.frames import body_to_ned as body_rotation
+from mission.frames import cross_track, panel_inward_normal
 from mission.kinematics import PAPER_BRANCH, forward_kinematics, inverse_kinematics
 
 __all__ = [
@@ -48,16 +49,6 @@ class PoseCorrection:
     shift_m: np.ndarray
     lateral_m: float
     reason: str = ""
-
-
-def body_rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """R (3, 3) mapping F_B vectors into NED: Rz(yaw) Ry(pitch) Rx(roll), angles in rad."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
 
 
 def brush_point_ned(af, q_a: np.ndarray, pos_ned: np.ndarray, rpy: tuple[float, float, float],
@@ -112,17 +103,8 @@ def penetration_force(depth_m: float, stiffness_n_m: float) -> float:
     return max(0.0, float(depth_m)) * float(stiffness_n_m)
 
 
-def panel_inward_normal(yaw: float, tilt: float) -> np.ndarray:
-    """Unit vector (3,) in NED pointing *into* a panel of slope ``tilt`` (rad) that the vehicle
-    faces up-slope with heading ``yaw`` (rad, the planner's ψ_S + π/2): horizontal part along
-    the heading (sin tilt), vertical part down (cos tilt)."""
-    st = math.sin(tilt)
-    return np.array([math.cos(yaw) * st, math.sin(yaw) * st, math.cos(tilt)])
-
-
 def cross_track_error(err_ned: np.ndarray, yaw: float) -> float:
     """Horizontal component (m) of a position error ``err_ned`` (3,) along the body's y axis
     at heading ``yaw`` (rad): across the arm plane, the part the planar arm cannot correct."""
-    e = np.asarray(err_ned, dtype=float)
-    return float(-math.sin(yaw) * e[0] + math.cos(yaw) * e[1])
+    return float(cross_track(err_ned, yaw))
 

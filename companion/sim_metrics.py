@@ -1,4 +1,4 @@
-"""The compensation metrics of issue 6, measured on the simulated vehicle's truth.
+"""The compensation metrics, measured on the simulated vehicle's truth.
 
 Two numbers say whether the slider law helps, and both are defined here once, the same for
 every law (``off``, ``static``, ``dynamic``):

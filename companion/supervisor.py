@@ -5,7 +5,7 @@ The rules are pure logic (no asyncio, no I/O) so each can be tested on its own; 
 :class:`Reaction` s it returns to the executor (which carries them out), the log and the ground
 station (STATUSTEXT with the reaction's MAV_SEVERITY).
 
-Reactions (issue 6, "Safety supervisor"):
+Reactions:
 
 =================  ===========================================  ==========================
 fault              trigger                                      action

@@ -1,6 +1,7 @@
 """Panel frames and cleaning strokes (paper section IV-A4, eqs 15-19, Fig. 10).
 
-Frames (all SI):
+Frames (all SI; the rotations between them are written once, in :mod:`mission.frames`, and
+``panel_axes_ned`` / ``yaw_over_panel`` are re-exported from there):
 
 - F_S, the panel frame (Fig. 10): origin at the panel's bottom-left corner, X_S along the bottom
   edge (the width W_S), Y_S horizontal and up-slope, Z_S up. A point on the panel surface at
@@ -28,6 +29,8 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from mission.frames import panel_axes_ned, yaw_over_panel
 
 __all__ = [
     "brush_on_panel_error",
@@ -114,22 +117,6 @@ def target_psi_n(tilt_rad: ArrayLike) -> np.ndarray:
     return -np.asarray(tilt_rad, float)
 
 
-def panel_axes_ned(azimuth_rad: ArrayLike) -> np.ndarray:
-    """Unit vectors of F_S in mission NED, shape (..., 3, 3): rows X_S, Y_S, Z_S.
-
-    ``azimuth_rad``: compass bearing the panel faces (clockwise from north). X_S (bottom edge,
-    left to right seen from the front) is at bearing A − π/2, Y_S (horizontal, up-slope) at A − π,
-    Z_S up.
-    """
-    a = np.asarray(azimuth_rad, float)
-    sa, ca = np.sin(a), np.cos(a)
-    z = np.zeros_like(a)
-    x_s = np.stack([sa, -ca, z], axis=-1)
-    y_s = np.stack([-ca, -sa, z], axis=-1)
-    z_s = np.stack([z, z, z - 1.0], axis=-1)
-    return np.stack([x_s, y_s, z_s], axis=-2)
-
-
 def panel_to_ned(corner_ned_m: ArrayLike, azimuth_rad: ArrayLike, p_S: ArrayLike) -> np.ndarray:
     """Points of F_S (..., 3) (x_S, y_S, z_S) m to mission NED (..., 3): T_S^E of (16)."""
     R = panel_axes_ned(azimuth_rad)
@@ -145,16 +132,6 @@ def panel_surface_ned(corner_ned_m: ArrayLike, azimuth_rad: ArrayLike, tilt_rad:
     p_S = np.stack([x, u * math.cos(tilt_rad) if np.ndim(tilt_rad) == 0
                     else u * np.cos(tilt_rad), u * np.sin(tilt_rad)], axis=-1)
     return panel_to_ned(corner_ned_m, azimuth_rad, p_S)
-
-
-def yaw_over_panel(azimuth_rad: ArrayLike) -> np.ndarray:
-    """Hexacopter yaw over a panel as a NED yaw (clockwise from north), rad in (−π, π].
-
-    The paper's ψ = ψ_S + π/2 (Fig. 10) with ψ_S = π − A in east-north-up: facing up the slope,
-    bearing A − π.
-    """
-    y = np.asarray(azimuth_rad, float) - math.pi
-    return math.pi - np.mod(math.pi - y, 2 * math.pi)
 
 
 def hover_offsets_from_brush(p_brush_M: ArrayLike, u_m: ArrayLike, tilt_rad: ArrayLike,

@@ -83,7 +83,7 @@ class Stroke:
 
 @dataclass(eq=False)
 class Segment:
-    """A part of the panel's length cleaned from one hover height (issue 3: long panels).
+    """A part of the panel's length cleaned from one hover height (long panels).
 
     ``u_range_m``: the brush point's travel up the slope (from the bottom edge), m.
     ``hover_offset_m``: (Δp_y, Δp_z) of (19) in F_S for this segment, m. ``hover_ned_m``: the
@@ -183,7 +183,7 @@ class PanelPlan:
         return sum(len(seg.strokes) for seg in self.segments)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict: the summary keys of issue 3 plus the full segment data."""
+        """JSON-ready dict: the summary keys plus the full segment data."""
         hover = [{"segment": seg.index, "stroke": s.index,
                   **_hover_dict(s.hover_ned_m, s.hover_lla)}
                  for seg in self.segments for s in seg.strokes]

@@ -38,7 +38,7 @@ __all__ = [
 ]
 
 MAX_TILT_DEG = 75.0
-"""Steepest panel the planner accepts (issue 3): beyond, the brush cannot lie on the surface."""
+"""Steepest panel the planner accepts: beyond, the brush cannot lie on the surface."""
 
 MAX_PANEL_DISTANCE_M = 5000.0
 """Farthest a panel may lie from the mission origin (horizontal), m. The mission-local frame is

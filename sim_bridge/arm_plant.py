@@ -3,7 +3,7 @@
 - Joint servos: each link angle follows its command through the servo's own position loop (first
   order, ``servo_tau_s``) at most at the servo's speed (airframe ``servo.max_speed_deg_s``),
   inside the joint range A1; a stalled servo holds its angle.
-- The five-bar's geometry comes from engineer A's model: ``mission.cog.component_cogs`` (eq 1,
+- The five-bar's geometry comes from the mission model: ``mission.cog.component_cogs`` (eq 1,
   with the forward kinematics (5)-(8) inside) for every component's CoG, and the brush point from
   those CoGs. It is evaluated at ``kinematics_hz`` while the joints move (cached when they do
   not); between samples the brush point follows the joints through the brush Jacobian.

@@ -10,7 +10,7 @@ rotors, rigid body, battery), sensors (GPS, EKF, IMU), then the step hooks.
 The world's local frame is NED about ``origin`` (lat, lon, alt AMSL), which is also where the
 vehicle boots (home, on the ground). Panels are simple rectangles: bottom-left corner (NED, m),
 azimuth (the compass bearing the panel faces, rad), tilt (rad), width along the bottom edge and
-length up the slope (m), with engineer D's frame F_S (``mission.panels.panel_axes_ned``).
+length up the slope (m), with the panel frame F_S (``mission.frames.panel_surface_axes_ned``).
 :meth:`World.from_mission` / :func:`panels_from_mission` take the panels of a loaded mission.
 """
 
@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from mission.airframe import Airframe, load_airframe
-from mission.panels import panel_axes_ned
+from mission.frames import panel_surface_axes_ned
 from sim_bridge.arm_plant import ArmPlant
 from sim_bridge.faults import FaultInjector
 from sim_bridge.sensors import Sensors
@@ -72,12 +72,9 @@ class Panel:
             raise ValueError(f"panel {self.id}: corner_ned needs 3 values, got "
                              f"{self.corner_ned!r}")
         object.__setattr__(self, "corner_ned", tuple(float(v) for v in self.corner_ned))
-        ax = panel_axes_ned(self.azimuth_rad)          # rows X_S, Y_S, Z_S in NED
-        X, Y, Z = (tuple(float(v) for v in row) for row in ax)
-        ca, sa = math.cos(self.tilt_rad), math.sin(self.tilt_rad)
-        up = tuple(ca * Y[k] + sa * Z[k] for k in range(3))       # up the slope
-        nrm = tuple(-sa * Y[k] + ca * Z[k] for k in range(3))     # surface normal, outwards
-        object.__setattr__(self, "_axes", (X, up, nrm))
+        # rows: X_S, up the slope, the outward surface normal (NED)
+        ax = panel_surface_axes_ned(self.azimuth_rad, self.tilt_rad)
+        object.__setattr__(self, "_axes", tuple(tuple(float(v) for v in row) for row in ax))
 
     @property
     def normal_ned(self) -> tuple[float, float, float]:
@@ -107,7 +104,7 @@ class Panel:
 
 def panels_from_mission(mission: Any, world_origin: Sequence[float] | None = None
                         ) -> list[Panel]:
-    """Engineer D's mission panels (``Mission.panels``: ``id``, ``corner_ned_m``,
+    """The mission's panels (``Mission.panels``: ``id``, ``corner_ned_m``,
     ``azimuth_rad``, ``tilt_rad``, ``width_m``, ``length_m``, in mission-local NED) as world
     panels. With ``world_origin`` different from ``mission.origin`` the corners are re-expressed
     about the world's origin (``mission.geodesy.mission_ned_to_autopilot_ned``)."""

@@ -15,6 +15,14 @@ def test_every_command_group_is_registered():
     assert set(sub.choices) >= set(COMMAND_MODULES)
 
 
+def test_a_missing_command_module_is_an_error_not_a_silently_missing_command(monkeypatch):
+    import companion.cli as cli
+
+    monkeypatch.setattr(cli, "COMMAND_MODULES", (*COMMAND_MODULES, "no_such_group"))
+    with pytest.raises(ModuleNotFoundError, match=r"companion\.cli\.no_such_group"):
+        cli.build_parser()
+
+
 def test_bad_arguments_exit_2_one_line():
     r = subprocess.run([sys.executable, "-m", "companion", "no-such-command"],
                        capture_output=True, text=True)

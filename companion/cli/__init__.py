@@ -38,13 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMAND_MODULES:
-        try:
-            mod = importlib.import_module(f"{__name__}.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"{__name__}.{name}":
-                continue  # command group not built yet; tests check the full set is present
-            raise
-        mod.register(sub)
+        # a missing command module is a broken install: fail loudly, never drop the command
+        importlib.import_module(f"{__name__}.{name}").register(sub)
     return parser
 
 

@@ -19,6 +19,7 @@ from companion.vehicle.records import (
     LocalPosition,
     Origin,
 )
+from mission.frames import quaternion_to_euler
 
 __all__ = ["MSG_IDS", "mavlink_to_si", "quaternion_to_euler"]
 
@@ -81,19 +82,6 @@ def mavlink_to_si(m: Any, t: float) -> Any:
     if mt == "EXTENDED_SYS_STATE":
         return int(m.landed_state)
     raise ValueError(f"no SI conversion for {mt}")
-
-
-def quaternion_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """Unit quaternion (w, x, y, z; MAVLink's order, body FRD to NED) -> ZYX Euler (roll,
-    pitch, yaw; rad). Not normalised on input: divided by its norm here."""
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    if not n > 0 or not math.isfinite(n):
-        raise ValueError(f"not a rotation quaternion: {(w, x, y, z)!r}")
-    w, x, y, z = w / n, x / n, y / n, z / n
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(min(max(2 * (w * y - z * x), -1.0), 1.0))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
 
 
 MSG_IDS: dict[str, int] = {cls.msgname: mid for mid, cls in mavlink2.mavlink_map.items()}

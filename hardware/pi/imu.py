@@ -18,6 +18,8 @@ import numpy as np
 
 from hardware.interfaces import DeviceFault, HardwareError, ImuSample
 from hardware.pi import require
+from mission.frames import ENU_TO_NED, quaternion_to_matrix
+from mission.frames import euler_from_matrix as euler_zyx_from_matrix
 
 __all__ = [
     "ENU_TO_NED",
@@ -29,8 +31,6 @@ __all__ = [
     "quaternion_to_matrix",
 ]
 
-#: Rotation taking East-North-Up coordinates to North-East-Down.
-ENU_TO_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
 class Bno055Imu:
@@ -148,25 +148,6 @@ def mounting_matrix(axes: tuple[str, str, str] | list[str]) -> np.ndarray:
         raise HardwareError(f"imu mounting {list(axes)} is not a right-handed frame "
                             "(forward × right must be down)")
     return M
-
-
-def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix (..., 3, 3) of unit quaternion(s) (w, x, y, z): v_earth = R v_sensor."""
-    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
-
-
-def euler_zyx_from_matrix(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(roll, pitch, yaw) rad of a body-to-NED rotation R (ZYX / aerospace sequence)."""
-    R = np.asarray(R)
-    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
-    pitch = np.arcsin(np.clip(-R[..., 2, 0], -1.0, 1.0))
-    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
-    return roll, pitch, yaw
 
 
 def attitude_from_bno_quaternion(q: np.ndarray, M: np.ndarray

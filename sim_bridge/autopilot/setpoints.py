@@ -4,11 +4,11 @@ stream)."""
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
+from mission.frames import body_xy_to_ned
 from sim_bridge.autopilot.protocol import (
     ACC_IGNORE,
     FORCE_SET,
@@ -41,14 +41,14 @@ class Setpoints:
         if not m.type_mask & POS_IGNORE:
             pos = np.array([m.x, m.y, m.z], dtype=float)
             if body:
-                pos[:2] = _rotate(pos[:2], yaw_now)
+                pos[:2] = body_xy_to_ned(pos[:2], yaw_now)
             if offset:
                 pos = pos + est.pos_ned
         vel = None
         if not m.type_mask & VEL_IGNORE:
             vel = np.array([m.vx, m.vy, m.vz], dtype=float)
             if body:
-                vel[:2] = _rotate(vel[:2], yaw_now)
+                vel[:2] = body_xy_to_ned(vel[:2], yaw_now)
         self._setpoint(m.type_mask, pos, vel, m.yaw, m.yaw_rate, body, est)
 
     def _on_sp_global(self, ch: Channel, m: Any) -> None:
@@ -107,8 +107,3 @@ class Setpoints:
         self._nav = {"kind": "guided", "sub": "posvel" if vel is not None else "pos",
                      "target": tgt, "pos": pos}
 
-
-def _rotate(v: np.ndarray, yaw: float) -> np.ndarray:
-    """Rotate a horizontal body-frame (forward, right) vector to (north, east) by ``yaw``."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from mission.frames import euler_to_quaternion
 from sim_bridge.autopilot.protocol import STREAM_GROUPS, STREAM_PARAM, Channel, M, i16, u16
 
 __all__ = ["Telemetry", "euler_to_quaternion"]
@@ -245,13 +246,3 @@ class Telemetry:
             caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x1209, 0x5741,
             0x5053_494D_0000_0000 | self.sysid)
 
-
-def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float,
-                                                                         float]:
-    """ZYX Euler angles (rad, body FRD in NED) -> unit quaternion (w, x, y, z), MAVLink's
-    order for ATTITUDE_TARGET.q."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
