@@ -170,3 +170,18 @@ def test_sim_plant_attitude_agrees_with_frames():
             assert abs(float(st.rpy[0])) + abs(float(st.rpy[1])) > 1e-3   # really leaning
             seen += 1
     assert seen == 8
+
+
+@settings(max_examples=50, deadline=None)
+@given(ANG, PITCH, ANG)
+def test_arm_plant_base_attitude_is_body_to_ned(r, p, y):
+    from mission.airframe import load_airframe
+    from sim_bridge.arm_plant import ArmPlant
+
+    arm = _ARM.setdefault("arm", ArmPlant(load_airframe()))
+    arm.set_attitude(r, p, y)
+    np.testing.assert_allclose(np.reshape(arm.base_pose[1], (3, 3)), F.body_to_ned(r, p, y),
+                               atol=1e-15)
+
+
+_ARM: dict = {}
