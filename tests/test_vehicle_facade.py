@@ -20,6 +20,7 @@ from companion.vehicle import (
     Flavor,
     ModeChangeError,
     NotInControlError,
+    ParamError,
     TakeoffError,
     VehicleError,
     VehicleNotReady,
@@ -377,3 +378,29 @@ async def test_target_property_and_close_stops_streaming():
         # without the stream PX4 leaves OFFBOARD by its own failsafe (COM_OF_LOSS_T)
         await asyncio.sleep(2.0)
         assert f.sim.autopilot.mode != "OFFBOARD"
+
+
+# ------------------------------------------------------------------------------------------
+# parameters
+# ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(("flavor", "real", "integer"), [
+    ("arducopter", "WPNAV_SPEED", "DISARM_DELAY"),     # float; INT8, C-cast on the wire
+    ("px4", "MPC_XY_CRUISE", "NAV_DLL_ACT"),           # float; INT32, bytewise on the wire
+])
+def test_params_read_and_write_in_the_flavours_encoding(flavor, real, integer):
+    @lockstep
+    async def main():
+        async with Flight(flavor) as f:
+            ap = await f.start(ready=False)
+            store = f.sim.autopilot.params
+            assert await ap.get_param(real) == pytest.approx(store.get(real), rel=1e-6)
+            assert await ap.get_param(integer) == store.get(integer)
+            assert await ap.set_param(integer, 3) == 3.0
+            assert store.get(integer) == 3.0           # the autopilot holds it, not just echoes
+            assert await ap.set_param(real, 4.25) == pytest.approx(4.25)
+            assert store.get(real) == pytest.approx(4.25)
+            with pytest.raises(ParamError, match="NO_SUCH_PARAM: no PARAM_VALUE"):
+                await ap.get_param("NO_SUCH_PARAM", timeout=0.3, retries=1)
+            with pytest.raises(ParamError, match="1 to 16 characters"):
+                await ap.get_param("A_NAME_LONGER_THAN_16")
+    main()

@@ -3,9 +3,10 @@
 :class:`Autopilot` (:mod:`.core`) composes one plugin per concern, as MAVSDK has them:
 :mod:`.telemetry` (message intervals, the SI telemetry cache, mode / armed changes, readiness),
 :mod:`.action` (modes, arming, takeoff, land, RTL), :mod:`.setpoints` (the position target and
-its stream). :mod:`.modes` holds the mode encodings, :mod:`.convert` the unit conversion at the
-link boundary, :mod:`.records` the SI records, :mod:`.errors` the exception types. Every
-public name is importable from ``companion.vehicle``.
+its stream), :mod:`.params` (one parameter read or written). :mod:`.modes` holds the mode
+encodings, :mod:`.convert` the unit conversion at the link boundary, :mod:`.records` the SI
+records, :mod:`.errors` the exception types. Every public name is importable from
+``companion.vehicle``.
 """
 
 from companion.vehicle.action import ActionPlugin
@@ -28,6 +29,7 @@ from companion.vehicle.modes import (
     decode_mode,
     encode_mode,
 )
+from companion.vehicle.params import ParamError, ParamPlugin
 from companion.vehicle.records import (
     Attitude,
     AttitudeTarget,
@@ -71,6 +73,8 @@ __all__ = [
     "ModeChangeError",
     "NotInControlError",
     "Origin",
+    "ParamError",
+    "ParamPlugin",
     "Readiness",
     "SetpointPlugin",
     "StateChange",

@@ -46,6 +46,7 @@ from companion.vehicle.action import ActionPlugin
 from companion.vehicle.convert import MSG_IDS
 from companion.vehicle.errors import VehicleError, VehicleTimeout
 from companion.vehicle.modes import CONTROL_MODE, Flavor
+from companion.vehicle.params import ParamPlugin
 from companion.vehicle.records import Readiness, StateChange, StatusText, Telemetry
 from companion.vehicle.setpoints import SetpointPlugin
 from companion.vehicle.telemetry import DEFAULT_RATES_HZ, TELEMETRY_TYPES, TelemetryPlugin
@@ -101,10 +102,11 @@ class Autopilot:
         self._first_hb = asyncio.Event()
         self._started = False
         self._closed = False
-        #: the concerns, one plugin each (MAVSDK's telemetry / action / offboard)
+        #: the concerns, one plugin each (MAVSDK's telemetry / action / offboard / param)
         self.telemetry_plugin = TelemetryPlugin(self)
         self.action = ActionPlugin(self)
         self.setpoints = SetpointPlugin(self)
+        self.params = ParamPlugin(self)
 
     async def start(self, timeout: float = 10.0) -> None:
         """Wait (at most ``timeout`` s) for the autopilot's heartbeat, learn the flavour,
@@ -259,3 +261,12 @@ class Autopilot:
     def hold(self) -> None:
         """See :meth:`SetpointPlugin.hold`."""
         return self.setpoints.hold()
+
+    async def get_param(self, name: str, timeout: float = 1.0, retries: int = 2) -> float:
+        """See :meth:`ParamPlugin.get_param`."""
+        return await self.params.get_param(name, timeout, retries)
+
+    async def set_param(self, name: str, value: float, timeout: float = 1.0,
+                        retries: int = 2) -> float:
+        """See :meth:`ParamPlugin.set_param`."""
+        return await self.params.set_param(name, value, timeout, retries)
