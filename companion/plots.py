@@ -109,6 +109,7 @@ def timeseries_figure(log: dict[str, np.ndarray], summary: dict[str, Any]) -> An
         # one label per visit, not per segment of the same visit; a take-off starts a new one
         if pid != last or any(prev_end < k < s for k in takeoffs):
             ax[0].annotate(pid, (t[s], 1.0), xycoords=("data", "axes fraction"),
+                           parse_math=False,   # an id is a label, not mathtext
                            xytext=(2, -2), textcoords="offset points", va="top", fontsize=8)
         last, prev_end = pid, e
     for k, s in enumerate(takeoffs):
@@ -145,7 +146,8 @@ def timeseries_figure(log: dict[str, np.ndarray], summary: dict[str, Any]) -> An
     clock = "simulated" if summary.get("sim") else "flight"
     ax[3].set_xlabel(f"time ({clock} s)")
     title = f"{summary.get('mission', '')}  law={summary.get('law', '?')}"
-    fig.suptitle(title + "  (light: at a panel, dark: brushing, dotted: take-off)")
+    fig.suptitle(title + "  (light: at a panel, dark: brushing, dotted: take-off)",
+                 parse_math=False)   # the mission name is a label, not mathtext
     fig.tight_layout()
     return fig
 
@@ -190,7 +192,8 @@ def brush_paths_figure(panels: list[dict[str, Any]],
         a.add_patch(plt.Rectangle((0, 0), w, length, fill=False, color="k", lw=1.2))
         cleaned = float(p.get("cleaned_fraction", frac))  # the summary's number when it has one
         a.set_title(f"{p['id']}: {cleaned * 100:.1f}% cleaned\n"
-                    f"{(1 - cleaned) * 100:.1f}% missed ({p['status']})", fontsize=9)
+                    f"{(1 - cleaned) * 100:.1f}% missed ({p['status']})", fontsize=9,
+                    parse_math=False)
         a.set_xlim(-0.05 * w - 0.05, 1.05 * w + 0.05)
         a.set_ylim(-0.05 * length - 0.05, 1.05 * length + 0.05)
         a.set_aspect("equal")

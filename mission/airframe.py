@@ -29,6 +29,8 @@ from mission.tomlfile import read_preset_or_file, validation_problems
 
 __all__ = [
     "DEFAULT_AIRFRAME",
+    "MAX_FLIGHT_MASS_KG",
+    "MIN_THRUST_TO_WEIGHT",
     "PRESETS",
     "Airframe",
     "load_airframe",
@@ -38,61 +40,87 @@ __all__ = [
 DEFAULT_AIRFRAME = "f550"
 PRESETS = ("paper-bench", "f550")
 
-Pos = Annotated[float, Field(gt=0)]
-NonNeg = Annotated[float, Field(ge=0)]
+# Every number of an airframe file has a physical range (issue 13): a value outside it is a typo
+# or an attack, and several set array sizes or reach the simulator's integrator. The ranges are
+# wide enough for any lightweight aerial manipulator of this kind (a multirotor below the 25 kg
+# class limit, an arm of a few links under a metre) and are stated in examples/README.md.
+MAX_FLIGHT_MASS_KG = 25.0
+"""Heaviest hexacopter plus manipulator the model accepts, kg (the 25 kg class limit)."""
+
+MIN_THRUST_TO_WEIGHT = 1.5
+"""Least total rotor thrust over flight weight: below 1.5 a multirotor has too little margin to
+hold attitude against a gust with the arm out (ArduCopter's tuning guide aims at hover throttle
+near 50 %, i.e. about 2); an airframe under it is refused, it would sit in take-off."""
+
+G = 9.80665
+
+Kg = Annotated[float, Field(gt=0, le=5)]            # one component's mass
+Len = Annotated[float, Field(gt=0, le=2)]           # a link, arm, rail length, m
+Off = Annotated[float, Field(ge=-2, le=2)]          # a signed offset in F_M / F_B, m
+Deg = Annotated[float, Field(ge=-360, le=360)]      # an angle in the file, deg
+Inertia = Annotated[float, Field(gt=0, le=10)]      # kg m^2
+Frac = Annotated[float, Field(ge=0, le=2)]          # friction coefficients
+Stiff = Annotated[float, Field(gt=0, le=1e7)]       # belt segment stiffness, N/m
+Pulse = Annotated[float, Field(ge=100, le=3000)]    # servo pulse width, us
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # TOML has inf and nan: no airframe number means anything non-finite
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Base(_Section):
     """Manipulator base, joints and its mounting under the hexacopter (Table 2)."""
 
-    m_M_kg: Pos = Field(description="manipulator base mass, Table 2")
-    m_M1_kg: Pos = Field(description="joint-1 servo mass (at joint 1), Table 2")
-    m_M2_kg: Pos = Field(description="joint-2 servo mass (at joint 2), Table 2")
-    x_M_m: float = Field(
+    m_M_kg: Kg = Field(description="manipulator base mass, Table 2")
+    m_M1_kg: Kg = Field(description="joint-1 servo mass (at joint 1), Table 2")
+    m_M2_kg: Kg = Field(description="joint-2 servo mass (at joint 2), Table 2")
+    x_M_m: Off = Field(
         description="x of the hexacopter centre in F_M (p_B^M,x; Table 2 x_M = -50 mm)")
-    h_M_m: float = Field(description="z (down) of p_M^B: base below the hexacopter CoG")
-    R1_m: Pos = Field(description="distance base CoG -> joint 1, Table 2")
-    R2_m: Pos = Field(description="distance base CoG -> joint 2, Table 2")
-    phi1_deg: float = Field(description="angle base CoG -> joint 1 in F_M, Table 2")
-    phi2_deg: float = Field(description="angle base CoG -> joint 2 in F_M, Table 2")
-    h1_m: Pos = Field(description="joint 1 to the lowest hexacopter point, Table 2, eq 3")
-    h2_m: Pos = Field(description="joint 2 to the lowest hexacopter point, Table 2, eq 3")
+    h_M_m: Off = Field(description="z (down) of p_M^B: base below the hexacopter CoG")
+    R1_m: Len = Field(description="distance base CoG -> joint 1, Table 2")
+    R2_m: Len = Field(description="distance base CoG -> joint 2, Table 2")
+    phi1_deg: Deg = Field(description="angle base CoG -> joint 1 in F_M, Table 2")
+    phi2_deg: Deg = Field(description="angle base CoG -> joint 2 in F_M, Table 2")
+    h1_m: Len = Field(description="joint 1 to the lowest hexacopter point, Table 2, eq 3")
+    h2_m: Len = Field(description="joint 2 to the lowest hexacopter point, Table 2, eq 3")
 
 
 class Arm(_Section):
     """The five-bar links (Table 2)."""
 
-    L1_m: Pos
-    L2_m: Pos
-    L3_m: Pos
-    L4_m: Pos
-    m1_kg: Pos
-    m2_kg: Pos
-    m3_kg: Pos
-    m4_kg: Pos
+    L1_m: Len
+    L2_m: Len
+    L3_m: Len
+    L4_m: Len
+    m1_kg: Kg
+    m2_kg: Kg
+    m3_kg: Kg
+    m4_kg: Kg
 
 
 class Brush(_Section):
     """Brush, rigid on link 4 (MODEL-NOTES.md: psi_n = q4 + alpha_n)."""
 
-    m_n_kg: Pos = Field(description="brush mass with its motor, Table 2")
-    d_n_m: Pos = Field(description="brush length, fitted to Table 3 (MODEL-NOTES.md)")
-    alpha_n_deg: float = Field(description="brush offset from link 4, fitted to Table 3")
-    width_m: Pos = Field(description="brush width W_b across the arm plane (default for missions)")
-    motor_power_w: NonNeg = Field(description="spinning-brush motor power at full duty")
-    contact_friction: NonNeg = Field(description="brush-panel Coulomb friction coefficient")
-    contact_force_n: NonNeg = Field(description="nominal brush normal force on the panel")
-    contact_stiffness_n_m: Pos = Field(description="bristle stiffness normal to the panel")
-    mount_travel_m: NonNeg = Field(
+    m_n_kg: Kg = Field(description="brush mass with its motor, Table 2")
+    d_n_m: Annotated[float, Field(gt=0, le=0.5)] = Field(
+        description="brush length, fitted to Table 3 (MODEL-NOTES.md)")
+    alpha_n_deg: Deg = Field(description="brush offset from link 4, fitted to Table 3")
+    width_m: Annotated[float, Field(gt=0, le=0.5)] = Field(
+        description="brush width W_b across the arm plane (default for missions)")
+    motor_power_w: Annotated[float, Field(ge=0, le=500)] = Field(
+        description="spinning-brush motor power at full duty")
+    contact_friction: Frac = Field(description="brush-panel Coulomb friction coefficient")
+    contact_force_n: Annotated[float, Field(ge=0, le=50)] = Field(
+        description="nominal brush normal force on the panel")
+    contact_stiffness_n_m: Annotated[float, Field(gt=0, le=1e5)] = Field(
+        description="bristle stiffness normal to the panel")
+    mount_travel_m: Annotated[float, Field(ge=0, le=0.5)] = Field(
         default=0.0, description="travel of the spring-loaded brush holder along the panel "
         "normal (0: the brush is rigid on link 4 and only the bristles give)")
-    mount_preload_n: NonNeg = Field(
+    mount_preload_n: Annotated[float, Field(ge=0, le=50)] = Field(
         default=0.0, description="the holder spring's force at the start of its travel")
-    mount_stiffness_n_m: NonNeg = Field(
+    mount_stiffness_n_m: Annotated[float, Field(ge=0, le=1e4)] = Field(
         default=0.0, description="the holder spring's rate over its travel")
 
     @model_validator(mode="after")
@@ -121,30 +149,36 @@ class Brush(_Section):
 class Slider(_Section):
     """Counterweight slider and its belt drive (Table 2, section II-F, section IV-B)."""
 
-    m_s_kg: Pos = Field(description="slider rail, motor and pulleys (static), Table 2")
-    m_c_kg: Pos = Field(description="moving counterweight mass")
-    L_s_m: Pos = Field(description="slider length, Table 2")
-    L_c_m: Pos = Field(description="counterweight length along the rail, Table 2")
-    d_x_m: float = Field(description="x offset of the slider start behind joint 1, eq 1")
-    h_c_m: float = Field(description="z (down) of the counterweight CoG below joint 1, eq 1")
-    rail_cog_m: tuple[float, float] = Field(description="slider rail CoG (x, z) in F_M")
-    d_c_initial_m: NonNeg = Field(description="counterweight position at start (section VI)")
-    r_p_m: Pos = Field(description="pulley radius, section II-F")
-    mu_f: NonNeg = Field(description="platform-rail friction coefficient, section II-F")
-    stall_torque_nm: Pos = Field(description="motor stall torque at the output, section II-F")
-    no_load_speed_rpm: Pos = Field(description="motor no-load speed at the output, section II-F")
-    supply_voltage_v: Pos = Field(description="motor driver supply voltage")
-    R_m_ohm: Pos = Field(description="motor armature resistance")
-    L_m_h: Pos = Field(description="motor armature inductance")
+    m_s_kg: Kg = Field(description="slider rail, motor and pulleys (static), Table 2")
+    m_c_kg: Kg = Field(description="moving counterweight mass")
+    L_s_m: Len = Field(description="slider length, Table 2")
+    L_c_m: Len = Field(description="counterweight length along the rail, Table 2")
+    d_x_m: Off = Field(description="x offset of the slider start behind joint 1, eq 1")
+    h_c_m: Off = Field(description="z (down) of the counterweight CoG below joint 1, eq 1")
+    rail_cog_m: tuple[Off, Off] = Field(description="slider rail CoG (x, z) in F_M")
+    d_c_initial_m: Annotated[float, Field(ge=0, le=2)] = Field(
+        description="counterweight position at start (section VI)")
+    r_p_m: Annotated[float, Field(gt=0, le=0.1)] = Field(description="pulley radius, section II-F")
+    mu_f: Frac = Field(description="platform-rail friction coefficient, section II-F")
+    stall_torque_nm: Annotated[float, Field(gt=0, le=100)] = Field(
+        description="motor stall torque at the output, section II-F")
+    no_load_speed_rpm: Annotated[float, Field(gt=0, le=20000)] = Field(
+        description="motor no-load speed at the output, section II-F")
+    supply_voltage_v: Annotated[float, Field(gt=0, le=60)] = Field(
+        description="motor driver supply voltage")
+    R_m_ohm: Annotated[float, Field(gt=0, le=1000)] = Field(description="motor armature resistance")
+    L_m_h: Annotated[float, Field(gt=0, le=1)] = Field(description="motor armature inductance")
     gear_efficiency: Annotated[float, Field(gt=0, le=1)] = Field(
         description="gearbox efficiency, section II-F's conservative 50 %")
-    I_p_kgm2: Pos = Field(description="pulley inertia incl. the motor rotor reflected at output")
-    I_p_body_kgm2: NonNeg | None = Field(
+    I_p_kgm2: Annotated[float, Field(gt=0, le=1)] = Field(
+        description="pulley inertia incl. the motor rotor reflected at output")
+    I_p_body_kgm2: Annotated[float, Field(ge=0, le=1)] | None = Field(
         default=None, description="pulley inertia the body feels in the pitch coupling of (22): "
         "N·I_rotor + I_pulley behind an N:1 gearbox (default: I_p_kgm2, the paper's one I_py)")
-    belt_stiffness_n_m: tuple[Pos, Pos, Pos] = Field(description="belt segments k1, k2, k3")
-    b_c_ns_m: NonNeg = Field(description="viscous damping of the counterweight on its rails")
-    encoder_counts_per_rev: Annotated[int, Field(gt=0)] = Field(
+    belt_stiffness_n_m: tuple[Stiff, Stiff, Stiff] = Field(description="belt segments k1, k2, k3")
+    b_c_ns_m: Annotated[float, Field(ge=0, le=1000)] = Field(
+        description="viscous damping of the counterweight on its rails")
+    encoder_counts_per_rev: Annotated[int, Field(ge=1, le=1_000_000)] = Field(
         description="quadrature counts per output-shaft revolution")
 
     @property
@@ -181,28 +215,33 @@ class Slider(_Section):
 class Servo(_Section):
     """The two joint servos (30 kg·cm class, section II-E) and the joint range (A1)."""
 
-    q_r_deg: Pos = Field(description="servo rotation range q_r, section III-B")
-    q1_min_deg: float = Field(description="lowest link angle of joint 1 (q_01,min)")
-    q2_min_deg: float = Field(description="lowest link angle of joint 2 (q_02,min)")
-    stall_torque_nm: Pos = Field(description="servo stall torque (30 kg·cm)")
-    max_speed_deg_s: Pos = Field(description="servo speed under load")
-    max_accel_deg_s2: Pos = Field(description="acceleration the planner allows")
-    pulse_min_us: Pos = Field(description="pulse width at servo angle 0°")
-    pulse_max_us: Pos = Field(description="pulse width at servo angle q_r")
-    power_w: NonNeg = Field(description="electrical power per servo while holding under load")
+    q_r_deg: Annotated[float, Field(gt=0, le=360)] = Field(
+        description="servo rotation range q_r, section III-B")
+    q1_min_deg: Deg = Field(description="lowest link angle of joint 1 (q_01,min)")
+    q2_min_deg: Deg = Field(description="lowest link angle of joint 2 (q_02,min)")
+    stall_torque_nm: Annotated[float, Field(gt=0, le=100)] = Field(
+        description="servo stall torque (30 kg·cm)")
+    max_speed_deg_s: Annotated[float, Field(gt=0, le=3600)] = Field(
+        description="servo speed under load")
+    max_accel_deg_s2: Annotated[float, Field(gt=0, le=1e5)] = Field(
+        description="acceleration the planner allows")
+    pulse_min_us: Pulse = Field(description="pulse width at servo angle 0°")
+    pulse_max_us: Pulse = Field(description="pulse width at servo angle q_r")
+    power_w: Annotated[float, Field(ge=0, le=200)] = Field(
+        description="electrical power per servo while holding under load")
 
 
 class CogBounds(_Section):
     """Allowed horizontal CoG shift (A3, section III-B) and the point the static law (2) holds
     the CoG over (``mission.cog.cog_reference``)."""
 
-    eps_lower_m: float
-    eps_upper_m: float
+    eps_lower_m: Annotated[float, Field(ge=-0.2, lt=0)]
+    eps_upper_m: Annotated[float, Field(gt=0, le=0.2)]
     reference: Literal["x_M", "initial-pose"] = Field(
         default="x_M", description="CoG reference p̄_d of (2) and A3: x_M, the hexacopter centre "
         "(section III-B2, flight), or the CoG of reference_pose_servo_deg with the slider at "
         "slider.d_c_initial_m (section III-A: the unperturbed system at t = 0; the hook bench)")
-    reference_pose_servo_deg: tuple[float, float] = Field(
+    reference_pose_servo_deg: tuple[Deg, Deg] = Field(
         default=(105.0, 115.0), description="servo angles of the initial pose (section VI-A)")
 
     @model_validator(mode="after")
@@ -216,43 +255,50 @@ class CogBounds(_Section):
 class Hexacopter(_Section):
     """The carrier (F550 class) without the manipulator system of Table 2."""
 
-    mass_kg: Pos = Field(description="frame, motors, ESCs, electronics (and battery if not m_c)")
-    Ixx_kgm2: Pos
-    Iyy_kgm2: Pos
-    Izz_kgm2: Pos
-    arm_length_m: Pos = Field(description="centre to rotor axis")
-    rotors: Annotated[int, Field(ge=4)] = 6
-    max_thrust_per_rotor_n: Pos
-    yaw_moment_per_thrust_m: Pos = Field(description="rotor drag torque / thrust")
-    motor_time_constant_s: Pos
-    drag_coefficient_n_s_m: NonNeg = Field(description="linear translational drag")
-    hover_power_w_per_kg: Pos = Field(description="electrical hover power per kg of mass")
+    mass_kg: Annotated[float, Field(gt=0, le=MAX_FLIGHT_MASS_KG)] = Field(
+        description="frame, motors, ESCs, electronics (and battery if not m_c)")
+    Ixx_kgm2: Inertia
+    Iyy_kgm2: Inertia
+    Izz_kgm2: Inertia
+    arm_length_m: Len = Field(description="centre to rotor axis")
+    rotors: Annotated[int, Field(ge=4, le=12)] = 6
+    max_thrust_per_rotor_n: Annotated[float, Field(gt=0, le=500)]
+    yaw_moment_per_thrust_m: Annotated[float, Field(gt=0, le=1)] = Field(
+        description="rotor drag torque / thrust")
+    motor_time_constant_s: Annotated[float, Field(gt=0, le=1)]
+    drag_coefficient_n_s_m: Annotated[float, Field(ge=0, le=100)] = Field(
+        description="linear translational drag")
+    hover_power_w_per_kg: Annotated[float, Field(gt=0, le=1000)] = Field(
+        description="electrical hover power per kg of mass")
 
 
 class Battery(_Section):
     """Flight battery (LiPo)."""
 
-    cells: Annotated[int, Field(ge=1)]
-    capacity_mah: Pos
-    cell_full_v: Pos
-    cell_empty_v: Pos
-    internal_resistance_ohm: NonNeg
+    cells: Annotated[int, Field(ge=1, le=14)]
+    capacity_mah: Annotated[float, Field(gt=0, le=100_000)]
+    cell_full_v: Annotated[float, Field(gt=0, le=5)]
+    cell_empty_v: Annotated[float, Field(gt=0, le=5)]
+    internal_resistance_ohm: Annotated[float, Field(ge=0, le=1)]
 
 
 class Bench(_Section):
     """The hook test bench of section VI: the platform hangs free to pitch, rotors off."""
 
-    J_yy_kgm2: Pos = Field(
+    J_yy_kgm2: Inertia = Field(
         description="pitch inertia of the fixed structure about the hook (moving parts added)")
-    pivot_damping_nms: NonNeg = Field(description="viscous damping of the hook pivot")
-    hook_below_cog_m: float = Field(description="z (down) of the hook pivot from F_B's origin")
+    pivot_damping_nms: Annotated[float, Field(ge=0, le=100)] = Field(
+        description="viscous damping of the hook pivot")
+    hook_below_cog_m: Off = Field(description="z (down) of the hook pivot from F_B's origin")
 
 
 class Airframe(_Section):
     """All parameters of one machine, SI in the properties (degrees only in the file)."""
 
-    name: str
-    description: str = ""
+    # printed in tables and plot titles: plain words only (no markup, no mathtext, no path)
+    name: Annotated[str, Field(min_length=1, max_length=64,
+                               pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._+()-]*$")]
+    description: Annotated[str, Field(max_length=1000)] = ""
     base: Base
     arm: Arm
     brush: Brush
@@ -277,6 +323,16 @@ class Airframe(_Section):
             raise ValueError("servo.pulse_min_us must be below servo.pulse_max_us")
         if not self.battery.cell_empty_v < self.battery.cell_full_v:
             raise ValueError("battery.cell_empty_v must be below battery.cell_full_v")
+        m = self.total_flight_mass_kg
+        if m > MAX_FLIGHT_MASS_KG:
+            raise ValueError(f"hexacopter.mass_kg plus the manipulator is {m:.3g} kg, above "
+                             f"{MAX_FLIGHT_MASS_KG:g} kg")
+        h = self.hexacopter
+        tw = h.rotors * h.max_thrust_per_rotor_n / (m * G)
+        if tw < MIN_THRUST_TO_WEIGHT:
+            raise ValueError(f"hexacopter.max_thrust_per_rotor_n = {h.max_thrust_per_rotor_n:g} N "
+                             f"x {h.rotors} rotors lifts {tw:.2f} x the {m:.3g} kg flight weight, "
+                             f"needs at least {MIN_THRUST_TO_WEIGHT:g} x")
         return self
 
     # ---- derived quantities (SI, radians) -------------------------------------------------

@@ -23,14 +23,27 @@ import numpy as np
 import yaml
 from pydantic import ValidationError
 
-from mission.airframe import PRESETS, Airframe, load_airframe
+from mission.airframe import PRESETS, Airframe, load_airframe, preset_path
 from mission.errors import AirframeError, FieldProblem, MissionError
 from mission.geodesy import Geodetic, geodetic_to_ned
-from mission.schema import MAX_PANEL_DISTANCE_M, CleaningSpec, MissionSpec, PanelSpec
+from mission.schema import (
+    MAX_PANEL_DISTANCE_M,
+    MAX_PANEL_HEIGHT_M,
+    CleaningSpec,
+    MissionSpec,
+    PanelSpec,
+)
+from mission.tomlfile import read_text_bounded
 
 __all__ = [
     "ALONG_TRACK_ACCURACY_M",
     "HOVER_ACCURACY_M",
+    "MAX_FILE_BYTES",
+    "MAX_INT_DIGITS",
+    "MAX_PANELS",
+    "MAX_STROKES_PER_PANEL",
+    "MAX_YAML_DEPTH",
+    "MAX_YAML_NODES",
     "PROP_RADIUS_M",
     "TRANSIT_CLEARANCE_M",
     "Cleaning",
@@ -60,6 +73,31 @@ ALONG_TRACK_ACCURACY_M = 0.02
 per axis, which neighbouring strokes share, so the top and bottom edges see it whole) and what
 the arm's along-stroke correction leaves of the bristles' push. ``cleaning.end_overrun_m: auto``
 is twice this (40 mm), at most d_n/2 − 10 mm (the brush point starts 10 mm inside the edge)."""
+
+
+MAX_FILE_BYTES = 2 * 1024 * 1024
+"""Largest mission file read, bytes: 10,000 panels in block style are ~1.4 MB. A Pi has 1-8 GB
+and PyYAML builds a node per scalar: the bound keeps parsing to seconds and tens of MB."""
+
+MAX_PANELS = 10_000
+"""Most panels in one mission (a farm of 10,000 modules is bench/plan_farm.py's case)."""
+
+MAX_YAML_NODES = 250_000
+"""Most YAML nodes a mission file may stand for once every alias is expanded (a panel is ~19
+nodes, so MAX_PANELS panels fit): an alias "bomb" (anchors of lists of aliases of lists...)
+is refused while it is composed, before anything is built from it."""
+
+MAX_YAML_DEPTH = 32
+"""Deepest nesting of YAML collections (a mission needs 4): deeper is refused while composing,
+before PyYAML's recursive composer reaches Python's recursion limit."""
+
+MAX_INT_DIGITS = 20
+"""Longest integer literal, digits (Python refuses to parse more than 4300 and the mission's
+largest meaningful integer has two)."""
+
+MAX_STROKES_PER_PANEL = 500
+"""Most strokes (17) across one panel: W_S / (W_b - min_overlap_m), the number that sizes the
+planner's arrays; a 10 m panel with the default 100 mm brush and 30 mm overlap needs 143."""
 
 
 @dataclass(frozen=True)
@@ -130,7 +168,74 @@ class Mission:
     source: str = "<memory>"
 
 
-# ---- YAML with line numbers ---------------------------------------------------------------------
+# ---- YAML with line numbers, bounded ------------------------------------------------------------
+
+class _LimitError(yaml.YAMLError):
+    """A mission file beyond one of the loader's bounds (nodes, depth, digits)."""
+
+    def __init__(self, reason: str, mark: yaml.Mark | None):
+        super().__init__(reason)
+        self.problem, self.problem_mark = reason, mark
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with every expansion counted.
+
+    PyYAML composes an alias as a second reference to the anchored node, so the composed graph
+    stays small while anything that walks it as a tree (the constructor's consumers, the line
+    index, pydantic) sees every alias expanded: a few hundred bytes can stand for 10^9 nodes.
+    ``compose_node`` keeps a running count of the nodes the document stands for (an alias
+    adds the expanded size of its anchor), refuses more than :data:`MAX_YAML_NODES`, an alias
+    of a node still being composed (a recursive structure) and nesting deeper than
+    :data:`MAX_YAML_DEPTH`; ``construct_yaml_int`` refuses integers longer than
+    :data:`MAX_INT_DIGITS` digits.
+    """
+
+    def __init__(self, stream: str):
+        super().__init__(stream)
+        self._expanded = 0
+        self._depth = 0
+        self._size: dict[int, int] = {}   # id(anchored node) -> expanded size, once composed
+
+    def _count(self, n: int, mark: yaml.Mark) -> None:
+        self._expanded += n
+        if self._expanded > MAX_YAML_NODES:
+            raise _LimitError(f"more than {MAX_YAML_NODES} YAML nodes once aliases are "
+                              "expanded (an alias bomb?)", mark)
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
+            node = self.anchors.get(event.anchor)
+            # PyYAML registers an anchor before composing its children; its size is known
+            # only once it is complete, so an alias without one is inside its own anchor
+            if node is not None and id(node) not in self._size:
+                raise _LimitError(f"alias *{event.anchor} inside the node it refers to (a "
+                                  "recursive structure)", event.start_mark)
+            node = super().compose_node(parent, index)
+            self._count(self._size[id(node)], event.start_mark)
+            return node
+        self._depth += 1
+        if self._depth > MAX_YAML_DEPTH:
+            raise _LimitError(f"nested deeper than {MAX_YAML_DEPTH} levels", event.start_mark)
+        self._count(1, event.start_mark)
+        before = self._expanded
+        node = super().compose_node(parent, index)
+        self._depth -= 1
+        if getattr(event, "anchor", None) is not None:
+            self._size[id(node)] = self._expanded - before + 1
+        return node
+
+    def construct_yaml_int(self, node: yaml.ScalarNode) -> int:
+        digits = sum(ch.isdigit() for ch in str(node.value))
+        if digits > MAX_INT_DIGITS:
+            raise _LimitError(f"an integer of {digits} digits (at most {MAX_INT_DIGITS})",
+                              node.start_mark)
+        return super().construct_yaml_int(node)
+
+
+_BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct_yaml_int)
+
 
 Path_ = tuple[Any, ...]
 
@@ -176,6 +281,8 @@ def _short(value: Any) -> Any:
         return dict(value) if small else "{…}"
     if isinstance(value, list):
         return "[…]" if len(value) > 4 else value
+    if isinstance(value, str) and len(value) > 80:
+        return f"{value[:60]}…({len(value)} characters)"
     return value
 
 
@@ -231,27 +338,32 @@ def select_panels(mission: Mission, ids: list[str] | tuple[str, ...]) -> Mission
     return replace(mission, panels=[p for p in mission.panels if str(p.id) in want])
 
 
-def load_mission(path: str | Path) -> Mission:
+def load_mission(path: str | Path, *, allow_airframe_path: bool = False) -> Mission:
     """Load and validate a mission file; raise :class:`MissionError` listing every problem."""
     file = str(path)
+    text = read_text_bounded(file, MissionError, MAX_FILE_BYTES)
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionError([FieldProblem(file=file, field="(file)", value=file,
-                                         reason=f"cannot read: {exc}")]) from None
-    try:
-        ldr = yaml.SafeLoader(text)
+        ldr = _BoundedLoader(text)
         try:
             node = ldr.get_single_node()
             data = ldr.construct_document(node) if node is not None else None
         finally:
             ldr.dispose()
+    except _LimitError as exc:
+        mark = exc.problem_mark
+        raise MissionError([FieldProblem(
+            file=file, field="(file)", value=None, reason=f"refused: {exc.problem}",
+            line=mark.line + 1 if mark is not None else None)]) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
         reason = " ".join(str(getattr(exc, "problem", None) or exc).split())
         raise MissionError([FieldProblem(file=file, field="(syntax)", value=None,
                                          reason=f"not valid YAML: {reason}", line=line)]) from None
+    except (ValueError, OverflowError) as exc:
+        # a scalar YAML resolves to a type it then cannot build (2026-13-45 as a date, ...)
+        raise MissionError([FieldProblem(file=file, field="(syntax)", value=None,
+                                         reason=f"a value YAML cannot read: {exc}")]) from None
     lines: dict[Path_, int] = {}
     dups: list[tuple[Path_, int]] = []
     if node is not None:
@@ -260,15 +372,19 @@ def load_mission(path: str | Path) -> Mission:
                         reason="duplicate key (YAML would silently keep the last one)", line=ln)
            for p, ln in dups]
     return mission_from_dict(data, source=file, lines=lines, base_dir=Path(path).parent,
-                             problems=pre)
+                             problems=pre, allow_airframe_path=allow_airframe_path)
 
 
 def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, int] | None = None,
                       base_dir: Path | None = None,
-                      problems: list[FieldProblem] | None = None) -> Mission:
+                      problems: list[FieldProblem] | None = None, *,
+                      allow_airframe_path: bool = False) -> Mission:
     """Validate a mission given as plain data (what the YAML file holds); see :func:`load_mission`.
 
     ``lines`` maps a key path to its 1-based YAML line (``load_mission`` fills it in).
+    ``airframe:`` names a preset or a ``.toml`` file under ``base_dir`` (the mission file's
+    directory; the working directory when None) or the presets' directory; anything else is
+    refused unless ``allow_airframe_path`` (the CLI's ``--allow-airframe-path``).
     """
     lines = lines or {}
     probs: list[FieldProblem] = list(problems or [])
@@ -298,6 +414,11 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
 
     raw_panels = data.get("panels")
     panel_specs: list[tuple[int, PanelSpec]] = []
+    if isinstance(raw_panels, list) and len(raw_panels) > MAX_PANELS:
+        probs.append(FieldProblem(f, "panels", f"[{len(raw_panels)} panels]",
+                                  f"at most {MAX_PANELS} panels in one mission",
+                                  _line_of(lines, ("panels",))))
+        raise MissionError(probs)
     if "panels" in data:
         if not isinstance(raw_panels, list) or not raw_panels:
             probs.append(FieldProblem(f, "panels", _short(raw_panels),
@@ -313,10 +434,10 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
     af: Airframe | None = None
     af_raw = data.get("airframe", "f550")
     if isinstance(af_raw, str):
-        af_name = af_raw
-        if af_name not in PRESETS and base_dir is not None and not Path(af_name).is_absolute():
-            af_name = str(base_dir / af_name)
+        af_name, refused = _airframe_path(af_raw, base_dir, allow_airframe_path)
         try:
+            if refused:
+                raise AirframeError([FieldProblem(f, "(airframe)", af_raw, refused)])
             af = load_airframe(af_name)
         except AirframeError as exc:
             ln = _line_of(lines, ("airframe",))
@@ -335,12 +456,15 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
     brush_w = cleaning.brush_width_m if cleaning else _raw_brush_width(data, af)
     probs.extend(_overlap_check(f, data, cleaning, brush_w, lines))
     probs.extend(_overrun_check(f, data, cleaning, af, lines))
+    probs.extend(_cog_bounds_check(f, head_spec, af, lines))
+    overlap = cleaning.min_overlap_m if cleaning is not None else None
     first_line: dict[str, int] = {}
     if isinstance(raw_panels, list):
         for i, rp in enumerate(raw_panels):
             if not isinstance(rp, dict):
                 continue
             probs.extend(_raw_panel_checks(f, i, rp, origin, brush_w, af, lines))
+            probs.extend(_stroke_count_check(f, i, rp, brush_w, overlap, lines))
             pid = rp.get("id")
             if isinstance(pid, (str, int)) and not isinstance(pid, bool):
                 pid = str(pid)
@@ -373,8 +497,40 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
     return mission
 
 
+def _airframe_path(text: str, base_dir: Path | None, allow_any: bool) -> tuple[str, str]:
+    """(what to load, why it is refused or ""): a preset name, or a .toml file that resolves
+    (symbolic links followed) under the mission's directory or the presets' directory."""
+    if text in PRESETS:
+        return text, ""
+    if "\0" in text:
+        return text, "contains a NUL byte"
+    base = base_dir if base_dir is not None else Path.cwd()
+    p = Path(text)
+    if not p.is_absolute():
+        p = base / p
+    if allow_any:
+        return str(p), ""
+    if p.suffix.lower() != ".toml" and p.exists():
+        return str(p), (f"not a preset name ({', '.join(PRESETS)}) nor a .toml file "
+                        "(--allow-airframe-path to load any file)")
+    real = p.resolve()
+    roots = [base.resolve(), preset_path(PRESETS[0]).parent.resolve()]
+    if not any(real.is_relative_to(r) for r in roots):
+        return str(p), ("outside the mission file's directory and the presets: refused "
+                        "(--allow-airframe-path to load it anyway)")
+    return str(p), ""
+
+
 def _num(v: Any) -> float | None:
-    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+    # raw values before validation: only finite numbers take part in cross-field checks (the
+    # field's own problem is reported by its range); a huge int becomes inf, which is refused
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return None
+    try:
+        x = float(v)
+    except OverflowError:
+        return None
+    return x if math.isfinite(x) else None
 
 
 def _overlap_check(f: str, data: dict, cleaning: Cleaning | None, brush_w: float | None,
@@ -410,6 +566,38 @@ def _overrun_check(f: str, data: dict, cleaning: Cleaning | None, af: Airframe |
                          or _line_of(lines, ("cleaning",)))]
 
 
+def _cog_bounds_check(f: str, spec: MissionSpec | None, af: Airframe | None,
+                      lines: dict[Path_, int]) -> list[FieldProblem]:
+    """cleaning.cog_bounds_mm may narrow the airframe's A3 bound, never widen it: the bound
+    protects the vehicle (its attitude control authority), the mission cannot relax it."""
+    if spec is None or af is None or spec.cleaning.cog_bounds_mm is None:
+        return []
+    lo, hi = spec.cleaning.cog_bounds_mm
+    alo, ahi = af.cog.eps_lower_m * 1000, af.cog.eps_upper_m * 1000
+    if lo >= alo and hi <= ahi:
+        return []
+    return [FieldProblem(f, "cleaning.cog_bounds_mm", [lo, hi],
+                         f"wider than the airframe's own bound [{alo:g}, {ahi:g}] mm "
+                         f"({af.name}): a mission may only narrow it",
+                         _line_of(lines, ("cleaning", "cog_bounds_mm")))]
+
+
+def _stroke_count_check(f: str, i: int, rp: dict, brush_w: float | None,
+                        overlap: float | None, lines: dict[Path_, int]) -> list[FieldProblem]:
+    """The strokes across a panel, W_S / (W_b - o) (mission.panels.stroke_count), size the
+    planner's arrays: at most :data:`MAX_STROKES_PER_PANEL`."""
+    w = _num(rp.get("width_m"))
+    if w is None or w <= 0 or brush_w is None or overlap is None or not overlap < brush_w:
+        return []
+    n = w / (brush_w - overlap)
+    if n <= MAX_STROKES_PER_PANEL:
+        return []
+    return [FieldProblem(f, f"panels[{i}].width_m", w,
+                         f"needs {math.ceil(n)} strokes across with W_b = {brush_w:g} m and "
+                         f"min_overlap_m = {overlap:g} m (at most {MAX_STROKES_PER_PANEL})",
+                         _line_of(lines, ("panels", i, "width_m")))]
+
+
 def _raw_brush_width(data: dict, af: Airframe | None) -> float | None:
     c = data.get("cleaning")
     if isinstance(c, dict) and _num(c.get("brush_width_m")) is not None:
@@ -430,6 +618,17 @@ def _raw_panel_checks(f: str, i: int, rp: dict, origin: Geodetic | None, brush_w
         elif la is not None and lo is not None and origin is not None and abs(la) <= 90:
             ned = geodetic_to_ned(la, lo, origin[2], origin)
             dist = float(np.hypot(ned[0], ned[1]))
+    up = None
+    if isinstance(c, dict):
+        up = _num(c.get("up_m"))
+        alt = _num(c.get("alt_m"))
+        if up is None and alt is not None and origin is not None:
+            up = alt - origin[2]
+    if up is not None and abs(up) > MAX_PANEL_HEIGHT_M:
+        out.append(FieldProblem(
+            f, f"panels[{i}].corner", _short(c),
+            f"{up:.4g} m above the origin (limit ±{MAX_PANEL_HEIGHT_M:g} m): check the "
+            "coordinates", _line_of(lines, ("panels", i, "corner"))))
     if dist is not None and dist > MAX_PANEL_DISTANCE_M:
         out.append(FieldProblem(
             f, f"panels[{i}].corner", _short(c),

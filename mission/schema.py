@@ -28,8 +28,12 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 __all__ = [
+    "MAX_ALT_AMSL_M",
     "MAX_PANEL_DISTANCE_M",
+    "MAX_PANEL_HEIGHT_M",
+    "MAX_PANEL_SIZE_M",
     "MAX_TILT_DEG",
+    "MIN_ALT_AMSL_M",
     "CleaningSpec",
     "CornerSpec",
     "MissionSpec",
@@ -46,7 +50,23 @@ a tangent plane; at 5 km the flat-earth error of a NED offset is below 2 m of he
 loader converts every point through pymap3d anyway, but a panel farther than this is almost
 always a typo in the coordinates (a swapped lat/lon, a missing digit)."""
 
-Pos = Annotated[float, Field(gt=0)]
+MAX_PANEL_HEIGHT_M = 100.0
+"""Highest (and lowest) a panel corner may lie above (below) the origin, m: the transit altitude
+is at most 120 m (the usual legal ceiling above ground) and must clear every panel top."""
+
+MIN_ALT_AMSL_M, MAX_ALT_AMSL_M = -500.0, 9000.0
+"""Altitudes AMSL a mission can name, m: the Dead Sea shore (-430 m) to above Everest."""
+
+MAX_PANEL_SIZE_M = 10.0
+"""Widest and longest panel, m: a table of a few modules; sizes set the planner's array sizes
+(strokes across, segments along, the coverage grid)."""
+
+# Every number of a mission file has a physical range (issue 13); examples/README.md states them.
+AltAmsl = Annotated[float, Field(ge=MIN_ALT_AMSL_M, le=MAX_ALT_AMSL_M)]
+Lat = Annotated[float, Field(ge=-90, le=90)]
+Lon = Annotated[float, Field(ge=-180, le=180)]
+Offset = Annotated[float, Field(ge=-MAX_PANEL_DISTANCE_M, le=MAX_PANEL_DISTANCE_M)]
+Size = Annotated[float, Field(gt=0, le=MAX_PANEL_SIZE_M)]
 
 
 class _Spec(BaseModel):
@@ -57,20 +77,20 @@ class _Spec(BaseModel):
 class OriginSpec(_Spec):
     """The mission origin: defines the mission-local frame (not the autopilot's origin)."""
 
-    lat: Annotated[float, Field(ge=-90, le=90)] = Field(description="latitude, deg")
-    lon: Annotated[float, Field(ge=-180, le=180)] = Field(description="longitude, deg")
-    alt_m: float = Field(description="altitude AMSL, m")
+    lat: Lat = Field(description="latitude, deg")
+    lon: Lon = Field(description="longitude, deg")
+    alt_m: AltAmsl = Field(description="altitude AMSL, m")
 
 
 class CornerSpec(_Spec):
     """A panel's bottom-left corner: geodetic or east/north/up metres from the origin."""
 
-    lat: Annotated[float, Field(ge=-90, le=90)] | None = None
-    lon: Annotated[float, Field(ge=-180, le=180)] | None = None
-    alt_m: float | None = None
-    east_m: float | None = None
-    north_m: float | None = None
-    up_m: float | None = None
+    lat: Lat | None = None
+    lon: Lon | None = None
+    alt_m: AltAmsl | None = None
+    east_m: Offset | None = None
+    north_m: Offset | None = None
+    up_m: Annotated[float, Field(ge=-MAX_PANEL_HEIGHT_M, le=MAX_PANEL_HEIGHT_M)] | None = None
 
     @model_validator(mode="after")
     def _one_form(self) -> CornerSpec:
@@ -93,27 +113,30 @@ class CornerSpec(_Spec):
 class CleaningSpec(_Spec):
     """Cleaning settings shared by all panels of a mission."""
 
-    brush_width_m: Pos | None = Field(
+    brush_width_m: Annotated[float, Field(gt=0, le=0.5)] | None = Field(
         default=None, description="W_b; default the airframe's brush.width_m")
     passes: Annotated[int, Field(ge=1, le=20)] = Field(
         default=1, description="how many times every panel is swept")
-    stroke_speed_m_s: Pos | Literal["max"] = Field(
+    stroke_speed_m_s: Annotated[float, Field(ge=0.005, le=1)] | Literal["max"] = Field(
         default="max", description="brush speed along a stroke, or 'max' = fastest the slider, "
         "servos and CoG bound allow")
-    hover_offset_y_m: float | Literal["auto"] = Field(
+    hover_offset_y_m: Annotated[float, Field(ge=-2, le=2)] | Literal["auto"] = Field(
         default="auto", description="Δp_y of (19) in the panel frame (horizontal, up-slope), "
         "m, for the first segment (later segments shift up the slope with it)")
-    hover_offset_z_m: float | Literal["auto"] = Field(
+    hover_offset_z_m: Annotated[float, Field(ge=-1, le=2)] | Literal["auto"] = Field(
         default="auto", description="Δp_z of (19): hover height above the panel corner, m (first "
         "segment)")
-    transit_alt_m: Pos = Field(default=10.0, description="transit height above the origin, m")
-    cog_bounds_mm: tuple[float, float] | None = Field(
-        default=None, description="(ε_l, ε_u) of A3 in mm; default the airframe's")
+    transit_alt_m: Annotated[float, Field(gt=0, le=120)] = Field(
+        default=10.0, description="transit height above the origin, m")
+    cog_bounds_mm: tuple[Annotated[float, Field(ge=-200, le=200)],
+                         Annotated[float, Field(ge=-200, le=200)]] | None = Field(
+        default=None, description="(ε_l, ε_u) of A3 in mm; default the airframe's; may only "
+        "narrow the airframe's own bound")
     max_brush_tilt_deg: Annotated[float, Field(gt=0, le=45)] = Field(
         default=15.0, description="largest angle between brush and panel slope along a stroke")
     min_margin_mm: Annotated[float, Field(ge=0, le=100)] = Field(
         default=8.0, description="smallest distance every brush point keeps from W_c's boundary")
-    slider_speed_fraction: Annotated[float, Field(gt=0, le=1)] = Field(
+    slider_speed_fraction: Annotated[float, Field(ge=0.05, le=1)] = Field(
         default=0.8, description="share of the slider's no-load top speed a plan may use "
         "(the motor is slower under load, section II-F)")
     slider_lag_s: Annotated[float, Field(ge=0, le=5)] = Field(
@@ -121,7 +144,7 @@ class CleaningSpec(_Spec):
         "CoG shift this lag causes must stay inside the bounds during a stroke")
     rotor_clearance_m: Annotated[float, Field(ge=0, le=2)] = Field(
         default=0.10, description="height the rotor discs keep above the panel plane, m")
-    rotor_radius_m: Pos | None = Field(
+    rotor_radius_m: Annotated[float, Field(gt=0, le=2)] | None = Field(
         default=None, description="radius of the rotor footprint around the hexacopter centre, "
         "m; default the airframe's arm length plus a 10-inch propeller's radius")
     min_overlap_m: Annotated[float, Field(ge=0, le=1)] | Literal["auto"] = Field(
@@ -136,9 +159,10 @@ class CleaningSpec(_Spec):
         "wandering bias, the bristle friction's push); 'auto' = twice the stated along-track "
         "accuracy (mission.loader.ALONG_TRACK_ACCURACY_M, 40 mm); 0 = the paper's ends; less "
         "than d_n/2 (the brush point stays on the panel)")
-    lateral_speed_m_s: Pos = Field(
+    lateral_speed_m_s: Annotated[float, Field(ge=0.01, le=2)] = Field(
         default=0.2, description="drone speed when it steps sideways between strokes")
-    transit_speed_m_s: Pos = Field(default=2.0, description="drone speed between panels")
+    transit_speed_m_s: Annotated[float, Field(ge=0.1, le=15)] = Field(
+        default=2.0, description="drone speed between panels")
 
     @field_validator("cog_bounds_mm")
     @classmethod
@@ -156,8 +180,8 @@ class PanelSpec(_Spec):
     azimuth_deg: Annotated[float, Field(ge=0, lt=360)] = Field(
         description="compass bearing the panel faces (down-slope), deg")
     tilt_deg: Annotated[float, Field(ge=0, le=MAX_TILT_DEG)] = Field(description="α_S, deg")
-    width_m: Pos = Field(description="W_S along X_S, m")
-    length_m: Pos = Field(description="L_S along the slope, m")
+    width_m: Size = Field(description="W_S along X_S, m")
+    length_m: Size = Field(description="L_S along the slope, m")
 
     @field_validator("id", mode="before")
     @classmethod
@@ -169,6 +193,8 @@ class PanelSpec(_Spec):
 class MissionSpec(_Spec):
     """The whole file."""
 
+    # a label only (tables, logs, the journal's content): file names are derived from it safely
+    # (companion.naming), so any text is valid
     name: Annotated[str, Field(min_length=1)]
     origin: OriginSpec
     airframe: str = Field(default="f550", description="preset name or TOML path (relative to "

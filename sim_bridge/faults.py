@@ -19,13 +19,144 @@ from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = [
+    "FAULT_ARGS",
     "FAULT_KINDS",
     "FaultEvent",
     "FaultInjector",
+    "FaultSpec",
+    "parse_fault_spec",
 ]
 
 FAULT_KINDS = ("link_loss", "pilot_mode_change", "low_battery", "gps_glitch", "wind_gust",
                "slider_jam", "encoder_dropout", "limit_switch_stuck", "servo_stall")
+
+
+def _finite(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v):
+        raise ValueError("must be finite")
+    return v
+
+
+def _positive(text: str) -> float:
+    v = _finite(text)
+    if not v > 0:
+        raise ValueError("must be > 0")
+    return v
+
+
+def _fraction(text: str) -> float:
+    v = _finite(text)
+    if not 0.0 <= v <= 1.0:
+        raise ValueError("must be in [0, 1]")
+    return v
+
+
+def _vec3(text: str) -> list[float]:
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise ValueError("must be three numbers N,E,D")
+    return [_finite(p) for p in parts]
+
+
+def _offset(text: str) -> float | list[float]:
+    return _vec3(text) if "," in text else _finite(text)
+
+
+def _flag(text: str) -> bool:
+    low = text.lower()
+    if low in ("1", "true", "yes", "on"):
+        return True
+    if low in ("0", "false", "no", "off"):
+        return False
+    raise ValueError("must be true or false")
+
+
+def _mode(text: str) -> str:
+    if not text or not all(c.isalnum() or c in "._" for c in text):
+        raise ValueError("must be a mode name such as LOITER")
+    return text.upper()
+
+
+def _switch(text: str) -> str:
+    if text not in ("start", "end"):
+        raise ValueError("must be start or end")
+    return text
+
+
+def _joint(text: str) -> int:
+    j = {"1": 1, "2": 2, "q1": 1, "q2": 2}.get(text.lower())
+    if j is None:
+        raise ValueError("must be 1 or 2 (or q1/q2)")
+    return j
+
+
+FAULT_ARGS: dict[str, tuple[tuple[str, Callable[[str], Any], bool], ...]] = {
+    "link_loss": (("duration_s", _positive, True),),
+    "pilot_mode_change": (("mode", _mode, True),),
+    "low_battery": (("remaining", _fraction, False),),
+    "gps_glitch": (("offset_m", _offset, True), ("duration_s", _positive, True)),
+    "wind_gust": (("vel_ned", _vec3, True), ("duration_s", _positive, True)),
+    "slider_jam": (("active", _flag, False),),
+    "encoder_dropout": (("active", _flag, False),),
+    "limit_switch_stuck": (("which", _switch, True), ("pressed", _flag, False),
+                           ("active", _flag, False)),
+    "servo_stall": (("joint", _joint, True), ("active", _flag, False)),
+}
+"""Per fault kind, its :class:`FaultInjector` method's arguments in order: (name, parser of the
+command-line text, required). ``parse_fault_spec`` checks a ``T:KIND[:ARG...]`` against it."""
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """A fault to inject: ``t`` s of simulated time, ``kind`` (FAULT_KINDS), ``args`` already
+    converted and checked; :meth:`inject` calls the injector's method."""
+
+    t: float
+    kind: str
+    args: tuple[Any, ...] = ()
+
+    def inject(self, injector: FaultInjector) -> FaultEvent:
+        """``injector.<kind>(*args)``."""
+        return getattr(injector, self.kind)(*self.args)
+
+
+def parse_fault_spec(spec: str) -> FaultSpec:
+    """``T:KIND[:ARG...]`` (``--fault`` of ``panelsweep fly --sim``) -> :class:`FaultSpec`.
+
+    T: simulated seconds (finite, >= 0). KIND: one of :data:`FAULT_KINDS`. ARGs: as many as the
+    kind takes (:data:`FAULT_ARGS`: required ones first), each converted and range-checked
+    (durations > 0, fractions in [0, 1], vectors ``N,E,D``, flags true/false). Raises
+    ValueError with a message naming the spec, the argument and the reason, so a bad fault is
+    refused before the flight instead of failing in the event loop mid-flight.
+    """
+    parts = spec.split(":")
+    try:
+        t = _finite(parts[0])
+        if t < 0:
+            raise ValueError
+    except ValueError:
+        raise ValueError(f"{spec!r}: T = {parts[0]!r} is not a time >= 0 s (expected "
+                         "T:KIND[:ARG...], e.g. 120:slider_jam)") from None
+    kind = parts[1] if len(parts) > 1 else ""
+    if kind not in FAULT_ARGS:
+        raise ValueError(f"{spec!r}: KIND = {kind!r} is not a simulator fault "
+                         f"({', '.join(FAULT_KINDS)})")
+    want = FAULT_ARGS[kind]
+    given = parts[2:]
+    usage = ":".join([f"T:{kind}"] + [n if req else f"[{n}]" for n, _p, req in want])
+    n_req = sum(req for _n, _p, req in want)
+    if not n_req <= len(given) <= len(want):
+        raise ValueError(f"{spec!r}: {kind} takes {n_req}"
+                         + (f" to {len(want)}" if len(want) != n_req else "")
+                         + f" argument(s), got {len(given)} (usage {usage})")
+    args = []
+    for (name, parse, _req), text in zip(want, given):
+        try:
+            args.append(parse(text))
+        except ValueError as exc:
+            raise ValueError(f"{spec!r}: {name} = {text!r}: {exc} (usage {usage})") from None
+    return FaultSpec(t, kind, tuple(args))
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ import math
 import os
 from collections.abc import Callable
 
-__all__ = ["check_output", "finite", "whole"]
+__all__ = ["add_airframe_path_flag", "check_output", "finite", "whole"]
 
 
 def finite(label: str, positive: bool = False,
@@ -71,3 +71,12 @@ def check_output(option: str, path: str | None, suffix: str | None = None) -> No
     if not os.access(parent, os.W_OK):
         raise PanelsweepError(f"{option} {path!r}: cannot write: directory {parent!r} is "
                               "not writable")
+
+
+def add_airframe_path_flag(p: argparse.ArgumentParser) -> None:
+    """``--allow-airframe-path``: let a mission's ``airframe:`` name a file outside the mission
+    file's directory and the presets (refused by default: a mission file from elsewhere must
+    not make panelsweep read any file of the machine)."""
+    p.add_argument("--allow-airframe-path", action="store_true",
+                   help="let the mission's airframe: name a file outside the mission file's "
+                        "directory and the presets")

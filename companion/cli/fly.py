@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from companion.cli._args import finite, whole
+from companion.cli._args import add_airframe_path_flag, finite, whole
 
-__all__ = ["FlyConfig", "fly_mission", "print_summary", "reboot_autopilot", "register"]
+__all__ = ["FlyConfig", "fly_mission", "parse_faults", "print_summary", "reboot_autopilot",
+           "refuse_nothing_to_clean", "register"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -83,6 +84,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    type=finite("--max-position-error", positive=True), default=0.25, metavar="M",
                    help="supervisor: position error bound near a panel (default 0.25 m)")
     p.add_argument("--quiet", action="store_true", help="no live progress display")
+    add_airframe_path_flag(p)
     p.set_defaults(func=_run)
 
 
@@ -92,9 +94,9 @@ def _run(args: argparse.Namespace) -> int:
 
     cfg = FlyConfig.from_args(args)
     summary = fly_mission(cfg)
-    print_summary(summary)
-    if args.summary:
+    if args.summary:   # first: a summary the terminal cannot show is still written
         Path(args.summary).write_text(json.dumps(summary, indent=1) + "\n")
+    print_summary(summary)
     return 0 if summary.get("completed", True) else 1
 
 
@@ -128,6 +130,7 @@ class FlyConfig:
     max_tilt_deg: float = 15.0
     max_position_error_m: float = 0.25
     panels: tuple[str, ...] = ()
+    allow_airframe_path: bool = False
 
     @classmethod
     def from_args(cls, a: argparse.Namespace) -> FlyConfig:
@@ -139,59 +142,63 @@ class FlyConfig:
                    journal=a.journal, fresh=a.fresh, gps_error_m=a.gps_error_m,
                    faults=list(a.fault), seed=a.seed, quiet=a.quiet, sorties=a.sorties,
                    max_tilt_deg=a.max_tilt_deg, max_position_error_m=a.max_position_error,
-                   panels=tuple(x.strip() for x in a.panels.split(",") if x.strip()))
+                   panels=tuple(x.strip() for x in a.panels.split(",") if x.strip()),
+                   allow_airframe_path=a.allow_airframe_path)
 
 
-def _parse_fault(spec: str) -> tuple[float, str, list[str]]:
+def parse_faults(cfg: FlyConfig) -> list[Any]:
+    """Every ``--fault`` of ``cfg`` as a checked :class:`sim_bridge.faults.FaultSpec`; a bad one
+    (or any without ``--sim``) raises PanelsweepError before anything is planned or flown."""
     from mission.errors import PanelsweepError
+    from sim_bridge.faults import parse_fault_spec
 
-    parts = spec.split(":")
-    try:
-        t = float(parts[0])
-        if len(parts) < 2 or not parts[1]:
-            raise ValueError
-    except ValueError:
-        raise PanelsweepError(f"--fault = {spec!r}: expected T:KIND[:ARG...] with T in "
-                              "simulated seconds, e.g. 120:slider_jam") from None
-    return t, parts[1], parts[2:]
-
-
-def _inject(world: Any, kind: str, args: list[str]) -> None:
-    """Call ``world.faults.<kind>(*args)`` with numbers converted (sim fault injection)."""
-    from mission.errors import PanelsweepError
-
-    fn = getattr(world.faults, kind, None)
-    if fn is None or kind.startswith("_"):
-        raise PanelsweepError(f"--fault kind = {kind!r}: not a simulator fault (link_loss, "
-                              "pilot_mode_change, low_battery, gps_glitch, wind_gust, "
-                              "slider_jam, encoder_dropout, limit_switch_stuck, servo_stall)")
-    conv: list[Any] = []
-    for a in args:
+    if cfg.faults and not cfg.sim:
+        raise PanelsweepError(f"--fault = {cfg.faults[0]!r}: faults are injected into the "
+                              "simulator only (--sim)")
+    out = []
+    for spec in cfg.faults:
         try:
-            conv.append(float(a))
-        except ValueError:
-            conv.append(a)
-    fn(*conv)
+            out.append(parse_fault_spec(spec))
+        except ValueError as exc:
+            raise PanelsweepError(f"--fault {exc}") from None
+    return out
+
+
+def _inject(world: Any, spec: Any) -> None:
+    """Inject ``spec`` (checked beforehand) into the simulated world; should the world still
+    refuse it, one log line says so (never an event-loop traceback mid-flight)."""
+    import logging
+
+    try:
+        spec.inject(world.faults)
+    except (ValueError, RuntimeError, AttributeError) as exc:
+        logging.getLogger(__name__).error("--fault %s at %.1f s not injected: %s", spec.kind,
+                                          spec.t, exc)
 
 
 def _flight_dir(cfg: FlyConfig, mission_name: str) -> Path:
     import time
 
+    from companion.naming import file_stem
+
     if cfg.flight_dir:
         return Path(cfg.flight_dir)
     stamp = time.strftime("%Y%m%d-%H%M%S")  # a name for people, not a clock for the loop
-    return Path("flights") / f"{mission_name}-{stamp}"
+    # the name is a label, never a path (issue 13): '../x', '/etc', NUL, 10^4 characters
+    return Path("flights") / f"{file_stem(mission_name)}-{stamp}"
 
 
 def _journal_path(cfg: FlyConfig, flight_dir: Path, mission_name: str) -> Path:
     import os
+
+    from companion.naming import file_stem
 
     if cfg.journal:
         return Path(cfg.journal)
     if cfg.sim:
         return flight_dir / "journal.json"
     state = Path(os.environ.get("XDG_STATE_HOME", Path.home() / ".local" / "state"))
-    return state / "panelsweep" / f"{mission_name}.journal.json"
+    return state / "panelsweep" / f"{file_stem(mission_name)}.journal.json"
 
 
 def fly_mission(cfg: FlyConfig, *, progress: bool | None = None,
@@ -211,16 +218,34 @@ def fly_mission(cfg: FlyConfig, *, progress: bool | None = None,
         raise PanelsweepError("--physics-for-ardupilot with --sim: the built-in autopilot flies "
                               "its own plant; the JSON physics is for --connect to ArduPilot "
                               "SITL (--model JSON)")
-    mission = select_panels(load_mission(cfg.mission), cfg.panels)
+    faults = parse_faults(cfg)   # refused before anything is planned, connected or written
+    mission = select_panels(load_mission(cfg.mission,
+                                         allow_airframe_path=cfg.allow_airframe_path),
+                            cfg.panels)
     plan = plan_mission(mission)
+    refuse_nothing_to_clean(mission, plan)
     show = (not cfg.quiet) if progress is None else progress
     if cfg.sim:
         from sim_bridge.clock import run_lockstep
 
-        return run_lockstep(_fly_sim(cfg, mission, plan, show, world_hook))
+        return run_lockstep(_fly_sim(cfg, mission, plan, show, world_hook, faults))
     import asyncio
 
     return asyncio.run(_fly_real(cfg, mission, plan, show))
+
+
+def refuse_nothing_to_clean(mission: Any, plan: Any) -> None:
+    """Raise PanelsweepError (exit 2, before anything connects or arms) when the plan cleans
+    no panel: every one is not cleanable (its reason on one line each), so a take-off would
+    fly for nothing."""
+    from mission.errors import PanelsweepError
+
+    if any(p.feasible for p in plan.panels):
+        return
+    lines = [f"{mission.source}: panels[{i}] {p.id!r}: not cleanable: {p.reason}"
+             for i, p in enumerate(plan.panels)]
+    raise PanelsweepError("\n".join([*lines, f"{mission.source}: no panel can be cleaned: "
+                                      "not taking off"]))
 
 
 def _service_config(cfg: FlyConfig, af: Any = None) -> Any:
@@ -253,7 +278,7 @@ async def _connect(url: str, flight_dir: Path, flavor: str | None) -> tuple[Any,
 
 
 async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
-                   world_hook: Any) -> dict[str, Any]:
+                   world_hook: Any, faults: list[Any]) -> dict[str, Any]:
     import asyncio
 
     import numpy as np
@@ -281,9 +306,8 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
     if world_hook is not None:
         world_hook(world)
     loop = asyncio.get_running_loop()
-    for spec in cfg.faults:
-        t, kind, args = _parse_fault(spec)
-        loop.call_at(t, _inject, world, kind, args)
+    for spec in faults:
+        loop.call_at(spec.t, _inject, world, spec)
     async with start_sim(cfg.flavor, endpoints=["udpin:127.0.0.1:0"], world=world) as sim:
         port = sim.endpoints[0].address[1]
         link, ap, ground = await _connect(f"udpout://127.0.0.1:{port}", flight_dir, cfg.flavor)
@@ -541,6 +565,8 @@ def _progress_task(plan: Any) -> Any:
 
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+        from companion.naming import shown
+
         prog = Progress(TextColumn("{task.description}"), BarColumn(),
                         TextColumn("{task.completed}/{task.total}"),
                         TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
@@ -557,7 +583,7 @@ def _progress_task(plan: Any) -> Any:
                 over = sum(1 for v in ex.result.panel_status.values()
                            if v.get("status") != "pending")
                 prog.update(panels, total=max(1, st.panels_total), completed=over,
-                            info=f"panel {st.panel or '-'} ({st.phase})")
+                            info=f"panel {shown(st.panel or '-')} ({st.phase})")
                 prog.update(strokes, total=max(1, st.strokes_total), completed=st.strokes_done,
                             info=f"stroke {st.stroke or '-'}  pitch {pitch:+.2f} deg  slider "
                                  f"{s.d_c * 100:.1f} cm  law {s.law}  t={s.t:.0f}s")
@@ -572,10 +598,14 @@ def print_summary(summary: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from companion.naming import shown
+
     con = Console()
-    # two-line headers and no outer edge: the table fits an 80-column terminal
-    tab = Table(title=f"panelsweep: {summary.get('mission', '')}  "
-                      f"(law {summary.get('law', '?')}, {summary.get('flavor', '')})",
+    # two-line headers and no outer edge: the table fits an 80-column terminal; every text
+    # from a file (mission name, panel ids, reasons) is escaped: it is not markup
+    tab = Table(title=f"panelsweep: {shown(summary.get('mission', ''))}  "
+                      f"(law {shown(summary.get('law', '?'))}, "
+                      f"{shown(summary.get('flavor', ''))})",
                 box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True)
     for col in ("panel", "status", "clean\n%", "stroke", "e_θmax\n°", "e_θrms\n°",
                 "CoGmax\n%Lx*", "CoGavg\n%Lx*", "time\ns", "energy\nkJ"):
@@ -584,8 +614,8 @@ def print_summary(summary: dict[str, Any]) -> None:
     reasons = []
     for p in summary.get("panels", []):
         if p.get("reason"):
-            reasons.append(f"{p['id']}: {p['reason']}")
-        tab.add_row(p["id"], p["status"], f"{p['cleaned_fraction'] * 100:.1f}",
+            reasons.append(f"{shown(p['id'])}: {shown(p['reason'], 400)}")
+        tab.add_row(shown(p["id"]), shown(p["status"]), f"{p['cleaned_fraction'] * 100:.1f}",
                     f"{p.get('strokes_done', 0)}/{p.get('strokes_planned', 0)}",
                     f"{p['max_pitch_err_deg']:.2f}", f"{p['rms_pitch_err_deg']:.2f}",
                     f"{p['max_cog_shift_pct']:.2f}", f"{p['mean_cog_shift_pct']:.2f}",
@@ -596,8 +626,10 @@ def print_summary(summary: dict[str, Any]) -> None:
     faults = summary.get("faults") or {}
     con.print(f"panels cleaned {summary.get('panels_cleaned', 0)}, skipped "
               f"{summary.get('panels_skipped', 0)}"
-              + "".join(f"; {k}: {v}" for k, v in (summary.get("skipped") or {}).items()))
-    con.print("faults: " + (", ".join(f"{k} x{v}" for k, v in faults.items()) or "none"))
+              + "".join(f"; {shown(k)}: {shown(v)}"
+                        for k, v in (summary.get("skipped") or {}).items()))
+    con.print("faults: " + (", ".join(f"{shown(k)} x{shown(v)}" for k, v in faults.items())
+                            or "none"))
     if "flight_time_s" in summary:
         clock = "simulated" if summary.get("sim") else "wall clock"
         con.print(f"flight {summary['flight_time_s']:.0f} s ({clock}), cleaning "
@@ -605,4 +637,4 @@ def print_summary(summary: dict[str, Any]) -> None:
                   f"{summary.get('energy_j', 0) / 1000:.1f} kJ, RMS pitch error "
                   f"{summary.get('rms_pitch_err_deg', 0):.3f} deg")
     if summary.get("flight_dir"):
-        con.print(f"logs and plots: {summary['flight_dir']}")
+        con.print(f"logs and plots: {shown(summary['flight_dir'], 400)}")

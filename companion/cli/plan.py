@@ -21,6 +21,8 @@ __all__ = ["MAX_PANEL_DETAILS", "plan_figure", "plot_plan", "register"]
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``plan`` to the panelsweep parser."""
+    from companion.cli._args import add_airframe_path_flag
+
     p = subparsers.add_parser(
         "plan", help="check a mission file and plan it (hover points, strokes, timing, route)",
         description="Validate MISSION.yaml, plan every panel (paper section IV-A4, eqs 15-19, "
@@ -32,6 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--qgc", metavar="OUT.plan", help="write a QGroundControl .plan of the route")
     p.add_argument("--firmware", choices=("arducopter", "px4"), default="arducopter",
                    help="firmware type written into the QGC file")
+    add_airframe_path_flag(p)
     p.set_defaults(func=_run)
 
 
@@ -42,13 +45,14 @@ def _run(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
     from companion.cli._args import check_output
+    from companion.naming import shown
     from mission.loader import load_mission
     from mission.planner import plan_mission
 
     check_output("--json", args.json)
     check_output("--plot", args.plot, ".png")
     check_output("--qgc", args.qgc, ".plan")
-    mission = load_mission(args.mission)
+    mission = load_mission(args.mission, allow_airframe_path=args.allow_airframe_path)
     to_stdout = args.json == "-"
     out = sys.stderr if to_stdout else sys.stdout
     # a pipe or file gets a wide table rather than rich's 80-column default
@@ -70,41 +74,45 @@ def _run(args: argparse.Namespace) -> int:
         else:
             with open(args.json, "w", encoding="utf-8") as f:
                 f.write(text)
-            console.print(f"wrote {args.json}")
+            console.print(f"wrote {shown(args.json)}")
     if args.qgc:
         from mission.qgc import write_qgc
 
         write_qgc(plan, args.qgc, args.firmware)
-        console.print(f"wrote {args.qgc}")
+        console.print(f"wrote {shown(args.qgc)}")
     if args.plot:
         plot_plan(mission, plan, args.plot)
-        console.print(f"wrote {args.plot}")
+        console.print(f"wrote {shown(args.plot)}")
     return 0
 
 
 def _table(console, mission, plan) -> None:
     from rich.table import Table
 
-    t = Table(title=f"{mission.name}: {len(plan.route)}/{len(plan.panels)} panels planned, "
-                    f"airframe {plan.airframe}, predicted {plan.duration_s / 60:.1f} min")
+    from companion.naming import shown
+
+    # names, ids and reasons come from files: shown() escapes them (a '[/x]' is not markup)
+    t = Table(title=f"{shown(mission.name)}: {len(plan.route)}/{len(plan.panels)} panels "
+                    f"planned, airframe {shown(plan.airframe)}, predicted "
+                    f"{plan.duration_s / 60:.1f} min")
     for col in ("panel", "strokes", "segs", "Δp_y m", "Δp_z m", "margin mm", "tilt err°",
                 "time s", "CoG %L_x*", "note"):
         t.add_column(col, justify="left" if col in ("panel", "note") else "right",
                      no_wrap=col != "note")
-    shown = plan.panels if len(plan.panels) <= 60 else plan.panels[:60]
-    for p in shown:
+    rows = plan.panels if len(plan.panels) <= 60 else plan.panels[:60]
+    for p in rows:
         if p.feasible:
             dy, dz = p.segments[0].hover_offset_m
-            t.add_row(p.id, str(p.n_strokes), str(len(p.segments)), f"{dy:.3f}", f"{dz:.3f}",
+            t.add_row(shown(p.id), str(p.n_strokes), str(len(p.segments)), f"{dy:.3f}", f"{dz:.3f}",
                       f"{p.margin_mm:.0f}", f"{p.max_tilt_error_deg:.1f}", f"{p.duration_s:.0f}",
                       f"{p.max_cog_shift_pct:.2f}", "")
         else:
-            t.add_row(p.id, "-", "-", "-", "-", "-", "-", "-", "-",
-                      f"[red]not cleanable: {p.reason}[/red]")
+            t.add_row(shown(p.id), "-", "-", "-", "-", "-", "-", "-", "-",
+                      f"[red]not cleanable: {shown(p.reason, 400)}[/red]")
     console.print(t)
-    if len(plan.panels) > len(shown):
+    if len(plan.panels) > len(rows):
         bad = sum(not p.feasible for p in plan.panels)
-        console.print(f"... {len(plan.panels) - len(shown)} more panels not shown "
+        console.print(f"... {len(plan.panels) - len(rows)} more panels not shown "
                       f"({bad} not cleanable in all)")
 
 
@@ -157,7 +165,8 @@ def plan_figure(mission: Mission, plan: Plan):  # -> matplotlib Figure (lazy imp
         a.fill(c[:, 1], c[:, 0], color="tab:blue" if ok else "tab:red", alpha=0.35)
         if len(mission.panels) <= 60:
             a.annotate(str(pnl.id), (float(np.mean(c[:4, 1])), float(np.mean(c[:4, 0]))),
-                       ha="center", va="center", fontsize=7)
+                       ha="center", va="center", fontsize=7,
+                       parse_math=False)   # ids are labels, not mathtext ('$' must not crash)
     handles = [Patch(color="tab:blue", alpha=0.35, label="panel (planned)"),
                Patch(color="tab:red", alpha=0.35, label="panel (not cleanable)")]
     if plan.waypoints:
@@ -206,7 +215,7 @@ def plan_figure(mission: Mission, plan: Plan):  # -> matplotlib Figure (lazy imp
     a.set_xlabel("x_M m (forward)")
     a.set_ylabel("z_M m (down)")
     a.set_title(f"W_c of {pp.id} (shade: margin mm), margin {pp.margin_mm:.0f} mm, "
-                f"brush tilt ≤ {pp.max_tilt_error_deg:.0f}°", fontsize=9)
+                f"brush tilt ≤ {pp.max_tilt_error_deg:.0f}°", fontsize=9, parse_math=False)
     a.legend(loc="lower left", fontsize=7)
     # one detail per cleanable panel: strokes in F_S (x along the bottom edge, u up the slope)
     by_id = {str(p.id): p for p in mission.panels}
@@ -230,7 +239,7 @@ def plan_figure(mission: Mission, plan: Plan):  # -> matplotlib Figure (lazy imp
         a.set_aspect("equal")
         a.tick_params(labelsize=7)
         a.set_title(f"{pp.id}: {pp.n_strokes} strokes, {len(pp.segments)} seg, "
-                    f"{pp.duration_s / 60:.1f} min", fontsize=8)
+                    f"{pp.duration_s / 60:.1f} min", fontsize=8, parse_math=False)
         if k % ncol == 0:
             a.set_ylabel("u m (up the slope)", fontsize=8)
         a.set_xlabel("x_S m", fontsize=8)

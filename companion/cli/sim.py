@@ -12,6 +12,8 @@ _DEFAULT_LISTEN = ("udpout:127.0.0.1:14550", "tcpin:127.0.0.1:5760")
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``sim`` to the panelsweep parser."""
+    from companion.cli._args import add_airframe_path_flag
+
     p = subparsers.add_parser(
         "sim", help="run the simulated autopilot and vehicle for MAVLink clients",
         description="Run the simulated hexacopter with an ArduCopter-like (or PX4-like) "
@@ -45,6 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "it with its own EKF and controllers and serves MAVLink itself. The arm "
                         "holds its initial pose: to drive it, let the companion host the physics "
                         "(panelsweep fly --hardware sim --physics-for-ardupilot)")
+    add_airframe_path_flag(p)
     p.set_defaults(func=_run)
 
 
@@ -89,7 +92,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.world is not None:
         from mission.loader import load_mission
 
-        mission = load_mission(args.world)   # MissionError -> one line per problem, exit 2
+        # MissionError -> one line per problem, exit 2
+        mission = load_mission(args.world, allow_airframe_path=args.allow_airframe_path)
 
     from sim_bridge.clock import run_realtime
 
