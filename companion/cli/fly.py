@@ -58,10 +58,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--summary", metavar="OUT.json", default=None,
                    help="also write the summary JSON here")
     p.add_argument("--flight-dir", metavar="DIR", default=None,
-                   help="where the logs go (default flights/<mission>-<time>)")
+                   help="where the logs go (default flights/<mission stem>-<time>; the stem is the "
+                        "name's safe letters and a hash of it)")
     p.add_argument("--journal", metavar="PATH", default=None,
                    help="progress journal (default: in the flight dir with --sim, else "
-                        "~/.local/state/panelsweep/<mission>.journal.json)")
+                        "~/.local/state/panelsweep/<mission stem>.journal.json)")
     p.add_argument("--fresh", action="store_true", help="ignore an existing journal")
     p.add_argument("--gps-error-m", type=finite("--gps-error-m", nonnegative=True),
                    default=0.02, metavar="X",
