@@ -189,7 +189,7 @@ def _run_physics(args: argparse.Namespace) -> int:
     if args.world is not None:
         from mission.loader import load_mission
 
-        mission = load_mission(args.world)
+        mission = load_mission(args.world, allow_airframe_path=args.allow_airframe_path)
     return asyncio.run(_serve_physics(args, host, port, mission))
 
 
