@@ -28,7 +28,7 @@ import numpy as np
 
 from mission.airframe import Airframe
 from mission.errors import KinematicsError
-from mission.kinematics import FK, PAPER_BRANCH, forward_kinematics, servo_to_link
+from mission.kinematics import FK, PAPER_BRANCH, forward_kinematics, joint_xz, servo_to_link
 
 __all__ = [
     "COMPONENTS",
@@ -79,6 +79,11 @@ def component_cogs(af: Airframe, q_a: np.ndarray, d_c: np.ndarray | float,
     names)``. ``q_a`` (..., 2) link angles rad; ``d_c`` (...) counterweight position, m."""
     if np.shape(q_a) == (2,) and np.ndim(d_c) == 0:
         return _component_cogs_point(af, q_a, float(d_c), branch, compensator)
+    if np.ndim(q_a) == 2 and len(q_a) <= 8 and np.ndim(d_c) == 0:
+        # a handful of poses (the dynamic law's finite differences): pose by pose is cheaper
+        rows = [_component_cogs_point(af, q, float(d_c), branch, compensator)
+                for q in np.asarray(q_a, dtype=float)]
+        return rows[0][0], np.stack([r[1] for r in rows]), rows[0][2]
     fk = forward_kinematics(af, q_a, branch)
     q = fk.q
     L = af.link_lengths
@@ -112,7 +117,7 @@ def _component_cogs_point(af: Airframe, q_a: np.ndarray, d_c: float, branch: int
     fk = forward_kinematics(af, q_a, branch)
     q1, q2, q3, q4 = fk.q.tolist()
     a = af.arm
-    (j1x, j1z), (j2x, j2z) = af.joint_positions.tolist()
+    j1x, j1z, j2x, j2z = joint_xz(af)
     (e1x, e1z), (e2x, e2z) = fk.elbows.tolist()
     rail = af.slider.rail_cog_m
     pos = {

@@ -154,6 +154,8 @@ def arm_terms(af: Airframe, q_a: np.ndarray, q_a_dot: np.ndarray | None = None,
     qd = np.zeros_like(q) if q_a_dot is None else np.broadcast_to(q_a_dot, q.shape)
     qdd = np.zeros_like(q) if q_a_ddot is None else np.broadcast_to(q_a_ddot, q.shape)
     path = np.stack([q - qd * h + 0.5 * qdd * h * h, q, q + qd * h + 0.5 * qdd * h * h])
+    if q.shape == (2,):
+        return _arm_terms_point(af, path, pivot, branch, h)
     m, p, names = component_cogs(af, path, 0.0, branch, True)
     keep = np.array([n != "counterweight" for n in names])
     m, p = m[keep], p[..., keep, :] - hexacopter_centre(af) - np.asarray(pivot)
@@ -176,6 +178,42 @@ def arm_terms(af: Airframe, q_a: np.ndarray, q_a_dot: np.ndarray | None = None,
           - np.einsum("k,...k->...", I, ang_dd))
     Q2 = 2.0 * np.einsum("k,...k->...", m, x * v[..., 0] + z * v[..., 1])
     return ArmTerms(Mx=Mx, Mz=Mz, S2=S2, Q1=Q1, Q2=Q2)
+
+
+def _arm_terms_point(af: Airframe, path: np.ndarray, pivot: tuple[float, float], branch: int,
+                     h: float) -> ArmTerms:
+    """:func:`arm_terms` of one pose (the dynamic law asks at every control tick): the same sums
+    over K* with plain floats (tests/test_dynamics.py holds it to the batch path)."""
+    m, p, names = component_cogs(af, path, 0.0, branch, True)   # (3, K, 2), pose by pose
+    if not np.all(np.isfinite(p)):
+        raise KinematicsError("arm_terms: the five-bar does not assemble at these q_a")
+    hc = hexacopter_centre(af)
+    ox, oz = float(hc[0]) + float(pivot[0]), float(hc[1]) + float(pivot[1])
+    pm, p0, pp = p.tolist()
+    Mx = Mz = S2 = Q1 = Q2 = 0.0
+    for k, (mk, n) in enumerate(zip(m.tolist(), names)):
+        if n == "counterweight":
+            continue
+        x, z = p0[k][0] - ox, p0[k][1] - oz
+        xm, zm = pm[k][0] - ox, pm[k][1] - oz
+        xp, zp = pp[k][0] - ox, pp[k][1] - oz
+        vx, vz = (xp - xm) / (2 * h), (zp - zm) / (2 * h)
+        ax, az = (xp - 2 * x + xm) / (h * h), (zp - 2 * z + zm) / (h * h)
+        Mx += mk * x
+        Mz += mk * z
+        S2 += mk * (x * x + z * z)
+        Q1 += mk * (z * ax - x * az)
+        Q2 += mk * (x * vx + z * vz)
+    inertias = rod_inertias(af).tolist()
+    S2 += sum(inertias)
+    qa = forward_kinematics(af, path, branch).q.tolist()
+    for i, Ik in enumerate(inertias):   # link angles q1..q4; the brush turns with q4
+        j = min(i, 3)
+        dm = wrap_angle(qa[1][j] - qa[0][j])
+        dp = wrap_angle(qa[2][j] - qa[1][j])
+        Q1 -= Ik * float(dp - dm) / (h * h)
+    f = np.float64
+    return ArmTerms(Mx=f(Mx), Mz=f(Mz), S2=f(S2), Q1=f(Q1), Q2=f(2.0 * Q2))
 
 
 def accelerations(model: ReducedModel, arm: ArmTerms, theta: np.ndarray, theta_dot: np.ndarray,

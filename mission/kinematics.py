@@ -41,6 +41,7 @@ __all__ = [
     "forward_kinematics",
     "inverse_kinematics",
     "inverse_kinematics_pose",
+    "joint_xz",
     "link_to_servo",
     "passive_angles",
     "servo_to_link",
@@ -172,13 +173,29 @@ def forward_kinematics(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BRANCH
               branch=branch)
 
 
+_JOINTS: dict[int, tuple[Airframe, tuple[float, float, float, float]]] = {}
+
+
+def joint_xz(af: Airframe) -> tuple[float, float, float, float]:
+    """(x1, z1, x2, z2) of ``af.joint_positions`` (m, F_M) as floats, kept per airframe object
+    (airframes are frozen; the property costs more than a single-pose FK)."""
+    hit = _JOINTS.get(id(af))
+    if hit is not None and hit[0] is af:
+        return hit[1]
+    if len(_JOINTS) >= 64:
+        _JOINTS.clear()
+    (a, b), (c, d) = af.joint_positions.tolist()
+    _JOINTS[id(af)] = (af, (a, b, c, d))
+    return a, b, c, d
+
+
 def _fk_point(af: Airframe, q1: float, q2: float, branch: int) -> FK:
     """:func:`forward_kinematics` of one configuration in plain floats: the same equations as
     :func:`_passive` (5-8) without a dozen tiny numpy temporaries (the companion's control loop
     and the simulator ask for single poses at 50 Hz). Agrees with the batch path to rounding
     (tests/test_kinematics.py)."""
     L1, L2, L3, L4 = af.arm.L1_m, af.arm.L2_m, af.arm.L3_m, af.arm.L4_m
-    (j1x, j1z), (j2x, j2z) = af.joint_positions.tolist()
+    j1x, j1z, j2x, j2z = joint_xz(af)
     e1x, e1z = j1x + L1 * math.cos(q1), j1z + L1 * math.sin(q1)
     e2x, e2z = j2x + L2 * math.cos(q2), j2z + L2 * math.sin(q2)
     dx, dz = e2x - e1x, e2z - e1z
@@ -267,7 +284,7 @@ def _ik_point(af: Airframe, px: float, pz: float) -> IK:
     batch path's reason strings where a chain does not reach. Agrees with the batch path to
     rounding (tests/test_kinematics.py)."""
     L1, L2, L3 = af.arm.L1_m, af.arm.L2_m, af.arm.L3_m
-    (j1x, j1z), (j2x, j2z) = af.joint_positions.tolist()
+    j1x, j1z, j2x, j2z = joint_xz(af)
     L_e, delta = brush_effective_link(af)
     d_n, alpha = af.brush.d_n_m, af.alpha_n
     q_out = np.full((4, 4), np.nan)

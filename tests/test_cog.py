@@ -119,8 +119,9 @@ def test_fast_grid_path_matches_component_sum():
 
 
 def test_single_pose_path_is_the_batch_path():
-    """component_cogs of one pose (plain floats, what the supervisor asks every tick) equals the
-    batch path to rounding, with and without the compensator, NaN where the arm cannot close."""
+    """component_cogs of one pose (plain floats, what the supervisor asks every tick) and of a
+    few poses (the dynamic law's) equals the batch path to rounding, with and without the
+    compensator, NaN where the arm cannot close."""
     rng = np.random.default_rng(4)
     q = rng.uniform(-math.pi, math.pi, size=(40, 2))
     d = rng.uniform(0.0, 0.2, size=40)
@@ -128,6 +129,10 @@ def test_single_pose_path_is_the_batch_path():
     for af in (AF, short):
         for comp in (True, False):
             m, batch, names = component_cogs(af, q, d, compensator=comp)
+            _, few, _ = component_cogs(af, q[:5], 0.1, compensator=comp)   # small-batch path
+            _, ref, _ = component_cogs(af, q[:5], np.full(5, 0.1), compensator=comp)
+            assert few.shape == ref.shape
+            assert np.allclose(few, ref, rtol=0, atol=1e-14, equal_nan=True)
             for i in range(len(q)):
                 m1, one, n1 = component_cogs(af, q[i], float(d[i]), compensator=comp)
                 assert n1 == names and np.array_equal(m1, m) and one.shape == batch[i].shape

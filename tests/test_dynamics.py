@@ -227,3 +227,19 @@ def test_equilibrium_pitch_is_the_stable_hanging_angle():
     assert float(D.gravity_torque(model, arm, th + 1e-3, 0.075)) < 0
     # hung at the hexacopter centre with 100 g at 7.5 cm the bench would hang nose down
     assert th < math.radians(-30)
+
+
+def test_arm_terms_of_one_pose_are_the_batch_path():
+    """The single-pose arm terms (plain floats, what the dynamic law asks every tick) equal the
+    batch path to rounding, at rest, moving and accelerating, about any pivot."""
+    rng = np.random.default_rng(5)
+    for af in (FLIGHT, BENCH):
+        for _ in range(20):
+            q = _q(rng.uniform((95, 105), (130, 125)))
+            qd, qdd = rng.normal(0, 0.5, 2), rng.normal(0, 3.0, 2)
+            pivot = tuple(rng.uniform(-0.1, 0.1, 2))
+            one = D.arm_terms(af, q, qd, qdd, pivot=pivot)
+            batch = D.arm_terms(af, q[None], qd[None], qdd[None], pivot=pivot)
+            for name in ("Mx", "Mz", "S2", "Q1", "Q2"):
+                a, b = getattr(one, name), getattr(batch, name)[0]
+                assert np.shape(a) == () and a == pytest.approx(b, rel=1e-9, abs=1e-12), name
