@@ -205,8 +205,7 @@ def panel_metrics(log: Mapping[str, np.ndarray], panel_id: str, lx_star_m: float
                 "mean_cog_shift_pct": 0.0, "duration_s": 0.0, "energy_j": 0.0,
                 "motor_imbalance_rms": 0.0}
     t = log["t"][sel]
-    brushing = sel & (log["phase"] == "clean")
-    use = brushing if np.any(brushing) else sel
+    use = _metric_ticks(log, panel_id)
     e = np.degrees(np.abs(log["pitch_err"][use]))
     c = np.abs(log["cog_x"][use]) / lx_star_m * 100.0
     mi = log["motor_imbalance"][sel]  # the arm is out over the whole panel window
@@ -220,6 +219,15 @@ def panel_metrics(log: Mapping[str, np.ndarray], panel_id: str, lx_star_m: float
         "energy_j": _trapz_nan(power, t),
         "motor_imbalance_rms": _nanrms(mi),
     }
+
+
+def _metric_ticks(log: Mapping[str, np.ndarray], panel_id: str) -> np.ndarray:
+    """The ticks a panel's pitch and CoG metrics are taken over: its brushing ticks, or all its
+    ticks when it was never brushed (approached and refused, say). The overall figures use the
+    union of these, so they agree with the per-panel ones."""
+    sel = log["panel"] == panel_id
+    brushing = sel & (log["phase"] == "clean")
+    return brushing if np.any(brushing) else sel
 
 
 def build_summary(*, mission: str, panels: Sequence[PanelInfo],
@@ -247,7 +255,10 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
                            **{k: round(v, 4) for k, v in m.items()}, **p.extra})
     t = log["t"] if log["t"].size else np.zeros(1)
     clean = log["phase"] == "clean"
-    e_all = np.degrees(np.abs(log["pitch_err"][clean])) if np.any(clean) else np.zeros(1)
+    over = np.zeros(log["t"].shape, dtype=bool)
+    for p in panels:
+        over |= _metric_ticks(log, p.id)
+    e_all = np.degrees(np.abs(log["pitch_err"][over])) if np.any(over) else np.zeros(1)
     at_panel = log["panel"] != ""
     mi_all = log["motor_imbalance"][at_panel] if np.any(at_panel) else np.zeros(1)
     skipped = [p for p in out_panels if p["status"] != "cleaned"]
@@ -264,6 +275,12 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
         "panels": out_panels,
         "panels_cleaned": sum(p["status"] == "cleaned" for p in out_panels),
         "panels_skipped": len(skipped),
+        # the statuses as they are (cleaned / partial / aborted / skipped): what the CLI prints
+        "panels_by_status": {st: sum(p["status"] == st for p in out_panels)
+                             for st in dict.fromkeys(p["status"] for p in out_panels)},
+        # the overall pitch-error figures are over these ticks (the per-panel selections)
+        "pitch_err_over": "brushing" if np.any(over & clean) and not np.any(over & ~clean)
+        else ("panels" if np.any(over) else "none"),
         "skipped": {p["id"]: p["reason"] or p["status"] for p in skipped},
         "faults": dict(faults),
         "reactions": list(reactions),

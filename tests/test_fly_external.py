@@ -84,7 +84,7 @@ def test_fly_against_an_external_simulator_process(tmp_path: Path):
     s_err = sim_err.read_text()
     rx = int(re.search(r"done: (\d+) messages in, (\d+) malformed", s_err).group(1))
     assert rx > 100
-    assert "panels cleaned 1" in f_out
+    assert "panels: 1 cleaned (of 1)" in f_out
 
     # the summary: a real-flight summary, cleaned from the plan's brush path
     s = json.loads(out.read_text())

@@ -332,7 +332,9 @@ def test_fault_option_injects_into_the_simulator(tmp_path: Path):
                str(tmp_path / "f"), "--summary", str(out), "--fault", "60:low_battery:0.1",
                "--sorties", "1"])
     s = json.loads(out.read_text())
-    assert rc == 1 and s["completed"] is False  # exit 1: the mission did not complete
+    # the panel was left partial by the low-battery RTL: nothing cleaned, exit 4
+    assert rc == 4 and s["completed"] is False
+    assert [p["status"] for p in s["panels"]] == ["partial"]
     assert s["faults"]["low_battery"] == 1
     assert main(["fly", "--sim", str(mission), "--fault", "x:nope"]) == 2
 

@@ -258,3 +258,63 @@ def test_brush_paths_show_the_missed_area(tmp_path: Path):
         assert "16.7% missed" in fig.axes[0].get_title()
     finally:
         plt.close(fig)
+
+
+def _row(pid, status, reason="", **kw):
+    return {"id": pid, "status": status, "reason": reason, "cleaned_fraction": 0.0,
+            "strokes_done": 0, "strokes_planned": 10, "max_pitch_err_deg": 20.0,
+            "rms_pitch_err_deg": 13.0, "max_cog_shift_pct": 1.0, "mean_cog_shift_pct": 0.5,
+            "duration_s": 10.0, "energy_j": 1000.0, **kw}
+
+
+def test_exit_codes_follow_the_statuses():
+    from companion.cli.fly import exit_code
+
+    assert exit_code({"panels": [_row("A", "cleaned"), _row("B", "cleaned")]}) == 0
+    assert exit_code({"panels": [_row("A", "cleaned"), _row("B", "aborted", "jam")]}) == 3
+    assert exit_code({"panels": [_row("A", "cleaned"), _row("B", "partial", "low")]}) == 3
+    assert exit_code({"panels": [_row("A", "skipped", "gps"), _row("B", "skipped", "gps")]}) == 4
+    assert exit_code({"panels": []}) == 4
+
+
+def test_summary_prints_statuses_and_each_reason_once(capsys, monkeypatch):
+    """The overall line counts the table's own words (aborted is not 'skipped'); a reason
+    shared by panels is printed once with their ids; the pitch line says what it is over."""
+    from companion.cli.fly import print_summary
+
+    monkeypatch.setenv("COLUMNS", "100")
+    acc = "position accuracy 2.00 m > 0.10 m: refused to clean"
+    print_summary({"mission": "m", "panels": [
+        _row("R1", "aborted", "slider_jam"), _row("R2", "skipped", acc),
+        _row("R3", "skipped", acc), _row("R4", "cleaned", cleaned_fraction=1.0)],
+        "faults": {"slider_jam": 1}, "flight_time_s": 100.0, "sim": True,
+        "rms_pitch_err_deg": 13.2, "max_pitch_err_deg": 36.0, "pitch_err_over": "panels"})
+    out = capsys.readouterr().out
+    assert out.count(acc) == 1 and "R2, R3: " + acc in out
+    assert out.count("slider_jam") == 2      # the reason line and the faults line
+    assert "panels: 1 aborted, 2 skipped, 1 cleaned (of 4)" in out
+    assert "pitch error 13.200 deg RMS, 36.00 max (at the panels)" in out
+
+
+def test_overall_pitch_error_from_the_per_panel_ticks(tmp_path: Path):
+    """A flight that never brushed (refused at every panel) reports the same pitch error overall
+    as per panel, not 0.000 (the overall used only brushing ticks)."""
+    log = ControlLog(tmp_path / "control.csv")
+    for ti in np.arange(0, 10, 0.02):
+        phase = "approach" if 2 <= ti < 8 else "transit"
+        log.write({"t": float(ti), "phase": phase, "panel": "A" if phase == "approach" else "",
+                   "stroke": "", "q1": 1.0, "q2": 1.1, "d_c_sp": 0.1, "d_c": 0.1, "duty": 0.0,
+                   "pitch": 0.0, "roll": 0.0, "pitch_rate": 0.0,
+                   "pitch_err": math.radians(20.0 if phase == "approach" else 2.0),
+                   "cog_x": 0.01, "brush": 0.0, "n": 0.0, "e": 0.0, "d": -2.0, "pos_err": 0.5,
+                   "battery_v": 16.0, "battery_a": 10.0, "motor_imbalance": 0.05,
+                   "law": "static"})
+    log.close()
+    s = build_summary(mission="m", panels=[PanelInfo("A", 0.6, 1.0, 0.1, 6, status="skipped",
+                                                     reason="gps")],
+                      log=read_control_csv(tmp_path / "control.csv"), contact={}, faults={},
+                      lx_star_m=0.58, contact_source="sim")
+    assert s["panels"][0]["rms_pitch_err_deg"] == pytest.approx(20.0)
+    assert s["rms_pitch_err_deg"] == pytest.approx(20.0)
+    assert s["pitch_err_over"] == "panels"
+    assert s["panels_by_status"] == {"skipped": 1}

@@ -14,8 +14,21 @@ from typing import Any
 
 from companion.cli._args import add_airframe_path_flag, finite, whole
 
-__all__ = ["FlyConfig", "fly_mission", "parse_faults", "print_summary", "reboot_autopilot",
-           "refuse_nothing_to_clean", "register"]
+__all__ = [
+    "EXIT_ALL_CLEANED",
+    "EXIT_BAD_INPUT",
+    "EXIT_INTERNAL_ERROR",
+    "EXIT_NONE_CLEANED",
+    "EXIT_SOME_NOT_CLEANED",
+    "FlyConfig",
+    "exit_code",
+    "fly_mission",
+    "parse_faults",
+    "print_summary",
+    "reboot_autopilot",
+    "refuse_nothing_to_clean",
+    "register",
+]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -98,7 +111,25 @@ def _run(args: argparse.Namespace) -> int:
     if args.summary:   # first: a summary the terminal cannot show is still written
         Path(args.summary).write_text(json.dumps(summary, indent=1) + "\n")
     print_summary(summary)
-    return 0 if summary.get("completed", True) else 1
+    return exit_code(summary)
+
+
+#: ``panelsweep fly`` exit codes (README "Exit codes"); 2 is any bad input (mission.errors)
+EXIT_ALL_CLEANED = 0
+EXIT_INTERNAL_ERROR = 1
+EXIT_BAD_INPUT = 2
+EXIT_SOME_NOT_CLEANED = 3
+EXIT_NONE_CLEANED = 4
+
+
+def exit_code(summary: dict[str, Any]) -> int:
+    """0 when every panel the run was asked to clean is cleaned, 4 when none is, 3 otherwise
+    (some skipped, aborted or partial: the summary's statuses say which and why)."""
+    panels = summary.get("panels") or []
+    cleaned = sum(p.get("status") == "cleaned" for p in panels)
+    if panels and cleaned == len(panels):
+        return EXIT_ALL_CLEANED
+    return EXIT_NONE_CLEANED if cleaned == 0 else EXIT_SOME_NOT_CLEANED
 
 
 @dataclass
@@ -612,30 +643,38 @@ def print_summary(summary: dict[str, Any]) -> None:
                 "CoGmax\n%Lx*", "CoGavg\n%Lx*", "time\ns", "energy\nkJ"):
         tab.add_column(col, justify="right" if col not in ("panel", "status") else "left",
                        no_wrap=True)
-    reasons = []
+    reasons: dict[str, list[str]] = {}   # reason -> panel ids: each reason printed once
     for p in summary.get("panels", []):
         if p.get("reason"):
-            reasons.append(f"{shown(p['id'])}: {shown(p['reason'], 400)}")
+            reasons.setdefault(shown(p["reason"], 400), []).append(shown(p["id"]))
         tab.add_row(shown(p["id"]), shown(p["status"]), f"{p['cleaned_fraction'] * 100:.1f}",
                     f"{p.get('strokes_done', 0)}/{p.get('strokes_planned', 0)}",
                     f"{p['max_pitch_err_deg']:.2f}", f"{p['rms_pitch_err_deg']:.2f}",
                     f"{p['max_cog_shift_pct']:.2f}", f"{p['mean_cog_shift_pct']:.2f}",
                     f"{p['duration_s']:.0f}", f"{p['energy_j'] / 1000:.1f}")
     con.print(tab)
-    for line in reasons:
-        con.print(line)
+    for reason, ids in reasons.items():
+        con.print(f"{', '.join(ids)}: {reason}")
     faults = summary.get("faults") or {}
-    con.print(f"panels cleaned {summary.get('panels_cleaned', 0)}, skipped "
-              f"{summary.get('panels_skipped', 0)}"
-              + "".join(f"; {shown(k)}: {shown(v)}"
-                        for k, v in (summary.get("skipped") or {}).items()))
+    panels = summary.get("panels", [])
+    by_status: dict[str, int] = {}
+    for p in panels:   # the words of the table's status column, counted
+        st = shown(p["status"])
+        by_status[st] = by_status.get(st, 0) + 1
+    con.print(f"panels: {', '.join(f'{n} {st}' for st, n in by_status.items()) or 'none'}"
+              f" (of {len(panels)})")
     con.print("faults: " + (", ".join(f"{shown(k)} x{shown(v)}" for k, v in faults.items())
                             or "none"))
     if "flight_time_s" in summary:
         clock = "simulated" if summary.get("sim") else "wall clock"
+        over = summary.get("pitch_err_over", "brushing")
+        pitch = ("no panel reached" if over == "none" else
+                 f"{summary.get('rms_pitch_err_deg', 0):.3f} deg RMS, "
+                 f"{summary.get('max_pitch_err_deg', 0):.2f} max "
+                 f"({'while brushing' if over == 'brushing' else 'at the panels'})")
         con.print(f"flight {summary['flight_time_s']:.0f} s ({clock}), cleaning "
                   f"{summary.get('cleaning_time_s', 0):.0f} s, energy "
-                  f"{summary.get('energy_j', 0) / 1000:.1f} kJ, RMS pitch error "
-                  f"{summary.get('rms_pitch_err_deg', 0):.3f} deg")
+                  f"{summary.get('energy_j', 0) / 1000:.1f} kJ")
+        con.print(f"pitch error {pitch}")
     if summary.get("flight_dir"):
         con.print(f"logs and plots: {shown(summary['flight_dir'], 400)}")
