@@ -37,6 +37,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from companion.gcs import OperatorCommand, Request
 from companion.journal import Journal, StrokeKey, route_panels
 from companion.pose_correction import brush_point_ned, cross_track_error, panel_inward_normal
 from companion.supervisor import Action, Fault, Reaction, Severity
@@ -174,10 +175,11 @@ class PanelAborted(Exception):
 
 
 class _EndMission(Exception):
-    def __init__(self, how: str, reason: str):
+    def __init__(self, how: str, reason: str, retract: bool = False):
         super().__init__(reason)
         self.how = how
         self.reason = reason
+        self.retract = retract   # climb clear of the panel first
 
 
 class MissionExecutor:
@@ -189,7 +191,8 @@ class MissionExecutor:
                  event: Callable[..., Any] | None = None,
                  resume_event: asyncio.Event | None = None,
                  supervisor_active: Callable[[Fault], bool] | None = None,
-                 report: Callable[[Fault, str], Any] | None = None):
+                 report: Callable[[Fault, str], Any] | None = None,
+                 operator: asyncio.Queue[OperatorCommand] | None = None):
         self.plan = plan
         self.v = vehicle
         self.arm = arm
@@ -206,6 +209,10 @@ class MissionExecutor:
         self._low_battery = False
         self._strokes_run: list[StrokeKey] = []
         self._st_target: np.ndarray | None = None
+        # the operator's requests (companion.gcs, the service's signal handler)
+        self.operator: asyncio.Queue[OperatorCommand] = operator or asyncio.Queue()
+        self.operator_paused = False    # a pause only the operator's resume ends
+        self._skip_on_resume = False
 
     # ---- helpers -----------------------------------------------------------------------------
     def _now(self) -> float:
@@ -233,13 +240,22 @@ class MissionExecutor:
         try:
             while True:
                 getter = asyncio.ensure_future(self.reactions.get())
-                done, _ = await asyncio.wait({task, getter},
+                op = asyncio.ensure_future(self.operator.get())
+                done, _ = await asyncio.wait({task, getter, op},
                                              return_when=asyncio.FIRST_COMPLETED)
-                if getter in done:
+                if op in done:
+                    if getter in done:   # both at once: the reaction waits for the next turn
+                        self.reactions.put_nowait(getter.result())
+                    else:
+                        getter.cancel()
+                    self._on_operator(op.result(), task)
+                elif getter in done:
+                    op.cancel()
                     r = getter.result()
                     await self._react(r, task, in_stroke)
                 else:
                     getter.cancel()
+                    op.cancel()
                 if task.done():
                     exc = None if task.cancelled() else task.exception()
                     if exc is not None and type(exc).__name__ == "ArmStopped":
@@ -289,6 +305,33 @@ class MissionExecutor:
                 self.arm.freeze()
                 task.cancel()
                 raise _Interrupted(r)
+
+    def _on_operator(self, cmd: OperatorCommand, task: asyncio.Future[Any]) -> None:
+        """An operator request during a guarded step (companion.gcs documents them)."""
+        self._event(cmd.t, "operator", request=cmd.request.value, sender=list(cmd.sender),
+                    phase=self.status.phase)
+        if cmd.request is Request.PAUSE:
+            self.operator_paused = True
+            self.arm.freeze()
+            task.cancel()
+            raise _Interrupted(Reaction(cmd.t, Fault.OPERATOR, Action.STOW_WAIT,
+                                        Severity.NOTICE, "operator pause"))
+        if cmd.request is Request.SKIP and self.status.panel:
+            self.arm.freeze()
+            task.cancel()
+            raise PanelAborted("operator skip", status="skipped", retry=False)
+        if cmd.request is Request.ABORT:
+            self.arm.freeze()
+            task.cancel()
+            self._abort(cmd)
+        # start / resume while running: nothing to do
+
+    def _abort(self, cmd: OperatorCommand) -> None:
+        """End the mission now: the panel under way is aborted (not journalled: a restart
+        flies it again), the arm retracts and stows, then ``cmd.how``."""
+        if self.status.panel and self.status.panel not in self.result.panel_status:
+            self._set_panel(self.status.panel, "aborted", cmd.reason, persist=False)
+        raise _EndMission(cmd.how, cmd.reason, retract=bool(self.status.panel))
 
     def intended_target(self) -> np.ndarray | None:
         """Where the executor wants the vehicle over a panel (m, local NED), else the
@@ -363,6 +406,8 @@ class MissionExecutor:
             await self._finish(self.cfg.end_action, "mission complete")
             self.result.completed = True
         except _EndMission as e:
+            if e.retract:
+                await self._retract(None)
             # not journalled: a later sortie / restart still flies these panels
             for pp in panels:
                 if str(pp.id) not in self.result.panel_status:
@@ -678,12 +723,35 @@ class MissionExecutor:
         resume). A vehicle the pilot landed ends the mission."""
         landed = getattr(self.v, "landed", None)
         while True:
+            self._operator_while_paused()
             if self.v.link_ok and self.v.in_control:
-                if self.cfg.auto_resume or self.resume_event.is_set():
+                if (self.cfg.auto_resume and not self.operator_paused) \
+                        or self.resume_event.is_set():
+                    self.operator_paused = False
+                    if self._skip_on_resume:
+                        self._skip_on_resume = False
+                        raise PanelAborted("operator skip", status="skipped", retry=False)
                     return
             if self.v.link_ok and landed is not None and landed():
                 raise _EndMission("none", "landed by the pilot")
             await asyncio.sleep(self.cfg.poll_s)
+
+    def _operator_while_paused(self) -> None:
+        """Paused (pilot, link or operator): the operator's resume allows going on, a skip
+        takes effect on the resume, an abort ends the mission now."""
+        while not self.operator.empty():
+            cmd = self.operator.get_nowait()
+            self._event(cmd.t, "operator", request=cmd.request.value, sender=list(cmd.sender),
+                        phase=self.status.phase)
+            if cmd.request in (Request.START, Request.RESUME):
+                self.resume_event.set()
+            elif cmd.request is Request.PAUSE:
+                self.operator_paused = True
+                self.resume_event.clear()
+            elif cmd.request is Request.SKIP:
+                self._skip_on_resume = True
+            elif cmd.request is Request.ABORT:
+                self._abort(cmd)
 
     def _drain(self) -> None:
         """Drop reactions that queued up while paused (they describe the pause itself)."""

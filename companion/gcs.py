@@ -60,6 +60,7 @@ __all__ = [
     "COMMAND_MAP",
     "GroundControl",
     "MissionState",
+    "OperatorChannel",
     "OperatorCommand",
     "Request",
     "decide",
@@ -109,11 +110,32 @@ _OVER = frozenset({"return", "done"})
 
 @dataclass(frozen=True)
 class OperatorCommand:
-    """An accepted operator request: what, when (loop time s) and from whom (sysid, compid)."""
+    """An accepted operator request: what, when (loop time s) and from whom (sysid, compid;
+    (0, 0) for the service's own signal handler). ``how`` (abort only): rtl, land or none (hand
+    the vehicle over as it is); ``reason`` goes into the summary."""
 
     request: Request
     t: float
     sender: tuple[int, int]
+    how: str = "rtl"
+    reason: str = "operator abort"
+
+
+class OperatorChannel:
+    """The typed join between :class:`GroundControl` (or a signal handler) and the mission
+    executor: the queue of accepted :class:`OperatorCommand` s, and the mission's state as the
+    service publishes it (:meth:`attach`); ``state()`` is None until a mission runs."""
+
+    def __init__(self, params: ParamStore | None = None) -> None:
+        self.queue: asyncio.Queue[OperatorCommand] = asyncio.Queue()
+        self.params = params     # the companion's parameters, applied by the service
+        self._state: Callable[[], MissionState] | None = None
+
+    def attach(self, state: Callable[[], MissionState] | None) -> None:
+        self._state = state
+
+    def state(self) -> MissionState | None:
+        return None if self._state is None else self._state()
 
 
 @dataclass(frozen=True)

@@ -94,10 +94,14 @@ class ParamDef:
         return v
 
 
-def default_params(press_m: float = 0.05, press_max_m: float = 0.2) -> list[ParamDef]:
+def default_params(press_m: float = 0.05, press_max_m: float = 0.2, *,
+                   max_tilt_deg: float = 15.0, max_position_error_m: float = 0.25,
+                   auto_resume: bool = False) -> list[ParamDef]:
     """The parameter set; ``press_m`` / ``press_max_m``: the airframe's nominal press and the
-    deepest press its brush holder takes (preload deflection + holder travel), m."""
-    return [
+    deepest press its brush holder takes (preload deflection + holder travel), m. The keyword
+    values are the run's own settings (the command line's), the defaults a stored value
+    overrides."""
+    defs = [
         ParamDef("PS_SLD_KP", 200.0, 0.0, 1e4, "duty/m", "slider position PID proportional gain"),
         ParamDef("PS_SLD_KI", 40.0, 0.0, 1e4, "duty/(m s)", "slider PID integral gain"),
         ParamDef("PS_SLD_KD", 1.0, 0.0, 1e3, "duty/(m/s)", "slider PID derivative gain"),
@@ -112,6 +116,15 @@ def default_params(press_m: float = 0.05, press_max_m: float = 0.2) -> list[Para
         ParamDef("PS_AUTO_RESUME", 0.0, 0.0, 1.0, "", "resume by itself when the pilot hands "
                  "control back (0/1)", type=MAV_PARAM_TYPE_UINT8),
     ]
+    run = {"PS_MAX_TILT_DEG": max_tilt_deg, "PS_MAX_POS_ERR": max_position_error_m,
+           "PS_AUTO_RESUME": 1.0 if auto_resume else 0.0}
+    out = []
+    for d in defs:
+        if d.id in run:
+            d = ParamDef(d.id, d.check(run[d.id], "command line"), d.lo, d.hi, d.unit, d.doc,
+                         d.type, d.lo_open)
+        out.append(d)
+    return out
 
 
 def default_state_dir() -> Path:

@@ -56,7 +56,10 @@ def plot_flight(flight_dir: str | Path) -> list[Path]:
     log = read_control_csv(d / "control.csv")
     summary = json.loads((d / "summary.json").read_text()) if (d / "summary.json").exists() \
         else {}
-    out = [plot_timeseries(log, summary, d / "timeseries.png")]
+    from companion.summary import read_events
+
+    events = read_events(d / "events.jsonl") if (d / "events.jsonl").exists() else []
+    out = [plot_timeseries(log, summary, d / "timeseries.png", events)]
     contact = read_contact_csv(d / "contact.csv")
     if summary.get("panels"):
         out.append(plot_brush_paths(summary["panels"], contact, d / "brush_paths.png"))
@@ -84,9 +87,11 @@ def _pitch_limit_deg(err_deg: np.ndarray, over: np.ndarray) -> float:
     return float(max(1.0, 1.25 * np.percentile(np.abs(err_deg[sel]), 99.9)))
 
 
-def timeseries_figure(log: dict[str, np.ndarray], summary: dict[str, Any]) -> Any:
+def timeseries_figure(log: dict[str, np.ndarray], summary: dict[str, Any],
+                      events: list[dict[str, Any]] | None = None) -> Any:
     """The timeseries figure (4 axes sharing time in s): pitch error (deg), slider d_c (cm),
-    slider duty, CoG shift (% L_x*)."""
+    slider duty, CoG shift (% L_x*). ``events`` (events.jsonl): the take-offs are the executor's
+    phase events (the control log names only the arm's phases)."""
     plt = _plt()
     t = log["t"]
     lx = float(summary.get("lx_star_m", 0.5848))
@@ -104,6 +109,10 @@ def timeseries_figure(log: dict[str, np.ndarray], summary: dict[str, Any]) -> An
             a.axvspan(t[s], t[e], color="0.80", lw=0)
     # sorties: every take-off (the first one included)
     takeoffs = [s for s, _e in _runs(phase == "takeoff")]
+    ev_t = [float(e["t"]) for e in events or ()
+            if e.get("kind") == "phase" and e.get("phase") == "takeoff"]
+    if ev_t and t.size:
+        takeoffs = sorted({int(min(np.searchsorted(t, x), t.size - 1)) for x in ev_t})
     last, prev_end = None, -1
     for s, e, pid in spans:
         # one label per visit, not per segment of the same visit; a take-off starts a new one
@@ -152,9 +161,10 @@ def timeseries_figure(log: dict[str, np.ndarray], summary: dict[str, Any]) -> An
     return fig
 
 
-def plot_timeseries(log: dict[str, np.ndarray], summary: dict[str, Any], path: Path) -> Path:
+def plot_timeseries(log: dict[str, np.ndarray], summary: dict[str, Any], path: Path,
+                    events: list[dict[str, Any]] | None = None) -> Path:
     """Write :func:`timeseries_figure` to ``path``."""
-    fig = timeseries_figure(log, summary)
+    fig = timeseries_figure(log, summary, events)
     fig.savefig(path, dpi=110)
     _plt().close(fig)
     return path

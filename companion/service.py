@@ -32,8 +32,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from companion.executor import ExecutorConfig, MissionExecutor, MissionResult
+from companion.gcs import MissionState, OperatorChannel
 from companion.journal import Journal, iter_plan_strokes, route_panels
 from companion.loops import ArmController
+from companion.params import ParamStore
 from companion.summary import (
     ControlLog,
     EventLog,
@@ -395,7 +397,8 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
                       = None,
                       resume_event: asyncio.Event | None = None,
                       between_sorties: Callable[[], Any] | None = None,
-                      max_sorties: int = 1) -> FlightResult:
+                      max_sorties: int = 1,
+                      operator: OperatorChannel | None = None) -> FlightResult:
     """Fly ``plan`` with the given vehicle and hardware; write logs; return the summary.
 
     ``contact_writer(path)``, when given (the simulator's brush contact record), writes
@@ -405,6 +408,10 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
     ``between_sorties()`` (async, returns bool): when a sortie ends in an RTL with strokes left
     (low battery) and fewer than ``max_sorties`` were flown, it is awaited after the landing
     (the simulator swaps the battery there) and the mission resumes from the journal.
+
+    ``operator``: the channel of the operator's requests (``companion.gcs``: the ground
+    station's commands, the CLI's signal handler); the service publishes the mission's state
+    on it and the executor takes the requests from its queue.
     """
     af = mission.airframe
     flight_dir.mkdir(parents=True, exist_ok=True)
@@ -440,11 +447,17 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
         return MissionExecutor(plan, vehicle, arm, journal, reactions, cfg.executor,
                                notify=lambda text, sev: vehicle.statustext(text, int(sev)),
                                event=events.write, resume_event=resume_event,
-                               supervisor_active=sup.is_active, report=report)
+                               supervisor_active=sup.is_active, report=report,
+                               operator=operator.queue if operator is not None else None)
 
     loop = asyncio.get_running_loop()
 
     cur = [new_executor()]  # the executor of the current sortie (read by the tasks)
+    if operator is not None:
+        operator.attach(lambda: MissionState(str(cur[0].status.phase), vehicle.in_control,
+                                             cur[0].operator_paused))
+        if operator.params is not None:
+            _bind_params(operator.params, cfg, sup, arm)
     events.write(loop.time(), "start", law=cfg.law, journal=str(journal.path),
                  run=journal.runs, remaining=len(journal.remaining(plan)))
     tasks: list[asyncio.Task[Any]] = []
@@ -554,6 +567,38 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
     except Exception as exc:  # plots are a convenience; never lose the summary over them
         summary["plot_error"] = str(exc)
     return FlightResult(summary, result, cur[0])
+
+
+def _bind_params(store: ParamStore, cfg: ServiceConfig, sup: Supervisor,
+                 arm: ArmController) -> None:
+    """Apply the companion's parameters (companion.params) to the running objects now and on
+    every change (the ground station cannot change them while brushing: companion.gcs)."""
+    import dataclasses
+
+    from mission import dynamics
+
+    def apply(pid: str, v: float) -> None:
+        if pid == "PS_SLD_KP":
+            arm.pid.kp = v
+        elif pid == "PS_SLD_KI":
+            arm.pid.ki = v
+        elif pid == "PS_SLD_KD":
+            arm.pid.kd = v
+        elif pid == "PS_DYN_OMEGA":
+            arm.dynamic.omega = v
+            arm.dynamic.k1, arm.dynamic.k2, arm.dynamic.k3 = dynamics.outer_loop_gains(v)
+        elif pid == "PS_PRESS_M":
+            cfg.executor.press_m = {k: v for k in cfg.executor.press_m}
+        elif pid == "PS_MAX_TILT_DEG":
+            sup.limits = dataclasses.replace(sup.limits, max_tilt_rad=math.radians(v))
+        elif pid == "PS_MAX_POS_ERR":
+            sup.limits = dataclasses.replace(sup.limits, max_position_error_m=v)
+        elif pid == "PS_AUTO_RESUME":
+            cfg.executor.auto_resume = bool(v)
+
+    for d in store.defs:
+        apply(d.id, store[d.id])
+    store.on_change(apply)
 
 
 def _cog_column(af: Any, log: dict[str, np.ndarray]) -> np.ndarray:

@@ -71,6 +71,7 @@ class Fault(StrEnum):
     LIMIT_SWITCH = "limit_switch"
     POSITION_ERROR = "position_error"
     GPS_ACCURACY = "gps_accuracy"
+    OPERATOR = "operator"   # not a rule: the operator's pause (companion.gcs), never counted
 
 
 class Action(StrEnum):

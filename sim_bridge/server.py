@@ -13,6 +13,13 @@ Endpoint URLs (pymavlink's grammar; ``://`` after the scheme is accepted too):
 Each client has its own link (parser, sequence numbers, message intervals), so one client asking
 for 50 Hz attitude does not flood another, and two clients never share a port. PORT 0 picks a free
 port; :attr:`Endpoint.address` tells which.
+
+With more than one client the vehicle also routes between them as ArduPilot does (its MAVLink
+routing, ``GCS_MAVLink/MAVLink_routing``): a frame with a target goes to the links where that
+system / component was heard, one without a target (heartbeat, STATUSTEXT) or for target system
+0 to every other link, a frame for the autopilot alone to none; frames are forwarded as
+received (signatures intact). So a ground station on one endpoint commands the companion on
+another (its component 191), as through a real autopilot's serial ports.
 """
 
 from __future__ import annotations
@@ -23,6 +30,8 @@ import logging
 from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as _mavlink
 
 from sim_bridge.autopilot import Channel, LinkStats, SimAutopilot
 
@@ -86,9 +95,65 @@ class Endpoint:
                 c.close()
 
 
-class _Udp(asyncio.DatagramProtocol):
-    def __init__(self, ap: SimAutopilot, url: str, remote: tuple[str, int] | None) -> None:
+class _Router:
+    """ArduPilot-style forwarding between the vehicle's links (module docstring). Parses only
+    while more than one link is open, with a parser per link of its own."""
+
+    def __init__(self, ap: SimAutopilot) -> None:
         self.ap = ap
+        self.routes: dict[tuple[int, int], Channel] = {}
+        self._parsers: dict[int, Any] = {}
+        self.forwarded = 0
+
+    def feed(self, ch: Channel, data: bytes) -> None:
+        if len(self.ap.channels) > 1:
+            try:
+                self._route(ch, data)
+            except Exception:  # routing never takes the vehicle down
+                log.debug("routing on %s failed", ch.name, exc_info=True)
+        self.ap.feed(ch, data)
+
+    def _route(self, ch: Channel, data: bytes) -> None:
+        parser = self._parsers.get(id(ch))
+        if parser is None:
+            parser = _mavlink.MAVLink(None)
+            parser.robust_parsing = True
+            self._parsers[id(ch)] = parser
+        for msg in parser.parse_buffer(data) or []:
+            if msg.get_type() == "BAD_DATA":
+                continue
+            src = (msg.get_srcSystem(), msg.get_srcComponent())
+            if src != (self.ap.sysid, self.ap.compid):
+                self.routes[src] = ch
+            ts = getattr(msg, "target_system", None)
+            tc = getattr(msg, "target_component", None)
+            if ts is None or ts == 0:
+                outs = [c for c in self.ap.channels if c is not ch]
+            elif (ts, tc) == (self.ap.sysid, self.ap.compid):
+                outs = []
+            else:
+                outs = list({id(c): c for (sy, co), c in self.routes.items()
+                             if sy == ts and (not tc or co == tc) and c is not ch}.values())
+            buf = bytes(msg.get_msgbuf())
+            for c in outs:
+                if c in self.ap.channels and not c.closed:
+                    c.write(buf)
+                    self.forwarded += 1
+        if ch.datagram:
+            parser.buf = bytearray()
+            parser.buf_index = 0
+
+    def forget(self, ch: Channel) -> None:
+        self._parsers.pop(id(ch), None)
+        for k in [k for k, c in self.routes.items() if c is ch]:
+            del self.routes[k]
+
+
+class _Udp(asyncio.DatagramProtocol):
+    def __init__(self, ap: SimAutopilot, url: str, remote: tuple[str, int] | None,
+                 router: _Router) -> None:
+        self.ap = ap
+        self.router = router
         self.url = url
         self.remote = remote
         self.transport: asyncio.DatagramTransport | None = None
@@ -119,7 +184,7 @@ class _Udp(asyncio.DatagramProtocol):
             ch = self.ap.add_channel(self._sender(addr), name=f"{self.url}<-{addr[0]}:{addr[1]}",
                                      datagram=True)
             self.peers[key] = ch
-        self.ap.feed(ch, data)
+        self.router.feed(ch, data)
 
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable while the client is not listening yet: harmless, keep sending
@@ -128,19 +193,20 @@ class _Udp(asyncio.DatagramProtocol):
     def connection_lost(self, exc: Exception | None) -> None:
         for ch in self.peers.values():
             self.ap.remove_channel(ch)
+            self.router.forget(ch)
         self.peers.clear()
 
 
-async def _open(ap: SimAutopilot, url: str) -> Endpoint:
+async def _open(ap: SimAutopilot, url: str, router: _Router) -> Endpoint:
     kind, host, port = parse_endpoint(url)
     loop = asyncio.get_running_loop()
     if kind == "udpout":
         transport, _proto = await loop.create_datagram_endpoint(
-            lambda: _Udp(ap, url, (host, port)), remote_addr=(host, port))
+            lambda: _Udp(ap, url, (host, port), router), remote_addr=(host, port))
         return Endpoint(url, kind, (host, port), [transport])
     if kind == "udpin":
         transport, _proto = await loop.create_datagram_endpoint(
-            lambda: _Udp(ap, url, None), local_addr=(host, port))
+            lambda: _Udp(ap, url, None, router), local_addr=(host, port))
         addr = transport.get_extra_info("sockname")
         return Endpoint(url, kind, (addr[0], addr[1]), [transport])
 
@@ -161,11 +227,12 @@ async def _open(ap: SimAutopilot, url: str) -> Endpoint:
                 data = await reader.read(4096)
                 if not data:
                     break
-                ap.feed(ch, data)
+                router.feed(ch, data)
         except (ConnectionError, OSError) as exc:
             log.debug("%s: %s", ch.name, exc)
         finally:
             ap.remove_channel(ch)
+            router.forget(ch)
             with contextlib.suppress(Exception):
                 writer.close()
 
@@ -229,8 +296,9 @@ async def start_sim(flavor: str = "arducopter", endpoints: Sequence[str] = DEFAU
         tasks.append(asyncio.create_task(ap.run(), name="sim-autopilot"))
         if hasattr(world, "run"):
             tasks.append(asyncio.create_task(world.run(), name="sim-world"))
+        router = _Router(ap)
         for url in endpoints:
-            opened.append(await _open(ap, url))
+            opened.append(await _open(ap, url, router))
         await asyncio.sleep(0)
         yield SimHandle(world, ap, opened)
     finally:

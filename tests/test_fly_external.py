@@ -140,3 +140,27 @@ def test_hardware_pi_without_a_pi_is_one_line_naming_what_is_missing(tmp_path: P
     assert "/dev/gpiochip" in lines[0] or "pip install" in lines[0], lines[0]
     assert "--hardware sim" in lines[0]
     assert not (tmp_path / "f").exists() and not (tmp_path / "j.json").exists()
+
+
+def test_no_heartbeat_says_what_it_waits_for_and_leaves_no_flight_dir(tmp_path: Path):
+    """`--connect` to a port where nothing answers: the wait is announced at once with the URL
+    and counted down; the run ends in one error line (exit 2) and leaves no flight directory."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    mission = tmp_path / "m.yaml"
+    mission.write_text(MISSION)
+    fdir = tmp_path / "flight"
+    url = f"udpin://127.0.0.1:{port}"
+    p = _cli("fly", str(mission), "--connect", url, "--hardware", "sim", "--flight-dir",
+             str(fdir), "--journal", str(tmp_path / "j.json"), "--connect-timeout", "12",
+             "--quiet", stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _out, err = p.communicate(timeout=120)
+    lines = err.splitlines()
+    assert p.returncode == 2, err
+    assert lines[0] == f"panelsweep: waiting for the autopilot's heartbeat on {url} (12 s)"
+    assert f"panelsweep: still waiting for {url}: 7 s left" in lines
+    assert "no autopilot HEARTBEAT within 12 s" in lines[-1]
+    assert not fdir.exists()

@@ -318,3 +318,15 @@ def test_overall_pitch_error_from_the_per_panel_ticks(tmp_path: Path):
     assert s["rms_pitch_err_deg"] == pytest.approx(20.0)
     assert s["pitch_err_over"] == "panels"
     assert s["panels_by_status"] == {"skipped": 1}
+
+
+def test_progress_line_labels_its_clocks():
+    from companion.cli.fly import progress_line
+
+    kw = dict(sortie=2, label="panel R2 (clean)", panels_over=1, panels_total=3,
+              strokes_done=21, strokes_total=54, stroke="2/10", t_loop=1234.5, t_wall=40.25,
+              pitch_deg=0.31, slider_cm=18.24)
+    assert progress_line(sim=True, **kw) == (
+        "[sim 1234.5 s, wall 40.2 s] sortie 2: panel R2 (clean); panels 1/3, strokes 21/54 "
+        "(stroke 2/10); pitch +0.31 deg, slider 18.2 cm")
+    assert progress_line(sim=False, **kw).startswith("[flight 1234.5 s] sortie 2")

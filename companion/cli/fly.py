@@ -25,6 +25,7 @@ __all__ = [
     "fly_mission",
     "parse_faults",
     "print_summary",
+    "progress_line",
     "reboot_autopilot",
     "refuse_nothing_to_clean",
     "register",
@@ -99,6 +100,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="supervisor: position error bound near a panel (default 0.25 m)")
     p.add_argument("--quiet", action="store_true", help="no live progress display")
     add_airframe_path_flag(p)
+    p.add_argument("--connect-timeout", type=finite("--connect-timeout", positive=True),
+                   default=30.0, metavar="S",
+                   help="wait this long for the autopilot's heartbeat (default 30 s)")
+    p.add_argument("--gcs-sysid", type=whole("--gcs-sysid"), action="append", default=None,
+                   metavar="N", help="a ground station system id the companion obeys "
+                                     "(repeatable; default 255, QGroundControl's and MAVProxy's)")
+    p.add_argument("--params", metavar="JSON", default=None,
+                   help="the companion's parameters set from the ground station (default: "
+                        "params.json in the flight dir with --sim, else in "
+                        "~/.local/state/panelsweep/)")
     p.set_defaults(func=_run)
 
 
@@ -111,6 +122,10 @@ def _run(args: argparse.Namespace) -> int:
     if args.summary:   # first: a summary the terminal cannot show is still written
         Path(args.summary).write_text(json.dumps(summary, indent=1) + "\n")
     print_summary(summary)
+    if summary.get("stopped_by"):
+        import signal
+
+        return 128 + int(signal.Signals[summary["stopped_by"]])   # 143 SIGTERM, 130 SIGINT
     return exit_code(summary)
 
 
@@ -163,6 +178,10 @@ class FlyConfig:
     max_position_error_m: float = 0.25
     panels: tuple[str, ...] = ()
     allow_airframe_path: bool = False
+    connect_timeout_s: float = 30.0
+    sim_endpoints: list[str] | None = None   # --sim: the simulator's URLs (first: the companion)
+    gcs_sysids: tuple[int, ...] = (255,)
+    params: str | None = None
 
     @classmethod
     def from_args(cls, a: argparse.Namespace) -> FlyConfig:
@@ -175,7 +194,9 @@ class FlyConfig:
                    faults=list(a.fault), seed=a.seed, quiet=a.quiet, sorties=a.sorties,
                    max_tilt_deg=a.max_tilt_deg, max_position_error_m=a.max_position_error,
                    panels=tuple(x.strip() for x in a.panels.split(",") if x.strip()),
-                   allow_airframe_path=a.allow_airframe_path)
+                   allow_airframe_path=a.allow_airframe_path,
+                   gcs_sysids=tuple(a.gcs_sysid or (255,)), params=a.params,
+                   connect_timeout_s=a.connect_timeout)
 
 
 def parse_faults(cfg: FlyConfig) -> list[Any]:
@@ -231,6 +252,104 @@ def _journal_path(cfg: FlyConfig, flight_dir: Path, mission_name: str) -> Path:
         return flight_dir / "journal.json"
     state = Path(os.environ.get("XDG_STATE_HOME", Path.home() / ".local" / "state"))
     return state / "panelsweep" / f"{file_stem(mission_name)}.journal.json"
+
+
+def _operator(cfg: FlyConfig, mission: Any, flight_dir: Path) -> Any:
+    """The operator channel with the companion's parameters (companion.params): defaults from
+    this run's settings, values the ground station set before from ``params.json``."""
+    from companion.gcs import OperatorChannel
+    from companion.params import ParamStore, default_params, default_state_dir
+
+    b = mission.airframe.brush
+    deepest = (b.mount_preload_n / b.contact_stiffness_n_m + b.mount_travel_m if b.compliant
+               else b.contact_force_n / b.contact_stiffness_n_m)
+    path = Path(cfg.params) if cfg.params else (
+        flight_dir / "params.json" if cfg.sim else default_state_dir() / "params.json")
+    store = ParamStore(default_params(b.nominal_press_m, deepest, max_tilt_deg=cfg.max_tilt_deg,
+                                      max_position_error_m=cfg.max_position_error_m,
+                                      auto_resume=cfg.auto_resume), path)
+    return OperatorChannel(store)
+
+
+def _ground_control(cfg: FlyConfig, link: Any, ground: Any, channel: Any) -> Any:
+    """Commands and parameters from the allowed ground stations (companion.gcs), started."""
+    from companion.gcs import GroundControl
+
+    gc = GroundControl(link, channel.state, channel.queue, allowed_systems=cfg.gcs_sysids,
+                       params=channel.params, notify=lambda text, sev: ground.statustext(text, sev))
+    gc.start()
+    return gc
+
+
+class _Stop:
+    """SIGTERM (systemd's stop) and SIGINT (Ctrl-C) end the flight like the operator's abort:
+    brush off, arm stowed, then the ``--end`` action; the summary is written, marked
+    incomplete. A second signal cancels at once (the service still leaves the machine safe)."""
+
+    def __init__(self, channel: Any, how: str):
+        self.channel = channel
+        self.how = how
+        self.signal: int | None = None
+        self._task: Any = None
+
+    def install(self) -> None:
+        import asyncio
+        import signal
+
+        loop = asyncio.get_running_loop()
+        self._task = asyncio.current_task()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            try:
+                loop.add_signal_handler(sig, self._on_signal, sig)
+            except (NotImplementedError, RuntimeError, ValueError):
+                pass
+
+    def remove(self) -> None:
+        import asyncio
+        import signal
+
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            try:
+                loop.remove_signal_handler(sig)
+            except (NotImplementedError, RuntimeError, ValueError):
+                pass
+
+    def _on_signal(self, sig: int) -> None:
+        import asyncio
+        import signal
+        import sys
+
+        from companion.gcs import OperatorCommand, Request
+
+        name = signal.Signals(sig).name
+        if self.signal is not None:
+            sys.stderr.write(f"panelsweep: {name} again: stopping now\n")
+            if self._task is not None:
+                self._task.cancel()
+            return
+        self.signal = sig
+        sys.stderr.write(f"panelsweep: {name}: stowing the arm, then {self.how}; the summary "
+                         "follows (again to stop at once)\n")
+        self.channel.queue.put_nowait(OperatorCommand(
+            Request.ABORT, asyncio.get_running_loop().time(), (0, 0), how=self.how,
+            reason=f"stopped by {name}"))
+
+    def mark(self, summary: dict[str, Any]) -> None:
+        """Mark the summary (and its file) as ended by the signal."""
+        import json
+        import signal
+
+        if self.signal is None:
+            return
+        from companion.journal import atomic_write_text
+
+        summary["completed"] = False
+        summary["incomplete"] = True
+        summary["stopped_by"] = signal.Signals(self.signal).name
+        if summary.get("flight_dir"):
+            atomic_write_text(Path(summary["flight_dir"]) / "summary.json",
+                              json.dumps(summary, indent=1) + "\n")
 
 
 def fly_mission(cfg: FlyConfig, *, progress: bool | None = None,
@@ -296,17 +415,35 @@ def _service_config(cfg: FlyConfig, af: Any = None) -> Any:
         on_device_fault=cfg.on_device_fault))
 
 
-async def _connect(url: str, flight_dir: Path, flavor: str | None) -> tuple[Any, Any, Any]:
+async def _connect(url: str, flight_dir: Path, flavor: str | None,
+                   timeout_s: float = 30.0) -> tuple[Any, Any, Any]:
     from companion.link import MavLink
     from companion.telemetry import GroundStation
     from companion.vehicle import Autopilot
 
-    link = await MavLink.connect(url, tlog=flight_dir / "flight.tlog", wait_heartbeat_s=30.0)
+    link = await MavLink.connect(url, tlog=flight_dir / "flight.tlog",
+                                 wait_heartbeat_s=timeout_s)
     ground = GroundStation(link)
     ground.start()
     ap = Autopilot(link, flavor=flavor, notify=lambda text, sev: ground.statustext(text, sev))
-    await ap.start(timeout=30.0)
+    await ap.start(timeout=timeout_s)
     return link, ap, ground
+
+
+async def _countdown(url: str, total_s: float, every_s: float = 5.0) -> None:
+    """Tell the operator at once what the service waits for, and how long is left."""
+    import asyncio
+    import sys
+
+    sys.stderr.write(f"panelsweep: waiting for the autopilot's heartbeat on {url} "
+                     f"({total_s:.0f} s)\n")
+    sys.stderr.flush()
+    left = total_s
+    while left > every_s:
+        await asyncio.sleep(every_s)
+        left -= every_s
+        sys.stderr.write(f"panelsweep: still waiting for {url}: {left:.0f} s left\n")
+        sys.stderr.flush()
 
 
 async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
@@ -340,9 +477,14 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
     loop = asyncio.get_running_loop()
     for spec in faults:
         loop.call_at(spec.t, _inject, world, spec)
-    async with start_sim(cfg.flavor, endpoints=["udpin:127.0.0.1:0"], world=world) as sim:
+    channel = _operator(cfg, mission, flight_dir)
+    stop = _Stop(channel, cfg.end)
+    async with start_sim(cfg.flavor, endpoints=cfg.sim_endpoints or ["udpin:127.0.0.1:0"],
+                         world=world) as sim:
         port = sim.endpoints[0].address[1]
         link, ap, ground = await _connect(f"udpout://127.0.0.1:{port}", flight_dir, cfg.flavor)
+        gc = _ground_control(cfg, link, ground, channel)
+        stop.install()
         vehicle = AutopilotVehicle(ap, tuple(mission.origin),
                                    rotors=mission.airframe.hexacopter.rotors, ground=ground)
         await vehicle.start()
@@ -368,10 +510,13 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
                 contact_source="sim",
                 meta={"flavor": cfg.flavor, "sim": True, "gps_error_m": cfg.gps_error_m,
                       "seed": cfg.seed, "sim_energy_j": None},
-                progress=_progress_task(plan) if show else None,
+                progress=_progress_task(plan, sim=True) if show else None,
                 between_sorties=swap_battery,
-                max_sorties=cfg.sorties if cfg.sorties is not None else 10**6))
+                max_sorties=cfg.sorties if cfg.sorties is not None else 10**6,
+                operator=channel))
         finally:
+            stop.remove()
+            await gc.close()
             await vehicle.close()
             await ap.close()
             await ground.close()
@@ -379,6 +524,7 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
         s = res.summary
         s["sim_energy_j"] = round(float(world.vehicle.state.energy_j), 1)
         s["sim_time_s"] = round(float(world.t), 2)
+        stop.mark(s)
         return s
 
 
@@ -547,6 +693,7 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
             raise HardwareError(f"--hardware {backend}: {exc} (without the machine: "
                                 "--hardware sim)") from None
     flight_dir = _flight_dir(cfg, mission.name)
+    created = not flight_dir.exists()   # removed again if the autopilot never answers
     flight_dir.mkdir(parents=True, exist_ok=True)
     journal = Journal.open(_journal_path(cfg, flight_dir, mission.name), plan, mission.name,
                            fresh=cfg.fresh)
@@ -556,17 +703,29 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
         loop.add_signal_handler(signal.SIGUSR1, resume.set)  # operator: "resume"
     except (NotImplementedError, RuntimeError):
         pass
+    waiting = asyncio.create_task(_countdown(cfg.connect, cfg.connect_timeout_s))
     try:
         link, ap, ground = await _connect(cfg.connect, flight_dir,
-                                          None if cfg.flavor is None else cfg.flavor)
+                                          None if cfg.flavor is None else cfg.flavor,
+                                          cfg.connect_timeout_s)
     except BaseException:
         hw.close()   # no autopilot, no flight: leave the machine safe (run_service does later)
         if physics is not None:
             physics.close()
+        if created:  # nothing flew: no flight directory left behind
+            import shutil
+
+            shutil.rmtree(flight_dir, ignore_errors=True)
         raise
+    finally:
+        waiting.cancel()
     vehicle = AutopilotVehicle(ap, tuple(mission.origin),
                                rotors=mission.airframe.hexacopter.rotors, ground=ground)
     await vehicle.start()
+    channel = _operator(cfg, mission, flight_dir)
+    gc = _ground_control(cfg, link, ground, channel)
+    stop = _Stop(channel, cfg.end)
+    stop.install()
     try:
         res = await run_service(plan=plan, mission=mission, vehicle=vehicle, hw=hw,
                                 journal=journal, flight_dir=flight_dir,
@@ -577,19 +736,28 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
                                 meta={"flavor": cfg.flavor, "sim": False,
                                       "physics": "ardupilot-json" if physics else None},
                                 progress=_progress_task(plan) if show else None,
-                                resume_event=resume)
+                                resume_event=resume, operator=channel)
     finally:
+        stop.remove()
+        await gc.close()
         await vehicle.close()
         await ap.close()
         await ground.close()
         await link.close()
         if physics is not None:
             physics.close()
+    stop.mark(res.summary)
     return res.summary
 
 
-def _progress_task(plan: Any) -> Any:
-    """A coroutine factory for run_service: a rich live display of the flight."""
+def _progress_task(plan: Any, sim: bool = False) -> Any:
+    """A coroutine factory for run_service: on a terminal a rich live display; through a pipe
+    or into the journal (systemd) one line per phase change and per stroke done
+    (:func:`progress_line`), so the log tells what happened when."""
+    import sys
+
+    if not sys.stdout.isatty():
+        return _progress_lines(sim)
 
     async def run(cur: list[Any], arm: Any) -> None:
         import asyncio
@@ -603,23 +771,105 @@ def _progress_task(plan: Any) -> Any:
                         TextColumn("{task.completed}/{task.total}"),
                         TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
                         refresh_per_second=4)
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
         with prog:
             st = cur[0].status
             panels = prog.add_task("panels", total=max(1, st.panels_total), info="")
             strokes = prog.add_task("strokes", total=max(1, st.strokes_total), info="")
+            sorties = _SortieCounter()
             while True:
                 ex = cur[0]
                 st = ex.status
                 s = arm.snap
                 pitch = math.degrees(s.pitch) if s.pitch is not None else float("nan")
-                over = sum(1 for v in ex.result.panel_status.values()
-                           if v.get("status") != "pending")
-                prog.update(panels, total=max(1, st.panels_total), completed=over,
-                            info=f"panel {shown(st.panel or '-')} ({st.phase})")
+                n = sorties.of(ex)
+                prog.update(panels, total=max(1, st.panels_total), completed=_panels_over(ex),
+                            info=f"sortie {n}: {_phase_label(ex)}")
+                clock = "sim" if sim else "flight"
                 prog.update(strokes, total=max(1, st.strokes_total), completed=st.strokes_done,
                             info=f"stroke {st.stroke or '-'}  pitch {pitch:+.2f} deg  slider "
-                                 f"{s.d_c * 100:.1f} cm  law {s.law}  t={s.t:.0f}s")
+                                 f"{s.d_c * 100:.1f} cm  law {s.law}  "
+                                 f"{clock} t={loop.time() - t0:.0f}s")
                 await asyncio.sleep(0.5)
+
+    return run
+
+
+class _SortieCounter:
+    """Sortie number of an executor (run_service makes one per sortie)."""
+
+    def __init__(self) -> None:
+        self._seen: list[int] = []
+
+    def of(self, ex: Any) -> int:
+        if not self._seen or self._seen[-1] != id(ex):
+            self._seen.append(id(ex))
+        return len(self._seen)
+
+
+def _panels_over(ex: Any) -> int:
+    """Panels finished (any status) in this run: the journal's across sorties and this
+    executor's own (a new sortie's executor starts empty)."""
+    over = set(ex.journal.panels) | {k for k, v in ex.result.panel_status.items()
+                                     if v.get("status") != "pending"}
+    return len(over)
+
+
+def _phase_label(ex: Any) -> str:
+    """'panel R2 (clean)', 'takeoff', or, once a sortie has landed after a low-battery RTL with
+    strokes left, 'landed: battery swap'."""
+    st = ex.status
+    phase = str(st.phase)
+    if phase == "done" and ex.result.ended_by == "rtl" and not ex.result.completed:
+        return "landed: battery swap"
+    if st.panel and phase not in ("wait_vehicle", "takeoff", "return", "done"):
+        from companion.naming import shown   # a panel id from a file: printable, bounded
+
+        return f"panel {shown(st.panel)} ({phase})"
+    return phase
+
+
+def progress_line(*, sortie: int, label: str, panels_over: int, panels_total: int,
+                  strokes_done: int, strokes_total: int, stroke: str, t_loop: float,
+                  t_wall: float, sim: bool, pitch_deg: float, slider_cm: float) -> str:
+    """One non-terminal progress line; simulated and wall time labelled as such."""
+    clock = f"sim {t_loop:.1f} s, wall {t_wall:.1f} s" if sim else f"flight {t_loop:.1f} s"
+    return (f"[{clock}] sortie {sortie}: {label}; panels {panels_over}/{panels_total}, "
+            f"strokes {strokes_done}/{strokes_total}"
+            + (f" (stroke {stroke})" if stroke else "")
+            + f"; pitch {pitch_deg:+.2f} deg, slider {slider_cm:.1f} cm")
+
+
+def _progress_lines(sim: bool) -> Any:
+    async def run(cur: list[Any], arm: Any) -> None:
+        import asyncio
+        import math
+        import sys
+        import time
+
+        loop = asyncio.get_running_loop()
+        t0, w0 = loop.time(), time.monotonic()
+        sorties = _SortieCounter()
+        last: tuple[Any, ...] | None = None
+        while True:
+            ex = cur[0]
+            st = ex.status
+            n = sorties.of(ex)
+            label = _phase_label(ex)
+            key = (n, label, st.strokes_done)
+            if key != last:
+                last = key
+                s = arm.snap
+                sys.stdout.write(progress_line(
+                    sortie=n, label=label, panels_over=_panels_over(ex),
+                    panels_total=st.panels_total, strokes_done=st.strokes_done,
+                    strokes_total=st.strokes_total, stroke=st.stroke,
+                    t_loop=loop.time() - t0, t_wall=time.monotonic() - w0, sim=sim,
+                    pitch_deg=math.degrees(s.pitch) if s.pitch is not None else math.nan,
+                    slider_cm=s.d_c * 100) + "\n")
+                sys.stdout.flush()
+            await asyncio.sleep(0.2)
 
     return run
 
