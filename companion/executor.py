@@ -109,7 +109,9 @@ class ExecutorConfig:
     takeoff_alt_m: float | None = None
     auto_resume: bool = False
     end_action: str = "rtl"               # rtl | land
-    on_device_fault: str = "continue"     # continue | land
+    # after a slider fault aborted a panel and the fault stays: rtl | land; continue = go on
+    # with the next panel whatever (companion.executor.MissionExecutor._device_fault_stays)
+    on_device_fault: str = "rtl"
     approach_clearance_m: float = 0.6     # hover this far above the hover point first
     back_off_m: float = 1.5               # climb this far above the hover point on BACK_OFF
     position_tolerance_m: float = 0.04    # settled within this of the target ...
@@ -483,14 +485,32 @@ class MissionExecutor:
                     continue
                 self._set_panel(pp.id, e.status, e.reason)
                 if e.status == "aborted" and self._device_fault and \
-                        self.cfg.on_device_fault == "land":
-                    raise _EndMission("land", e.reason) from None
+                        self.cfg.on_device_fault != "continue" and \
+                        await self._device_fault_stays():
+                    raise _EndMission(self.cfg.on_device_fault,
+                                      f"{e.reason} persists") from None
                 self._device_fault = False
                 return
 
     _device_fault = False
 
-    async def _retract(self, pp: PanelPlan) -> None:
+    async def _device_fault_stays(self) -> bool:
+        """After a slider fault aborted a panel (the slider re-enabled, its latch cleared, the
+        arm stowed): drive the counterweight to its set-point. The fault stays when the slider
+        latches a fault again, the supervisor sees it again, or it does not get there; a slider
+        already at its set-point proves nothing and counts as recovered."""
+        wait = getattr(self.arm, "wait_slider", None)
+        if wait is None:
+            return False
+        arrived = await wait(self.cfg.settle_timeout_s)
+        await asyncio.sleep(2 * self.cfg.poll_s)   # one supervisor period or two to report
+        snap = getattr(self.arm, "snap", None)
+        latched = snap is not None and getattr(snap, "device_fault", None) is not None
+        seen = any(self._sup_active(f) for f in (Fault.SLIDER_JAM, Fault.ENCODER_DROPOUT,
+                                                 Fault.LIMIT_SWITCH))
+        return latched or seen or not arrived
+
+    async def _retract(self, pp: PanelPlan | None) -> None:
         """Brush off, climb clear of the panel, stow. Never raises (best effort)."""
         self.arm.set_brush(False)
         self._phase(Phase.RETRACT)

@@ -622,7 +622,10 @@ def _rewrite_column(path: Path, name: str, values: np.ndarray) -> None:
 
     with open(path, newline="", encoding="utf-8") as f:
         rows = list(csv.reader(f))
-    k = rows[0].index(name)
+    from companion.summary import CONTROL_COLUMNS, CONTROL_HEADER
+
+    header = CONTROL_HEADER[CONTROL_COLUMNS.index(name)] if name in CONTROL_COLUMNS else name
+    k = rows[0].index(header if header in rows[0] else name)
     body = [r for r in rows[1:] if len(r) == len(rows[0])]
     for r, v in zip(body, values):
         r[k] = "" if not np.isfinite(v) else f"{v:.6g}"

@@ -32,6 +32,8 @@ from mission.coverage import coverage_grid  # the footprint model, one copy (re-
 __all__ = [
     "CONTACT_COLUMNS",
     "CONTROL_COLUMNS",
+    "CONTROL_HEADER",
+    "CONTROL_UNITS",
     "ControlLog",
     "EventLog",
     "PanelInfo",
@@ -56,6 +58,16 @@ CONTROL_COLUMNS = (
     "battery_a", "motor_imbalance", "law", "ctl",
 )
 _TEXT_COLUMNS = {"phase", "panel", "stroke", "law"}
+#: the unit of each numeric column, written into control.csv's header (``pitch_rad``,
+#: ``d_c_m``: the CLI speaks degrees and centimetres, the log SI); "" = no unit
+CONTROL_UNITS = {"t": "s", "q1": "rad", "q2": "rad", "d_c_sp": "m", "d_c": "m", "pitch": "rad",
+                 "roll": "rad", "pitch_rate": "rad_s", "pitch_err": "rad", "cog_x": "m",
+                 "n": "m", "e": "m", "d": "m", "pos_err": "m"}
+#: control.csv's header: the column names with their units (battery_v / battery_a carry
+#: theirs already; duty, brush, motor_imbalance, ctl are ratios or flags)
+CONTROL_HEADER = tuple(f"{c}_{CONTROL_UNITS[c]}" if CONTROL_UNITS.get(c) else c
+                       for c in CONTROL_COLUMNS)
+_FROM_HEADER = {h: c for h, c in zip(CONTROL_HEADER, CONTROL_COLUMNS)}
 CONTACT_COLUMNS = ("t", "panel", "x_s", "u_s", "force")
 
 
@@ -74,7 +86,7 @@ class ControlLog:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f: IO[str] = open(self.path, "w", newline="", encoding="utf-8")
         self._w = csv.writer(self._f)
-        self._w.writerow(CONTROL_COLUMNS)
+        self._w.writerow(CONTROL_HEADER)
         self._buf: list[Sequence[Any]] = []
         self.flush_every = flush_every
         self.rows = 0
@@ -148,6 +160,7 @@ def read_control_csv(path: str | Path) -> dict[str, np.ndarray]:
     cols = list(zip(*body)) if body else [() for _ in head]
     out: dict[str, np.ndarray] = {}
     for name, col in zip(head, cols):
+        name = _FROM_HEADER.get(name, name)   # older logs had bare names: both read the same
         if name in _TEXT_COLUMNS:
             out[name] = np.array(col, dtype=str)
         else:

@@ -8,6 +8,7 @@ import asyncio
 import functools
 import json
 import math
+import os
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
@@ -297,7 +298,10 @@ async def test_parameter_protocol(tmp_path):
         assert (m.param_id, m.param_value) == ("PS_MAX_TILT_DEG", 12.5)
         assert seen == [("PS_MAX_TILT_DEG", 12.5)]
         assert json.loads((tmp_path / "params.json").read_text()) == {"PS_MAX_TILT_DEG": 12.5}
-        assert (tmp_path / "params.json").stat().st_mode & 0o777 == 0o600
+        # the one file policy: the process umask (README "Files"), 0644 under 022
+        mask = os.umask(0o022)
+        os.umask(mask)
+        assert (tmp_path / "params.json").stat().st_mode & 0o777 == 0o666 & ~mask
         # out of range: PARAM_ERROR, unchanged PARAM_VALUE, the rule in a STATUSTEXT
         start = len(ground.received)
         ground.mav.param_set_send(1, 191, b"PS_MAX_TILT_DEG", 60.0, mav.MAV_PARAM_TYPE_REAL32)

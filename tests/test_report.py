@@ -330,3 +330,24 @@ def test_progress_line_labels_its_clocks():
         "[sim 1234.5 s, wall 40.2 s] sortie 2: panel R2 (clean); panels 1/3, strokes 21/54 "
         "(stroke 2/10); pitch +0.31 deg, slider 18.2 cm")
     assert progress_line(sim=False, **kw).startswith("[flight 1234.5 s] sortie 2")
+
+
+def test_control_csv_header_carries_units(tmp_path: Path):
+    """control.csv says its units in its header (the CLI speaks deg and cm, the log SI) and
+    reads back under the bare names; a log written before the units reads the same."""
+    from companion.summary import CONTROL_COLUMNS, CONTROL_HEADER
+
+    _fake_flight(tmp_path)
+    head = (tmp_path / "control.csv").read_text().splitlines()[0].split(",")
+    assert head == list(CONTROL_HEADER)
+    for name in ("t_s", "pitch_rad", "pitch_err_rad", "d_c_m", "d_c_sp_m", "cog_x_m",
+                 "pitch_rate_rad_s", "q1_rad", "battery_v", "battery_a", "duty", "phase"):
+        assert name in head
+    log = read_control_csv(tmp_path / "control.csv")
+    assert set(log) == set(CONTROL_COLUMNS)
+    old = tmp_path / "old.csv"
+    lines = (tmp_path / "control.csv").read_text().splitlines()
+    old.write_text("\n".join([",".join(CONTROL_COLUMNS), *lines[1:]]) + "\n")
+    old_log = read_control_csv(old)
+    assert set(old_log) == set(CONTROL_COLUMNS)
+    assert np.array_equal(old_log["pitch_err"], log["pitch_err"])

@@ -178,12 +178,24 @@ def test_a_jam_that_stays_aborts_each_panel_instead_of_holding_for_ever(tmp_path
     latched fault keeps the counterweight where it stuck, the CoG bound trips as soon as the
     stroke goes on, and after max_holds_per_stroke holds the panel is aborted too (it used to
     cycle hold / resume until the flight's time bound)."""
-    s = fly(tmp_path, panels=2, hook=OnBrush("slider_jam", delay=2.0), max_sim_s=900.0)
+    s = fly(tmp_path, panels=2, hook=OnBrush("slider_jam", delay=2.0), max_sim_s=900.0,
+            on_device_fault="continue")
     assert s["completed"] is True
     p1, p2 = s["panels"]
     assert p1["status"] == "aborted" and p2["status"] == "aborted"
     assert "tripped 4 times" in p2["reason"]
     assert s["faults"].get("cog_bound", 0) >= 4
+
+
+@pytest.mark.slow
+def test_a_jam_that_stays_ends_the_cleaning_with_rtl(tmp_path):
+    """The default: the first panel aborts on the stall, the slider does not recover when
+    driven again, so the cleaning ends (RTL) instead of flying to the next panel jammed."""
+    s = fly(tmp_path, panels=2, hook=OnBrush("slider_jam", delay=2.0), max_sim_s=900.0)
+    p1, p2 = s["panels"]
+    assert p1["status"] == "aborted" and s["ended_by"] == "rtl"
+    assert p2["status"] == "skipped" and p2["reason"].endswith("persists")
+    assert s["faults"].get("cog_bound", 0) == 0   # never brushed jammed again
 
 
 @pytest.mark.slow

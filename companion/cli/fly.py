@@ -65,8 +65,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="resume by itself when the pilot hands control back")
     p.add_argument("--end", choices=("rtl", "land"), default="rtl",
                    help="what to do after the last panel (default rtl)")
-    p.add_argument("--on-device-fault", choices=("continue", "land"), default="continue",
-                   help="after a slider fault aborts a panel: go on with the next or land")
+    p.add_argument("--on-device-fault", choices=("rtl", "land", "continue"), default="rtl",
+                   help="after a slider fault aborted a panel and stays: end the cleaning with "
+                        "RTL (default) or LAND; continue = go on with the next panel anyway")
     p.add_argument("--rate", type=finite("--rate", positive=True), default=50.0, metavar="HZ",
                    help="control loop rate (default 50 Hz)")
     p.add_argument("--summary", metavar="OUT.json", default=None,
@@ -162,7 +163,7 @@ class FlyConfig:
     takeoff_alt: float | None = None
     auto_resume: bool = False
     end: str = "rtl"
-    on_device_fault: str = "continue"
+    on_device_fault: str = "rtl"
     rate: float = 50.0
     flight_dir: str | None = None
     journal: str | None = None
