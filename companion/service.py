@@ -551,6 +551,7 @@ async def run_service(*, plan: Any, mission: Any, vehicle: VehicleView, hw: Any,
               "ended_by": result.ended_by,
               "journal": str(journal.path), "run": journal.runs,
               "strokes_this_run": strokes_run, "sorties": sorties,
+              "plan_duration_s": round(float(plan.duration_s), 1),
               "flight_dir": str(flight_dir)},
         reactions=[{"t": round(r.t, 3), "fault": r.fault.value, "action": r.action.value,
                     "severity": r.severity.name, "message": r.message}

@@ -298,6 +298,10 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
         "faults": dict(faults),
         "reactions": list(reactions),
         "flight_time_s": round(float(t[-1] - t[0]), 3),
+        # where the flown time went (the control loop's phase of each tick), to set against
+        # the plan's estimate: one sortie of strokes, steps and transits, no settling waits,
+        # take-offs, returns or battery swaps
+        "time_by_phase_s": _time_by_phase(log),
         "cleaning_time_s": round(float(np.sum(np.diff(t)[clean[:-1]])) if t.size > 1 else 0.0,
                                  3),
         "energy_j": round(_trapz_nan(log["battery_v"] * log["battery_a"], log["t"]), 1),
@@ -310,6 +314,27 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
         "max_cog_shift_pct": round(max((p["max_cog_shift_pct"] for p in out_panels),
                                        default=0.0), 4),
     }
+
+
+#: control-log phases grouped the way the plan's estimate can be compared with
+TIME_GROUPS = {"clean": "brushing", "settle": "settling at a stroke",
+               "reposition": "settling at a stroke", "hold": "settling at a stroke",
+               "approach": "approach / retract", "retract": "approach / retract",
+               "back_off": "approach / retract", "transit": "transit", "paused": "paused"}
+
+
+def _time_by_phase(log: Mapping[str, np.ndarray]) -> dict[str, float]:
+    """Seconds per :data:`TIME_GROUPS` group (the rest: take-off, return, on the ground
+    between sorties), from the ticks' time steps."""
+    t = log["t"]
+    if t.size < 2:
+        return {}
+    dt = np.diff(t)
+    out: dict[str, float] = {}
+    for ph, d in zip(log["phase"][:-1], dt):
+        g = TIME_GROUPS.get(str(ph), "take-off / return / ground")
+        out[g] = out.get(g, 0.0) + float(d)
+    return {k: round(v, 1) for k, v in out.items()}
 
 
 # ---- pure numpy ------------------------------------------------------------------------------

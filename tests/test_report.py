@@ -351,3 +351,25 @@ def test_control_csv_header_carries_units(tmp_path: Path):
     old_log = read_control_csv(old)
     assert set(old_log) == set(CONTROL_COLUMNS)
     assert np.array_equal(old_log["pitch_err"], log["pitch_err"])
+
+
+def test_time_by_phase_adds_up_to_the_flight(tmp_path: Path, capsys, monkeypatch):
+    """The flown time split the way the plan's estimate compares (brushing, transit ...), and
+    the summary's time line shows planned and flown side by side."""
+    from companion.cli.fly import print_summary
+
+    _fake_flight(tmp_path)
+    s = build_summary(mission="m", panels=[PanelInfo("A", 0.6, 1.0, 0.1, 6, status="cleaned")],
+                      log=read_control_csv(tmp_path / "control.csv"),
+                      contact=read_contact_csv(tmp_path / "contact.csv"), faults={},
+                      lx_star_m=0.58, contact_source="sim",
+                      meta={"plan_duration_s": 12.0, "sorties": 1, "sim": True})
+    by = s["time_by_phase_s"]
+    assert by["brushing"] == pytest.approx(10.0, abs=0.05)
+    assert by["transit"] == pytest.approx(9.98, abs=0.05)
+    assert sum(by.values()) == pytest.approx(s["flight_time_s"], abs=0.1)
+    monkeypatch.setenv("COLUMNS", "200")
+    print_summary(s)
+    out = capsys.readouterr().out
+    assert "time: planned 12 s (one sortie, no waits); flown 20 s in 1 sortie(s) = " in out
+    assert "10 brushing" in out and "10 transit" in out

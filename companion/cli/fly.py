@@ -927,5 +927,14 @@ def print_summary(summary: dict[str, Any]) -> None:
                   f"{summary.get('cleaning_time_s', 0):.0f} s, energy "
                   f"{summary.get('energy_j', 0) / 1000:.1f} kJ")
         con.print(f"pitch error {pitch}")
+        by = summary.get("time_by_phase_s") or {}
+        if "plan_duration_s" in summary and by:
+            # the plan's estimate is one sortie of strokes, steps and transits: say where the
+            # flown time went so the two can be compared
+            parts = " + ".join(f"{v:.0f} {k}" for k, v in
+                               sorted(by.items(), key=lambda kv: -kv[1]))
+            con.print(f"time: planned {summary['plan_duration_s']:.0f} s (one sortie, no "
+                      f"waits); flown {summary['flight_time_s']:.0f} s in "
+                      f"{summary.get('sorties', 1)} sortie(s) = {parts}")
     if summary.get("flight_dir"):
         con.print(f"logs and plots: {shown(summary['flight_dir'], 400)}")
