@@ -766,7 +766,6 @@ def _progress_task(plan: Any, sim: bool = False) -> Any:
 
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-        from companion.naming import shown
 
         prog = Progress(TextColumn("{task.description}"), BarColumn(),
                         TextColumn("{task.completed}/{task.total}"),
@@ -825,7 +824,7 @@ def _phase_label(ex: Any) -> str:
     if phase == "done" and ex.result.ended_by == "rtl" and not ex.result.completed:
         return "landed: battery swap"
     if st.panel and phase not in ("wait_vehicle", "takeoff", "return", "done"):
-        from companion.naming import shown   # a panel id from a file: printable, bounded
+        from companion.naming import shown  # a panel id from a file: printable, bounded
 
         return f"panel {shown(st.panel)} ({phase})"
     return phase
