@@ -1,7 +1,7 @@
 """Rerun the commands behind README.md's numbers and check (or rewrite) them.
 
     python tools/readme_numbers.py            # the short claims (plans, the CLI): seconds
-    python tools/readme_numbers.py --long     # also the flights (minutes each)
+    python tools/readme_numbers.py --long     # also the demo flight (minutes)
     python tools/readme_numbers.py --write    # put the measured values into README.md
 
 Each :class:`Claim` is a pattern over README.md with one group per number (whitespace in the
@@ -106,15 +106,16 @@ def _fly(example: str, panels: tuple[str, ...] = ()) -> tuple[dict, float]:
         return s, time.monotonic() - t0
 
 
+_DEMO: list[str] = []
+
+
 def _demo() -> list[str]:
-    s, wall = _fly("examples/rooftop-3.yaml")
-    return [f"{wall / 60:.1f}", f"{s['sim_time_s'] / 60:.0f}", _WORDS.get(s["sorties"],
-                                                                         str(s["sorties"]))]
-
-
-def _one_module() -> list[str]:
-    _s, wall = _fly("examples/row-12.yaml", ("P01",))
-    return [f"{wall / 60:.0f}"]
+    """Simulated minutes and sorties of the README's demo flight (flown once per run)."""
+    if not _DEMO:
+        s, _wall = _fly("examples/rooftop-3.yaml")
+        _DEMO.extend([f"{s['sim_time_s'] / 60:.0f}",
+                      _WORDS.get(s["sorties"], str(s["sorties"]))])
+    return list(_DEMO)
 
 
 CLAIMS: list[Claim] = [
@@ -126,10 +127,10 @@ CLAIMS: list[Claim] = [
           "panelsweep plan examples/rooftop-3.yaml"),
     Claim("commands with --json", "Commands that take `--json`: {}.", _json_commands,
           "panelsweep COMMAND --help"),
-    Claim("the demo", "(about {} minutes of wall time for ~{} simulated minutes, {} sorties)",
-          _demo, "panelsweep fly --sim examples/rooftop-3.yaml", tol=0.35, long=True),
-    Claim("one row-12 module", "one module of twelve (~{} min)", _one_module,
-          "panelsweep fly --sim examples/row-12.yaml --panels P01", tol=0.35, long=True),
+    Claim("the demo", "in lockstep time (~{} simulated minutes, {} sorties;", _demo,
+          "panelsweep fly --sim examples/rooftop-3.yaml", tol=0.1, long=True),
+    Claim("rooftop-3 flown", "(54 strokes, ~{} simulated minutes, {} sorties)", _demo,
+          "panelsweep fly --sim examples/rooftop-3.yaml", tol=0.1, long=True),
 ]
 
 
