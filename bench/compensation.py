@@ -61,9 +61,9 @@ def run(mission: str, law: str, wind: tuple[float, float, float] | None, seed: i
     with tempfile.TemporaryDirectory() as d:
         cfg = FlyConfig(mission=mission, sim=True, law=law, takeoff_alt=3.0, quiet=True,
                         flight_dir=str(Path(d) / law), seed=seed, wind_ned=wind)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         s = fly_mission(cfg, progress=False, world_hook=rec)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         log = read_control_csv(Path(d) / law / "control.csv")
     m = compensation_metrics(rec.arrays(), rec.rotor_x, rec.arm_m, log["t"], log["panel"],
                              log["phase"])
@@ -81,6 +81,7 @@ def run(mission: str, law: str, wind: tuple[float, float, float] | None, seed: i
         "mean_cleaned_pct": 100 * sum(p["cleaned_fraction"] for p in panels) / max(1, len(panels)),
         "panels_cleaned": s["panels_cleaned"],
         "wall_s": wall,
+        "cpu_s": cpu,
         "sim_time_s": s.get("sim_time_s"),
     }
 
@@ -119,8 +120,8 @@ def main(argv: list[str] | None = None) -> int:
             for law in LAWS:
                 res[law] = r = futs[law].result()
                 print(f"  flew law={law:8s} {r['sim_time_s']:.0f} s simulated in "
-                      f"{r['wall_s']:.1f} s wall, {r['panels_cleaned']} panels cleaned",
-                      flush=True)
+                      f"{r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, "
+                      f"{r['panels_cleaned']} panels cleaned", flush=True)
     name = Path(a.mission).name if a.mission else ("one-panel test mission, two strokes"
                                                    if a.quick else "one-panel test mission")
     print(f"\ncompensation benchmark: {name}, seed {a.seed}, wind {wind or 'calm'}; "
