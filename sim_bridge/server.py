@@ -149,6 +149,16 @@ class _Router:
             del self.routes[k]
 
 
+UDP_IDLE_S = 10.0
+"""A listening endpoint forgets a sender it has not heard for this long (s): its channel, its
+streams and its parser go (issue 13: 3,000 one-datagram senders left 3,000 channels streaming
+heartbeats forever). Every MAVLink client sends its HEARTBEAT at 1 Hz, so a live one stays."""
+
+MAX_UDP_PEERS = 64
+"""Most senders a listening endpoint keeps at once; a new one beyond it evicts the one heard
+least recently."""
+
+
 class _Udp(asyncio.DatagramProtocol):
     def __init__(self, ap: SimAutopilot, url: str, remote: tuple[str, int] | None,
                  router: _Router) -> None:
@@ -158,6 +168,9 @@ class _Udp(asyncio.DatagramProtocol):
         self.remote = remote
         self.transport: asyncio.DatagramTransport | None = None
         self.peers: dict[Any, Channel] = {}
+        self.heard: dict[Any, float] = {}     # sender -> loop time of its last datagram
+        self.expired = 0
+        self._sweeper: asyncio.TimerHandle | None = None
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
@@ -165,6 +178,24 @@ class _Udp(asyncio.DatagramProtocol):
             # udpout: one link to the client, created at once so heartbeats start flowing
             self.peers[None] = self.ap.add_channel(self._sender(None), name=self.url,
                                                    datagram=True)
+        else:
+            self._sweeper = asyncio.get_running_loop().call_later(UDP_IDLE_S / 2, self._sweep)
+
+    def _forget(self, key: Any) -> None:
+        ch = self.peers.pop(key, None)
+        self.heard.pop(key, None)
+        if ch is not None:
+            self.ap.remove_channel(ch)
+            self.router.forget(ch)
+            self.expired += 1
+
+    def _sweep(self) -> None:
+        loop = asyncio.get_running_loop()
+        now = loop.time()
+        for key in [k for k, t in self.heard.items() if now - t > UDP_IDLE_S]:
+            self._forget(key)
+        if self.transport is not None and not self.transport.is_closing():
+            self._sweeper = loop.call_later(UDP_IDLE_S / 2, self._sweep)
 
     def _sender(self, addr: Any) -> Any:
         def send(data: bytes) -> None:
@@ -181,9 +212,13 @@ class _Udp(asyncio.DatagramProtocol):
         key = None if self.remote is not None else addr
         ch = self.peers.get(key)
         if ch is None:
+            if key is not None and len(self.peers) >= MAX_UDP_PEERS:
+                self._forget(min(self.heard, key=self.heard.__getitem__))
             ch = self.ap.add_channel(self._sender(addr), name=f"{self.url}<-{addr[0]}:{addr[1]}",
                                      datagram=True)
             self.peers[key] = ch
+        if key is not None:
+            self.heard[key] = asyncio.get_running_loop().time()
         self.router.feed(ch, data)
 
     def error_received(self, exc: Exception) -> None:
@@ -191,10 +226,13 @@ class _Udp(asyncio.DatagramProtocol):
         log.debug("%s: %s", self.url, exc)
 
     def connection_lost(self, exc: Exception | None) -> None:
+        if self._sweeper is not None:
+            self._sweeper.cancel()
         for ch in self.peers.values():
             self.ap.remove_channel(ch)
             self.router.forget(ch)
         self.peers.clear()
+        self.heard.clear()
 
 
 async def _open(ap: SimAutopilot, url: str, router: _Router) -> Endpoint:
@@ -276,6 +314,7 @@ def _make_world(airframe: Any, mission: Any, world_kwargs: dict[str, Any]) -> An
 async def start_sim(flavor: str = "arducopter", endpoints: Sequence[str] = DEFAULT_ENDPOINTS,
                     *, world: Any = None, airframe: Any = None, mission: Any = None,
                     params: dict[str, float] | None = None, sysid: int = 1,
+                    signing_key: bytes | None = None,
                     **world_kwargs: Any) -> AsyncIterator[SimHandle]:
     """Run a simulated vehicle on the current loop while the ``async with`` body runs.
 
@@ -288,7 +327,7 @@ async def start_sim(flavor: str = "arducopter", endpoints: Sequence[str] = DEFAU
     """
     if world is None:
         world = _make_world(airframe, mission, world_kwargs)
-    ap = SimAutopilot(world, flavor, sysid=sysid, params=params)
+    ap = SimAutopilot(world, flavor, sysid=sysid, params=params, signing_key=signing_key)
     opened: list[Endpoint] = []
     tasks: list[asyncio.Task[Any]] = []
     try:

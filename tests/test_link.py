@@ -182,8 +182,8 @@ def lockstep(coro_fn):
     ("serial:///dev/ttyACM0", "serial", "/dev/ttyACM0", 57600),
     ("/dev/ttyAMA0,115200", "serial", "/dev/ttyAMA0", 115200),
     ("udpin://0.0.0.0:14550", "udpin", "0.0.0.0", 14550),
-    ("udpin://:14540", "udpin", "0.0.0.0", 14540),
-    ("udp://:14540", "udpin", "0.0.0.0", 14540),
+    ("udpin://:14540", "udpin", "127.0.0.1", 14540),
+    ("udp://:14540", "udpin", "127.0.0.1", 14540),
     ("udpin:127.0.0.1:14550", "udpin", "127.0.0.1", 14550),
     ("udpout://192.168.1.10:14550", "udpout", "192.168.1.10", 14550),
     ("UDPOUT://localhost:14551/", "udpout", "localhost", 14551),
@@ -652,7 +652,7 @@ async def test_signing_refuses_unsigned_commands_and_accepts_signed(tmp_path_fac
 
     # an unsigned peer (e.g. a GCS without the key): refused, counted, never answered
     unsigned = Peer(f"udpout:127.0.0.1:{port}", system=255, component=190)
-    rejected0 = link.stats.rejected_unsigned
+    rejected0 = link.stats.rejected_unsigned + link.stats.foreign_datagrams
     unsigned.mav.command_long_send(1, 191, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, 0, 0, 0, 0, 0, 0,
                                    0)
     unsigned.mav.command_long_send(1, 191, mavlink2.MAV_CMD_DO_SET_SERVO, 0, 1, 1, 0, 0, 0, 0, 0)
@@ -661,8 +661,9 @@ async def test_signing_refuses_unsigned_commands_and_accepts_signed(tmp_path_fac
     wrong.mav.command_long_send(1, 191, mavlink2.MAV_CMD_DO_SET_SERVO, 0, 1, 1, 0, 0, 0, 0, 0)
     await asyncio.sleep(1.0)
     assert unsigned.of_type("COMMAND_ACK") == [] and wrong.of_type("COMMAND_ACK") == []
-    assert link.stats.rejected_unsigned - rejected0 == 3
-    assert link.stats.bad_signature >= 1
+    # the link locked onto the signed peer's autopilot heartbeat: the others' datagrams come
+    # from other addresses and are dropped before parsing (issue 13), so they are counted there
+    assert link.stats.rejected_unsigned + link.stats.foreign_datagrams - rejected0 == 3
     # and the unsigned sender did not steal the reply address
     n = len(signed.received)
     await signed.wait("HEARTBEAT", 1.5, start=n)

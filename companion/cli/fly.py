@@ -111,6 +111,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="the companion's parameters set from the ground station (default: "
                         "params.json in the flight dir with --sim, else in "
                         "~/.local/state/panelsweep/)")
+    p.add_argument("--signing-key", metavar="FILE", default=None,
+                   help="MAVLink 2 signing with this 32-byte key file (raw or 64 hex digits, "
+                        "mode 0600): every frame out signed, unsigned or wrongly signed frames "
+                        "in dropped and counted (--sim: the simulated autopilot enforces it too)")
+    p.add_argument("--autopilot-sysid", type=whole("--autopilot-sysid"), default=None,
+                   metavar="N", help="the autopilot's MAVLink system id (default: the first "
+                   "heartbeat with an autopilot type locks the link onto its sender)")
     p.set_defaults(func=_run)
 
 
@@ -183,6 +190,8 @@ class FlyConfig:
     sim_endpoints: list[str] | None = None   # --sim: the simulator's URLs (first: the companion)
     gcs_sysids: tuple[int, ...] = (255,)
     params: str | None = None
+    signing_key: str | None = None        # key file; the bytes are read once, never logged
+    autopilot_sysid: int | None = None
 
     @classmethod
     def from_args(cls, a: argparse.Namespace) -> FlyConfig:
@@ -197,7 +206,8 @@ class FlyConfig:
                    panels=tuple(x.strip() for x in a.panels.split(",") if x.strip()),
                    allow_airframe_path=a.allow_airframe_path,
                    gcs_sysids=tuple(a.gcs_sysid or (255,)), params=a.params,
-                   connect_timeout_s=a.connect_timeout)
+                   connect_timeout_s=a.connect_timeout, signing_key=a.signing_key,
+                   autopilot_sysid=a.autopilot_sysid)
 
 
 def parse_faults(cfg: FlyConfig) -> list[Any]:
@@ -371,6 +381,7 @@ def fly_mission(cfg: FlyConfig, *, progress: bool | None = None,
                               "its own plant; the JSON physics is for --connect to ArduPilot "
                               "SITL (--model JSON)")
     faults = parse_faults(cfg)   # refused before anything is planned, connected or written
+    link_kw = _link_options(cfg)
     mission = select_panels(load_mission(cfg.mission,
                                          allow_airframe_path=cfg.allow_airframe_path),
                             cfg.panels)
@@ -380,10 +391,10 @@ def fly_mission(cfg: FlyConfig, *, progress: bool | None = None,
     if cfg.sim:
         from sim_bridge.clock import run_lockstep
 
-        return run_lockstep(_fly_sim(cfg, mission, plan, show, world_hook, faults))
+        return run_lockstep(_fly_sim(cfg, mission, plan, show, world_hook, faults, link_kw))
     import asyncio
 
-    return asyncio.run(_fly_real(cfg, mission, plan, show))
+    return asyncio.run(_fly_real(cfg, mission, plan, show, link_kw))
 
 
 def refuse_nothing_to_clean(mission: Any, plan: Any) -> None:
@@ -416,14 +427,27 @@ def _service_config(cfg: FlyConfig, af: Any = None) -> Any:
         on_device_fault=cfg.on_device_fault))
 
 
+def _link_options(cfg: FlyConfig) -> dict[str, Any]:
+    """MavLink options of ``cfg``: the signing key's bytes (file checked: 32 bytes, mode 0600;
+    a bad one is exit 2 before anything runs) and the autopilot's system id."""
+    out: dict[str, Any] = {}
+    if cfg.signing_key is not None:
+        from companion.link import load_private_signing_key
+
+        out["signing_key"] = load_private_signing_key(cfg.signing_key)
+    if cfg.autopilot_sysid is not None:
+        out["target_system"] = cfg.autopilot_sysid
+    return out
+
+
 async def _connect(url: str, flight_dir: Path, flavor: str | None,
-                   timeout_s: float = 30.0) -> tuple[Any, Any, Any]:
+                   timeout_s: float = 30.0, **link_kw: Any) -> tuple[Any, Any, Any]:
     from companion.link import MavLink
     from companion.telemetry import GroundStation
     from companion.vehicle import Autopilot
 
     link = await MavLink.connect(url, tlog=flight_dir / "flight.tlog",
-                                 wait_heartbeat_s=timeout_s)
+                                 wait_heartbeat_s=timeout_s, **link_kw)
     ground = GroundStation(link)
     ground.start()
     ap = Autopilot(link, flavor=flavor, notify=lambda text, sev: ground.statustext(text, sev))
@@ -448,7 +472,8 @@ async def _countdown(url: str, total_s: float, every_s: float = 5.0) -> None:
 
 
 async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
-                   world_hook: Any, faults: list[Any]) -> dict[str, Any]:
+                   world_hook: Any, faults: list[Any],
+                   link_kw: dict[str, Any] | None = None) -> dict[str, Any]:
     import asyncio
 
     import numpy as np
@@ -480,10 +505,12 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
         loop.call_at(spec.t, _inject, world, spec)
     channel = _operator(cfg, mission, flight_dir)
     stop = _Stop(channel, cfg.end)
+    link_kw = link_kw or {}
     async with start_sim(cfg.flavor, endpoints=cfg.sim_endpoints or ["udpin:127.0.0.1:0"],
-                         world=world) as sim:
+                         world=world, signing_key=link_kw.get("signing_key")) as sim:
         port = sim.endpoints[0].address[1]
-        link, ap, ground = await _connect(f"udpout://127.0.0.1:{port}", flight_dir, cfg.flavor)
+        link, ap, ground = await _connect(f"udpout://127.0.0.1:{port}", flight_dir, cfg.flavor,
+                                          **link_kw)
         gc = _ground_control(cfg, link, ground, channel)
         stop.install()
         vehicle = AutopilotVehicle(ap, tuple(mission.origin),
@@ -655,7 +682,8 @@ def _write_sim_contact(world: Any, path: Path) -> None:
                 w.writerow([f"{t:.3f}", pid, f"{x:.4f}", f"{u:.4f}", f"{fn:.3f}"])
 
 
-async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict[str, Any]:
+async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
+                    link_kw: dict[str, Any] | None = None) -> dict[str, Any]:
     import asyncio
     import signal
 
@@ -708,7 +736,7 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool) -> dict
     try:
         link, ap, ground = await _connect(cfg.connect, flight_dir,
                                           None if cfg.flavor is None else cfg.flavor,
-                                          cfg.connect_timeout_s)
+                                          cfg.connect_timeout_s, **(link_kw or {}))
     except BaseException:
         hw.close()   # no autopilot, no flight: leave the machine safe (run_service does later)
         if physics is not None:

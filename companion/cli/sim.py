@@ -48,6 +48,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "holds its initial pose: to drive it, let the companion host the physics "
                         "(panelsweep fly --hardware sim --physics-for-ardupilot)")
     add_airframe_path_flag(p)
+    p.add_argument("--signing-key", metavar="FILE", default=None,
+                   help="MAVLink 2 signing: 32-byte key file (raw or 64 hex digits, mode 0600); "
+                        "every link signs and refuses unsigned input but RADIO_STATUS/RADIO, "
+                        "as ArduPilot with a key set")
     p.set_defaults(func=_run)
 
 
@@ -88,6 +92,11 @@ def _run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise PanelsweepError(f"--listen: {exc}") from None
     params = _parse_params(args.param)
+    args.signing_key_bytes = None
+    if args.signing_key is not None:
+        from companion.link import load_private_signing_key
+
+        args.signing_key_bytes = load_private_signing_key(args.signing_key)
     mission = None
     if args.world is not None:
         from mission.loader import load_mission
@@ -117,7 +126,7 @@ async def _serve(args: argparse.Namespace, listen: list[str], params: dict[str, 
     loop = asyncio.get_running_loop()
     try:
         cm = start_sim(args.flavor, listen, mission=mission, airframe=args.airframe,
-                       params=params, sysid=args.sysid)
+                       params=params, sysid=args.sysid, signing_key=args.signing_key_bytes)
         sim = await cm.__aenter__()
     except ValueError as exc:   # unknown parameter names
         raise PanelsweepError(f"--param: {exc}") from None

@@ -32,7 +32,11 @@ from companion.link.errors import (
     SigningKeyError,
 )
 from companion.link.events import CommandAck, LinkEvent, LinkState, LinkStats
-from companion.link.signing import DEFAULT_UNSIGNED_ALLOWED, load_signing_key
+from companion.link.signing import (
+    DEFAULT_UNSIGNED_ALLOWED,
+    load_private_signing_key,
+    load_signing_key,
+)
 from companion.link.subscription import Subscription
 from companion.link.tlog import TlogWriter, read_tlog
 from companion.link.url import LinkUrl, parse_url
@@ -62,6 +66,7 @@ __all__ = [
     "SigningKeyError",
     "Subscription",
     "TlogWriter",
+    "load_private_signing_key",
     "load_signing_key",
     "mavlink2",
     "parse_url",

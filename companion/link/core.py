@@ -338,7 +338,7 @@ class MavLink:
             return
         self.stats.rx_frames += 1
         if self._transport is not None:
-            self._transport.confirm_peer()
+            self._transport.offer_peer(bool(getattr(msg, "_signed", False)))
         if self.tlog is not None:
             with contextlib.suppress(Exception):
                 self.tlog.write(msg.get_msgbuf())
@@ -375,7 +375,10 @@ class MavLink:
             return
         now = asyncio.get_running_loop().time()
         if self.autopilot is None:
+            # the identity the link locks onto: this system/component, at this address
             self.autopilot = _AutopilotSeen(msg.get_srcSystem(), msg.get_srcComponent())
+            if self._transport is not None:
+                self._transport.lock_peer()
         ap = self.autopilot
         silence = now - ap.last_t
         ap.last_heartbeat = msg

@@ -39,6 +39,7 @@ class LinkStats:
     unknown_msgs: int = 0  # valid frames with an id outside the dialect
     rejected_unsigned: int = 0  # refused because signing is on and they were not (validly) signed
     bad_signature: int = 0
+    foreign_datagrams: int = 0  # UDP datagrams from another address than the autopilot's
     handler_errors: int = 0  # exceptions in filters / callbacks / command handlers (logged)
     queue_overflows: int = 0  # messages dropped from full subscription queues
     reconnects: int = 0

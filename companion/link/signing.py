@@ -21,6 +21,7 @@ __all__ = [
     "DEFAULT_UNSIGNED_ALLOWED",
     "UnsignedFilter",
     "enable_signing",
+    "load_private_signing_key",
     "load_signing_key",
     "signing_key_bytes",
 ]
@@ -60,6 +61,27 @@ def load_signing_key(path: str | os.PathLike[str]) -> bytes:
         raise SigningKeyError(
             f"{p}: signing key must be 32 raw bytes or 64 hex characters, got {len(data)} bytes")
     return key
+
+
+def load_private_signing_key(path: str | os.PathLike[str]) -> bytes:
+    """:func:`load_signing_key` for a key given on the command line or in the unit: the file
+    must be a regular file no one but its owner may read or write (mode 0600 or 0400): a
+    group- or world-readable key is refused (anyone on the Pi could then fly the drone).
+    Messages name the file and its mode, never its content."""
+    import stat
+
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError as exc:
+        raise SigningKeyError(f"--signing-key {str(p)!r}: cannot read: "
+                              f"{exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise SigningKeyError(f"--signing-key {str(p)!r}: not a regular file")
+    if st.st_mode & 0o077:
+        raise SigningKeyError(f"--signing-key {str(p)!r}: mode {stat.S_IMODE(st.st_mode):04o} "
+                              "lets group or others read it: chmod 600 it")
+    return load_signing_key(p)
 
 
 def signing_key_bytes(key: bytes | str | os.PathLike[str] | None) -> bytes | None:

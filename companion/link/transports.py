@@ -41,8 +41,12 @@ class _Transport:
     def write(self, buf: bytes) -> bool:
         raise NotImplementedError
 
-    def confirm_peer(self) -> None:
-        """Called for every valid frame received (UDP uses it to learn where to reply)."""
+    def offer_peer(self, signed: bool) -> None:
+        """A valid frame is being parsed (UDP listening transports may reply to its sender)."""
+
+    def lock_peer(self) -> None:
+        """The frame being parsed is the autopilot's (its first heartbeat): UDP listening
+        transports reply to its sender from now on and to nobody else."""
 
     def close(self) -> None:
         self.closed = True
@@ -64,19 +68,41 @@ async def _resolve(loop: asyncio.AbstractEventLoop, host: str, port: int,
 
 
 class _UdpTransport(_Transport):
-    """udpin: bind and reply to whoever spoke last; udpout: send to a fixed address."""
+    """udpin: bind and reply to the autopilot; udpout: send to a fixed address.
+
+    Who may talk to the link (issue 13): udpout takes datagrams from its peer only; udpin
+    takes them from anyone until the link locks onto the autopilot (:meth:`lock_peer`, on the
+    autopilot's first heartbeat), and from then on from that address only, replying there and
+    nowhere else. Before the lock it replies to the first sender (a GCS talking to the
+    companion directly), and only a validly signed frame moves that (:meth:`offer_peer`).
+    Everything else is dropped and counted (``stats.foreign_datagrams``). udpout
+    binds the loopback when its peer is on the loopback (a link to a local router or simulator
+    is not reachable from the network at all).
+    """
 
     def __init__(self, *a: Any, listen: bool, **kw: Any):
         super().__init__(*a, **kw)
         self.listen = listen
         self.peer: tuple[Any, ...] | None = None
-        self._current: tuple[Any, ...] | None = None
+        self.locked = False
+        #: source address of the datagram being parsed (for the link's identity lock)
+        self.current: tuple[Any, ...] | None = None
         self.sock: socket.socket | None = None
 
-    def confirm_peer(self) -> None:
-        """The datagram being parsed held a valid frame: reply to its sender (udpin)."""
-        if self.listen and self._current is not None:
-            self.peer = self._current
+    def offer_peer(self, signed: bool) -> None:
+        """The datagram being parsed held a valid frame. udpin, not locked yet: its sender
+        becomes the reply address if there is none yet, or if the frame was validly signed
+        (the key authenticates it); an unsigned second sender never takes the traffic."""
+        if self.listen and not self.locked and self.current is not None and (
+                self.peer is None or signed):
+            self.peer = self.current
+
+    def lock_peer(self) -> None:
+        """The datagram being parsed is the autopilot's: from now on reply to its sender only
+        and drop datagrams from anyone else (udpin; udpout is locked from the start)."""
+        if self.listen and not self.locked and self.current is not None:
+            self.peer, self.locked = self.current, True
+            log.info("%s: locked onto the autopilot at %s", self.url.url, self.peer)
 
     async def open(self) -> None:
         fam, addr = await _resolve(self.loop, self.url.host, self.url.port, socket.SOCK_DGRAM)
@@ -87,8 +113,12 @@ class _UdpTransport(_Transport):
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
                 sock.bind(addr)
             else:
-                sock.bind(("::", 0) if fam == socket.AF_INET6 else ("0.0.0.0", 0))
-                self.peer = addr
+                loopback = ipaddress.ip_address(addr[0]).is_loopback
+                any_addr = "::" if fam == socket.AF_INET6 else "0.0.0.0"
+                local = ("::1" if fam == socket.AF_INET6 else "127.0.0.1") if loopback \
+                    else any_addr
+                sock.bind((local, 0))
+                self.peer, self.locked = addr, True
         except OSError as exc:
             sock.close()
             raise LinkError(f"{self.url.url}: cannot bind UDP socket: {exc.strerror or exc}"
@@ -110,11 +140,13 @@ class _UdpTransport(_Transport):
                 return
             except OSError:  # e.g. ECONNREFUSED after an ICMP error: keep listening
                 return
-            # the reply address is only taken from a datagram that held a valid (and, with
-            # signing on, validly signed) frame: an unsigned sender cannot hijack the link
-            self._current = addr
+            if self.locked and addr[:2] != self.peer[:2]:   # type: ignore[index]
+                # not the autopilot's address: whatever it claims to be, it is not heard
+                self.stats.foreign_datagrams += 1
+                continue
+            self.current = addr
             self.on_data(data)
-            self._current = None
+            self.current = None
 
     def write(self, buf: bytes) -> bool:
         if self.closed or self.sock is None or self.peer is None:

@@ -81,7 +81,9 @@ def parse_url(url: str, default_baud: int = 57600) -> LinkUrl:
     if port == 0 and scheme in ("udpout", "tcp"):
         raise LinkUrlError(url, f"{scheme} needs a port in 1..65535 to connect to, got 0")
     if not host:
-        host = "0.0.0.0"
+        # listen on the loopback unless told otherwise (udpin://0.0.0.0:14550 to serve the
+        # network): a local router or simulator is all a companion needs (issue 13)
+        host = "127.0.0.1"
     return LinkUrl(scheme, host, port, url)
 
 

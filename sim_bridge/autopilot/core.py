@@ -88,7 +88,8 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
     CONTROL_HZ = 50.0
 
     def __init__(self, world: Any, flavor: str = "arducopter", *, sysid: int = 1,
-                 params: dict[str, float] | None = None) -> None:
+                 params: dict[str, float] | None = None,
+                 signing_key: bytes | None = None) -> None:
         if flavor not in FLAVOURS:
             raise ValueError(f"flavor must be 'arducopter' or 'px4', got {flavor!r}")
         self.world = world
@@ -109,6 +110,13 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
         self.modes = self.fw.modes
         self.stats = LinkStats()
         self.channels: list[Channel] = []
+        # MAVLink 2 signing as ArduPilot's GCS_Signing.cpp: one key for every link, signed
+        # output, unsigned input refused but RADIO_STATUS and RADIO (radios cannot sign), and
+        # one replay table (per link id, system, component) shared by all links
+        if signing_key is not None and len(signing_key) != 32:
+            raise ValueError("signing_key must be 32 bytes")
+        self.signing_key = signing_key
+        self._signing_streams: dict[Any, int] = {}
         self.statustexts: list[tuple[float, int, str]] = []   # (t, severity, text) sent
         self._group_of = {m: g for g, ms in STREAM_GROUPS.items() for m in ms}
         self._builders: dict[int, Callable[[], Any]] = {
@@ -170,6 +178,8 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
         ch = Channel(name, send_bytes, sysid=self.sysid, compid=self.compid, datagram=datagram,
                      index=len(self.channels))
         self._stream_rates_from_params(ch)
+        if self.signing_key is not None:
+            _sign_channel(ch, self.signing_key, self._signing_streams)
         self.channels.append(ch)
         self._interval_changed.set()
         return ch
@@ -210,7 +220,10 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
     def _dispatch(self, ch: Channel, msg: Any) -> None:
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
-            self.stats.malformed += 1
+            if "signature" in str(getattr(msg, "reason", "")).lower():
+                self.stats.rejected_unsigned += 1   # unsigned, wrongly signed or a replay
+            else:
+                self.stats.malformed += 1
             return
         if mtype.startswith("UNKNOWN_"):
             self.stats.unknown += 1
@@ -530,3 +543,21 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
             self.statustext(M.MAV_SEVERITY_WARNING, f"Reboot refused: {why}")
             return self.fw.refused
         return M.MAV_RESULT_ACCEPTED, self.reboot
+
+
+_UNSIGNED_OK = frozenset({M.MAVLINK_MSG_ID_RADIO_STATUS, M.MAVLINK_MSG_ID_RADIO})
+
+
+def _sign_channel(ch: Channel, key: bytes, streams: dict[Any, int]) -> None:
+    """Sign ``ch`` as ArduPilot does (GCS_Signing.cpp): sign outgoing with link id = the
+    channel index, accept unsigned only RADIO_STATUS and RADIO, replay table ``streams`` shared
+    by every channel. The timestamp starts at wall time (MAVLink: 10 µs units since 2015)."""
+    import time as _time
+
+    sg = ch.mav.signing
+    sg.secret_key = key
+    sg.link_id = ch.index % 256
+    sg.sign_outgoing = True
+    sg.timestamp = int((_time.time() - 1420070400) * 1e5)
+    sg.stream_timestamps = streams
+    sg.allow_unsigned_callback = lambda _mav, msg_id: msg_id in _UNSIGNED_OK

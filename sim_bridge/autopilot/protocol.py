@@ -61,6 +61,7 @@ class LinkStats:
 
     packets: int = 0            # decoded messages
     malformed: int = 0          # bad CRC, bad length, junk bytes (pymavlink BAD_DATA)
+    rejected_unsigned: int = 0  # signing on: unsigned, wrongly signed or replayed frames
     truncated: int = 0          # datagrams ending in an incomplete frame
     unknown: int = 0            # well-formed frames of message ids not in the dialect
     unhandled: int = 0          # known messages this autopilot does not act on
