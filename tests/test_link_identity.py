@@ -147,7 +147,7 @@ def test_udpin_listens_on_the_loopback_unless_told_otherwise():
 def test_sim_forgets_idle_udp_senders(monkeypatch):
     import sim_bridge.server as server
 
-    monkeypatch.setattr(server, "UDP_IDLE_S", 0.5)
+    monkeypatch.setattr(server, "UDP_IDLE_S", 2.0)
 
     async def run() -> tuple[int, int, int]:
         async with server.start_sim("arducopter", endpoints=["udpin:127.0.0.1:0"]) as sim:
@@ -156,11 +156,15 @@ def test_sim_forgets_idle_udp_senders(monkeypatch):
             senders = [_Peer(sysid=200, compid=190) for _ in range(200)]
             for s in senders:
                 s.send(s.heartbeat(0), ("127.0.0.1", port))
-            await asyncio.sleep(0.2)
-            during = len(sim.autopilot.channels)
+            during = 0
+            for _ in range(150):        # until every datagram is read (a loaded machine)
+                await asyncio.sleep(0.01)
+                during = max(during, len(sim.autopilot.channels))
+                if sim.autopilot.stats.packets >= len(senders):
+                    break
             for s in senders:
                 s.close()
-            await asyncio.sleep(1.5)
+            await asyncio.sleep(5.5)
             return base, during, len(sim.autopilot.channels)
 
     base, during, after = asyncio.run(run())
