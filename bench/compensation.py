@@ -7,11 +7,12 @@ on the simulator's truth: pitch error e = pitch - the pitch the autopilot is ask
 rotor thrust differential (signed; RMS and mean printed), each *while brushing* (brush normal
 force > 0) and *free* (at a panel, no contact for 3 s before and 0.5 s after). Also printed:
 the summary's old metrics (absolute pitch by phase; (max-min)/mean PWM), max CoG shift (% of
-L_x*), energy, cleaning time, cleaned fraction, panels cleaned; then the ratios static/off,
-dynamic/off, dynamic/static.
+L_x*), energy, cleaning time, cleaned fraction, panels cleaned; then the ratios of every law to
+off and to static. The laws are the registry's (companion/laws.py): every registered one, or
+those given with ``--law``.
 
 The default mission is the one-panel test mission (``tests/sim_reference.py``: 0.30 x 0.25 m,
-five strokes); ``--quick`` narrows its panel to 0.1 m (two strokes); the three laws fly in parallel
+five strokes); ``--quick`` narrows its panel to 0.1 m (two strokes); the laws fly in parallel
 processes (``--jobs``, default one per core). The rooftop demo (three panels, 54 strokes, about
 half an hour simulated per law) is ``bench/compensation.py examples/rooftop-3.yaml``.
 
@@ -34,10 +35,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from companion.cli.fly import FlyConfig, fly_mission  # noqa: E402
+from companion.laws import law_names  # noqa: E402
 from companion.sim_metrics import TruthRecorder, compensation_metrics  # noqa: E402
 from companion.summary import read_control_csv  # noqa: E402
 
-LAWS = ("off", "static", "dynamic")
+#: every registered law, the baselines first: off, then static (the ratios are against them)
+LAWS = tuple(sorted(law_names(), key=lambda n: (n != "off", n != "static", n)))
 METRICS = (("rms_pitch_err_brushing_deg", "RMS pitch-target err, brushing (deg)"),
            ("rms_pitch_err_free_deg", "RMS pitch-target err, free (deg)"),
            ("motor_imbalance_brushing_rms", "RMS rotor pitch diff eta, brushing"),
@@ -109,15 +112,18 @@ def main(argv: list[str] | None = None) -> int:
                     help="mean wind, m/s NED (default calm)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None, help="also write the numbers here")
+    ap.add_argument("--law", action="append", choices=LAWS, default=None,
+                    help="fly only this law (repeatable; default: every registered law)")
     a = ap.parse_args(argv)
     wind = tuple(a.wind) if a.wind else None
+    laws = tuple(n for n in LAWS if a.law is None or n in a.law)
     res = {}
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:
         mission = a.mission or _default_mission(Path(d), a.quick)
         with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
-            futs = {law: pool.submit(run, mission, law, wind, a.seed) for law in LAWS}
-            for law in LAWS:
+            futs = {law: pool.submit(run, mission, law, wind, a.seed) for law in laws}
+            for law in laws:
                 res[law] = r = futs[law].result()
                 print(f"  flew law={law:8s} {r['sim_time_s']:.0f} s simulated in "
                       f"{r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, "
@@ -125,18 +131,20 @@ def main(argv: list[str] | None = None) -> int:
     name = Path(a.mission).name if a.mission else ("one-panel test mission, two strokes"
                                                    if a.quick else "one-panel test mission")
     print(f"\ncompensation benchmark: {name}, seed {a.seed}, wind {wind or 'calm'}; "
-          f"{time.perf_counter() - t0:.0f} s wall for the three flights ({a.jobs} at once)")
-    head = f"{'metric':40s}" + "".join(f"{law:>12s}" for law in LAWS) + \
-        f"{'static/off':>12s}{'dyn/off':>10s}{'dyn/static':>12s}"
+          f"{time.perf_counter() - t0:.0f} s wall for the {len(laws)} flights ({a.jobs} at once)")
+    # each law against the baselines flown: off, then static
+    pairs = [(n, base) for base in ("off", "static") if base in laws
+             for n in laws if n not in ("off", base)]
+    head = f"{'metric':40s}" + "".join(f"{law:>12s}" for law in laws) + \
+        "".join(f"{n[:4] + '/' + b:>14s}" for n, b in pairs)
     print(head)
     print("-" * len(head))
-    for key, label in METRICS:
-        v = [res[law][key] for law in LAWS]
 
-        def ratio(a_: float, b_: float) -> str:
-            return f"{a_ / b_:.3f}" if b_ else "n/a"
-        print(f"{label:40s}" + "".join(f"{x:12.4g}" for x in v)
-              + f"{ratio(v[1], v[0]):>12s}{ratio(v[2], v[0]):>10s}{ratio(v[2], v[1]):>12s}")
+    def ratio(a_: float, b_: float) -> str:
+        return f"{a_ / b_:.3f}" if b_ else "n/a"
+    for key, label in METRICS:
+        print(f"{label:40s}" + "".join(f"{res[law][key]:12.4g}" for law in laws)
+              + "".join(f"{ratio(res[n][key], res[b][key]):>14s}" for n, b in pairs))
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1))
     return 0

@@ -25,12 +25,22 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from companion.contracts import (  # noqa: E402
+    ArmContext,
+    Attitude,
+    AttitudeTarget,
+    BatterySample,
+    HoverSetpoint,
+    Phase,
+)
+from companion.laws import LawSettings, law_names, make_law  # noqa: E402
 from companion.loops import ArmController  # noqa: E402
 from companion.summary import ControlLog  # noqa: E402
 
 
 class _WorldVehicle:
-    """The simulated vehicle's attitude straight from the world (no MAVLink in this bench)."""
+    """The simulated vehicle's state straight from the world (no MAVLink in this bench): a
+    :class:`companion.contracts.VehicleState`."""
 
     in_control = True
     link_ok = True
@@ -38,21 +48,37 @@ class _WorldVehicle:
     def __init__(self, world):
         self.world = world
 
-    def attitude(self):
+    def attitude(self) -> Attitude:
         st = self.world.vehicle.state
-        return float(st.rpy[0]), float(st.rpy[1]), float(st.omega_body[1])
+        return Attitude(float(st.t), float(st.rpy[0]), float(st.rpy[1]), float(st.rpy[2]),
+                        float(st.omega_body[1]))
 
-    def position(self):
-        return np.asarray(self.world.vehicle.state.pos_ned, dtype=float)
-
-    def target(self):
+    def attitude_target(self) -> AttitudeTarget | None:
         return None
 
-    def battery(self):
-        st = self.world.vehicle.state
-        return float(st.battery_v), float(st.battery_a)
+    def position(self) -> np.ndarray:
+        return np.asarray(self.world.vehicle.state.pos_ned, dtype=float)
 
-    def motor_imbalance(self):
+    def velocity(self) -> np.ndarray:
+        return np.asarray(self.world.vehicle.state.vel_ned, dtype=float)
+
+    def position_accuracy(self) -> float | None:
+        return None
+
+    def setpoint(self) -> HoverSetpoint | None:
+        return None
+
+    def landed(self) -> bool:
+        return False
+
+    def battery(self) -> BatterySample:
+        st = self.world.vehicle.state
+        return BatterySample(float(st.battery_v), float(st.battery_a))
+
+    def battery_remaining(self) -> float | None:
+        return None
+
+    def motor_imbalance(self) -> float:
         return float("nan")
 
 
@@ -69,9 +95,11 @@ async def _bench(seconds: float, rate: float, law: str) -> dict:
     hw = sim_hardware(world)
     with tempfile.TemporaryDirectory() as d:
         log = ControlLog(Path(d) / "control.csv")
-        arm = ArmController(mission.airframe, hw, _WorldVehicle(world), law=law, rate_hz=rate,
-                            log=log, cpu_clock=time.thread_time)
-        arm.set_context("clean", "R1", "1/7", True)  # over a panel: the dynamic law runs
+        arm = ArmController(mission.airframe, hw, _WorldVehicle(world),
+                            law=make_law(law, mission.airframe, LawSettings(loop_rate_hz=rate)),
+                            rate_hz=rate, log=log, cpu_clock=time.thread_time)
+        # over a panel: the dynamic law runs
+        arm.set_context(ArmContext(Phase.CLEAN, "R1", "1/7", True))
         phys = asyncio.create_task(world.run())
         await hw.slider.home()
         ctl = asyncio.create_task(arm.run())
@@ -110,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=100.0)
-    ap.add_argument("--law", choices=("dynamic", "static", "off"), default="dynamic")
+    ap.add_argument("--law", choices=law_names(), default="dynamic")
     ap.add_argument("--quick", action="store_true", help="10 s instead of --seconds")
     a = ap.parse_args(argv)
     if a.quick:

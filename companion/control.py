@@ -14,16 +14,16 @@ measures is what flies.
   x3 = ∫ -θ dt, gains by pole placement (MODEL-NOTES.md typo 12), saturated per (4).
 - :class:`OffLaw` holds the slider where it is told (no compensation).
 
-Every law has ``setpoint(q_a, pitch, pitch_rate, t) -> d_c`` (m); ``q_a`` are the active link
-angles (rad, F_M), pitch nose-up positive (rad), pitch rate (rad/s), ``t`` (s) on the caller's
-clock. ``make_law(name, af)`` builds one by its CLI name.
+Every equation has ``setpoint(q_a, pitch, pitch_rate, t) -> d_c`` (m); ``q_a`` are the active
+link angles (rad, F_M), pitch nose-up positive (rad), pitch rate (rad/s), ``t`` (s) on the
+caller's clock (the hook bench's ``SetpointLaw`` port). The laws the control loop runs, which
+decide when each equation applies, are :mod:`companion.laws` (one protocol, one registry).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -31,33 +31,11 @@ from mission.airframe import Airframe
 from mission.errors import PanelsweepError
 
 __all__ = [
-    "LAW_NAMES",
     "DynamicLaw",
     "OffLaw",
-    "SliderLaw",
     "SliderPID",
     "StaticLaw",
-    "make_law",
 ]
-
-LAW_NAMES = ("dynamic", "static", "off")
-
-
-class SliderLaw(Protocol):
-    """What every slider set-point law offers."""
-
-    name: str
-
-    def setpoint(self, q_a: np.ndarray, pitch: float = 0.0, pitch_rate: float = 0.0,
-                 t: float = 0.0) -> float:
-        """Slider set-point d_c (m, from the slider start, eq 1) for active link angles ``q_a``
-        (rad, shape (2,)), measured pitch (rad) and pitch rate (rad/s) at time ``t`` (s)."""
-        ...
-
-    def reset(self) -> None:
-        """Forget any internal state (integrators, filters, finite-difference history)."""
-        ...
-
 
 # --------------------------------------------------------------------------------------------
 # The slider motion controller (section V)
@@ -380,16 +358,3 @@ class DynamicLaw:
         s.pitch_f, s.rate_f = pf, rf
         s.t_prev, s.q_prev, s.qd_prev, s.last = float(t), q, qd, d
         return d
-
-
-def make_law(name: str, af: Airframe, **kwargs: object) -> SliderLaw:
-    """The slider law by its CLI name (``dynamic``, ``static`` or ``off``); ``kwargs`` go to
-    the law's constructor (e.g. ``omega=`` for the dynamic law, ``hold=`` for the static law)."""
-    if name == "dynamic":
-        return DynamicLaw(af, **kwargs)  # type: ignore[arg-type]
-    if name == "static":
-        return StaticLaw(af, **kwargs)  # type: ignore[arg-type]
-    if name == "off":
-        return OffLaw(af, **kwargs)  # type: ignore[arg-type]
-    raise PanelsweepError(f"--law = {name!r}: unknown slider law (choose from "
-                          f"{', '.join(LAW_NAMES)})")

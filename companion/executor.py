@@ -23,7 +23,9 @@ Every finished stroke is journalled (:mod:`companion.journal`) before the next o
 restarted service resumes with the first stroke not done.
 
 Positions are NED in metres in the *autopilot's* local frame (the vehicle adapter maps the
-mission's frame into it); yaw in rad from north.
+mission's frame into it); yaw in rad from north. The executor knows the vehicle and the arm only
+through their typed ports, :class:`companion.contracts.VehicleView` and
+:class:`companion.contracts.ArmPort`, and the plan through :mod:`mission.plan_io`'s types.
 """
 
 from __future__ import annotations
@@ -32,11 +34,20 @@ import asyncio
 import math
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
-from enum import StrEnum
-from typing import Any, Protocol
+from typing import Protocol, TypeVar
 
 import numpy as np
 
+from companion.contracts import (
+    BACK_OFF_PHASES,
+    ArmContext,
+    ArmPort,
+    ArmStopped,
+    HoverSetpoint,
+    Phase,
+    Station,
+    VehicleView,
+)
 from companion.gcs import OperatorCommand, Request
 from companion.journal import Journal, StrokeKey, route_panels
 from companion.pose_correction import brush_point_ned, cross_track_error, panel_inward_normal
@@ -44,62 +55,22 @@ from companion.supervisor import Action, Fault, Reaction, Severity
 from mission.plan_io import PanelPlan, Plan, Segment, Stroke
 
 __all__ = [
-    "ArmIO",
+    "EventSink",
     "ExecutorConfig",
     "MissionExecutor",
     "MissionResult",
     "PanelAborted",
     "Phase",
     "Status",
-    "VehicleIO",
 ]
 
-
-class Phase(StrEnum):
-    WAIT_VEHICLE = "wait_vehicle"
-    TAKEOFF = "takeoff"
-    TRANSIT = "transit"
-    APPROACH = "approach"
-    SETTLE = "settle"
-    CLEAN = "clean"
-    REPOSITION = "reposition"
-    RETRACT = "retract"
-    PAUSED = "paused"
-    HOLD = "hold"
-    BACK_OFF = "back_off"
-    RETURN = "return"
-    DONE = "done"
+T = TypeVar("T")
 
 
-class VehicleIO(Protocol):
-    """What the executor needs from the autopilot (the service adapts the Autopilot facade)."""
+class EventSink(Protocol):
+    """Where the executor's events go (``companion.summary.EventLog.write``)."""
 
-    link_ok: bool
-    in_control: bool          # mode is GUIDED (ArduCopter) / OFFBOARD (PX4) and link ok
-
-    async def wait_ready(self, timeout: float) -> None: ...
-    async def takeoff(self, alt_m: float, timeout: float) -> None: ...
-    async def goto(self, ned: np.ndarray, yaw: float) -> None: ...
-    async def rtl(self) -> None: ...
-    async def land(self) -> None: ...
-    def position(self) -> np.ndarray | None: ...          # estimated NED, m
-    def velocity(self) -> np.ndarray | None: ...          # NED, m/s
-    def position_accuracy(self) -> float | None: ...      # m (GPS eph / h_acc)
-    def yaw(self) -> float | None: ...                    # measured heading, rad
-    def to_local(self, mission_ned: np.ndarray) -> np.ndarray: ...
-
-
-class ArmIO(Protocol):
-    """What the executor needs from the control loop."""
-
-    async def move_to(self, q_a: np.ndarray, timeout: float) -> None: ...
-    async def stow(self, timeout: float) -> None: ...
-    async def follow(self, stroke: Any, offset_s: float = 0.0) -> float: ...
-    def freeze(self) -> float: ...                        # returns the stroke time reached, s
-    def set_brush(self, on: bool) -> None: ...
-    def set_context(self, phase: str, panel: str, stroke: str, over_panel: bool) -> None: ...
-    def force_static(self, on: bool) -> None: ...
-    def slider_enabled(self, on: bool) -> None: ...
+    def __call__(self, t: float, kind: str, /, **fields: object) -> None: ...
 
 
 @dataclass
@@ -147,7 +118,7 @@ class ExecutorConfig:
 class Status:
     """Live progress, read by the CLI display and the telemetry task."""
 
-    phase: str = Phase.WAIT_VEHICLE.value
+    phase: Phase = Phase.WAIT_VEHICLE
     panel: str = ""
     panel_index: int = 0
     panels_total: int = 0
@@ -159,7 +130,10 @@ class Status:
 
 @dataclass
 class MissionResult:
-    panel_status: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Per panel id {"status": cleaned | partial | aborted | skipped, "reason": ...}; whether
+    the mission completed and how it ended (rtl, land, none)."""
+
+    panel_status: dict[str, dict[str, str]] = field(default_factory=dict)
     completed: bool = False
     ended_by: str = ""
 
@@ -187,13 +161,13 @@ class _EndMission(Exception):
 class MissionExecutor:
     """Runs one plan on one vehicle with one arm. See the module docstring."""
 
-    def __init__(self, plan: Plan, vehicle: VehicleIO, arm: ArmIO, journal: Journal,
+    def __init__(self, plan: Plan, vehicle: VehicleView, arm: ArmPort, journal: Journal,
                  reactions: asyncio.Queue[Reaction], cfg: ExecutorConfig, *,
-                 notify: Callable[[str, Severity], Any] | None = None,
-                 event: Callable[..., Any] | None = None,
+                 notify: Callable[[str, Severity], None] | None = None,
+                 event: EventSink | None = None,
                  resume_event: asyncio.Event | None = None,
                  supervisor_active: Callable[[Fault], bool] | None = None,
-                 report: Callable[[Fault, str], Any] | None = None,
+                 report: Callable[[Fault, str], None] | None = None,
                  operator: asyncio.Queue[OperatorCommand] | None = None):
         self.plan = plan
         self.v = vehicle
@@ -201,15 +175,16 @@ class MissionExecutor:
         self.journal = journal
         self.reactions = reactions
         self.cfg = cfg
-        self._notify = notify or (lambda text, sev: None)
-        self._event = event or (lambda t, kind, **kw: None)
+        self._notify = notify or _no_notice
+        self._event: EventSink = event or _no_event
         self.resume_event = resume_event or asyncio.Event()
         self._sup_active = supervisor_active or (lambda f: False)
         self._report = report or (lambda fault, detail: None)
         self.status = Status()
         self.result = MissionResult()
         self._low_battery = False
-        self._strokes_run: list[StrokeKey] = []
+        #: the strokes brushed (journalled) by this executor, in order
+        self.strokes_run: list[StrokeKey] = []
         self._st_target: np.ndarray | None = None
         # the operator's requests (companion.gcs, the service's signal handler)
         self.operator: asyncio.Queue[OperatorCommand] = operator or asyncio.Queue()
@@ -221,7 +196,7 @@ class MissionExecutor:
         return asyncio.get_running_loop().time()
 
     def _phase(self, phase: Phase, msg: str = "", sev: Severity = Severity.INFO) -> None:
-        self.status.phase = phase.value
+        self.status.phase = phase
         self.status.message = msg
         self._event(self._now(), "phase", phase=phase.value, panel=self.status.panel,
                     stroke=self.status.stroke, message=msg)
@@ -229,9 +204,9 @@ class MissionExecutor:
             self._notify(msg, sev)
 
     def _ctx(self, phase: Phase, over_panel: bool) -> None:
-        self.arm.set_context(phase.value, self.status.panel, self.status.stroke, over_panel)
+        self.arm.set_context(ArmContext(phase, self.status.panel, self.status.stroke, over_panel))
 
-    async def _guard(self, aw: Awaitable[Any], *, in_stroke: bool = False) -> Any:
+    async def _guard(self, aw: Awaitable[T], *, in_stroke: bool = False) -> T:
         """Await ``aw`` while handling supervisor reactions; returns its result.
 
         Reactions that interrupt (pause, hold, abort, back off) cancel ``aw`` and are handled
@@ -260,7 +235,7 @@ class MissionExecutor:
                     op.cancel()
                 if task.done():
                     exc = None if task.cancelled() else task.exception()
-                    if exc is not None and type(exc).__name__ == "ArmStopped":
+                    if isinstance(exc, ArmStopped):
                         # the control loop stopped the arm (pilot/link): the supervisor's
                         # reaction follows within its period; treat it as a pause meanwhile
                         try:
@@ -279,7 +254,7 @@ class MissionExecutor:
                 except (asyncio.CancelledError, Exception):
                     pass
 
-    async def _react(self, r: Reaction, task: asyncio.Future[Any], in_stroke: bool) -> None:
+    async def _react(self, r: Reaction, task: asyncio.Future[T], in_stroke: bool) -> None:
         self._event(r.t, "reaction", fault=r.fault.value, action=r.action.value,
                     severity=int(r.severity), message=r.message, cleared=r.cleared)
         if r.cleared:
@@ -302,13 +277,12 @@ class MissionExecutor:
             task.cancel()
             raise _Interrupted(r)
         if r.action is Action.BACK_OFF:
-            if self.status.phase in (Phase.APPROACH, Phase.SETTLE, Phase.CLEAN,
-                                     Phase.REPOSITION):
+            if self.status.phase in BACK_OFF_PHASES:
                 self.arm.freeze()
                 task.cancel()
                 raise _Interrupted(r)
 
-    def _on_operator(self, cmd: OperatorCommand, task: asyncio.Future[Any]) -> None:
+    def _on_operator(self, cmd: OperatorCommand, task: asyncio.Future[T]) -> None:
         """An operator request during a guarded step (companion.gcs documents them)."""
         self._event(cmd.t, "operator", request=cmd.request.value, sender=list(cmd.sender),
                     phase=self.status.phase)
@@ -340,7 +314,8 @@ class MissionExecutor:
         vehicle's current set-point."""
         if self._st_target is not None:
             return self._st_target
-        return self.v.target() if hasattr(self.v, "target") else None
+        sp = self.v.setpoint()
+        return None if sp is None else sp.ned
 
     def _station(self, target: np.ndarray | None) -> None:
         self._st_target = None if target is None else np.asarray(target, float).copy()
@@ -355,7 +330,7 @@ class MissionExecutor:
         across plus the heading error times the lever (a sideways step leaves the weak yaw
         loop a few degrees off for seconds: 3° is 25 mm at the brush)."""
         self._station(target if station else None)
-        await self.v.goto(target, yaw)
+        await self.v.goto(HoverSetpoint(np.asarray(target, dtype=float), float(yaw)))
         t_end = self._now() + timeout
         since: float | None = None
         while True:
@@ -363,8 +338,8 @@ class MissionExecutor:
             now = self._now()
             ok = p is not None and float(np.linalg.norm(p - target)) <= tol
             if ok and cross_tol is not None:
-                yaw_m = self.v.yaw() if hasattr(self.v, "yaw") else None
-                dpsi = 0.0 if yaw_m is None else math.remainder(float(yaw_m) - yaw, math.tau)
+                att = self.v.attitude()
+                dpsi = 0.0 if att is None else math.remainder(att.yaw - yaw, math.tau)
                 ok = abs(cross_track_error(p - target, yaw) + lever_m * math.sin(dpsi)) \
                     <= cross_tol
             if ok and settle_s > 0:
@@ -436,8 +411,7 @@ class MissionExecutor:
         """Wait until the autopilot is in GUIDED/OFFBOARD with a live link. ``airborne``: the
         mission was under way, so a vehicle the pilot has landed (disarmed) ends it."""
         while not (self.v.link_ok and self.v.in_control):
-            landed = getattr(self.v, "landed", None)
-            if airborne and self.v.link_ok and landed is not None and landed():
+            if airborne and self.v.link_ok and self.v.landed():
                 raise _EndMission("none", "landed by the pilot")
             await asyncio.sleep(self.cfg.poll_s)
 
@@ -499,13 +473,9 @@ class MissionExecutor:
         arm stowed): drive the counterweight to its set-point. The fault stays when the slider
         latches a fault again, the supervisor sees it again, or it does not get there; a slider
         already at its set-point proves nothing and counts as recovered."""
-        wait = getattr(self.arm, "wait_slider", None)
-        if wait is None:
-            return False
-        arrived = await wait(self.cfg.settle_timeout_s)
+        arrived = await self.arm.wait_slider(self.cfg.settle_timeout_s)
         await asyncio.sleep(2 * self.cfg.poll_s)   # one supervisor period or two to report
-        snap = getattr(self.arm, "snap", None)
-        latched = snap is not None and getattr(snap, "device_fault", None) is not None
+        latched = self.arm.slider_fault() is not None
         seen = any(self._sup_active(f) for f in (Fault.SLIDER_JAM, Fault.ENCODER_DROPOUT,
                                                  Fault.LIMIT_SWITCH))
         return latched or seen or not arrived
@@ -581,19 +551,15 @@ class MissionExecutor:
                 await self._step(self.arm.move_to(np.asarray(st.q_a[0]), self.cfg.arm_timeout_s))
             # the arm keeps the brush on the planned point against the vehicle's pose error
             # while it settles and brushes (ArmController.set_station, pose_correction.py)
-            station = getattr(self.arm, "set_station", None)
-            if station is not None:
-                station(target, yaw, pp.pose.tilt_rad,
-                        np.asarray(st.q_a[0], dtype=float))
+            self.arm.set_station(Station(target.copy(), yaw, pp.pose.tilt_rad,
+                                         np.asarray(st.q_a[0], dtype=float).copy()))
             await self._step(self._reach(target, yaw, self.cfg.position_tolerance_m,
                                          self.cfg.settle_timeout_s, settle_s=self.cfg.settle_s,
                                          station=True,
                                          cross_tol=self.cfg.cross_track_tolerance_m,
                                          lever_m=self._brush_lever(st)))
             # On-During: the counterweight at its (contact-moment) set-point before the stroke
-            wait = getattr(self.arm, "wait_slider", None)
-            if wait is not None:
-                await self._step(wait(self.cfg.settle_timeout_s))
+            await self._step(self.arm.wait_slider(self.cfg.settle_timeout_s))
             await self._stroke(pp, key, st, target, yaw)
             if self._low_battery:
                 await self._low_battery_end(pp)
@@ -601,11 +567,8 @@ class MissionExecutor:
 
     def _brush_lever(self, st: Stroke) -> float:
         """Horizontal distance (m) from the vehicle to the brush point at a stroke's start
-        (FK of its first planned q_a); 0 when the arm model is not known."""
-        af = getattr(self.arm, "af", None)
-        if af is None:
-            return 0.0
-        b = brush_point_ned(af, np.asarray(st.q_a[0], dtype=float), np.zeros(3),
+        (FK of its first planned q_a)."""
+        b = brush_point_ned(self.arm.af, np.asarray(st.q_a[0], dtype=float), np.zeros(3),
                             (0.0, 0.0, 0.0))
         return float(math.hypot(b[0], b[1]))
 
@@ -630,7 +593,7 @@ class MissionExecutor:
                                f"{self.cfg.max_position_accuracy_m:.2f} m: refused to clean",
                                status="skipped", retry=False)
 
-    async def _step(self, aw: Awaitable[Any]) -> Any:
+    async def _step(self, aw: Awaitable[T]) -> T:
         """A non-stroke step under the guard: an interruption is handled, then the step is
         re-tried from the panel's approach (PanelAborted with retry) or resumed."""
         try:
@@ -675,7 +638,7 @@ class MissionExecutor:
                 # back where the stroke stopped: the arm is still at q_a(offset)
         self.arm.set_brush(False)
         self.journal.mark_stroke_done(key)
-        self._strokes_run.append(key)
+        self.strokes_run.append(key)
         self.status.strokes_done += 1
         self._event(self._now(), "stroke_done", key=str(key))
 
@@ -703,16 +666,13 @@ class MissionExecutor:
             self._ctx(Phase.PAUSED, False)
             # PX4 accepts the pilot's switch back to OFFBOARD only with a set-point stream
             # already running: keep one (a hold where the pilot flies the vehicle) while paused
-            available = getattr(self.v, "keep_control_available", None)
-            if available is not None:
-                available(True)
+            self.v.keep_control_available(True)
             try:
                 await self.arm.stow(self.cfg.arm_timeout_s)
                 self.resume_event.clear()
                 await self._wait_resume()
             finally:
-                if available is not None:
-                    available(False)
+                self.v.keep_control_available(False)
             self._notify("PS control back, resuming", Severity.NOTICE)
             self._drain()
             return False
@@ -727,7 +687,7 @@ class MissionExecutor:
             if p is not None and self.v.in_control:  # climb away first, stow on the way
                 up = p.copy()
                 up[2] -= self.cfg.back_off_m
-                await self.v.goto(up, self._yaw)
+                await self.v.goto(HoverSetpoint(up, self._yaw))
             await self.arm.stow(self.cfg.arm_timeout_s)
             t_end = self._now() + self.cfg.back_off_wait_s
             while self._sup_active(r.fault) and self._now() < t_end:
@@ -741,7 +701,6 @@ class MissionExecutor:
         """Paused: return once the vehicle is under companion control again (the pilot's mode
         switch gives it back) and the resume is allowed (``auto_resume`` or the operator's
         resume). A vehicle the pilot landed ends the mission."""
-        landed = getattr(self.v, "landed", None)
         while True:
             self._operator_while_paused()
             if self.v.link_ok and self.v.in_control:
@@ -752,7 +711,7 @@ class MissionExecutor:
                         self._skip_on_resume = False
                         raise PanelAborted("operator skip", status="skipped", retry=False)
                     return
-            if self.v.link_ok and landed is not None and landed():
+            if self.v.link_ok and self.v.landed():
                 raise _EndMission("none", "landed by the pilot")
             await asyncio.sleep(self.cfg.poll_s)
 
@@ -781,6 +740,14 @@ class MissionExecutor:
                         severity=int(r.severity), message=r.message, cleared=r.cleared)
             if r.action is Action.FINISH_STROKE_RTL and not r.cleared:
                 self._low_battery = True
+
+
+def _no_notice(text: str, severity: Severity) -> None:
+    return None
+
+
+def _no_event(t: float, kind: str, /, **fields: object) -> None:
+    return None
 
 
 class _Interrupted(Exception):

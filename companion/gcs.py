@@ -53,6 +53,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
 
+from companion.contracts import ARM_OUT_PHASES, NEAR_PANEL_PHASES, Phase
 from companion.params import ParamError, ParamStore
 
 __all__ = [
@@ -102,10 +103,10 @@ COMMAND_MAP: dict[int, str] = {
 }
 
 #: executor phases with the brush at or on a panel: parameters cannot change there
-BRUSHING_PHASES = frozenset({"settle", "clean", "reposition", "hold"})
-_WORKING = frozenset({"transit", "approach", "settle", "clean", "reposition", "hold",
-                      "back_off", "retract"})
-_OVER = frozenset({"return", "done"})
+BRUSHING_PHASES = ARM_OUT_PHASES
+#: the mission under way (a start is refused, a pause accepted)
+_WORKING = NEAR_PANEL_PHASES | {Phase.TRANSIT, Phase.BACK_OFF, Phase.RETRACT}
+_OVER = frozenset({Phase.RETURN, Phase.DONE})
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from mission.errors import PanelsweepError
+from mission.plan_io import PanelPlan, Plan, Segment, Stroke
 
 __all__ = [
     "Journal",
@@ -60,23 +61,23 @@ class StrokeKey:
         return f"{self.panel_id}/{self.segment}/{self.stroke}"
 
 
-def iter_plan_strokes(plan: Any) -> Iterator[tuple[StrokeKey, Any, Any, Any]]:
+def iter_plan_strokes(plan: Plan) -> Iterator[tuple[StrokeKey, PanelPlan, Segment, Stroke]]:
     """Every stroke of the feasible panels of ``plan`` in execution order.
 
     Yields ``(key, panel_plan, segment, stroke)``; infeasible panels yield nothing.
     """
     for pp in route_panels(plan):
-        if not getattr(pp, "feasible", True):
+        if not pp.feasible:
             continue
         for si, seg in enumerate(pp.segments):
             for ki, st in enumerate(seg.strokes):
                 yield StrokeKey(str(pp.id), si, ki), pp, seg, st
 
 
-def route_panels(plan: Any) -> list[Any]:
+def route_panels(plan: Plan) -> list[PanelPlan]:
     """The plan's panels in flying order: the route (feasible panels) first, then the panels
     the route leaves out (infeasible ones, reported but not flown)."""
-    route = list(getattr(plan, "route", []) or [])
+    route = list(plan.route)
     if not route:
         return list(plan.panels)
     by_id = {str(p.id): p for p in plan.panels}
@@ -85,13 +86,13 @@ def route_panels(plan: Any) -> list[Any]:
     return first + [p for p in plan.panels if str(p.id) not in seen]
 
 
-def plan_digest(plan: Any) -> str:
+def plan_digest(plan: Plan) -> str:
     """A short digest of the plan's structure: panel ids, feasibility, stroke counts, durations
     (ms) and hover points (mm). Two plans with the same digest execute the same strokes."""
     h = hashlib.sha256()
     for pp in plan.panels:
-        h.update(f"P{pp.id}:{int(bool(getattr(pp, 'feasible', True)))};".encode())
-        if not getattr(pp, "feasible", True):
+        h.update(f"P{pp.id}:{int(bool(pp.feasible))};".encode())
+        if not pp.feasible:
             continue
         for seg in pp.segments:
             h.update(b"S")
@@ -159,7 +160,7 @@ class Journal:
 
     # ---- construction ------------------------------------------------------------------------
     @classmethod
-    def open(cls, path: str | Path, plan: Any, mission_name: str = "",
+    def open(cls, path: str | Path, plan: Plan, mission_name: str = "",
              fresh: bool = False) -> Journal:
         """Open (or create) the journal at ``path`` for ``plan`` and count this run.
 
@@ -204,7 +205,7 @@ class Journal:
         """True when the panel was finished (cleaned, skipped or aborted) in an earlier run."""
         return str(panel_id) in self.panels
 
-    def remaining(self, plan: Any) -> list[StrokeKey]:
+    def remaining(self, plan: Plan) -> list[StrokeKey]:
         """Strokes of ``plan`` not done yet, of panels not over, in execution order."""
         return [k for k, pp, _s, _t in iter_plan_strokes(plan)
                 if not self.is_done(k) and not self.panel_over(pp.id)]

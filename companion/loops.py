@@ -11,25 +11,25 @@ the event loop's clock, so it runs unchanged on the lockstep virtual-time loop):
    stroke, ``correct_along_track``: the full error made coverage worse with a rigid brush,
    chasing the altitude estimate, see ``correct_position``), a rate-limited
    move towards a target pose (unfold, stow), or held;
-2. the slider set-point from the law selected by ``--law``: the dynamic law (25) while hovering
-   over a panel (the state it was derived for), the static law (2)+(4) elsewhere, or ``off``
-   (slider held); pitch from the autopilot's ATTITUDE or the IMU;
+2. the slider set-point from the law it was given (``--law``, one of the registry's in
+   companion/laws.py): the loop fills a :class:`~companion.contracts.LawInputs` (commanded q_a,
+   pitch from the autopilot's ATTITUDE or the IMU, the autopilot's attitude target, the plan's
+   d_c(t), the panel's nominal brush load while the brush is on it, the executor's context) and
+   calls ``law.setpoint(inputs)``; it never asks which law it runs;
 3. the slider PID (section V) on the encoder position, with the limit switches;
 4. one CSV row of the control signals and a :class:`Snapshot` for the supervisor and telemetry.
 
-While a stroke is followed under the static law the slider set-point is the plan's d_c(t), which
-the planner computed with the same law (2)+(4) along the same q_a(t) - unless the service gave
-the panel's nominal brush load (``contact_loads``): then, from settling onto the first stroke
-until the retract, the static law uses the contact-moment reference (2c)
-(mission/compensation.py) at the commanded q_a, so that the counterweight cancels the brush's
-contact moment as well as the arm's weight; the CoG shift (eq 1) is
-evaluated by the supervisor at its rate and for the log in one vectorised call after the flight,
-which keeps a tick well under a millisecond (bench/loop.py).
+The CoG shift (eq 1) is evaluated by the supervisor task at its rate and for the log in one
+vectorised call after the flight, which keeps a tick well under a millisecond (bench/loop.py).
 
 The pilot is in charge: when the vehicle leaves GUIDED/OFFBOARD (or the link drops) the loop
 freezes a stroke or an unfold on the very next tick and switches the brush off; only a stow is
 still carried out. A device fault (``DeviceFault``) stops the slider and is reported in the
 snapshot. Cancelling the task leaves the devices safe: slider and brush off, servos holding.
+
+The loop reads the vehicle through :class:`companion.contracts.VehicleState` and is commanded by
+the executor through :class:`companion.contracts.ArmPort`, by the supervisor task through
+:class:`companion.contracts.SafetyPort` (both implemented here).
 """
 
 from __future__ import annotations
@@ -38,32 +38,34 @@ import asyncio
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from companion.control import DynamicLaw, OffLaw, SliderPID, StaticLaw
+from companion.contracts import (
+    CONTACT_PHASES,
+    ArmContext,
+    ArmStopped,
+    ContactLoad,
+    DeviceFaultKind,
+    LawInputs,
+    SliderLaw,
+    Station,
+    VehicleState,
+)
+from companion.control import SliderPID, StaticLaw
+from companion.summary import ControlLog
 from hardware.interfaces import DeviceFault, HardwareSet
+from mission.airframe import Airframe
 from mission.frames import heading_vector
+from mission.kinematics import servo_to_link
+from mission.plan_io import Stroke
 
 __all__ = ["ArmController", "ArmStopped", "Snapshot", "TickStats", "stow_pose"]
 
 
-#: phases in which the brush is on (or is being put on) the panel: settling onto a stroke,
-#: brushing, and the short lift between strokes of a segment (the counterweight needs seconds to
-#: travel, so it is not moved back and forth for a lift of a few centimetres)
-_CONTACT_PHASES = ("settle", "clean", "reposition")
-
-
-class ArmStopped(Exception):
-    """A motion was stopped by the loop itself because the companion lost control."""
-
-
-def stow_pose(af: Any) -> np.ndarray:
+def stow_pose(af: Airframe) -> np.ndarray:
     """The stowed arm: the paper's initial configuration q_a = (105°, 115°) servo angles
     (section VI), i.e. link angles (75°, 65°) rad, brush 45 cm forward and 5 cm above the base."""
-    from mission.kinematics import servo_to_link
-
     return np.asarray(servo_to_link(np.radians([105.0, 115.0])), dtype=float)
 
 
@@ -80,11 +82,10 @@ class Snapshot:
     roll: float | None = None
     pitch_rate: float = 0.0
     pitch_err: float = 0.0
-    cog_x: float = math.nan   # filled by the supervisor task (eq 1 at its rate)
     cog_ref: float = 0.0      # CoG offset the law means (m): c_x* of (2c) while brushing, else 0
     at_start: bool = False
     at_end: bool = False
-    device_fault: str | None = None
+    device_fault: DeviceFaultKind | None = None
     mode: str = "idle"
     law: str = "static"
     phase: str = ""
@@ -104,9 +105,13 @@ class TickStats:
     cpu_s: list[float]
 
 
+#: a motion's completion: a stroke's duration (s) when followed to its end, None for a move
+_Done = asyncio.Future[float | None]
+
+
 class _Motion:
-    def __init__(self, kind: str, fut: asyncio.Future[Any], *, target: np.ndarray | None = None,
-                 stroke: Any = None, t0: float = 0.0, uncontrolled_ok: bool = False):
+    def __init__(self, kind: str, fut: _Done, *, target: np.ndarray | None = None,
+                 stroke: Stroke | None = None, t0: float = 0.0, uncontrolled_ok: bool = False):
         self.kind = kind
         self.fut = fut
         self.target = target
@@ -118,34 +123,27 @@ class _Motion:
 class ArmController:
     """The control loop task and the arm commands the executor awaits (see module docstring).
 
-    ``vehicle`` supplies ``in_control``, ``link_ok``, ``attitude()`` -> (roll, pitch, pitch_rate)
-    or None, ``position()``, ``target()``, ``battery()`` -> (V, A) and ``motor_imbalance()``;
-    ``log`` is a :class:`companion.summary.ControlLog` or None. The dynamic law is evaluated
-    at ``law_rate_hz`` (at most the loop rate), the slider PID at ``rate_hz``.
+    ``vehicle``: what the loop reads of the autopilot; ``law``: the slider law it runs (built
+    from the registry, companion/laws.py); ``log``: the control.csv writer or None. The slider
+    PID runs at ``rate_hz``.
     """
 
-    def __init__(self, af: Any, hw: HardwareSet, vehicle: Any, *, law: str = "dynamic",
-                 rate_hz: float = 50.0, log: Any = None, pitch_source: str = "attitude",
-                 dynamic_omega: float = 1.5, cpu_clock: Callable[[], float] | None = None,
-                 law_rate_hz: float = 50.0):
-        from mission import cog
-
-        if law not in ("dynamic", "static", "off"):
-            raise ValueError(f"law = {law!r}: one of dynamic, static, off")
+    def __init__(self, af: Airframe, hw: HardwareSet, vehicle: VehicleState, *,
+                 law: SliderLaw, rate_hz: float = 50.0, log: ControlLog | None = None,
+                 pitch_source: str = "attitude", cpu_clock: Callable[[], float] | None = None):
         self.af = af
         self.hw = hw
         self.vehicle = vehicle
-        self.law_name = law
+        self.law = law
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
         self.log = log
         self.pitch_source = pitch_source
-        self._cog = cog
+        # the On-During joint rate limit: the joints move no faster than the counterweight can
+        # follow the static law's set-point (whatever law runs the slider)
         self.static = StaticLaw(af)
-        self.dynamic = DynamicLaw(af, omega=dynamic_omega)
-        self.off = OffLaw(af)
         self.pid = SliderPID.for_airframe(af, rate_hz=self.rate_hz)
-        self.snap = Snapshot(law="off" if law == "off" else "static")
+        self.snap = Snapshot(law=law.name)
         self.q_cmd = stow_pose(af)
         self.q_stow = stow_pose(af)
         self.servo_speed = math.radians(af.servo.max_speed_deg_s) * 0.5  # gentle, loaded
@@ -156,22 +154,17 @@ class ArmController:
         self._tau = 0.0
         self._stopped_tau = 0.0
         self._plan_dc: float | None = None
-        self._law_every = max(1, math.ceil(self.rate_hz / law_rate_hz - 1e-9))
-        self._law_count = 0
-        self._d_dyn: float | None = None
         self._static_cache: tuple[np.ndarray, float] | None = None
         self._brush_on = False
         self._force_static = False
         self._slider_enabled = True
-        self._prev_law = ""
-        self._ctx = ("", "", "", False)
-        #: nominal brush load per panel id, (normal force N, panel tilt rad): with it the static
-        #: law uses the contact-moment reference (2c) from the first stroke's settle to the
-        #: retract (mission.compensation); empty = the plain static law (2)+(4) everywhere
-        self.contact_loads: dict[str, tuple[float, float]] = {}
-        self._contact_cache: tuple[np.ndarray, str, float, float] | None = None
-        #: closed-loop brush placement (companion/pose_correction.py): the station the executor
-        #: holds over a stroke, (target local NED (3,) m, yaw rad, panel tilt rad, anchor q_a)
+        self._ctx = ArmContext()
+        #: nominal brush load per panel id: given to the law while the brush is on that panel
+        #: (CONTACT_PHASES: from the first stroke's settle to the retract), for the
+        #: contact-moment reference (2c) (mission.compensation); empty = none
+        self.contact_loads: dict[str, ContactLoad] = {}
+        #: closed-loop brush placement (companion/pose_correction.py) against the station the
+        #: executor holds over a stroke
         self.pose_correction = True
         self.max_correction_m = 0.08
         self.correction_tau_s = 0.3
@@ -184,7 +177,7 @@ class ArmController:
         self.correct_along_track = True
         self.along_track_tau_s = 2.0   # its own low-pass: the push is slow, estimate noise not
         self._along_f = 0.0
-        self._station: tuple[np.ndarray, float, float, np.ndarray] | None = None
+        self._station: Station | None = None
         self._dq_corr = np.zeros(2)
         self.corr_ok = 0
         self.corr_fallback = 0
@@ -195,15 +188,18 @@ class ArmController:
             s.set_speed_limit(self.servo_speed)
 
     # ---- commands from the executor ----------------------------------------------------------
-    def _new_motion(self, kind: str, **kw: Any) -> asyncio.Future[Any]:
+    def _new_motion(self, kind: str, *, target: np.ndarray | None = None,
+                    stroke: Stroke | None = None, t0: float = 0.0,
+                    uncontrolled_ok: bool = False) -> _Done:
         loop = asyncio.get_running_loop()
         if self._motion is not None and not self._motion.fut.done():
             self._motion.fut.cancel()
-        fut = loop.create_future()
-        self._motion = _Motion(kind, fut, **kw)
+        fut: _Done = loop.create_future()
+        self._motion = _Motion(kind, fut, target=target, stroke=stroke, t0=t0,
+                               uncontrolled_ok=uncontrolled_ok)
         return fut
 
-    async def _await_motion(self, fut: asyncio.Future[Any], timeout: float | None) -> Any:
+    async def _await_motion(self, fut: _Done, timeout: float | None) -> float | None:
         try:
             if timeout is None:
                 return await fut
@@ -227,13 +223,12 @@ class ArmController:
         fut = self._new_motion("move", target=self.q_stow.copy(), uncontrolled_ok=True)
         await self._await_motion(fut, timeout)
 
-    async def follow(self, stroke: Any, offset_s: float = 0.0) -> float:
+    async def follow(self, stroke: Stroke, offset_s: float = 0.0) -> float:
         """Follow the stroke's q_a(t) from ``offset_s`` (s) to its end; returns its duration."""
         loop = asyncio.get_running_loop()
-        if self.law_name == "dynamic":
-            self.dynamic.reset()
+        self.law.reset()
         fut = self._new_motion("follow", stroke=stroke, t0=loop.time() - float(offset_s))
-        return await self._await_motion(fut, None)
+        return float(await self._await_motion(fut, None) or 0.0)
 
     def freeze(self) -> float:
         """Stop the arm where it is now; returns how far (s) into the stroke it had got."""
@@ -261,20 +256,15 @@ class ArmController:
                 return False
             await asyncio.sleep(self.dt)
 
-    def set_station(self, target_ned: np.ndarray | None, yaw: float = 0.0,
-                    tilt_rad: float = 0.0, q_anchor: np.ndarray | None = None) -> None:
-        """The hover set-point (local NED, m) and yaw (rad) the vehicle holds over a stroke, or
-        None. While set and a stroke is followed, the servos are corrected for the measured
-        attitude (``correct_position``: and position) error, so that the brush stays on the
-        point it would have with the vehicle level on its set-point (pose_correction.py);
-        ``q_anchor``: the stroke's first planned q_a (kept for the record)."""
+    def set_station(self, station: Station | None) -> None:
+        """The station the vehicle holds over a stroke, or None. While set and a stroke is
+        followed, the servos are corrected for the measured attitude (``correct_position``: and
+        position) error, so that the brush stays on the point it would have with the vehicle
+        level on its set-point (pose_correction.py)."""
         self._along_f = 0.0
-        if target_ned is None:
-            self._station = None
+        self._station = station
+        if station is None:
             self._dq_corr = np.zeros(2)
-            return
-        qa = self.q_cmd.copy() if q_anchor is None else np.asarray(q_anchor, float).copy()
-        self._station = (np.asarray(target_ned, float).copy(), float(yaw), float(tilt_rad), qa)
 
     def _pose_corrected(self, q_plan: np.ndarray, in_control: bool) -> np.ndarray:
         """q_a to command for the planned ``q_plan`` (2,) rad: the pose-corrected IK solution
@@ -287,11 +277,9 @@ class ArmController:
             return q_plan
         pos = v.position()
         att = v.attitude()
-        yaw_f = getattr(v, "yaw", None)
-        yaw = yaw_f() if callable(yaw_f) else None
-        if pos is None or att is None or yaw is None:
+        if pos is None or att is None:
             return q_plan
-        target_hover, yaw_plan, _tilt, _qa = st
+        target_hover, yaw_plan = st.target_ned, st.yaw
         p_target = brush_point_ned(self.af, q_plan, target_hover, (0.0, 0.0, yaw_plan))
         if not self.correct_position:
             if self.correct_along_track:
@@ -302,7 +290,7 @@ class ArmController:
                 pos = target_hover + self._along_f * fwd
             else:
                 pos = target_hover   # attitude only: undo the arm's rotation with the lean
-        pc = corrected_qa(self.af, p_target, pos, (att[0], att[1], yaw), q_plan,
+        pc = corrected_qa(self.af, p_target, pos, (att.roll, att.pitch, att.yaw), q_plan,
                           max_shift_m=self.max_correction_m)
         want = pc.q_a - q_plan if pc.ok else np.zeros(2)
         if float(np.max(np.abs(want))) > self.max_joint_correction:
@@ -319,11 +307,15 @@ class ArmController:
         self._dq_corr = self._dq_corr + np.clip(step, -lim, lim)
         return q_plan + self._dq_corr
 
+    def slider_fault(self) -> DeviceFaultKind | None:
+        """The device fault the slider has latched (reported in the snapshot), None."""
+        return self.snap.device_fault
+
     def set_brush(self, on: bool) -> None:
         self._brush_on = bool(on)
 
-    def set_context(self, phase: str, panel: str, stroke: str, over_panel: bool) -> None:
-        self._ctx = (phase, panel, stroke, bool(over_panel))
+    def set_context(self, ctx: ArmContext) -> None:
+        self._ctx = ctx
 
     def force_static(self, on: bool) -> None:
         self._force_static = bool(on)
@@ -332,12 +324,10 @@ class ArmController:
         """Stop (False) or re-enable (True, clearing a latched device fault) the slider motor."""
         self._slider_enabled = bool(on)
         if on:
-            clear = getattr(self.hw.slider, "clear_fault", None)
-            if callable(clear):
-                try:
-                    clear()
-                except Exception:  # a fault that will not clear shows up again at once
-                    pass
+            try:
+                self.hw.slider.clear_fault()
+            except Exception:  # a fault that will not clear shows up again at once
+                pass
             self.snap.device_fault = None
         else:
             self._safe_drive(0.0)
@@ -443,26 +433,18 @@ class ArmController:
             self._static_cache = c
         return c[1]
 
-    def _static_contact_of_cmd(self, panel: str, load: tuple[float, float]) -> float:
-        """Static law with the contact-moment reference (2c) at the commanded q_a (m), cached
-        while q_a holds."""
-        c = self._contact_cache
-        if c is None or c[1] != panel or not np.array_equal(c[0], self.q_cmd):
-            d = self.static.setpoint_contact(self.q_cmd, load[0], load[1])
-            c = (self.q_cmd.copy(), panel, d, self.static.last_contact_shift)
-            self._contact_cache = c
-        return c[2]
-
     def _pitch(self) -> tuple[float | None, float | None, float]:
-        if self.pitch_source == "imu" and self.hw.imu is not None:
-            s = self.hw.imu.read()
+        """(roll, pitch, pitch rate) of the selected source, the other one as the fallback."""
+        imu = self.hw.imu
+        if self.pitch_source == "imu" and imu is not None:
+            s = imu.read()
             if s is not None:
                 return s.roll, s.pitch, s.pitch_rate
         att = self.vehicle.attitude()
         if att is not None:
-            return att
-        if self.hw.imu is not None:
-            s = self.hw.imu.read()
+            return att.roll, att.pitch, att.pitch_rate
+        if imu is not None:
+            s = imu.read()
             if s is not None:
                 return s.roll, s.pitch, s.pitch_rate
         return None, None, 0.0
@@ -482,43 +464,16 @@ class ArmController:
         roll, pitch, rate = self._pitch()
         # the autopilot's own attitude target (NAV_CONTROLLER_OUTPUT / ATTITUDE_TARGET), None
         # without a fresh one
-        tgt_f = getattr(v, "attitude_target", None)
-        tgt = tgt_f() if callable(tgt_f) else None
-        phase, panel, stroke, over = self._ctx
-        # law selection: dynamic only while hovering over a panel and not held static
-        if self.law_name == "off":
-            law, name = self.off, "off"
-        elif (self.law_name == "dynamic" and over and not self._force_static
-              and pitch is not None and in_control):
-            law, name = self.dynamic, "dynamic"
-        else:
-            law, name = self.static, "static"
-        if name == "dynamic" and self._prev_law != "dynamic":
-            self.dynamic.reset()
-            self._d_dyn = None
-        self._prev_law = name
-        load = self.contact_loads.get(panel) if phase in _CONTACT_PHASES else None
-        cog_ref = 0.0
-        if name == "static" and load is not None and not self._force_static:
-            d_sp = self._static_contact_of_cmd(panel, load)
-            cog_ref = self._contact_cache[3] if self._contact_cache is not None else 0.0
-        elif name == "static":
-            d_sp = self._plan_dc if self._plan_dc is not None else self._static_of_cmd()
-        elif name == "off":
-            d_sp = law.setpoint(q, pitch or 0.0, rate or 0.0, now)
-        else:
-            # multi-rate: the set-point law at <= law_rate_hz, the PID at the loop rate (the
-            # counterweight moves 13 mm/s at most: a 50 Hz set-point is far inside its band)
-            self._law_count += 1
-            if self._law_count >= self._law_every or self._d_dyn is None:
-                self._law_count = 0
-                # in flight the attitude loop is closed and leans the vehicle on purpose (to
-                # hold station against the brush): (25) is fed the part of the pitch the
-                # autopilot did not ask for, pitch − target, the witness of an unbalanced
-                # moment; on the hook bench (no target) that is the pitch itself
-                p_in = (pitch or 0.0) - (float(tgt[1]) if tgt is not None else 0.0)
-                self._d_dyn = law.setpoint(q, p_in, rate or 0.0, now)
-            d_sp = self._d_dyn
+        tgt = v.attitude_target()
+        ctx = self._ctx
+        phase = "" if ctx.phase is None else ctx.phase.value
+        out = self.law.setpoint(LawInputs(
+            t=now, q_a=q, pitch=pitch, pitch_rate=rate or 0.0,
+            pitch_target=None if tgt is None else tgt.pitch, plan_d_c=self._plan_dc,
+            contact=(self.contact_loads.get(ctx.panel) if ctx.phase in CONTACT_PHASES
+                     else None),
+            over_panel=ctx.over_panel, held=self._force_static, in_control=in_control))
+        d_sp, name, cog_ref = out.d_c_m, out.law, out.cog_ref_m
         # slider PID on the encoder
         duty = 0.0
         snap = self.snap
@@ -540,32 +495,35 @@ class ArmController:
             pass
         # against the autopilot's own attitude target; unknown (NaN) without a fresh one:
         # absolute pitch holds the lean the autopilot commands to keep station, no error of ours
-        pitch_err = (float(pitch) - float(tgt[1]) if pitch is not None and tgt is not None
+        pitch_err = (float(pitch) - tgt.pitch if pitch is not None and tgt is not None
                      else math.nan)
         snap.t, snap.q_cmd, snap.d_sp, snap.d_c, snap.duty = now, (q[0], q[1]), d_sp, d_c, duty
         snap.pitch, snap.roll, snap.pitch_rate, snap.pitch_err = pitch, roll, rate or 0.0, \
             pitch_err
         snap.at_start, snap.at_end = at_start, at_end
         snap.mode = self._motion.kind if self._motion is not None else "hold"
-        snap.law, snap.phase, snap.panel, snap.stroke, snap.over_panel = name, phase, panel, \
-            stroke, over
+        snap.law, snap.phase, snap.panel, snap.stroke, snap.over_panel = name, phase, \
+            ctx.panel, ctx.stroke, ctx.over_panel
         snap.brush = brush
         snap.cog_ref = cog_ref
         snap.ticks += 1
         if self.log is not None:
             pos = v.position()
-            tgt = v.target()
-            bat = v.battery() or (math.nan, math.nan)
-            pos_err = (float(np.linalg.norm(pos - tgt)) if pos is not None and tgt is not None
+            sp = v.setpoint()
+            bat = v.battery()
+            pos_err = (float(np.linalg.norm(pos - sp.ned)) if pos is not None and sp is not None
                        else math.nan)
             n, e, dd = (pos if pos is not None else (math.nan,) * 3)
             self.log.write({
-                "t": now, "phase": phase, "panel": panel, "stroke": stroke, "q1": float(q[0]),
+                "t": now, "phase": phase, "panel": ctx.panel, "stroke": ctx.stroke,
+                "q1": float(q[0]),
                 "q2": float(q[1]), "d_c_sp": float(d_sp), "d_c": float(d_c), "duty": duty,
                 "pitch": math.nan if pitch is None else float(pitch),
                 "roll": math.nan if roll is None else float(roll),
                 "pitch_rate": float(rate or 0.0), "pitch_err": pitch_err,
                 "brush": brush, "n": float(n), "e": float(e), "d": float(dd),
-                "pos_err": pos_err, "battery_v": float(bat[0]), "battery_a": float(bat[1]),
+                "pos_err": pos_err,
+                "battery_v": math.nan if bat is None else bat.voltage_v,
+                "battery_a": math.nan if bat is None else bat.current_a,
                 "motor_imbalance": float(v.motor_imbalance()), "law": name,
                 "ctl": int(in_control)})

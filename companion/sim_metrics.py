@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from companion.contracts import TRAVEL_PHASES, phase_values
+
 __all__ = ["TruthRecorder", "compensation_metrics", "motor_imbalance", "window_masks"]
 
 
@@ -115,7 +117,8 @@ def compensation_metrics(truth: dict[str, np.ndarray], rotor_x: np.ndarray, arm_
     t = truth["t"]
     k = np.clip(np.searchsorted(log_t, t, side="right") - 1, 0, max(0, log_t.size - 1))
     in_log = (t >= log_t[0]) & (t <= log_t[-1]) if log_t.size else np.zeros(t.shape, bool)
-    near = in_log & (log_panel[k] != "") & ~np.isin(log_phase[k], ("transit", "return", "done"))
+    near = (in_log & (log_panel[k] != "")
+            & ~np.isin(log_phase[k], phase_values(TRAVEL_PHASES)))
     brush, free = window_masks(t, truth["force"], near, quiet_before_s, quiet_after_s)
     e = np.degrees(truth["pitch"] - truth["pitch_target"])
     eta = motor_imbalance(truth["thrust"], rotor_x, arm_m)

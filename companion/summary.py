@@ -27,6 +27,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from companion.contracts import FREE_AT_PANEL_PHASES, Phase, phase_values
 from mission.coverage import coverage_grid  # the footprint model, one copy (re-exported)
 
 __all__ = [
@@ -239,7 +240,7 @@ def _metric_ticks(log: Mapping[str, np.ndarray], panel_id: str) -> np.ndarray:
     ticks when it was never brushed (approached and refused, say). The overall figures use the
     union of these, so they agree with the per-panel ones."""
     sel = log["panel"] == panel_id
-    brushing = sel & (log["phase"] == "clean")
+    brushing = sel & (log["phase"] == Phase.CLEAN.value)
     return brushing if np.any(brushing) else sel
 
 
@@ -267,7 +268,7 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
                            "brush_length_m": p.brush_length_m,
                            **{k: round(v, 4) for k, v in m.items()}, **p.extra})
     t = log["t"] if log["t"].size else np.zeros(1)
-    clean = log["phase"] == "clean"
+    clean = log["phase"] == Phase.CLEAN.value
     over = np.zeros(log["t"].shape, dtype=bool)
     for p in panels:
         over |= _metric_ticks(log, p.id)
@@ -277,7 +278,7 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
     skipped = [p for p in out_panels if p["status"] != "cleaned"]
     # near a panel with the arm out but the brush off the surface (unfolding, settling,
     # retracting): what the CoG does to the vehicle without contact forces on top
-    free = np.isin(log["phase"], ("approach", "settle", "retract")) & (log["panel"] != "")
+    free = np.isin(log["phase"], phase_values(FREE_AT_PANEL_PHASES)) & (log["panel"] != "")
     e_free = np.degrees(np.abs(log["pitch_err"][free])) if np.any(free) else np.zeros(1)
     mi_free = log["motor_imbalance"][free] if np.any(free) else np.zeros(1)
     mi_brush = log["motor_imbalance"][clean] if np.any(clean) else np.zeros(1)

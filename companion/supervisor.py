@@ -36,7 +36,11 @@ from collections import Counter, deque
 from dataclasses import dataclass, field
 from enum import IntEnum, StrEnum
 
+from hardware.interfaces import DeviceFaultKind
+from mission.airframe import Airframe
+
 __all__ = [
+    "DEVICE_FAULTS",
     "Action",
     "Fault",
     "Limits",
@@ -96,11 +100,20 @@ _ACTION = {
     Fault.GPS_ACCURACY: (Action.BACK_OFF, Severity.WARNING),
 }
 
-# device fault kinds (hardware.interfaces.DeviceFault.kind) mapped onto supervisor faults
-_DEVICE_KINDS = {
-    "jam": Fault.SLIDER_JAM, "stall": Fault.SLIDER_JAM, "slider_jam": Fault.SLIDER_JAM,
-    "encoder_dropout": Fault.ENCODER_DROPOUT, "encoder": Fault.ENCODER_DROPOUT,
-    "limit_switch": Fault.LIMIT_SWITCH, "limit": Fault.LIMIT_SWITCH,
+#: every device fault kind (hardware.interfaces.DeviceFault.kind) onto its supervisor fault: a
+#: stall is what a jammed belt and a lost encoder both look like to the driver; a fault of the
+#: slider's homing or of another device in the slider's report is a slider fault too
+DEVICE_FAULTS: dict[DeviceFaultKind, Fault] = {
+    DeviceFaultKind.STALL: Fault.SLIDER_JAM,
+    DeviceFaultKind.JAM: Fault.SLIDER_JAM,
+    DeviceFaultKind.ENCODER_DROPOUT: Fault.ENCODER_DROPOUT,
+    DeviceFaultKind.LIMIT_SWITCH: Fault.LIMIT_SWITCH,
+    DeviceFaultKind.SERVO_WRITE: Fault.SLIDER_JAM,
+    DeviceFaultKind.I2C_READ: Fault.SLIDER_JAM,
+    DeviceFaultKind.HOMING_CLOSED: Fault.SLIDER_JAM,
+    DeviceFaultKind.HOMING_STALLED: Fault.SLIDER_JAM,
+    DeviceFaultKind.HOMING_REVERSED: Fault.SLIDER_JAM,
+    DeviceFaultKind.HOMING_TIMEOUT: Fault.SLIDER_JAM,
 }
 
 
@@ -122,10 +135,9 @@ class Limits:
     clear_s: float = 1.0              # a fault counts as gone after this long without it
 
     @classmethod
-    def for_airframe(cls, af: object, **overrides: float) -> Limits:
+    def for_airframe(cls, af: Airframe, **overrides: float) -> Limits:
         """Limits with the airframe's CoG bounds (A3, section III-B)."""
-        cog = af.cog  # type: ignore[attr-defined]
-        return cls(eps_lower_m=cog.eps_lower_m, eps_upper_m=cog.eps_upper_m, **overrides)
+        return cls(eps_lower_m=af.cog.eps_lower_m, eps_upper_m=af.cog.eps_upper_m, **overrides)
 
 
 @dataclass
@@ -154,7 +166,7 @@ class Observation:
     at_end: bool = False
     slider_min_m: float = 0.0
     slider_max_m: float = math.inf
-    device_fault: str | None = None
+    device_fault: DeviceFaultKind | None = None
     pos_error_m: float | None = None
     pos_accuracy_m: float | None = None
     near_panel: bool = False
@@ -210,8 +222,7 @@ class Supervisor:
             if not (lim.eps_lower_m - lim.cog_margin_m <= c <= lim.eps_upper_m + lim.cog_margin_m):
                 out[Fault.COG_BOUND] = f"CoG shift {c * 1000:.0f}mm"
         if obs.device_fault:
-            kind = _DEVICE_KINDS.get(obs.device_fault, Fault.SLIDER_JAM)
-            out[kind] = f"slider {obs.device_fault}"
+            out[DEVICE_FAULTS[obs.device_fault]] = f"slider {obs.device_fault}"
         if obs.slider_pos_m is not None and obs.slider_setpoint_m is not None:
             sp = obs.slider_setpoint_m
             if obs.at_start and sp > obs.slider_min_m + lim.limit_margin_m:

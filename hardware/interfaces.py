@@ -23,6 +23,7 @@ import math
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Protocol, runtime_checkable
 
 from mission.errors import PanelsweepError
@@ -37,6 +38,7 @@ __all__ = [
     "SLIDER_STALL_TIMEOUT_S",
     "Brush",
     "DeviceFault",
+    "DeviceFaultKind",
     "HardwareError",
     "HardwareSet",
     "HomingError",
@@ -74,10 +76,26 @@ class HardwareError(PanelsweepError):
     """A device cannot be used (missing library, bad pin map, no such bus)."""
 
 
+class DeviceFaultKind(StrEnum):
+    """What went wrong with a device in use (:attr:`DeviceFault.kind`); the companion's
+    supervisor maps every kind onto a reaction (``companion.supervisor``)."""
+
+    STALL = "stall"                    # driven, no encoder count: a jam or a lost encoder
+    JAM = "jam"
+    ENCODER_DROPOUT = "encoder_dropout"
+    LIMIT_SWITCH = "limit_switch"
+    SERVO_WRITE = "servo output write failed"
+    I2C_READ = "I2C read failed"
+    HOMING_CLOSED = "closed while homing"
+    HOMING_STALLED = "stalled while homing"
+    HOMING_REVERSED = "encoder counts against the drive"
+    HOMING_TIMEOUT = "homing timeout"
+
+
 class DeviceFault(HardwareError):
     """A device misbehaved while in use (encoder dropout, stall, unexpected limit switch)."""
 
-    def __init__(self, device: str, kind: str, detail: str = ""):
+    def __init__(self, device: str, kind: DeviceFaultKind, detail: str = ""):
         self.device = device
         self.kind = kind
         self.detail = detail
@@ -158,6 +176,11 @@ class Slider(Protocol):
     async def home(self, timeout_s: float = 60.0) -> None:
         """Drive to the start switch, zero the encoder at d_c = L_c/2 (eq 4), back off.
         Raises :class:`HomingError` on timeout; leaves the motor off whatever happens."""
+        ...
+
+    def clear_fault(self) -> None:
+        """Forget a latched :class:`DeviceFault` (the operator / companion re-enables the
+        motor); a fault still present is found again at once."""
         ...
 
     def close(self) -> None:
@@ -284,8 +307,9 @@ def stall_fault(name: str, duty: float, since_count_s: float,
     whichever is later) is a :class:`DeviceFault` of kind ``"stall"``; otherwise None."""
     if abs(duty) < min_duty or not since_count_s > timeout_s:
         return None
-    return DeviceFault(name, "stall", f"no encoder count for {since_count_s * 1000:.0f} ms at "
-                                      f"duty {duty:+.2f} (jammed belt, dead motor or encoder)")
+    return DeviceFault(name, DeviceFaultKind.STALL,
+                       f"no encoder count for {since_count_s * 1000:.0f} ms at "
+                       f"duty {duty:+.2f} (jammed belt, dead motor or encoder)")
 
 
 class RateLimitedCommand:
@@ -475,20 +499,22 @@ class SliderLogic:
             with self._exclusive():
                 if self._closed:
                     # closed under a running homing: the motor stays off (close() cut it)
-                    raise HomingError(self.name, "closed while homing", what)
+                    raise HomingError(self.name, DeviceFaultKind.HOMING_CLOSED, what)
                 self._check_stall()
                 if self._fault is not None:
-                    raise HomingError(self.name, "stalled while homing", self._fault.detail)
+                    raise HomingError(self.name, DeviceFaultKind.HOMING_STALLED,
+                                      self._fault.detail)
                 if wrong_way is not None:
                     moved = self._encoder_counts() - c0
                     if moved * math.copysign(1, duty) < -wrong_way:
-                        raise HomingError(self.name, "encoder counts against the drive",
+                        raise HomingError(self.name, DeviceFaultKind.HOMING_REVERSED,
                                           f"{moved:+d} counts at duty {duty:+.2f}: "
                                           "set slider.invert_encoder or slider.invert_motor")
                 # re-apply each poll: a switch bounce may have cut the motor
                 self._apply(self._allowed(duty))
             if loop.time() > deadline:
-                raise HomingError(self.name, "homing timeout", f"{what} in {timeout_s:g} s")
+                raise HomingError(self.name, DeviceFaultKind.HOMING_TIMEOUT,
+                                  f"{what} in {timeout_s:g} s")
             await asyncio.sleep(SLIDER_HOMING_POLL_S)
 
     def _allowed(self, d: float) -> float:

@@ -7,12 +7,26 @@ import math
 import numpy as np
 import pytest
 
-from companion.control import (
-    LAW_NAMES,
-    DynamicLaw,
-    OffLaw,
-    SliderPID,
-    StaticLaw,
+from companion.contracts import (
+    ArmContext,
+    Attitude,
+    AttitudeTarget,
+    BatterySample,
+    ContactLoad,
+    LawInputs,
+    LawSetpoint,
+    Phase,
+    Station,
+)
+from companion.control import DynamicLaw, SliderPID, StaticLaw
+from companion.laws import (
+    LAWS,
+    DynamicSliderLaw,
+    LawSettings,
+    OffSliderLaw,
+    StaticSliderLaw,
+    bench_law_names,
+    law_names,
     make_law,
 )
 from mission import cog
@@ -194,16 +208,82 @@ def test_dynamic_law_holds_on_a_missing_attitude():
     assert math.isfinite(law.setpoint(q, 0.01, 0.0, 0.02))  # filters not poisoned
 
 
-def test_make_law_names_and_errors():
-    assert set(LAW_NAMES) == {"dynamic", "static", "off"}
-    assert isinstance(make_law("off", AF), OffLaw)
-    assert isinstance(make_law("static", AF), StaticLaw)
-    assert isinstance(make_law("dynamic", AF, omega=2.0), DynamicLaw)
-    assert make_law("off", AF).setpoint(Q0, 0.3, 0.1, 5.0) == AF.slider.d_c_initial_m
+def test_the_law_registry_names_builds_and_refuses():
+    assert law_names() == ("dynamic", "static", "off")
+    assert bench_law_names() == ("dynamic", "static")
+    assert isinstance(make_law("off", AF), OffSliderLaw)
+    assert isinstance(make_law("static", AF), StaticSliderLaw)
+    assert isinstance(make_law("dynamic", AF, LawSettings(omega=2.0)), DynamicSliderLaw)
+    assert all(LAWS[n].name == n for n in law_names())
+    got = make_law("off", AF).setpoint(LawInputs(t=5.0, q_a=Q0, pitch=0.3, pitch_rate=0.1))
+    assert got == LawSetpoint(AF.slider.d_c_initial_m, "off")
     with pytest.raises(PanelsweepError, match="unknown slider law"):
         make_law("pid", AF)
     with pytest.raises(PanelsweepError, match="q_a"):
         StaticLaw(AF).setpoint(np.array([1.0, 2.0, 3.0]))
+
+
+def test_a_law_is_one_class_and_one_registry_line(monkeypatch):
+    """A new law registered under a new name is what the loop runs and what ``fly --law``
+    offers, with no other change."""
+    from companion.cli import build_parser
+    from companion.loops import ArmController
+    from sim_bridge.sim_hw import standalone_sim_hardware
+
+    class Half(StaticSliderLaw):
+        name = "half"
+        help = "half the static set-point"
+
+        def setpoint(self, inputs: LawInputs) -> LawSetpoint:
+            return LawSetpoint(0.5 * super().setpoint(inputs).d_c_m, self.name)
+
+    monkeypatch.setitem(LAWS, "half", Half)
+    assert "half" in law_names()
+    hw = standalone_sim_hardware(FLIGHT)
+    arm = ArmController(FLIGHT, hw, _LeaningVehicle(None), law=make_law("half", FLIGHT))
+    arm.tick(0.0)
+    assert arm.snap.law == "half"
+    assert arm.snap.d_sp == pytest.approx(0.5 * StaticLaw(FLIGHT).setpoint(arm.q_cmd))
+    hw.close()
+    # the fly command's --law choices are read from the registry when the parser is built
+    args = build_parser().parse_args(["fly", "m.yaml", "--law", "half"])
+    assert args.law == "half"
+
+
+def test_static_law_contact_feed_forward_plan_and_hold():
+    """The static law: the contact-moment reference (2c) while a load is given and the machine
+    is not held, else the plan's d_c(t), else (2)+(4) at the commanded q_a."""
+    law = StaticSliderLaw(FLIGHT)
+    eq = StaticLaw(FLIGHT)
+    q = servo_to_link(np.radians([100.0, 120.0]))
+    load = ContactLoad(1.0, math.radians(20))
+    got = law.setpoint(LawInputs(t=0.0, q_a=q, pitch=0.0, pitch_rate=0.0, plan_d_c=0.1,
+                                 contact=load))
+    assert got.d_c_m == pytest.approx(eq.setpoint_contact(q, 1.0, math.radians(20)))
+    assert got.cog_ref_m == pytest.approx(eq.last_contact_shift) and got.cog_ref_m != 0.0
+    held = law.setpoint(LawInputs(t=0.0, q_a=q, pitch=0.0, pitch_rate=0.0, plan_d_c=0.1,
+                                  contact=load, held=True))
+    assert held == LawSetpoint(0.1, "static")
+    plain = law.setpoint(LawInputs(t=0.0, q_a=q, pitch=0.0, pitch_rate=0.0))
+    assert plain == LawSetpoint(pytest.approx(eq.setpoint(q)), "static")
+
+
+def test_dynamic_law_runs_over_a_panel_only_and_restarts_when_it_takes_over():
+    law = DynamicSliderLaw(FLIGHT, LawSettings(omega=1.5))
+    eq = DynamicLaw(FLIGHT, omega=1.5)
+    q = servo_to_link(np.radians([100.0, 120.0]))
+    away = law.setpoint(LawInputs(t=0.0, q_a=q, pitch=0.02, pitch_rate=0.0, plan_d_c=0.12))
+    assert away == LawSetpoint(0.12, "static")
+    for k in range(5):
+        over = law.setpoint(LawInputs(t=0.02 * k, q_a=q, pitch=0.02, pitch_rate=0.0,
+                                      pitch_target=0.01, over_panel=True))
+        want = eq.setpoint(q, 0.01, 0.0, 0.02 * k)   # pitch − the autopilot's target
+        assert over == LawSetpoint(pytest.approx(want), "dynamic")
+    # held, or no pitch: static; back over the panel, (25) starts over like a fresh one
+    assert law.setpoint(LawInputs(t=0.2, q_a=q, pitch=0.02, pitch_rate=0.0, over_panel=True,
+                                  held=True)).law == "static"
+    again = law.setpoint(LawInputs(t=0.3, q_a=q, pitch=0.02, pitch_rate=0.0, over_panel=True))
+    assert again.d_c_m == pytest.approx(DynamicLaw(FLIGHT, omega=1.5).setpoint(q, 0.02, 0.0, 0.3))
 
 
 # ---- contact-moment feed-forward (2c) and the compensation metrics -------------------------
@@ -287,7 +367,8 @@ def test_window_masks_exclude_contact_and_its_release_transient():
 
 
 class _LeaningVehicle:
-    """Holds a 3° nose-down lean the autopilot asked for; ``target`` None: no target known."""
+    """A :class:`companion.contracts.VehicleState` holding a 3° nose-down lean the autopilot
+    asked for; ``target`` (roll, pitch) or None: no target known."""
 
     in_control = True
     link_ok = True
@@ -295,35 +376,47 @@ class _LeaningVehicle:
     def __init__(self, target):
         self._target = target
 
-    def attitude(self):
-        return 0.0, -0.0524, 0.0
+    def attitude(self) -> Attitude:
+        return Attitude(0.0, 0.0, -0.0524, 0.0, 0.0)
 
-    def attitude_target(self):
-        return self._target
+    def attitude_target(self) -> AttitudeTarget | None:
+        return None if self._target is None else AttitudeTarget(0.0, *self._target)
 
     def position(self):
         return None
 
-    def target(self):
+    def velocity(self):
         return None
 
-    def battery(self):
-        return 16.0, 10.0
+    def position_accuracy(self):
+        return None
 
-    def motor_imbalance(self):
+    def setpoint(self):
+        return None
+
+    def landed(self) -> bool:
+        return False
+
+    def battery(self) -> BatterySample:
+        return BatterySample(16.0, 10.0)
+
+    def battery_remaining(self):
+        return None
+
+    def motor_imbalance(self) -> float:
         return float("nan")
 
 
-class _RecordingLaw:
-    def __init__(self):
+class _RecordingEquation(DynamicLaw):
+    """(25) that records the pitch it is fed."""
+
+    def __init__(self, af):
+        super().__init__(af)
         self.pitch = []
 
-    def setpoint(self, q_a, pitch=0.0, pitch_rate=0.0, t=0.0):
+    def setpoint(self, q_a, pitch=0.0, pitch_rate=0.0, t=0.0, **kw):
         self.pitch.append(pitch)
         return 0.2
-
-    def reset(self):
-        pass
 
 
 @pytest.mark.parametrize("target, law_in, err", [((0.0, -0.0524), 0.0, 0.0),
@@ -339,12 +432,14 @@ def test_dynamic_law_and_pitch_error_use_pitch_minus_the_autopilots_target(targe
 
     af = load_airframe("f550")
     hw = standalone_sim_hardware(af)
-    arm = ArmController(af, hw, _LeaningVehicle(target), law="dynamic")
-    rec = _RecordingLaw()
-    arm.dynamic = rec
-    arm.set_context("clean", "P", "1/1", True)
+    law = DynamicSliderLaw(af)
+    rec = _RecordingEquation(af)
+    law._eq = rec
+    arm = ArmController(af, hw, _LeaningVehicle(target), law=law)
+    arm.set_context(ArmContext(Phase.CLEAN, "P", "1/1", True))
     arm.tick(0.0)
     assert rec.pitch == [pytest.approx(law_in)]
+    assert arm.snap.law == "dynamic"
     if err is None:
         assert _m.isnan(arm.snap.pitch_err)
     else:
@@ -360,14 +455,11 @@ class _OffsetVehicle(_LeaningVehicle):
         self._pos = np.asarray(target, float) + np.asarray(offset, float)
         self._yaw = yaw
 
-    def attitude(self):
-        return 0.0, 0.0, 0.0
+    def attitude(self) -> Attitude:
+        return Attitude(0.0, 0.0, 0.0, self._yaw, 0.0)
 
     def position(self):
         return self._pos
-
-    def yaw(self):
-        return self._yaw
 
 
 @pytest.mark.parametrize("along_on, along_left_mm", [(True, 0.0), (False, 20.0)])
@@ -390,11 +482,12 @@ def test_arm_runs_the_brush_along_its_line_by_the_measured_along_track_error(alo
     side = np.array([-_m.sin(yaw), _m.cos(yaw), 0.0])
     target = np.array([5.0, 3.0, -1.0])
     offset = 0.02 * fwd + 0.01 * side + np.array([0.0, 0.0, 0.01])
-    arm = ArmController(af, hw, _OffsetVehicle(target, offset, yaw), law="static")
+    arm = ArmController(af, hw, _OffsetVehicle(target, offset, yaw),
+                        law=make_law("static", af))
     arm.correct_along_track = along_on
     ik = inverse_kinematics(af, np.array([0.45, 0.20]))
     q_plan = np.asarray(ik.q[0, :2] if ik.ok[0] else ik.q[np.argmax(ik.ok), :2], float)
-    arm.set_station(target, yaw, _m.radians(20), q_plan)
+    arm.set_station(Station(target, yaw, _m.radians(20), q_plan))
     for _ in range(600):   # 12 s at 50 Hz: the 2 s low-pass and the rate limit have settled
         q = arm._pose_corrected(q_plan, True)
     planned = brush_point_ned(af, q_plan, target, (0.0, 0.0, yaw))

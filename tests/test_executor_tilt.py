@@ -20,6 +20,14 @@ import math
 import numpy as np
 import pytest
 
+from companion.contracts import (
+    ArmContext,
+    Attitude,
+    AttitudeTarget,
+    BatterySample,
+    HoverSetpoint,
+    Station,
+)
 from companion.executor import ExecutorConfig, MissionExecutor
 from companion.journal import Journal
 from mission.cog import hexacopter_centre
@@ -50,7 +58,8 @@ panels:
 
 
 class Vehicle:
-    """Where it is told to be, at once, level, heading as commanded."""
+    """A :class:`companion.contracts.VehicleView` that is where it is told to be, at once,
+    level, heading as commanded."""
 
     link_ok = True
     in_control = True
@@ -65,8 +74,8 @@ class Vehicle:
     async def takeoff(self, alt_m: float, timeout: float) -> None:
         self.sp = np.array([0.0, 0.0, -alt_m])
 
-    async def goto(self, ned: np.ndarray, yaw: float) -> None:
-        self.sp, self.yaw_sp = np.array(ned, dtype=float), float(yaw)
+    async def goto(self, sp: HoverSetpoint) -> None:
+        self.sp, self.yaw_sp = np.array(sp.ned, dtype=float), float(sp.yaw)
 
     async def rtl(self) -> None:
         return None
@@ -83,27 +92,49 @@ class Vehicle:
     def position_accuracy(self) -> float:
         return 0.02
 
-    def yaw(self) -> float:
-        return self.yaw_sp
+    def attitude(self) -> Attitude:
+        return Attitude(0.0, 0.0, 0.0, self.yaw_sp, 0.0)
 
-    def target(self) -> np.ndarray:
-        return self.sp.copy()
+    def attitude_target(self) -> AttitudeTarget | None:
+        return None
+
+    def setpoint(self) -> HoverSetpoint:
+        return HoverSetpoint(self.sp.copy(), self.yaw_sp)
 
     def landed(self) -> bool:
         return False
+
+    def battery(self) -> BatterySample | None:
+        return None
+
+    def battery_remaining(self) -> float | None:
+        return None
+
+    def motor_imbalance(self) -> float:
+        return math.nan
+
+    def keep_control_available(self, on: bool) -> None:
+        return None
+
+    def statustext(self, text: str, severity: int) -> None:
+        return None
+
+    def named_value(self, name: str, value: float) -> None:
+        return None
 
     def to_local(self, mission_ned: np.ndarray) -> np.ndarray:
         return np.array(mission_ned, dtype=float)   # the autopilot's origin is the mission's
 
 
 class Arm:
-    """Records the station and the vehicle's set-point at the start of every stroke."""
+    """A :class:`companion.contracts.ArmPort` that records the station and the vehicle's
+    set-point at the start of every stroke."""
 
     def __init__(self, af: object, vehicle: Vehicle) -> None:
         self.af = af
         self.vehicle = vehicle
-        self.station: tuple[np.ndarray, float, float] | None = None
-        self.strokes: list[tuple[object, np.ndarray, tuple[np.ndarray, float, float] | None]] = []
+        self.station: Station | None = None
+        self.strokes: list[tuple[object, np.ndarray, Station | None]] = []
 
     async def move_to(self, q_a: np.ndarray, timeout: float) -> None:
         self.station = None
@@ -124,7 +155,7 @@ class Arm:
     def set_brush(self, on: bool) -> None:
         return None
 
-    def set_context(self, phase: str, panel: str, stroke: str, over_panel: bool) -> None:
+    def set_context(self, ctx: ArmContext) -> None:
         return None
 
     def force_static(self, on: bool) -> None:
@@ -133,12 +164,14 @@ class Arm:
     def slider_enabled(self, on: bool) -> None:
         return None
 
-    def set_station(self, target_ned, yaw: float = 0.0, tilt_rad: float = 0.0,
-                    q_anchor=None) -> None:
-        self.station = (np.array(target_ned, dtype=float), float(yaw), float(tilt_rad))
+    def set_station(self, station: Station | None) -> None:
+        self.station = station
 
     async def wait_slider(self, timeout: float) -> bool:
         return True
+
+    def slider_fault(self) -> None:
+        return None
 
 
 @pytest.fixture(scope="module")
@@ -183,10 +216,10 @@ def test_press_and_station_along_the_panel_normal(flown):
         # ... and up-slope by press·sin 20° = 18 mm
         assert moved == pytest.approx(press * a_ned, abs=1e-6)
         assert station is not None
-        target, yaw, tilt = station
-        assert target == pytest.approx(sp, abs=1e-9)
-        assert yaw == yaw_plan
-        assert tilt == pytest.approx(panel.tilt_rad, abs=1e-12)
+        assert station.target_ned == pytest.approx(sp, abs=1e-9)
+        assert station.yaw == yaw_plan
+        assert station.tilt_rad == pytest.approx(panel.tilt_rad, abs=1e-12)
+        assert station.q_anchor == pytest.approx(np.asarray(stroke.q_a[0]))
 
 
 def test_contact_point_does_not_slide_down_the_slope(flown):
@@ -213,3 +246,19 @@ def test_contact_point_does_not_slide_down_the_slope(flown):
         assert u_fly == pytest.approx(u_plan, abs=1e-4)   # a vertical press: 18 mm down-slope
         assert d_fly == pytest.approx(-press, abs=1e-6)   # pressed in by the press
 
+
+
+def test_the_plan_carries_the_panels_pose_and_refuses_a_plan_without_it(flown):
+    from mission.plan_io import Plan
+
+    mission, plan, *_ = flown
+    pose, panel = plan.panels[0].pose, mission.panels[0]
+    assert (pose.tilt_rad, pose.azimuth_rad, pose.width_m, pose.length_m) == (
+        panel.tilt_rad, panel.azimuth_rad, panel.width_m, panel.length_m)
+    assert np.array_equal(pose.corner_ned_m, panel.corner_ned_m)
+    back = Plan.from_json(plan.to_json())
+    assert back.panels[0].pose.tilt_rad == pose.tilt_rad
+    old = plan.to_dict()
+    old["version"] = 1
+    with pytest.raises(ValueError, match="plan format version 1"):
+        Plan.from_dict(old)

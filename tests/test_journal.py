@@ -34,7 +34,7 @@ def _plan(n_panels: int = 3, strokes: int = 4, infeasible: str | None = None) ->
                                          for k in range(strokes)])
                 for _ in range(2)]
         panels.append(SimpleNamespace(id=pid, feasible=pid != infeasible, segments=segs))
-    return SimpleNamespace(panels=panels)
+    return SimpleNamespace(panels=panels, route=[])
 
 
 def test_iter_skips_infeasible_and_orders():

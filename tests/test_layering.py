@@ -12,6 +12,11 @@ literal name), then checked against the rule:
   ``hardware.config``, ``hardware.factory``, not ``companion``);
 - ``companion`` imports ``sim_bridge`` only in the CLI modules that wire ``--sim``
   (``companion/cli/*.py``).
+
+And the service's typed contracts (ARCHITECTURE.md): no ``Any`` in the public signatures of the
+service's modules, no ``getattr``/``hasattr`` probing of ports in executor, loops, supervisor
+and the service package, the service's modules never import sim_bridge, and no module of
+``companion`` or ``sim_bridge`` over 800 lines.
 """
 
 from __future__ import annotations
@@ -117,7 +122,7 @@ def _sources() -> list[Path]:
 def test_every_package_file_is_scanned() -> None:
     files = {str(p.relative_to(ROOT)) for p in _sources()}
     for must in ("mission/kinematics.py", "hardware/pi/servos.py", "sim_bridge/sim_hw.py",
-                 "companion/cli/fly.py", "companion/service.py"):
+                 "companion/cli/fly.py", "companion/service/__init__.py"):
         assert must in files
 
 
@@ -159,3 +164,118 @@ def test_checker_finds_violations(tmp_path: Path, file: str, src: str, bad: bool
     p.write_text(src)
     found = imports_of(p, tmp_path)
     assert any(violation(imp) for imp in found) == bad, (file, src, [str(f) for f in found])
+
+
+# ---- the service's typed contracts (issue 10) ------------------------------------------------
+#: the modules of the service: its tasks, their contracts and the laws they run
+SERVICE = ("companion/contracts.py", "companion/laws.py", "companion/executor.py",
+           "companion/loops.py", "companion/supervisor.py", "companion/service")
+#: where a port must be used through its type, never probed
+NO_PROBING = ("companion/executor.py", "companion/loops.py", "companion/supervisor.py",
+              "companion/service")
+MAX_LINES = 800
+#: modules still over MAX_LINES while their split is under way in another branch of this wave,
+#: each with who splits it. Remove an entry when its split lands; empty once they all have.
+OVER_LONG_ALLOWED: dict[str, str] = {
+    # speed12 (issue 12) is moving parts out of the plant; 801 lines on main at 13:35 UTC
+    "sim_bridge/vehicle.py": "speed12: the hexacopter plant (battery, wind, rigid helpers split)",
+}
+
+
+def _files(roots: tuple[str, ...], root: Path = ROOT) -> list[Path]:
+    out: list[Path] = []
+    for r in roots:
+        p = root / r
+        if p.is_dir():
+            out += sorted(p.rglob("*.py"))
+        else:   # a module that may be a package (companion/service) or a single file
+            out.append(p if p.suffix == ".py" else p.with_suffix(".py"))
+    return out
+
+
+def _annotations(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> list[ast.expr]:
+    a = fn.args
+    args = [*a.posonlyargs, *a.args, *a.kwonlyargs, *([a.vararg] if a.vararg else []),
+            *([a.kwarg] if a.kwarg else [])]
+    return [x.annotation for x in args if x.annotation is not None] + \
+        ([fn.returns] if fn.returns is not None else [])
+
+
+def _mentions_any(node: ast.expr) -> bool:
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        node = ast.parse(node.value, mode="eval").body   # a string annotation
+    return any((isinstance(n, ast.Name) and n.id == "Any")
+               or (isinstance(n, ast.Attribute) and n.attr == "Any") for n in ast.walk(node))
+
+
+def any_in_public_signatures(path: Path) -> list[str]:
+    """``file:line: name`` of every public function, method or class attribute of ``path``
+    (not starting with ``_``, in a public class) whose annotation mentions ``Any``."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    bad: list[str] = []
+
+    def visit(body: list[ast.stmt], public: bool, where: str) -> None:
+        for node in body:
+            if isinstance(node, ast.ClassDef):
+                visit(node.body, public and not node.name.startswith("_"), f"{node.name}.")
+            elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                name = node.name
+                if public and (not name.startswith("_") or name == "__init__") and any(
+                        _mentions_any(a) for a in _annotations(node)):
+                    bad.append(f"{path.name}:{node.lineno}: {where}{name}")
+            elif (isinstance(node, ast.AnnAssign) and public and where
+                  and isinstance(node.target, ast.Name) and not node.target.id.startswith("_")
+                  and _mentions_any(node.annotation)):
+                bad.append(f"{path.name}:{node.lineno}: {where}{node.target.id}")
+
+    visit(tree.body, True, "")
+    return bad
+
+
+def probing_calls(path: Path) -> list[str]:
+    """``file:line`` of every ``getattr`` / ``hasattr`` call in ``path``."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    return [f"{path.name}:{n.lineno}: {n.func.id}" for n in ast.walk(tree)
+            if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)
+            and n.func.id in ("getattr", "hasattr")]
+
+
+def test_no_any_in_the_service_public_signatures() -> None:
+    bad = [b for p in _files(SERVICE) for b in any_in_public_signatures(p)]
+    assert not bad, "Any in a public signature of the service:\n" + "\n".join(bad)
+
+
+def test_no_getattr_or_hasattr_probing_of_ports() -> None:
+    bad = [b for p in _files(NO_PROBING) for b in probing_calls(p)]
+    assert not bad, "a port probed instead of typed:\n" + "\n".join(bad)
+
+
+def test_the_service_does_not_import_the_simulator() -> None:
+    """The command-line layer is the composition root that wires the simulator or the Pi: the
+    service's own modules never import sim_bridge (at any depth, lazily included)."""
+    bad = [str(i) for p in _files(SERVICE) for i in imports_of(p) if _is(i.module, "sim_bridge")]
+    assert not bad, "\n".join(bad)
+
+
+def test_no_module_over_800_lines() -> None:
+    long = {str(p.relative_to(ROOT)): n for pkg in ("companion", "sim_bridge")
+            for p in (ROOT / pkg).rglob("*.py")
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES}
+    bad = {f: n for f, n in long.items() if f not in OVER_LONG_ALLOWED}
+    assert not bad, f"modules over {MAX_LINES} lines: {bad}"
+
+
+@pytest.mark.parametrize("src,n_any,n_probe", [
+    ("from typing import Any\ndef f(x: Any) -> int: ...\n", 1, 0),
+    ("def f(x: 'dict[str, Any]') -> None: ...\n", 1, 0),
+    ("class A:\n    x: list[Any]\n    def g(self) -> typing.Any: ...\n", 2, 0),
+    ("class _A:\n    def g(self, x: Any) -> None: ...\ndef _h(x: Any): ...\n", 0, 0),
+    ("def f(v):\n    return getattr(v, 'yaw', None) or hasattr(v, 'x')\n", 0, 2),
+    ("def f(x: int) -> float: ...\n", 0, 0),
+])
+def test_the_contract_checks_can_fail(tmp_path: Path, src: str, n_any: int,
+                                      n_probe: int) -> None:
+    p = tmp_path / "m.py"
+    p.write_text(src)
+    assert len(any_in_public_signatures(p)) == n_any
+    assert len(probing_calls(p)) == n_probe

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.cli._args import add_airframe_path_flag, finite, whole
+from companion.laws import LAWS, law_names
 
 __all__ = [
     "EXIT_ALL_CLEANED",
@@ -42,9 +43,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--sim", action="store_true",
                    help="run against the built-in simulated autopilot and machine (lockstep)")
     p.add_argument("--flavor", choices=("arducopter", "px4"), default="arducopter")
-    p.add_argument("--law", choices=("dynamic", "static", "off"), default="dynamic",
-                   help="slider set-point law (dynamic while hovering over a panel, static "
-                        "elsewhere; off = no compensation)")
+    p.add_argument("--law", choices=law_names(), default="dynamic",
+                   help="slider set-point law: " + "; ".join(f"{n}: {c.help}"
+                                                              for n, c in LAWS.items()))
     p.add_argument("--connect", metavar="URL", default=None,
                    help="autopilot link, e.g. serial:///dev/serial0:921600, udpin://0.0.0.0:14550"
                         ", tcp://127.0.0.1:5760 (default with --sim: a loopback UDP port)")

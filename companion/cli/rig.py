@@ -24,9 +24,16 @@ the smallest of the four), ``--off-compensated after`` shows the alternative.
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["OFF_COMPENSATED_NOTE", "build_law", "register", "run_rig", "run_table", "summarise"]
+from companion.contracts import LawInputs, SliderLaw
+from companion.laws import LAWS, LawSettings, bench_law_names, make_law
+
+if TYPE_CHECKING:
+    import numpy as np
+
+__all__ = ["OFF_COMPENSATED_NOTE", "BenchLaw", "build_law", "register", "run_rig", "run_table",
+           "summarise"]
 
 OFF_COMPENSATED_NOTE = ("the paper does not say when the slider moves in Off-Compensated; here it "
                         "moves {when} the joint motion ('during': the paper's Off-Compensated "
@@ -53,9 +60,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--off-compensated", choices=("during", "after"), default="during",
                    help="when the Off-Compensated slider moves: the paper does not say "
                         "(default during: what its numbers support)")
-    p.add_argument("--law", choices=("static", "dynamic"), default="static",
-                   help="slider set-point law: static (2)+(4) as in the paper's experiment, or "
-                        "the dynamic law (25) on the measured pitch (default static)")
+    p.add_argument("--law", choices=bench_law_names(), default="static",
+                   help="slider set-point law (default static, as in the paper's experiment): "
+                        + "; ".join(f"{n}: {LAWS[n].help}" for n in bench_law_names()))
     p.add_argument("--airframe", default="paper-bench",
                    help="airframe preset or TOML file (default paper-bench: Table 2)")
     p.add_argument("--omega", type=float, default=1.0,
@@ -76,22 +83,39 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 # --------------------------------------------------------------------------------------------
 # wiring (used by the tests too)
 # --------------------------------------------------------------------------------------------
-def build_law(af: Any, law: str, config: Any, omega: float = 1.0) -> Any:
-    """The slider law for the bench: the static law (2)+(4) about the airframe's CoG reference
-    (:func:`mission.cog.cog_reference`; ``paper-bench``: the CoG of the initial pose, section
-    III-A's t = 0 reference — the same law ``panelsweep arm pose`` reports), or the dynamic law
-    (25) about the hook with the bench's inertia."""
-    from companion.control import DynamicLaw, StaticLaw
+class BenchLaw:
+    """The hook bench's set-point port (``sim_bridge.hook_bench.SetpointLaw``: q_a, pitch, pitch
+    rate, t) over a registered law: hanging from the hook the machine is always "over the panel"
+    and in the companion's hands, and there is no autopilot attitude target."""
+
+    def __init__(self, law: SliderLaw) -> None:
+        self.law = law
+
+    def setpoint(self, q_a: np.ndarray, pitch: float = 0.0, pitch_rate: float = 0.0,
+                 t: float = 0.0) -> float:
+        """d_c (m) of the law for joint angles q_a (2,) rad, pitch rad, pitch rate rad/s, t s."""
+        return self.law.setpoint(LawInputs(t=float(t), q_a=q_a, pitch=float(pitch),
+                                           pitch_rate=float(pitch_rate), over_panel=True)).d_c_m
+
+    def reset(self) -> None:
+        self.law.reset()
+
+
+def build_law(af: Any, law: str, config: Any, omega: float = 1.0) -> BenchLaw:
+    """The registered slider law ``law`` built for the bench: the static law (2)+(4) about the
+    airframe's CoG reference (:func:`mission.cog.cog_reference`; ``paper-bench``: the CoG of the
+    initial pose, section III-A's t = 0 reference — the same law ``panelsweep arm pose``
+    reports), the dynamic law (25) about the hook with the bench's inertia. A law the bench does
+    not run is one clear error."""
+    from mission.errors import PanelsweepError
     from sim_bridge.hook_bench import bench_model
 
-    if law == "static":
-        return StaticLaw(af)
-    if law == "dynamic":
-        m = bench_model(af, config)
-        return DynamicLaw(af, omega=omega, fixed_inertia=m.J_fix, pivot=m.pivot)
-    from mission.errors import PanelsweepError
-
-    raise PanelsweepError(f"--law = {law!r}: the bench runs 'static' or 'dynamic'")
+    if law not in bench_law_names():
+        raise PanelsweepError(f"--law = {law!r}: the bench runs "
+                              f"{', '.join(repr(n) for n in bench_law_names())}")
+    m = bench_model(af, config)
+    return BenchLaw(make_law(law, af, LawSettings(omega=omega, fixed_inertia=m.J_fix,
+                                                  pivot=m.pivot)))
 
 
 def run_rig(af: Any, scenario: str, condition: str, law: str = "static", *,

@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from hardware.interfaces import DeviceFault, HardwareError, ImuSample
+from hardware.interfaces import DeviceFault, DeviceFaultKind, HardwareError, ImuSample
 from hardware.pi import require
 from mission.frames import ENU_TO_NED, quaternion_to_matrix
 from mission.frames import euler_from_matrix as euler_zyx_from_matrix
@@ -69,7 +69,7 @@ class Bno055Imu:
             g = self._dev.gyro
             sys_cal = self._dev.calibration_status[0]
         except OSError as exc:
-            raise DeviceFault(self.name, "I2C read failed", str(exc)) from exc
+            raise DeviceFault(self.name, DeviceFaultKind.I2C_READ, str(exc)) from exc
         t = self._clock()
         if q is None or g is None or any(v is None for v in (*q, *g)):
             return None
@@ -88,7 +88,7 @@ class Bno055Imu:
         try:
             return tuple(int(v) for v in self._dev.calibration_status)  # type: ignore[return-value]
         except OSError as exc:
-            raise DeviceFault(self.name, "I2C read failed", str(exc)) from exc
+            raise DeviceFault(self.name, DeviceFaultKind.I2C_READ, str(exc)) from exc
 
     def close(self) -> None:
         """Release the I2C bus (the chip keeps running). Safe to call more than once."""

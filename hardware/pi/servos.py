@@ -28,6 +28,7 @@ from hardware.config import ServoCalibration, ServosConfig
 from hardware.interfaces import (  # the step rule is shared with the sim backend
     MAX_STEP_DT_S,
     DeviceFault,
+    DeviceFaultKind,
     HardwareError,
     RateLimitedCommand,
     checked_command,
@@ -85,7 +86,7 @@ class RateLimitedServo(RateLimitedCommand):
         try:
             self._write_pulse_us(us)
         except OSError as exc:
-            raise DeviceFault(self.name, "servo output write failed", str(exc)) from exc
+            raise DeviceFault(self.name, DeviceFaultKind.SERVO_WRITE, str(exc)) from exc
         self._record_command(new, now)
         self._pulse_us = us
         return new
