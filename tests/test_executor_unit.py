@@ -179,17 +179,27 @@ def test_hold_resumes_the_stroke_where_it_stopped(two_panels, tmp_path):
     assert len(f.done()) == len(strokes_of(plan))
 
 
-def test_a_device_fault_aborts_the_panel_and_lands_when_asked(two_panels, tmp_path):
+@pytest.mark.parametrize("stays", [True, False])
+def test_a_device_fault_aborts_the_panel_and_lands_when_it_stays(two_panels, tmp_path, stays):
+    """A slider fault aborts its panel (the slider stopped at once); when the supervisor still
+    sees it after the retract the mission ends with ``on_device_fault`` (land), when it has
+    cleared the next panel is flown."""
     mission, plan = two_panels
     f = Flight(mission, plan, tmp_path, on_device_fault="land")
 
     async def jam(fl: Flight) -> None:
         await _nth_stroke(fl, 2, 2.0)
+        if stays:
+            fl.active.add(Fault.SLIDER_JAM)
         fl.react(Fault.SLIDER_JAM, Action.ABORT_PANEL)
 
     res = f.run(jam)
     assert res.panel_status["T1"]["status"] == "aborted"
-    assert res.panel_status["T2"]["status"] == "skipped"
-    assert res.ended_by == "land" and f.vehicle.ended == ["land"]
     assert f.arm.slider_on[0] is False      # the slider stopped at once
-    assert len(f.done()) == 1
+    if stays:
+        assert res.panel_status["T2"]["status"] == "skipped"
+        assert res.ended_by == "land" and f.vehicle.ended == ["land"]
+        assert len(f.done()) == 1
+    else:
+        assert res.panel_status["T2"]["status"] == "cleaned"
+        assert res.ended_by == "rtl" and f.vehicle.ended == ["rtl"]

@@ -179,6 +179,10 @@ MAX_LINES = 800
 OVER_LONG_ALLOWED: dict[str, str] = {
     # speed12 (issue 12) is moving parts out of the plant; 801 lines on main at 13:35 UTC
     "sim_bridge/vehicle.py": "speed12: the hexacopter plant (battery, wind, rigid helpers split)",
+    # the composition root grew to 940 lines with the operator channel, GCS and parameter
+    # wiring landed at 14:10 UTC (security13); its split (sim / Pi wiring, progress display,
+    # reboot / battery swap) is left to the next session
+    "companion/cli/fly.py": "next session: split the composition root by backend",
 }
 
 
