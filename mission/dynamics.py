@@ -183,7 +183,7 @@ def arm_terms(af: Airframe, q_a: np.ndarray, q_a_dot: np.ndarray | None = None,
 def _arm_terms_point(af: Airframe, path: np.ndarray, pivot: tuple[float, float], branch: int,
                      h: float) -> ArmTerms:
     """:func:`arm_terms` of one pose (the dynamic law asks at every control tick): the same sums
-    over K* with plain floats (tests/test_dynamics.py holds it to the batch path)."""
+    over K* with plain floats (tests/mission/test_dynamics.py holds it to the batch path)."""
     m, p, names = component_cogs(af, path, 0.0, branch, True)   # (3, K, 2), pose by pose
     if not np.all(np.isfinite(p)):
         raise KinematicsError("arm_terms: the five-bar does not assemble at these q_a")

@@ -60,7 +60,7 @@ IK_LABELS: tuple[str, ...] = tuple(
     f"q1{'+' if s1 > 0 else '-'} q2{'+' if s2 > 0 else '-'}" for s1, s2 in IK_CONFIGS)
 PAPER_CONFIG = 0
 """Index into :data:`IK_CONFIGS` of the configuration every pose of the paper uses
-(checked by tests/test_kinematics.py on the section VI poses)."""
+(checked by tests/mission/test_kinematics.py on the section VI poses)."""
 
 _TWO_PI = 2.0 * math.pi
 _SMALL_BATCH = 8   # up to this many poses FK goes point by point (numpy's per-call cost dominates)
@@ -193,7 +193,7 @@ def _fk_point(af: Airframe, q1: float, q2: float, branch: int) -> FK:
     """:func:`forward_kinematics` of one configuration in plain floats: the same equations as
     :func:`_passive` (5-8) without a dozen tiny numpy temporaries (the companion's control loop
     and the simulator ask for single poses at 50 Hz). Agrees with the batch path to rounding
-    (tests/test_kinematics.py)."""
+    (tests/mission/test_kinematics.py)."""
     L1, L2, L3, L4 = af.arm.L1_m, af.arm.L2_m, af.arm.L3_m, af.arm.L4_m
     j1x, j1z, j2x, j2z = joint_xz(af)
     e1x, e1z = j1x + L1 * math.cos(q1), j1z + L1 * math.sin(q1)
@@ -282,7 +282,7 @@ def _ik_point(af: Airframe, px: float, pz: float) -> IK:
     """:func:`inverse_kinematics` of one brush point in plain floats (the companion's pose
     correction solves one per control tick); the same equations and configuration order, the
     batch path's reason strings where a chain does not reach. Agrees with the batch path to
-    rounding (tests/test_kinematics.py)."""
+    rounding (tests/mission/test_kinematics.py)."""
     L1, L2, L3 = af.arm.L1_m, af.arm.L2_m, af.arm.L3_m
     j1x, j1z, j2x, j2z = joint_xz(af)
     L_e, delta = brush_effective_link(af)

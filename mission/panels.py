@@ -20,7 +20,7 @@ p_B^E + R p_M^B, so the brush in F_M is (its body-frame position) − p_B^M with
 hexacopter centre in F_M (``mission.cog.hexacopter_centre``); the approach vector a_S is the
 *downward* panel normal (0, −s_α, c_α)·(−1), the negative of (18)'s third column; and with (5)'s
 convention (angles from +x towards +z, z down) the brush along the slope has ψ_n = −α_S, not α_S.
-``tests/test_mission_panels.py`` checks that the brush lies on the panel along every stroke.
+``tests/mission/test_mission_panels.py`` checks that the brush lies on the panel along every stroke.
 """
 
 from __future__ import annotations

@@ -659,7 +659,7 @@ class ArmPlant:
 def _compliant_force(af: Airframe) -> Callable[[float], float]:
     """``mission.compensation.brush_normal_force`` for one depth δ > 0 (m) in plain floats, the
     same operations in the same order (the numpy version costs ~20 µs a call, every physics
-    step in contact); tests/test_sim_arm_plant.py holds the two equal."""
+    step in contact); tests/sim_bridge/test_sim_arm_plant.py holds the two equal."""
     b = af.brush
     kb, f0, km, T = (b.contact_stiffness_n_m, b.mount_preload_n, b.mount_stiffness_n_m,
                      b.mount_travel_m)

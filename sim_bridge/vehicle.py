@@ -68,7 +68,7 @@ class ControllerGains:
     throttle integrator ``vel_z_i``. A steady push
     is removed by the velocity integrator: 2 N on the f550 (~2.9 kg) peaks at ~16 cm, the
     transient the linear cascade X = a/(s³ + K_v s² + (K_v K_p + K_i) s + K_i K_p) gives for a
-    force that appears at once, and is under 1 cm after ~8 s (tests/test_sim_vehicle.py).
+    force that appears at once, and is under 1 cm after ~8 s (tests/sim_bridge/test_sim_vehicle.py).
     PSC_VELXY_D (0.5) is left out: with ArduPilot's 5 Hz error filter it changed neither number
     (16.0 vs 15.7 cm) and, without ArduPilot's input shaping of position commands, it adds
     overshoot to position steps. Attitude: ATC_ANG_*_P (1/s).

@@ -4,8 +4,8 @@ law, flown by ``fly --sim`` with the world's truth sampled at 1 Hz.
 ``tests/data/sim_reference.json`` was recorded by ``python tests/sim_reference.py --record`` on
 main at 48bb8e4, before the simulator's speed-ups (issue 12), and recorded again with the fix
 that presses the brush along the panel normal (issue 10's tilt bug: a change of the flight, not
-of the simulator): ``tests/test_sim_reference.py`` flies the same mission and holds today's
-simulator to it, so a faster simulator computes the same flight (a deliberate change of
+of the simulator): ``tests/sim_bridge/test_sim_reference.py`` flies the same mission and holds
+today's simulator to it, so a faster simulator computes the same flight (a deliberate change of
 behaviour re-records it and says so in its commit). Not a test module itself (no ``test_``
 prefix): the recorder and the comparison share it.
 """

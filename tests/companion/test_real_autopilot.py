@@ -1,0 +1,199 @@
+"""Optional: the example flight against a real ArduCopter SITL, when one is given.
+
+Set ``PANELSWEEP_ARDUPILOT_SITL`` to an ``arducopter`` SITL binary (built outside this repo:
+DEVELOPERS.md) and, unless the binary sits in its ArduPilot tree's ``build/sitl/bin``,
+``PANELSWEEP_ARDUPILOT_DEFAULTS`` to its parameter files, comma-separated (ArduPilot's
+``Tools/autotest/default_params/copter.parm,copter-hexa.parm,copter-X.parm``). Without them
+every test here is skipped, saying so; CI has none. Nothing is downloaded.
+
+Each test starts SITL itself inside a fresh network namespace (``unshare -n``, loopback only:
+SITL's TCP port listens on every interface), runs ``panelsweep fly MISSION --connect
+tcp://127.0.0.1:5760 --hardware sim`` there, and ends SITL and everything in the namespace
+when done, whatever happened. SITL's home is the mission's origin (ArduPilot's `--home`).
+
+- plain: SITL's own hexa-X physics; the arm, slider and brush are the standalone simulated
+  machine in the companion's process (they do not load the vehicle);
+- coupled: SITL ``--model JSON`` with the companion hosting sim_bridge's coupled plant
+  (``--physics-for-ardupilot``), so ArduPilot's EKF and controllers fly the machine the
+  companion drives, brush contact and all.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from helpers.flights import PANEL, TINY
+
+ROOT = Path(__file__).resolve().parents[2]
+SITL = os.environ.get("PANELSWEEP_ARDUPILOT_SITL", "")
+FLIGHT_TIMEOUT_S = float(os.environ.get("PANELSWEEP_ARDUPILOT_TIMEOUT_S", "600"))
+MISSION = (TINY.replace("name: tiny", "name: sitl")
+           + PANEL.format(pid="S1", east=1.0, w=0.10, length=0.15))
+
+
+def _defaults() -> list[str] | None:
+    given = os.environ.get("PANELSWEEP_ARDUPILOT_DEFAULTS", "")
+    if given:
+        return [p for p in given.split(",") if p]
+    # <ardupilot>/build/sitl/bin/arducopter -> <ardupilot>/Tools/autotest/default_params
+    up = Path(SITL).resolve().parents
+    if len(up) < 4:
+        return None
+    d = up[3] / "Tools" / "autotest" / "default_params"
+    files = [d / n for n in ("copter.parm", "copter-hexa.parm", "copter-X.parm")]
+    return [str(f) for f in files] if all(f.is_file() for f in files) else None
+
+
+def _why_not() -> str | None:
+    if not SITL:
+        return ("no external autopilot SITL: set PANELSWEEP_ARDUPILOT_SITL=/path/to/arducopter "
+                "(and PANELSWEEP_ARDUPILOT_DEFAULTS=copter.parm,copter-hexa.parm,copter-X.parm) "
+                "to fly against it; DEVELOPERS.md says how to build one")
+    if not (os.path.isfile(SITL) and os.access(SITL, os.X_OK)):
+        return f"PANELSWEEP_ARDUPILOT_SITL={SITL}: not an executable file"
+    if _defaults() is None:
+        return (f"PANELSWEEP_ARDUPILOT_SITL={SITL} is not in an ArduPilot tree's build/sitl/bin: "
+                "set PANELSWEEP_ARDUPILOT_DEFAULTS to its copter.parm,copter-hexa.parm,"
+                "copter-X.parm")
+    missing = [p for p in _defaults() or [] if not os.path.isfile(p)]
+    if missing:
+        return f"PANELSWEEP_ARDUPILOT_DEFAULTS: no such file {missing[0]}"
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return ("needs unshare and ip (util-linux, iproute2) to run SITL in its own network "
+                "namespace")
+    probe = subprocess.run(["unshare", "-n", "true"], capture_output=True)
+    if probe.returncode != 0:
+        return ("cannot make a network namespace (unshare -n: "
+                f"{probe.stderr.decode().strip() or probe.returncode}); SITL would listen on "
+                "every interface")
+    return None
+
+
+_WHY_NOT = _why_not()
+pytestmark = pytest.mark.skipif(_WHY_NOT is not None, reason=_WHY_NOT or "")
+
+
+def _fly(tmp_path: Path, coupled: bool) -> dict:
+    """SITL and the companion in one network namespace; returns the run's record."""
+    from mission.loader import load_mission
+
+    mission = tmp_path / "sitl.yaml"
+    mission.write_text(MISSION)
+    lat, lon, alt = load_mission(mission).origin
+    fd = tmp_path / "flight"
+    fd.mkdir()
+    defaults = ",".join(_defaults() or [])
+    model = "JSON" if coupled else "hexax"
+    sitl = [SITL, "--model", model, "--home", f"{lat},{lon},{alt},0", "--defaults", defaults,
+            "-w", "--speedup", "1", "-I0"]
+    fly = [sys.executable, "-m", "companion", "fly", str(mission), "--connect",
+           "tcp://127.0.0.1:5760", "--hardware", "sim", "--takeoff-alt", "2", "--quiet",
+           "--flight-dir", str(fd), "--journal", str(fd / "journal.json"), "--summary",
+           str(tmp_path / "summary.json")]
+    if coupled:
+        fly.append("--physics-for-ardupilot")
+    q = shlex.join
+    script = f"""
+set -u
+ip link set lo up
+cd {shlex.quote(str(tmp_path))}
+{q(sitl)} > sitl.log 2>&1 &
+SITL_PID=$!
+trap 'kill $SITL_PID 2>/dev/null; wait $SITL_PID 2>/dev/null' EXIT
+for i in $(seq 300); do ss -ltn | grep -q ':5760 ' && break; sleep 0.1; done
+{q(fly)} > fly.out 2> fly.err
+echo $? > fly.rc
+"""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MAVLINK20="1")
+    proc = subprocess.Popen(["unshare", "-n", "bash", "-c", script], cwd=tmp_path, env=env,
+                            start_new_session=True)
+    try:
+        proc.wait(timeout=FLIGHT_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        pass
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+
+    def read(name: str) -> str:
+        p = tmp_path / name
+        return p.read_text(errors="replace") if p.exists() else ""
+
+    rc = read("fly.rc").strip()
+    rec = {"rc": int(rc) if rc else None, "out": read("fly.out"), "err": read("fly.err"),
+           "sitl": read("sitl.log"), "fd": fd}
+    summary = tmp_path / "summary.json"
+    rec["summary"] = json.loads(summary.read_text()) if summary.exists() else None
+    return rec
+
+
+def observations(tlog: Path) -> dict:
+    """What the real autopilot said, from the flight's tlog, for the record (printed with
+    ``pytest -s``; the point of flying it): message types and counts, the GPS fields, home and
+    origin altitudes, seconds from the first heartbeat to armed, the STATUSTEXTs."""
+    from companion.link import read_tlog
+
+    msgs = [m for m in read_tlog(tlog) if m.get_srcSystem() == 1 and m.get_srcComponent() == 1]
+    if not msgs:
+        return {"messages": 0}
+    t0 = msgs[0]._timestamp
+    counts: dict[str, int] = {}
+    for m in msgs:
+        counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    gps = [m for m in msgs if m.get_type() == "GPS_RAW_INT"]
+    armed = [m._timestamp - t0 for m in msgs if m.get_type() == "HEARTBEAT"
+             and m.base_mode & 128]
+    home = [m for m in msgs if m.get_type() == "HOME_POSITION"]
+    origin = [m for m in msgs if m.get_type() == "GPS_GLOBAL_ORIGIN"]
+    return {
+        "messages": counts,
+        "gps_last": None if not gps else {k: getattr(gps[-1], k, None) for k in (
+            "fix_type", "eph", "epv", "h_acc", "v_acc", "satellites_visible", "alt")},
+        "home_alt_m": None if not home else home[-1].altitude / 1000,
+        "home_local_ned": None if not home else (home[-1].x, home[-1].y, home[-1].z),
+        "origin_alt_m": None if not origin else origin[-1].altitude / 1000,
+        "armed_after_s": None if not armed else round(armed[0], 1),
+        "statustext": [m.text for m in msgs if m.get_type() == "STATUSTEXT"][:40],
+    }
+
+
+def _check_flight(rec: dict) -> dict:
+    tlog = rec["fd"] / "flight.tlog"
+    if tlog.exists():
+        print(json.dumps(observations(tlog), indent=1, default=str))
+    tail = f"\n--- fly stderr ---\n{rec['err'][-3000:]}\n--- sitl ---\n{rec['sitl'][-2000:]}"
+    assert rec["rc"] == 0, f"fly exit {rec['rc']}{tail}"
+    s = rec["summary"]
+    assert s is not None, tail
+    assert s["completed"] is True and s["ended_by"] == "rtl", tail
+    (p,) = s["panels"]
+    assert p["status"] == "cleaned" and p["strokes_done"] == p["strokes_planned"] == 2, tail
+    return s
+
+
+def test_example_flight_on_arducopter_sitl(tmp_path: Path):
+    s = _check_flight(_fly(tmp_path, coupled=False))
+    assert s["contact_source"] == "estimate"
+    assert s["panels"][0]["cleaned_fraction"] > 0.95
+
+
+def test_example_flight_on_arducopter_sitl_flying_the_coupled_plant(tmp_path: Path):
+    rec = _fly(tmp_path, coupled=True)
+    s = _check_flight(rec)
+    assert "JSON received" in rec["sitl"]    # SIM_JSON read our replies
+    assert s["contact_source"] == "sim"      # the plant's own brush contact record
+    assert s["panels"][0]["cleaned_fraction"] > 0.9

@@ -1,0 +1,106 @@
+"""Small missions flown in the simulator by ``panelsweep fly --sim``'s code, and readers of
+what a flight wrote (events, reactions, strokes done)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from companion.cli.fly import FlyConfig, fly_mission
+from companion.summary import read_events
+
+ROOT = Path(__file__).resolve().parents[2]
+
+TINY = """\
+name: tiny
+origin: {lat: 24.4539, lon: 54.3773, alt_m: 12.0}
+airframe: f550
+cleaning:
+  passes: 1
+  stroke_speed_m_s: max
+  hover_offset_y_m: auto
+  hover_offset_z_m: auto
+  transit_alt_m: 3.0
+panels:
+"""
+PANEL = """\
+  - id: {pid}
+    corner: {{east_m: {east}, north_m: 2.0, up_m: 0.3}}
+    azimuth_deg: 180
+    tilt_deg: 20
+    width_m: {w}
+    length_m: {length}
+"""
+
+
+def tiny_mission(d: Path, panels: int = 1, narrow: bool = False) -> Path:
+    """A mission of ``panels`` small panels (0.30 × 0.25 m, then 0.20 × 0.25 m) in a row;
+    ``narrow``: every panel 0.10 m wide, two strokes (for tests of a reaction on the first
+    stroke, which need a stroke after it but not five)."""
+    text = TINY + "".join(PANEL.format(pid=f"T{i + 1}", east=1.0 + 0.6 * i,
+                                       w=0.10 if narrow else (0.30 if i == 0 else 0.20),
+                                       length=0.25)
+                         for i in range(panels))
+    d.mkdir(parents=True, exist_ok=True)
+    p = d / "tiny.yaml"
+    p.write_text(text)
+    return p
+
+
+class OnBrush:
+    """World hook: inject ``kind(*args)`` ``delay`` s after the brush first spins (simulated
+    time), optionally ``then`` another fault ``then_after`` s later. ``t`` records when."""
+
+    def __init__(self, kind: str, *args: Any, delay: float = 2.0,
+                 then: tuple[str, tuple[Any, ...]] | None = None, then_after: float = 8.0,
+                 nth_brush: int = 1):
+        self.kind, self.args, self.delay = kind, args, delay
+        self.then, self.then_after = then, then_after
+        self.nth = nth_brush
+        self.t: float | None = None
+        self.t_then: float | None = None
+        self._on: float | None = None
+        self._count = 0
+        self._was_on = False
+
+    def __call__(self, world: Any) -> None:
+        world.on_step(self._step)
+
+    def _step(self, w: Any) -> None:
+        on = w.arm.brush_duty > 0
+        if on and not self._was_on:
+            self._count += 1
+            if self._count == self.nth:
+                self._on = w.t
+        self._was_on = on
+        if self.t is None and self._on is not None and w.t - self._on >= self.delay:
+            getattr(w.faults, self.kind)(*self.args)
+            self.t = w.t
+        if (self.then is not None and self.t is not None and self.t_then is None
+                and w.t - self.t >= self.then_after):
+            getattr(w.faults, self.then[0])(*self.then[1])
+            self.t_then = w.t
+
+
+def fly(tmp: Path, *, panels: int = 1, hook: Any = None, narrow: bool = False,
+        **kw: Any) -> dict[str, Any]:
+    """Fly the tiny mission in the simulator (``narrow``: two-stroke panels); returns the
+    summary (flight dir in tmp/f)."""
+    cfg = FlyConfig(mission=str(tiny_mission(tmp, panels, narrow)), sim=True, quiet=True,
+                    takeoff_alt=2.0, flight_dir=str(tmp / "f"), **kw)
+    return fly_mission(cfg, progress=False, world_hook=hook)
+
+
+def events(tmp: Path) -> list[dict[str, Any]]:
+    return read_events(tmp / "f" / "events.jsonl")
+
+
+def reactions(tmp: Path) -> list[dict[str, Any]]:
+    return [e for e in events(tmp) if e["kind"] == "supervisor" and not e["cleared"]]
+
+
+def strokes_done(tmp: Path) -> list[str]:
+    return [e["key"] for e in events(tmp) if e["kind"] == "stroke_done"]
+
+
+# ---- the README demo on the shipped example --------------------------------------------------
