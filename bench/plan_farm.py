@@ -55,7 +55,8 @@ def farm(n: int, seed: int = 0) -> dict:
                                "length_m": L})
                 k += 1
         block += 1
-    return {"name": f"farm-{n}", "origin": {"lat": 24.40, "lon": 54.50, "alt_m": 20.0},
+    return {"name": f"farm-{n}", "altitude_ref": "amsl",
+            "origin": {"lat": 24.40, "lon": 54.50, "alt_m": 20.0},
             "cleaning": {"transit_alt_m": 8.0}, "panels": panels}
 
 

@@ -585,13 +585,13 @@ class MissionExecutor:
     def _check_accuracy(self) -> None:
         """The 2 cm vs 2 m case: with the position accuracy the autopilot reports worse than
         the bound, the brush would scrub the air or ram the panel: refuse this panel."""
+        from companion.accuracy import accuracy_refusal
+
         acc = self.v.position_accuracy()
-        if acc is not None and acc > self.cfg.max_position_accuracy_m:
-            self._report(Fault.GPS_ACCURACY, f"pos accuracy {acc:.2f}m > "
-                         f"{self.cfg.max_position_accuracy_m:.2f}m")
-            raise PanelAborted(f"position accuracy {acc:.2f} m > "
-                               f"{self.cfg.max_position_accuracy_m:.2f} m: refused to clean",
-                               status="skipped", retry=False)
+        why = accuracy_refusal(acc, self.cfg.max_position_accuracy_m)  # unknown is refused
+        if why is not None:
+            self._report(Fault.GPS_ACCURACY, why[0])
+            raise PanelAborted(why[1], status="skipped", retry=False)
 
     async def _step(self, aw: Awaitable[T]) -> T:
         """A non-stroke step under the guard: an interruption is handled, then the step is

@@ -23,6 +23,9 @@ limit_switch       a limit switch far from where the slider     ABORT_PANEL
                    should be
 position_error     near a panel, position off the hover point   BACK_OFF
 gps_accuracy       near a panel, reported accuracy too coarse   BACK_OFF (refuse to clean)
+                   or unknown (companion.accuracy)
+setpoint_floor     a position set-point below the altitude      ABORT_PANEL (the facade
+                   floor (companion.altitude), never sent       holds; stow, next or land)
 =================  ===========================================  ==========================
 
 Every fault is edge-triggered: one reaction when it appears, one ``cleared`` notice when it has
@@ -76,6 +79,7 @@ class Fault(StrEnum):
     POSITION_ERROR = "position_error"
     GPS_ACCURACY = "gps_accuracy"
     OPERATOR = "operator"   # not a rule: the operator's pause (companion.gcs), never counted
+    SETPOINT_FLOOR = "setpoint_floor"
 
 
 class Action(StrEnum):
@@ -98,6 +102,7 @@ _ACTION = {
     Fault.LIMIT_SWITCH: (Action.ABORT_PANEL, Severity.ERROR),
     Fault.POSITION_ERROR: (Action.BACK_OFF, Severity.WARNING),
     Fault.GPS_ACCURACY: (Action.BACK_OFF, Severity.WARNING),
+    Fault.SETPOINT_FLOOR: (Action.ABORT_PANEL, Severity.CRITICAL),
 }
 
 #: every device fault kind (hardware.interfaces.DeviceFault.kind) onto its supervisor fault: a

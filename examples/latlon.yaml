@@ -2,6 +2,7 @@
 # read off a survey (RTK) in WGS-84 degrees, altitudes in metres AMSL.
 # The loader converts each corner to north/east/down metres about the origin with pymap3d.
 name: latlon-streetlights
+altitude_ref: amsl    # every alt_m below (origin and corners) is metres above mean sea level
 
 origin:
   lat: 24.45000000    # the take-off point

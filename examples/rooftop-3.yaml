@@ -2,8 +2,8 @@
 # This is the README's demo mission: `panelsweep plan examples/rooftop-3.yaml`.
 name: rooftop-3
 
-# The mission origin defines the local frame (north/east/up metres). It is NOT the autopilot's
-# origin: the companion maps every point through the autopilot's own GPS_GLOBAL_ORIGIN.
+altitude_ref: amsl  # altitudes in metres above mean sea level (default home: above take-off)
+# The mission origin defines the local frame; the companion maps it through GPS_GLOBAL_ORIGIN.
 origin:
   lat: 24.4539        # degrees
   lon: 54.3773        # degrees

@@ -2,6 +2,7 @@
 # One hover point cannot reach along 1.7 m (the arm's stroke is ~0.3 m), so the planner splits
 # each panel into segments along its length, each with its own hover point.
 name: row-12
+altitude_ref: amsl    # the altitudes below are metres above mean sea level
 
 origin:
   lat: 24.4520        # degrees

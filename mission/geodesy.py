@@ -11,9 +11,12 @@ Frames:
   :func:`mission_ned_to_autopilot_ned` (or flown as global set-points from
   :func:`ned_to_geodetic`).
 
-Altitudes are used as given (AMSL in the mission file, AMSL in MAVLink's GLOBAL_ORIGIN); pymap3d
-treats them as ellipsoidal heights. The geoid offset between the two is a constant over a site
-(changes by centimetres over kilometres), so it cancels in every local difference as long as the
+Altitudes are AMSL once resolved: a mission file's ``altitude_ref`` is ``amsl`` (used as given)
+or ``home`` (heights above the autopilot's home, made AMSL by :func:`origin_amsl` with
+HOME_POSITION's altitude, which is AMSL in mm); MAVLink's GPS_GLOBAL_ORIGIN and HOME_POSITION
+altitudes are AMSL (common.xml: "Altitude (MSL)"). pymap3d treats them as ellipsoidal heights.
+The geoid offset between the two is a constant over a site (changes by centimetres over
+kilometres), so it cancels in every local difference as long as the
 mission and the autopilot origin use the same datum, which MAVLink's AMSL fields do.
 
 All functions are vectorised: inputs broadcast, the last axis of a point array has size 3.
@@ -34,6 +37,7 @@ __all__ = [
     "mission_ned_to_autopilot_ned",
     "ned_to_enu",
     "ned_to_geodetic",
+    "origin_amsl",
 ]
 
 Geodetic = tuple[float, float, float]
@@ -90,3 +94,21 @@ def mission_ned_to_autopilot_ned(ned_m: ArrayLike, mission_origin: Geodetic,
     """
     lat, lon, alt = ned_to_geodetic(ned_m, mission_origin)
     return geodetic_to_ned(lat, lon, alt, autopilot_origin)
+
+
+def origin_amsl(origin: Geodetic, altitude_ref: str, home_alt_amsl_m: float | None) -> Geodetic:
+    """The mission origin with its altitude in metres AMSL.
+
+    ``altitude_ref`` ``amsl``: ``origin`` as it is. ``home``: the origin's altitude is metres
+    above the autopilot's home, whose AMSL altitude ``home_alt_amsl_m`` (HOME_POSITION.altitude
+    / 1000) must then be given. Any other datum raises ValueError (the loader refuses
+    ``ellipsoid`` before this is reached).
+    """
+    lat, lon, alt = (float(v) for v in origin)
+    if altitude_ref == "amsl":
+        return lat, lon, alt
+    if altitude_ref == "home":
+        if home_alt_amsl_m is None or not np.isfinite(home_alt_amsl_m):
+            raise ValueError("altitude_ref home needs the autopilot's home altitude (AMSL)")
+        return lat, lon, float(home_alt_amsl_m) + alt
+    raise ValueError(f"altitude_ref {altitude_ref!r} cannot be resolved to AMSL")

@@ -9,7 +9,8 @@ fields; types and ranges (tilt 0-75°, positive sizes, latitude/longitude ranges
 given in neither or both forms; duplicate panel ids; a panel farther than
 :data:`mission.schema.MAX_PANEL_DISTANCE_M` from the origin; a brush wider than a panel; a panel
 shorter than the brush (no stroke (17) exists); a transit altitude below a panel top plus
-:data:`TRANSIT_CLEARANCE_M`; an airframe file that does not load.
+:data:`TRANSIT_CLEARANCE_M`; an airframe file that does not load; an altitude datum
+(``altitude_ref``) that cannot be used or is missing where ``origin.alt_m`` needs one.
 """
 
 from __future__ import annotations
@@ -158,7 +159,14 @@ class Cleaning:
 
 @dataclass(frozen=True)
 class Mission:
-    """A validated mission: origin (lat deg, lon deg, alt m AMSL), airframe, cleaning, panels."""
+    """A validated mission: origin (lat deg, lon deg, alt m in ``altitude_ref``'s datum),
+    airframe, cleaning, panels.
+
+    ``altitude_ref``: ``amsl`` (the origin's altitude is metres above mean sea level) or
+    ``home`` (metres above the autopilot's home: resolved on connect with
+    :func:`mission.geodesy.origin_amsl`). Files say which (``home`` by default); a mission
+    built in code is ``amsl``.
+    """
 
     name: str
     origin: Geodetic
@@ -166,6 +174,7 @@ class Mission:
     cleaning: Cleaning
     panels: list[Panel] = field(default_factory=list)
     source: str = "<memory>"
+    altitude_ref: str = "amsl"
 
 
 # ---- YAML with line numbers, bounded ------------------------------------------------------------
@@ -403,7 +412,8 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
     for k in ("name", "origin", "panels"):
         if k not in data:
             probs.append(FieldProblem(f, k, None, "missing field", 1))
-    head = {k: data[k] for k in ("name", "origin", "airframe", "cleaning") if k in data}
+    head = {k: data[k] for k in ("name", "altitude_ref", "origin", "airframe", "cleaning")
+            if k in data}
     head_spec = None
     try:
         head_spec = MissionSpec.model_validate({**head, "panels": [_DUMMY_PANEL],
@@ -451,7 +461,9 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
     # cross-field checks run on the raw values too, so that a panel with one bad field still
     # gets its other problems (duplicate id, distance, size against the brush) reported
     cleaning = _cleaning(head_spec.cleaning, af) if head_spec is not None and af else None
-    origin = ((head_spec.origin.lat, head_spec.origin.lon, head_spec.origin.alt_m)
+    altitude_ref, ref_probs = _altitude_ref(f, head_spec, lines)
+    probs.extend(ref_probs)
+    origin = ((head_spec.origin.lat, head_spec.origin.lon, head_spec.origin.alt_m or 0.0)
               if head_spec is not None else None)
     brush_w = cleaning.brush_width_m if cleaning else _raw_brush_width(data, af)
     probs.extend(_overlap_check(f, data, cleaning, brush_w, lines))
@@ -490,7 +502,7 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
                     f"by {TRANSIT_CLEARANCE_M:g} m",
                     _line_of(lines, ("cleaning", "transit_alt_m"))))
         mission = Mission(name=head_spec.name, origin=origin, airframe=af, cleaning=cleaning,
-                          panels=panels, source=source)
+                          panels=panels, source=source, altitude_ref=altitude_ref)
     if probs:
         raise MissionError(sorted(_dedupe(probs), key=lambda p: (p.line or 0)))
     assert mission is not None
@@ -519,6 +531,40 @@ def _airframe_path(text: str, base_dir: Path | None, allow_any: bool) -> tuple[s
         return str(p), ("outside the mission file's directory and the presets: refused "
                         "(--allow-airframe-path to load it anyway)")
     return str(p), ""
+
+
+def _altitude_ref(f: str, spec: MissionSpec | None, lines: dict[Path_, int]
+                  ) -> tuple[str, list[FieldProblem]]:
+    """The file's altitude datum (``home`` when it names none) and what is wrong with it.
+
+    ``ellipsoid`` is refused: converting a WGS-84 ellipsoidal height to AMSL needs a geoid
+    model (EGM96 / EGM2008 undulation, tens of metres), and none installs with its data from the
+    registries (pyproj downloads its geoid grids at run time, pygeodesy wants the grid files
+    given to it); a guessed undulation is how a drone meets the ground. A file that gives
+    ``origin.alt_m`` (other than 0) without naming its datum is refused too: an AMSL height
+    read as a height above home (or the other way round) is exactly issue 15's crash.
+    """
+    if spec is None:
+        return "home", []
+    ref = spec.altitude_ref
+    alt = spec.origin.alt_m
+    ln = lines.get(("altitude_ref",)) or _line_of(lines, ("origin", "alt_m"))
+    if ref == "ellipsoid":
+        return "ellipsoid", [FieldProblem(
+            f, "altitude_ref", "ellipsoid",
+            "no geoid model is installed to convert WGS-84 ellipsoidal heights to mean sea "
+            "level (pyproj and pygeodesy ship no geoid grid); give the heights as amsl, or as "
+            "home (metres above the take-off point)", ln)]
+    if ref is None and alt is not None and alt != 0:
+        return "home", [FieldProblem(
+            f, "altitude_ref", None,
+            f"missing: origin.alt_m = {alt:g} needs its datum: amsl (metres above mean sea "
+            "level) or home (metres above the take-off point)", ln)]
+    if ref == "amsl" and alt is None:
+        return "amsl", [FieldProblem(f, "origin.alt_m", None,
+                                     "missing: altitude_ref amsl needs the origin's altitude "
+                                     "above mean sea level", _line_of(lines, ("origin",)))]
+    return ref or "home", []
 
 
 def _num(v: Any) -> float | None:

@@ -9,11 +9,18 @@ problem of a file is reported at once.
 
 Conventions (see examples/README.md):
 
-- ``origin``: latitude/longitude in degrees and altitude AMSL in metres; it defines the
-  mission-local frame (NED about the origin, flat within :data:`MAX_PANEL_DISTANCE_M`).
+- ``altitude_ref``: the datum of every altitude in the file (``origin.alt_m`` and geodetic
+  corners' ``alt_m``): ``home`` (metres above the autopilot's home, the take-off point: the
+  default, and the safe one on a roof), ``amsl`` (metres above mean sea level, as MAVLink's
+  HOME_POSITION / GPS_GLOBAL_ORIGIN give it) or ``ellipsoid`` (WGS-84 ellipsoidal height:
+  refused by the loader, no geoid model is available offline; see :data:`ALTITUDE_REFS`).
+- ``origin``: latitude/longitude in degrees and altitude in ``altitude_ref``'s datum in metres;
+  it defines the mission-local frame (NED about the origin, flat within
+  :data:`MAX_PANEL_DISTANCE_M`).
 - a panel's ``corner`` is its bottom-left corner (origin of the paper's F_S, Fig. 10): the low
   corner on the left when you stand in front of the panel and look at its face. Either
-  ``lat``/``lon``/``alt_m`` (AMSL) or ``east_m``/``north_m``/``up_m`` from the origin.
+  ``lat``/``lon``/``alt_m`` (``altitude_ref``'s datum) or ``east_m``/``north_m``/``up_m``
+  from the origin.
 - ``azimuth_deg``: the compass bearing (clockwise from true north) the panel *faces*, i.e. the
   horizontal direction of its down-slope, the usual PV convention (180 = south-facing). The
   paper's ψ_S (angle of X_S in an east-north-up F_E, counter-clockwise) is π − azimuth.
@@ -28,6 +35,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 __all__ = [
+    "ALTITUDE_REFS",
     "MAX_ALT_AMSL_M",
     "MAX_PANEL_DISTANCE_M",
     "MAX_PANEL_HEIGHT_M",
@@ -40,6 +48,11 @@ __all__ = [
     "OriginSpec",
     "PanelSpec",
 ]
+
+ALTITUDE_REFS = ("home", "amsl", "ellipsoid")
+"""The datums ``altitude_ref`` names; ``home`` when the file gives none."""
+
+AltitudeRef = Literal["home", "amsl", "ellipsoid"]
 
 MAX_TILT_DEG = 75.0
 """Steepest panel the planner accepts: beyond, the brush cannot lie on the surface."""
@@ -79,7 +92,9 @@ class OriginSpec(_Spec):
 
     lat: Lat = Field(description="latitude, deg")
     lon: Lon = Field(description="longitude, deg")
-    alt_m: AltAmsl = Field(description="altitude AMSL, m")
+    alt_m: AltAmsl | None = Field(default=None, description="altitude in altitude_ref's "
+                                  "datum, m (default 0 with altitude_ref home: the take-off "
+                                  "height)")
 
 
 class CornerSpec(_Spec):
@@ -196,6 +211,8 @@ class MissionSpec(_Spec):
     # a label only (tables, logs, the journal's content): file names are derived from it safely
     # (companion.naming), so any text is valid
     name: Annotated[str, Field(min_length=1)]
+    altitude_ref: AltitudeRef | None = Field(default=None, description="datum of the file's "
+                                             "altitudes: home (default), amsl or ellipsoid")
     origin: OriginSpec
     airframe: str = Field(default="f550", description="preset name or TOML path (relative to "
                           "the mission file)")

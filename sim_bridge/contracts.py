@@ -73,7 +73,9 @@ class PositionTarget:
 @dataclass(frozen=True)
 class GpsReading:
     """What the GPS reports: WGS-84 lat/lon (deg), alt_amsl (m), NED velocity (m/s), fix type
-    (MAVLink GPS_FIX_TYPE), satellites, eph/epv (m). ``t``: s."""
+    (MAVLink GPS_FIX_TYPE), satellites, ``hdop``/``vdop`` (dimensionless dilution of precision,
+    None = unknown), ``h_acc_m``/``v_acc_m`` (1-sigma position accuracy, m) and ``vel_acc_m_s``
+    (1-sigma speed accuracy, m/s), None when the receiver reports none (no fix). ``t``: s."""
 
     t: float
     lat_deg: float
@@ -82,8 +84,11 @@ class GpsReading:
     vel_ned: tuple[float, float, float]
     fix_type: int
     satellites: int
-    eph_m: float
-    epv_m: float
+    hdop: float | None
+    vdop: float | None
+    h_acc_m: float | None
+    v_acc_m: float | None
+    vel_acc_m_s: float | None = None
 
 
 class VehicleModel(Protocol):

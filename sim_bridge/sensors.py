@@ -32,9 +32,17 @@ __all__ = [
     "GPS_FIX_NONE",
     "GPS_FIX_RTK_FIXED",
     "GPS_FIX_RTK_FLOAT",
+    "HDOP_BY_SATELLITES",
+    "VDOP_OVER_HDOP",
     "Sensors",
     "fix_type_for_error",
 ]
+
+#: HDOP with this many satellites in view (chosen: plausible open-sky values, below 1 with 20+
+#: satellites; 1.21 is the RTK-fixed receiver of issue 15)
+HDOP_BY_SATELLITES = {24: 0.62, 14: 1.21}
+#: VDOP / HDOP (chosen: the vertical geometry is the weaker one, all satellites being above)
+VDOP_OVER_HDOP = 1.6
 
 # MAVLink GPS_FIX_TYPE
 GPS_FIX_NONE = 1
@@ -162,7 +170,7 @@ class Sensors:
             lat, lon, alt = self.origin
             return GpsReading(t=t, lat_deg=lat, lon_deg=lon, alt_amsl_m=alt,
                               vel_ned=(0.0, 0.0, 0.0), fix_type=GPS_FIX_NONE, satellites=0,
-                              eph_m=99.99, epv_m=99.99)
+                              hdop=None, vdop=None, h_acc_m=None, v_acc_m=None)
         gl = self._glitch if self.glitch_active() else (0.0, 0.0, 0.0)
         p = st.pos_ned
         e = [self._bias[k] + self._noise[k] + gl[k] for k in range(3)]
@@ -173,10 +181,14 @@ class Sensors:
         vel = (float(v[0]) + g(0.0, self.vel_noise), float(v[1]) + g(0.0, self.vel_noise),
                float(v[2]) + g(0.0, 1.5 * self.vel_noise))
         fix = fix_type_for_error(self.gps_error_m)
+        sats = 24 if fix >= GPS_FIX_RTK_FLOAT else 14
+        # the DOP is geometry, not error: the same sky gives the same HDOP with or without
+        # RTK corrections (the receiver's own accuracy estimate is h_acc)
+        hdop = HDOP_BY_SATELLITES[sats]
         return GpsReading(t=t, lat_deg=float(lat), lon_deg=float(lon), alt_amsl_m=float(alt),
-                          vel_ned=vel, fix_type=fix,
-                          satellites=24 if fix >= GPS_FIX_RTK_FLOAT else 14,
-                          eph_m=self.gps_error_m, epv_m=1.5 * self.gps_error_m)
+                          vel_ned=vel, fix_type=fix, satellites=sats, hdop=hdop,
+                          vdop=VDOP_OVER_HDOP * hdop, h_acc_m=self.gps_error_m,
+                          v_acc_m=1.5 * self.gps_error_m, vel_acc_m_s=self.vel_noise)
 
     # ---- SensorSuite ---------------------------------------------------------------------------
     def gps(self) -> GpsReading:

@@ -102,20 +102,21 @@ class Panel:
                          for k in range(3)])
 
 
-def panels_from_mission(mission: Any, world_origin: Sequence[float] | None = None
-                        ) -> list[Panel]:
+def panels_from_mission(mission: Any, world_origin: Sequence[float] | None = None,
+                        mission_origin: Sequence[float] | None = None) -> list[Panel]:
     """The mission's panels (``Mission.panels``: ``id``, ``corner_ned_m``,
     ``azimuth_rad``, ``tilt_rad``, ``width_m``, ``length_m``, in mission-local NED) as world
-    panels. With ``world_origin`` different from ``mission.origin`` the corners are re-expressed
-    about the world's origin (``mission.geodesy.mission_ned_to_autopilot_ned``)."""
+    panels. With ``world_origin`` different from the mission's origin (``mission_origin``, AMSL;
+    default ``mission.origin``) the corners are re-expressed about the world's origin
+    (``mission.geodesy.mission_ned_to_autopilot_ned``)."""
     out = []
+    m_origin = tuple(mission.origin) if mission_origin is None else tuple(mission_origin)
     for p in mission.panels:
         corner = np.asarray(p.corner_ned_m, dtype=float)
-        if world_origin is not None and tuple(world_origin) != tuple(mission.origin):
+        if world_origin is not None and tuple(world_origin) != m_origin:
             from mission.geodesy import mission_ned_to_autopilot_ned
 
-            corner = mission_ned_to_autopilot_ned(corner, tuple(mission.origin),
-                                                  tuple(world_origin))
+            corner = mission_ned_to_autopilot_ned(corner, m_origin, tuple(world_origin))
         out.append(Panel(id=str(p.id), corner_ned=tuple(float(v) for v in corner),
                          azimuth_rad=float(p.azimuth_rad), tilt_rad=float(p.tilt_rad),
                          width_m=float(p.width_m), length_m=float(p.length_m)))
@@ -168,11 +169,27 @@ class World:
         self.late_steps_dropped = 0
 
     @classmethod
-    def from_mission(cls, mission: Any, **kwargs: Any) -> World:
-        """A world for a loaded mission: its airframe, its origin as home, its panels."""
+    def from_mission(cls, mission: Any, *, home_alt_amsl_m: float | None = None,
+                     **kwargs: Any) -> World:
+        """A world for a loaded mission: its airframe, its origin as home, its panels.
+
+        ``home_alt_amsl_m``: the vehicle's home (the world origin) at this altitude AMSL
+        instead of the mission origin's, so that home and mission can disagree as they do in
+        the field (issue 15: a mission at 12 m AMSL, the autopilot's home at 584 m). The panels
+        stay where the mission puts them: AMSL for ``altitude_ref: amsl``, relative to the
+        world's home for ``altitude_ref: home``.
+        """
+        from mission.geodesy import origin_amsl
+
         kwargs.setdefault("origin", tuple(mission.origin))
+        if home_alt_amsl_m is not None:
+            lat, lon, _ = kwargs["origin"]
+            kwargs["origin"] = (lat, lon, float(home_alt_amsl_m))
         world = cls(mission.airframe, (), **kwargs)
-        for p in panels_from_mission(mission, world.origin):
+        ref = getattr(mission, "altitude_ref", "amsl")
+        # a home-relative mission's heights hang from the home the vehicle boots at
+        m_origin = origin_amsl(tuple(mission.origin), ref, world.origin[2])
+        for p in panels_from_mission(mission, world.origin, m_origin):
             world.add_panel(p)
         return world
 

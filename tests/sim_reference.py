@@ -23,6 +23,7 @@ REFERENCE = ROOT / "tests" / "data" / "sim_reference.json"
 
 MISSION = """\
 name: reference
+altitude_ref: amsl
 origin: {lat: 24.4539, lon: 54.3773, alt_m: 12.0}
 airframe: f550
 cleaning:

@@ -100,6 +100,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-position-error",
                    type=finite("--max-position-error", positive=True), default=0.25, metavar="M",
                    help="supervisor: position error bound near a panel (default 0.25 m)")
+    p.add_argument("--max-below-home", type=finite("--max-below-home", nonnegative=True),
+                   default=10.0, metavar="M",
+                   help="altitude check before arming: refuse panels more than M m below the "
+                        "autopilot's home (default 10)")
+    p.add_argument("--max-above-home", type=finite("--max-above-home", positive=True),
+                   default=60.0, metavar="M",
+                   help="altitude check before arming: refuse panel tops or a transit height "
+                        "more than M m above the autopilot's home (default 60)")
+    p.add_argument("--sim-home-alt", type=finite("--sim-home-alt"), default=None, metavar="M",
+                   help="--sim: the simulated vehicle's home at M m AMSL instead of the "
+                        "mission origin's altitude (a home that disagrees with the mission)")
     p.add_argument("--quiet", action="store_true", help="no live progress display")
     add_airframe_path_flag(p)
     p.add_argument("--connect-timeout", type=finite("--connect-timeout", positive=True),
@@ -193,6 +204,9 @@ class FlyConfig:
     params: str | None = None
     signing_key: str | None = None        # key file; the bytes are read once, never logged
     autopilot_sysid: int | None = None
+    max_below_home_m: float = 10.0       # companion.altitude.MAX_BELOW_HOME_M
+    max_above_home_m: float = 60.0       # companion.altitude.MAX_ABOVE_HOME_M
+    sim_home_alt_m: float | None = None  # --sim: home AMSL (None: the mission origin's)
 
     @classmethod
     def from_args(cls, a: argparse.Namespace) -> FlyConfig:
@@ -208,7 +222,10 @@ class FlyConfig:
                    allow_airframe_path=a.allow_airframe_path,
                    gcs_sysids=tuple(a.gcs_sysid or (255,)), params=a.params,
                    connect_timeout_s=a.connect_timeout, signing_key=a.signing_key,
-                   autopilot_sysid=a.autopilot_sysid)
+                   autopilot_sysid=a.autopilot_sysid,
+
+                   max_below_home_m=a.max_below_home, max_above_home_m=a.max_above_home,
+                   sim_home_alt_m=a.sim_home_alt)
 
 
 def parse_faults(cfg: FlyConfig) -> list[Any]:
@@ -498,7 +515,7 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
                           "origin": (float(lat), float(lon), float(alt))}
     if cfg.wind_ned is not None:
         kw["wind"] = cfg.wind_ned
-    world = World.from_mission(mission, **kw)
+    world = World.from_mission(mission, home_alt_amsl_m=cfg.sim_home_alt_m, **kw)
     if world_hook is not None:
         world_hook(world)
     loop = asyncio.get_running_loop()
@@ -529,6 +546,7 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
             # starting over); the companion waits for it to be back and ready
             return await _swap_battery(ap, ground, world.swap_battery)
 
+        _altitude_check(cfg, ap, vehicle, mission)
         try:
             limit = (cfg.max_sim_s if cfg.max_sim_s is not None
                      else 1800.0 + 3.0 * float(plan.duration_s))
@@ -756,6 +774,7 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
     gc = _ground_control(cfg, link, ground, channel)
     stop = _Stop(channel, cfg.end)
     stop.install()
+    _altitude_check(cfg, ap, vehicle, mission)
     try:
         res = await run_service(plan=plan, mission=mission, vehicle=vehicle, hw=hw,
                                 journal=journal, flight_dir=flight_dir,
@@ -778,6 +797,20 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
             physics.close()
     stop.mark(res.summary)
     return res.summary
+
+
+def _altitude_check(cfg: FlyConfig, ap: Any, vehicle: Any, mission: Any) -> None:
+    """Before arming: the mission's altitudes against the autopilot's home, and the run-time
+    set-point floor (companion.altitude), run by the vehicle once it is ready (the executor's
+    wait, before any take-off); AltitudeRefused ends the run with exit 2, the service leaving
+    the machine safe on its way out."""
+    import functools
+
+    from companion.altitude import preflight_altitudes
+
+    vehicle.before_arming = functools.partial(
+        preflight_altitudes, ap, vehicle, mission, max_below_home_m=cfg.max_below_home_m,
+        max_above_home_m=cfg.max_above_home_m)
 
 
 def _progress_task(plan: Any, sim: bool = False) -> Any:

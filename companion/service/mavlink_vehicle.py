@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import asyncio
 import math
+from collections.abc import Awaitable, Callable
 
 import numpy as np
 
+from companion.accuracy import PositionAccuracy, position_accuracy
 from companion.contracts import Attitude, AttitudeTarget, BatterySample, HoverSetpoint
 from companion.link import LinkError, Subscription, mavlink2
 from companion.telemetry import GroundStation
@@ -38,6 +40,10 @@ class AutopilotVehicle:
         self._origin: tuple[float, float, float] | None = None
         self._task: asyncio.Task[None] | None = None
         self._sub: Subscription | None = None
+        # awaited at the end of wait_ready, before any take-off (companion.altitude's check)
+        self.before_arming: Callable[[], Awaitable[object]] | None = None
+        # set by the service: a set-point the altitude floor refused (companion.altitude)
+        self.on_floor_violation: Callable[[str], None] | None = None
 
     async def start(self) -> None:
         """Subscribe to SERVO_OUTPUT_RAW and ask for it at 10 Hz (best effort)."""
@@ -92,8 +98,13 @@ class AutopilotVehicle:
         return None if t is None else HoverSetpoint(np.asarray(t[0], dtype=float), float(t[1]))
 
     def position_accuracy(self) -> float | None:
-        g = self.ap.telemetry.gps
-        return None if g is None or g.eph_m is None else float(g.eph_m)
+        """Horizontal 1-sigma accuracy, m (None = unknown): companion.accuracy's rules."""
+        return self.position_accuracy_detail().value_m
+
+    def position_accuracy_detail(self) -> PositionAccuracy:
+        """The value, the field it came from and the fix (companion.accuracy)."""
+        tm = self.ap.telemetry
+        return position_accuracy(tm.gps, tm.estimator)
 
     def attitude(self) -> Attitude | None:
         """Latest ATTITUDE (rad; yaw from north, clockwise), None before any."""
@@ -153,6 +164,8 @@ class AutopilotVehicle:
             if loop.time() > t_end:
                 break
             await asyncio.sleep(0.2)
+        if self.before_arming is not None:
+            await self.before_arming()
 
     async def takeoff(self, alt_m: float, timeout: float) -> None:
         await self.ap.takeoff(alt_m, timeout=timeout)

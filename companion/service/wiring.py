@@ -22,6 +22,7 @@ from companion.journal import Journal
 from companion.laws import LawSettings, make_law
 from companion.loops import ArmController
 from companion.params import ParamStore
+from companion.service.mavlink_vehicle import AutopilotVehicle
 from companion.service.tasks import SupervisorOutput
 from companion.summary import ControlLog, EventLog
 from companion.supervisor import Fault, Limits, Reaction, Severity, Supervisor
@@ -78,6 +79,16 @@ class Service:
         self.events.write(r.t, "supervisor", fault=r.fault.value, action=r.action.value,
                           severity=r.severity.name, message=r.message, cleared=False)
 
+    def floor_violation(self, detail: str) -> None:
+        """A set-point the altitude floor refused (companion.altitude): reported like a
+        supervisor fault and queued, so the executor stows and aborts the panel."""
+        r = self.supervisor.record(asyncio.get_running_loop().time(), Fault.SETPOINT_FLOOR,
+                                   detail)
+        self.vehicle.statustext(r.statustext(), int(r.severity))
+        self.events.write(r.t, "supervisor", fault=r.fault.value, action=r.action.value,
+                          severity=r.severity.name, message=r.message, cleared=False)
+        self.reactions.put_nowait(r)
+
     def notify(self, text: str, severity: Severity) -> None:
         """A STATUSTEXT from the executor."""
         self.vehicle.statustext(text, int(severity))
@@ -130,6 +141,8 @@ def wire(*, plan: Plan, mission: Mission, vehicle: VehicleView, hw: HardwareSet,
                   supervisor=Supervisor(limits), reactions=asyncio.Queue(), law=law, arm=arm,
                   published=SupervisorOutput(), resume_event=resume_event, operator=operator)
     svc.current.append(svc.new_executor())
+    if isinstance(vehicle, AutopilotVehicle):  # the altitude floor's refusals reach the executor
+        vehicle.on_floor_violation = svc.floor_violation
     if operator is not None:
         operator.attach(svc.mission_state)
         if operator.params is not None:

@@ -220,7 +220,15 @@ class ActionPlugin(Plugin):
 
     def _home_z(self) -> float:
         home = self.ap.telemetry.home
-        return float(home.pos_ned[2]) if home is not None else 0.0
+        if home is None:
+            return 0.0
+        z = float(home.pos_ned[2])
+        if math.isfinite(z):
+            return z
+        # ArduPilot 4.7 sends NaN x/y/z without a home-to-origin vector (older ones 0):
+        # the altitudes, both AMSL, give it
+        o = self.ap.telemetry.origin
+        return float(o.alt_amsl_m - home.alt_amsl_m) if o is not None else 0.0
 
     async def land(self, timeout: float = 5.0) -> None:
         """NAV_LAND here (yaw NaN = keep); confirmed by LAND / AUTO.LAND in the HEARTBEAT."""

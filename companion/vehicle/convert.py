@@ -13,6 +13,7 @@ from companion.vehicle.records import (
     AttitudeTarget,
     Battery,
     EkfStatus,
+    EstimatorStatus,
     GlobalPosition,
     GpsInfo,
     Home,
@@ -31,10 +32,10 @@ def mavlink_to_si(m: Any, t: float) -> Any:
     :class:`LocalPosition`; GLOBAL_POSITION_INT (degE7, mm, cm/s, cdeg) ->
     :class:`GlobalPosition`; HOME_POSITION (degE7, mm, local m) -> :class:`Home`;
     GPS_GLOBAL_ORIGIN -> :class:`Origin`; BATTERY_STATUS / SYS_STATUS (mV, cA, %) ->
-    :class:`Battery`; GPS_RAW_INT (eph cm) -> :class:`GpsInfo`; EKF_STATUS_REPORT ->
-    :class:`EkfStatus`; NAV_CONTROLLER_OUTPUT (nav_roll, nav_pitch, nav_bearing deg) and
-    ATTITUDE_TARGET (quaternion) -> :class:`AttitudeTarget`. ``t``: loop time (s) of
-    reception.
+    :class:`Battery`; GPS_RAW_INT (eph/epv = DOP x 100, h_acc/v_acc mm) -> :class:`GpsInfo`;
+    EKF_STATUS_REPORT -> :class:`EkfStatus`; ESTIMATOR_STATUS (m) -> :class:`EstimatorStatus`;
+    NAV_CONTROLLER_OUTPUT (nav_roll, nav_pitch, nav_bearing deg) and ATTITUDE_TARGET
+    (quaternion) -> :class:`AttitudeTarget`. ``t``: loop time (s) of reception.
     """
     mt = m.get_type()
     if mt == "ATTITUDE":
@@ -65,12 +66,24 @@ def mavlink_to_si(m: Any, t: float) -> Any:
                        None if m.current_battery == -1 else m.current_battery * 1e-2,
                        None if m.battery_remaining == -1 else m.battery_remaining / 100.0)
     if mt == "GPS_RAW_INT":
-        return GpsInfo(t, int(m.fix_type), int(m.satellites_visible),
-                       None if m.eph == 65535 else m.eph * 1e-2)
+        # eph/epv are DOP x 100, never metres (common.xml); the accuracy is the mm extension
+        # h_acc, 0 when unknown (AP_GPS::send_mavlink_gps_raw sends hacc = 0 without one)
+        def mm(v: Any) -> float | None:
+            v = int(v or 0)
+            return None if v <= 0 or v >= 0xFFFFFFFF else v * 1e-3
+        sats = int(m.satellites_visible)
+        return GpsInfo(t, int(m.fix_type), None if sats == 255 else sats,
+                       None if m.eph == 65535 else m.eph * 1e-2,
+                       mm(getattr(m, "h_acc", 0)), mm(getattr(m, "v_acc", 0)))
     if mt == "EKF_STATUS_REPORT":
         flags = int(m.flags)
         return EkfStatus(t, flags, bool(flags & mavlink2.EKF_POS_HORIZ_ABS),
-                         bool(flags & mavlink2.EKF_CONST_POS_MODE))
+                         bool(flags & mavlink2.EKF_CONST_POS_MODE), float(m.pos_horiz_variance))
+    if mt == "ESTIMATOR_STATUS":
+        def acc(v: float) -> float | None:
+            return float(v) if math.isfinite(v) and v > 0 else None
+        return EstimatorStatus(t, int(m.flags), acc(m.pos_horiz_accuracy),
+                               acc(m.pos_vert_accuracy))
     if mt == "NAV_CONTROLLER_OUTPUT":
         return AttitudeTarget(t, math.radians(m.nav_roll), math.radians(m.nav_pitch),
                               math.radians(m.nav_bearing), "NAV_CONTROLLER_OUTPUT")

@@ -97,6 +97,9 @@ class Autopilot:
         self._stream_always = False
         self._keep_available = False
         self.setpoints_sent = 0
+        # the run-time floor (issue 15): companion.altitude.SetpointFloor, set once the
+        # altitude checks established it; the set-point plugin sends nothing below it
+        self.floor: Any = None
         self._tasks: list[asyncio.Task[Any]] = []
         self._sub: Subscription | None = None
         self._first_hb = asyncio.Event()

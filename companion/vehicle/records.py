@@ -3,6 +3,7 @@ origin); degrees only in WGS-84 lat/lon."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -13,6 +14,7 @@ __all__ = [
     "AttitudeTarget",
     "Battery",
     "EkfStatus",
+    "EstimatorStatus",
     "GlobalPosition",
     "GpsInfo",
     "Home",
@@ -109,22 +111,44 @@ class Battery:
 
 @dataclass(frozen=True)
 class EkfStatus:
-    """ArduPilot EKF_STATUS_REPORT flags; ``pos_horiz_abs``: absolute horizontal position."""
+    """ArduPilot EKF_STATUS_REPORT flags; ``pos_horiz_abs``: absolute horizontal position.
+
+    ``pos_horiz_test_ratio``: the message's ``pos_horiz_variance``, which ArduPilot fills with
+    sqrt(posTestRatio) (NavEKF3_core::getVariances): the GPS position innovation over the EK3
+    innovation gate, dimensionless (< 0.5 good, > 1 measurements rejected). It is not metres
+    and gives no accuracy (docs/mavlink-conformance.md)."""
 
     t: float
     flags: int
     pos_horiz_abs: bool
     const_pos_mode: bool
+    pos_horiz_test_ratio: float = math.nan
 
 
 @dataclass(frozen=True)
 class GpsInfo:
-    """GPS fix type (GPS_FIX_TYPE: 3 = 3D), satellites, horizontal accuracy (m, None)."""
+    """GPS_RAW_INT in SI: fix type (GPS_FIX_TYPE: 3 = 3D, 5 = RTK float, 6 = RTK fixed),
+    satellites (None = unknown), ``hdop``/``vdop`` (dimensionless, from eph/epv = DOP x 100;
+    None = UINT16_MAX), ``h_acc_m``/``v_acc_m`` (1-sigma, m, from the mm extension fields;
+    None when absent or 0, which ArduPilot and PX4 send when the receiver gives none)."""
 
     t: float
     fix_type: int
-    satellites: int
-    eph_m: float | None
+    satellites: int | None
+    hdop: float | None
+    h_acc_m: float | None
+    v_acc_m: float | None = None
+
+
+@dataclass(frozen=True)
+class EstimatorStatus:
+    """PX4 ESTIMATOR_STATUS: solution flags and the EKF's horizontal / vertical position
+    1-sigma accuracy (m, None when not finite or not positive)."""
+
+    t: float
+    flags: int
+    pos_horiz_accuracy_m: float | None
+    pos_vert_accuracy_m: float | None
 
 
 @dataclass(frozen=True)
@@ -166,6 +190,7 @@ class Telemetry:
     battery: Battery | None = None
     ekf: EkfStatus | None = None
     gps: GpsInfo | None = None
+    estimator: EstimatorStatus | None = None
     landed_state: int | None = None  # MAV_LANDED_STATE
     sensors_health: int | None = None  # SYS_STATUS onboard_control_sensors_health
     servo_pwm_us: np.ndarray | None = None  # SERVO_OUTPUT_RAW servo1..16 (µs, 0 = unused)

@@ -94,7 +94,10 @@ class SetpointPlugin(Plugin):
         self._hold_target()
 
     def _hold_target(self) -> None:
-        self._set_target(self.ap.position_ned(), self.ap.yaw(), None)
+        p = self.ap.position_ned()
+        if self.ap.floor is not None:  # a hold never asks to sink (the pilot may be below it)
+            p = self.ap.floor.clamp(p)
+        self._set_target(p, self.ap.yaw(), None)
 
     def _set_target(self, pos: np.ndarray, yaw: float, vel: np.ndarray | None) -> None:
         self.ap._target = (pos.copy(), yaw, None if vel is None else vel.copy())
@@ -104,6 +107,11 @@ class SetpointPlugin(Plugin):
         if self.ap._target is None or self.ap.link.target_system is None:
             return
         pos, yaw, vel = self.ap._target
+        if self.ap.floor is not None and not self.ap.floor.allows(pos):
+            # the one place set-points leave the companion: nothing below the floor does
+            self.ap._target = None
+            self.ap.floor.refuse(self, pos)
+            return
         mask = POSITION_YAW_MASK if vel is None else POSITION_VELOCITY_YAW_MASK
         v = (0.0, 0.0, 0.0) if vel is None else tuple(float(x) for x in vel)
         msg = self.ap.link.mav.set_position_target_local_ned_encode(

@@ -39,6 +39,7 @@ DEFAULT_RATES_HZ: dict[str, float] = {
     "EXTENDED_SYS_STATE": 2.0,
     "HOME_POSITION": 0.5,
     "EKF_STATUS_REPORT": 2.0,  # ArduPilot only (asked of ArduCopter only)
+    "ESTIMATOR_STATUS": 2.0,  # PX4 only: pos_horiz_accuracy (m), the EKF's own 1-sigma
     "SERVO_OUTPUT_RAW": 10.0,  # motor outputs: the rotor imbalance the CoG law removes
     # the attitude controller's target, at the ATTITUDE rate so that pitch minus target pitch
     # pairs samples at most one period apart. ArduCopter: NAV_CONTROLLER_OUTPUT (nav_roll,
@@ -48,11 +49,12 @@ DEFAULT_RATES_HZ: dict[str, float] = {
     "ATTITUDE_TARGET": 50.0,  # PX4 only
 }
 ARDUPILOT_ONLY = frozenset({"EKF_STATUS_REPORT", "NAV_CONTROLLER_OUTPUT"})
-PX4_ONLY = frozenset({"ATTITUDE_TARGET"})
+PX4_ONLY = frozenset({"ATTITUDE_TARGET", "ESTIMATOR_STATUS"})
 TELEMETRY_TYPES = ("HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT",
                     "HOME_POSITION", "GPS_GLOBAL_ORIGIN", "SYS_STATUS", "BATTERY_STATUS",
                     "GPS_RAW_INT", "EKF_STATUS_REPORT", "EXTENDED_SYS_STATE", "STATUSTEXT",
-                    "SERVO_OUTPUT_RAW", "NAV_CONTROLLER_OUTPUT", "ATTITUDE_TARGET")
+                    "SERVO_OUTPUT_RAW", "NAV_CONTROLLER_OUTPUT", "ATTITUDE_TARGET",
+                    "ESTIMATOR_STATUS")
 # ATTITUDE_TARGET.type_mask bit 7: the quaternion is not valid (rate/thrust-only target)
 ATT_TARGET_ATTITUDE_IGNORE = 128
 
@@ -67,6 +69,7 @@ RECORD_FIELD = {
     "GPS_RAW_INT": "gps",
     "EKF_STATUS_REPORT": "ekf",
     "NAV_CONTROLLER_OUTPUT": "attitude_target",
+    "ESTIMATOR_STATUS": "estimator",
 }
 
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from sim_bridge.autopilot.protocol import Cmd
+from sim_bridge.autopilot.protocol import Cmd, M
 from sim_bridge.contracts import VehicleState
 from sim_bridge.params import ParamStore
 
@@ -50,6 +50,11 @@ class Flavour(ABC):
     no_mission_why: str = "init failed"
     #: the pilot's names for modes -> this flavour's names
     pilot_aliases: ClassVar[Mapping[str, str]] = {}
+    #: SET_POSITION_TARGET_LOCAL_NED frames the firmware takes (ArduCopter: all four)
+    local_frames: tuple[int, ...] = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED,
+                                     M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED)
+    #: a position given in a BODY frame is flown (ArduCopter) or ignored (PX4)
+    body_positions: bool = True
 
     def __init__(self, ap: SimAutopilot) -> None:
         self.ap = ap
@@ -193,6 +198,10 @@ class Flavour(ABC):
     def setpoint_invalid(self, est: VehicleState) -> None:
         """A SET_POSITION_TARGET_* the firmware rejects."""
         return None
+
+    def frame_unsupported(self, frame: int, est: VehicleState) -> None:
+        """A SET_POSITION_TARGET_LOCAL_NED in a frame not in :attr:`local_frames`."""
+        self.setpoint_invalid(est)
 
     # ---- missions and telemetry
     @abstractmethod

@@ -55,6 +55,18 @@ class PX4(Flavour):
         "AUTO.TAKEOFF": "TAKEOFF", "AUTO.MISSION": "MISSION", "POSITION": "POSCTL",
         "ALTITUDE": "ALTCTL", "RETURN": "RTL"}
 
+    #: mavlink_receiver.cpp takes LOCAL_NED and BODY_NED only, and no position in BODY_NED
+    local_frames = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED)
+    body_positions = False
+
+    def extra_builders(self) -> dict:
+        # EKF2's accuracy (streams/ESTIMATOR_STATUS.hpp); PX4 has no EKF_STATUS_REPORT stream
+        return {M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.ap._msg_estimator_status}
+
+    def frame_unsupported(self, frame: int, est: VehicleState) -> None:
+        self.ap.statustext(M.MAV_SEVERITY_CRITICAL,
+                           f"SET_POSITION_TARGET_LOCAL_NED coordinate frame {frame} unsupported")
+
     def params(self, *, battery_cells: int, capacity_mah: float, sysid: int) -> ParamStore:
         return ParamStore(px4_params(battery_cells=battery_cells, capacity_mah=capacity_mah,
                                      sysid=sysid), bytewise=True)

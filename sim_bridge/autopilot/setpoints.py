@@ -31,14 +31,13 @@ class Setpoints:
         est = self._est()
         frame = m.coordinate_frame
         yaw_now = float(est.rpy[2])
-        if frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED,
-                         M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED):
-            self._setpoint_invalid(est)
+        if frame not in self.fw.local_frames:
+            self.fw.frame_unsupported(frame, est)
             return
         body = frame in (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED)
         offset = frame != M.MAV_FRAME_LOCAL_NED
         pos = None
-        if not m.type_mask & POS_IGNORE:
+        if not m.type_mask & POS_IGNORE and (self.fw.body_positions or not body):
             pos = np.array([m.x, m.y, m.z], dtype=float)
             if body:
                 pos[:2] = body_xy_to_ned(pos[:2], yaw_now)

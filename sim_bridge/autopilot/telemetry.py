@@ -82,10 +82,19 @@ class Telemetry:
         vn, ve, _ = g.vel_ned
         speed = math.hypot(vn, ve)
         cog = round(math.degrees(math.atan2(ve, vn)) % 360 * 100) if speed > 0.2 else 65535
+        # as AP_GPS::send_mavlink_gps_raw / PX4's GPS_RAW_INT stream fill it: eph/epv = DOP x
+        # 100 (UINT16_MAX unknown), the accuracies in the mm extensions (0 = none), no
+        # ellipsoid height (ArduPilot sends 0 without the receiver's undulation)
+        def dop(v: float | None) -> int:
+            return 65535 if v is None else min(u16(v * 100), 65534)
+
+        def mm(v: float | None) -> int:
+            return 0 if v is None else min(max(round(v * 1000), 1), 0xFFFFFFFE)
         return M.MAVLink_gps_raw_int_message(
             int(self.time_boot_s * 1e6), g.fix_type, round(g.lat_deg * 1e7),
-            round(g.lon_deg * 1e7), round(g.alt_amsl_m * 1000), u16(g.eph_m * 100),
-            u16(g.epv_m * 100), u16(speed * 100), cog, min(g.satellites, 255))
+            round(g.lon_deg * 1e7), round(g.alt_amsl_m * 1000), dop(g.hdop), dop(g.vdop),
+            u16(speed * 100), cog, min(g.satellites, 255), 0, mm(g.h_acc_m), mm(g.v_acc_m),
+            mm(g.vel_acc_m_s), 0, 0)
 
     def _msg_attitude(self) -> Any:
         est = self._est()
@@ -214,6 +223,23 @@ class Telemetry:
                 M.EKF_CONST_POS_MODE
             var = 1.0
         return M.MAVLink_ekf_status_report_message(flags, var, var, var * 0.5, 0.02, 0.0, 0.0)
+
+    def _msg_estimator_status(self) -> Any:
+        # PX4 (streams/ESTIMATOR_STATUS.hpp): ratios = innovation / gate (dimensionless),
+        # pos_horiz/vert_accuracy = the EKF's 1-sigma position accuracy (m); before an
+        # absolute position the accuracy is unknown: NaN, not a number that looks like one
+        g = self.world.sensors.gps()
+        ok = self._ekf_ok() and g.h_acc_m is not None
+        flags = M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_VERT | M.ESTIMATOR_POS_VERT_ABS
+        if ok:
+            flags |= (M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_POS_HORIZ_REL
+                      | M.ESTIMATOR_POS_HORIZ_ABS | M.ESTIMATOR_PRED_POS_HORIZ_REL
+                      | M.ESTIMATOR_PRED_POS_HORIZ_ABS)
+        h = float(g.h_acc_m) if ok else math.nan
+        v = float(g.v_acc_m) if ok and g.v_acc_m is not None else math.nan
+        return M.MAVLink_estimator_status_message(
+            int(self.time_boot_s * 1e6), flags, 0.1, 0.1 if ok else 1.0, 0.1, 0.1, 0.0, 0.0,
+            h, v)
 
     def _msg_servo_output_raw(self) -> Any:
         st = self._truth()

@@ -80,7 +80,8 @@ def test_large_mission_plans_with_progress(tmp_path):
                                              "up_m": 0.5},
                "azimuth_deg": 180, "tilt_deg": 20 + (i % 3) * 5, "width_m": 0.5,
                "length_m": 0.42} for i in range(250)]
-    data = {"name": "big", "origin": {"lat": 24.4, "lon": 54.5, "alt_m": 3.0},
+    data = {"name": "big", "altitude_ref": "amsl",
+            "origin": {"lat": 24.4, "lon": 54.5, "alt_m": 3.0},
             "cleaning": {"transit_alt_m": 8}, "panels": panels}
     p = tmp_path / "big.yaml"
     p.write_text(yaml.safe_dump(data))

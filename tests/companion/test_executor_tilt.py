@@ -39,6 +39,7 @@ from sim_bridge.clock import run_lockstep
 
 MISSION = """\
 name: tilted
+altitude_ref: amsl
 origin: {lat: 24.4539, lon: 54.3773, alt_m: 12.0}
 airframe: f550
 cleaning:

@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 TINY = """\
 name: tiny
-origin: {lat: 24.4539, lon: 54.3773, alt_m: 12.0}
+origin: {lat: 24.4539, lon: 54.3773}   # altitude_ref home (the default): the take-off height
 airframe: f550
 cleaning:
   passes: 1

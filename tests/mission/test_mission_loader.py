@@ -14,7 +14,7 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 GOOD = """\
 name: t
-origin: {lat: 24.45, lon: 54.37, alt_m: 12.0}
+origin: {lat: 24.45, lon: 54.37, alt_m: 0.0}
 cleaning:
   transit_alt_m: 8
 panels:
@@ -48,7 +48,7 @@ def _one(problems, field):
 
 def test_good_file_loads_in_si(tmp_path):
     m = load_mission(_write(tmp_path, GOOD))
-    assert m.name == "t" and m.origin == (24.45, 54.37, 12.0)
+    assert m.name == "t" and m.origin == (24.45, 54.37, 0.0)
     p = m.panels[0]
     assert p.id == "A"
     np.testing.assert_allclose(p.corner_ned_m, [2.0, 1.0, -0.3])
@@ -97,7 +97,7 @@ def test_good_file_loads_in_si(tmp_path):
     ("length_m: 0.42", "length_m: .inf", "panels[0].length_m", math.inf, 11, "finite number"),
     ("  transit_alt_m: 8", "  transit_alt_m: 8\n  hover_offset_z_m: .nan",
      "cleaning.hover_offset_z_m", "nan", 5, "finite number"),
-    ("alt_m: 12.0}", "alt_m: .nan}", "origin.alt_m", "nan", 2, "finite number"),
+    ("alt_m: 0.0}", "alt_m: .nan}", "origin.alt_m", "nan", 2, "finite number"),
     ("east_m: 1.0,", "east_m: .nan,", "panels[0].corner.east_m", "nan", 7, "finite number"),
     ("  transit_alt_m: 8", "  transit_alt_m: 8\n  brush_width_m: 0.9", "panels[0].width_m",
      0.65, 11, "narrower than the brush (W_b = 0.9 m)"),
@@ -171,9 +171,9 @@ def test_missing_file():
 
 def test_geodetic_corner_matches_pymap3d(tmp_path):
     text = GOOD.replace("corner: {east_m: 1.0, north_m: 2.0, up_m: 0.3}",
-                        "corner: {lat: 24.4502, lon: 54.3703, alt_m: 12.5}")
+                        "corner: {lat: 24.4502, lon: 54.3703, alt_m: 0.5}")
     m = load_mission(_write(tmp_path, text))
-    ref = pymap3d.geodetic2ned(24.4502, 54.3703, 12.5, 24.45, 54.37, 12.0)
+    ref = pymap3d.geodetic2ned(24.4502, 54.3703, 0.5, 24.45, 54.37, 0.0)
     np.testing.assert_allclose(m.panels[0].corner_ned_m, ref, atol=1e-9)
     # and against the meridian arc, independent of pymap3d: ~22 m north, ~30 m east
     a, f = 6378137.0, 1 / 298.257223563

@@ -22,7 +22,8 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def mission(panels, **cleaning):
-    data = {"name": "t", "origin": {"lat": 24.45, "lon": 54.37, "alt_m": 12.0},
+    data = {"name": "t", "altitude_ref": "amsl",
+            "origin": {"lat": 24.45, "lon": 54.37, "alt_m": 12.0},
             "cleaning": {"transit_alt_m": 8, **cleaning}, "panels": panels}
     return mission_from_dict(data)
 

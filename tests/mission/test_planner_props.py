@@ -25,7 +25,8 @@ panels = st.fixed_dictionaries({
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(p=panels)
 def test_every_planned_brush_point_is_inside_Wc_and_on_the_panel(p):
-    data = {"name": "prop", "origin": {"lat": 47.0, "lon": 8.0, "alt_m": 400.0},
+    data = {"name": "prop", "altitude_ref": "amsl",
+            "origin": {"lat": 47.0, "lon": 8.0, "alt_m": 400.0},
             "cleaning": {"transit_alt_m": 10, "passes": p["passes"]},
             "panels": [{"id": "X", "corner": {"east_m": 3.0, "north_m": -2.0, "up_m": 0.5},
                         "azimuth_deg": p["az"], "tilt_deg": p["tilt"], "width_m": p["w"],

@@ -115,7 +115,7 @@ def test_gps_error_setting(af, err: float) -> None:
     # a bias with a 60 s correlation over 30 s: one realisation, so a loose band
     assert 0.2 * err < rms < 3 * err
     assert w.sensors.gps().fix_type == (GPS_FIX_RTK_FIXED if err < 0.1 else GPS_FIX_3D)
-    assert w.sensors.gps().eph_m == err
+    assert w.sensors.gps().h_acc_m == err
     # the controller flies on the EKF: the true vehicle sits off the set-point by its error
     off = float(np.linalg.norm(w.vehicle.state.pos_ned[:2]))
     assert off == pytest.approx(float(np.linalg.norm(ekf_err[-1])), abs=0.02 + 0.05 * err)
