@@ -32,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 GOOD = """\
 name: t
+altitude_ref: amsl
 origin: {lat: 24.45, lon: 54.37, alt_m: 12.0}
 cleaning:
   transit_alt_m: 8
@@ -59,7 +60,7 @@ BOMB = ("name: t\na: &a [x, x, x, x, x, x, x, x, x, x]\n"
                   for p, c in zip("abcdefgh", "bcdefghi"))
         + "origin: *i\npanels: *i\n")
 
-PANEL_ALIAS = ("name: t\norigin: {lat: 24.45, lon: 54.37, alt_m: 12.0}\n"
+PANEL_ALIAS = ("name: t\naltitude_ref: amsl\norigin: {lat: 24.45, lon: 54.37, alt_m: 12.0}\n"
                "p: &p {id: A, corner: {east_m: 1.0, north_m: 2.0, up_m: 0.3}, azimuth_deg: 180, "
                "tilt_deg: 20, width_m: 0.65, length_m: 0.42}\npanels: [" + ", ".join(
                    ["*p"] * 100_000) + "]\n")

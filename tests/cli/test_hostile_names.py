@@ -23,6 +23,7 @@ HOSTILE_NAMES = ["../../../x", "/tmp/abs-name", "a" * 300, "a\0b", "[/x]", "[bol
 
 GOOD = """\
 name: {name}
+altitude_ref: amsl
 origin: {{lat: 24.45, lon: 54.37, alt_m: 12.0}}
 cleaning:
   transit_alt_m: 8
