@@ -223,7 +223,6 @@ class FlyConfig:
                    gcs_sysids=tuple(a.gcs_sysid or (255,)), params=a.params,
                    connect_timeout_s=a.connect_timeout, signing_key=a.signing_key,
                    autopilot_sysid=a.autopilot_sysid,
-
                    max_below_home_m=a.max_below_home, max_above_home_m=a.max_above_home,
                    sim_home_alt_m=a.sim_home_alt)
 
