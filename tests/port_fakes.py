@@ -30,6 +30,7 @@ from mission.plan_io import Plan, Stroke
 
 TILTED = """\
 name: tilted
+altitude_ref: amsl
 origin: {{lat: 24.4539, lon: 54.3773, alt_m: 12.0}}
 airframe: f550
 cleaning:
