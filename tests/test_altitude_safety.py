@@ -10,7 +10,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from pymavlink import mavutil
-from helpers.flights import fly
 
 from companion.altitude import (
     AltitudeRefused,
@@ -22,6 +21,7 @@ from companion.cli import main
 from companion.link import MavLink
 from companion.telemetry import GroundStation
 from companion.vehicle import Autopilot
+from helpers.flights import fly
 from mission.errors import MissionError
 from mission.loader import load_mission
 from sim_bridge.clock import run_lockstep
