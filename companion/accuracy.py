@@ -52,8 +52,9 @@ class PositionAccuracy:
     def describe(self) -> str:
         """One phrase: '0.02 m (GPS_RAW_INT.h_acc, RTK fixed, HDOP 1.21)' or 'unknown (...)'."""
         what = "unknown" if self.value_m is None else f"{self.value_m:.2f} m"
+        fix = "" if self.fix_type is None else f", {self.fix}"
         hdop = "" if self.hdop is None else f", HDOP {self.hdop:.2f}"
-        return f"{what} ({self.source}, {self.fix}{hdop})"
+        return f"{what} ({self.source}{fix}{hdop})"
 
 
 def position_accuracy(gps: Any, estimator: Any = None) -> PositionAccuracy:
