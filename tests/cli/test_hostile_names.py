@@ -82,14 +82,16 @@ HOSTILE_SUMMARY = {
                 "cleaned_fraction": 0.5, "strokes_done": 1, "strokes_planned": 2,
                 "max_pitch_err_deg": 0.1, "rms_pitch_err_deg": 0.1, "max_cog_shift_pct": 0.1,
                 "mean_cog_shift_pct": 0.1, "duration_s": 1.0, "energy_j": 1.0}],
-    "panels_cleaned": 0, "panels_skipped": 1, "skipped": {"[/k]": "[/v]"},
+    "panels_cleaned": 0, "panels_skipped": 1, "skipped": {"[/p]": "[/r] \x1b[2J"},
     "faults": {"[/f]": 1}, "flight_time_s": 1.0, "sim": True, "flight_dir": "flights/[/d]"}
 
 
 def test_end_of_flight_summary_prints_markup_literally(capsys):
     print_summary(HOSTILE_SUMMARY)
     out = capsys.readouterr().out
-    for text in ("[/x]", "[/p]", "[/r]", "[/k]", "[/f]", "flights/[/d]"):
+    # the skipped map is derived from the panels (companion.summary) and their reasons are
+    # printed once, from the panels: every text of the summary that reaches the screen is checked
+    for text in ("[/x]", "[bold]", "[/p]", "[/s]", "[/r]", "[/f]", "flights/[/d]"):
         assert text in out
     assert "\x1b[2J" not in out
 
