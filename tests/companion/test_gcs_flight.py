@@ -35,6 +35,7 @@ class Gcs:
         self.acks: list[tuple[str, int]] = []
         self.error: BaseException | None = None
         self.texts: list[str] = []
+        self.step = "connect"
 
     def __call__(self, world) -> None:
         asyncio.get_running_loop().create_task(self._guarded())
@@ -46,9 +47,12 @@ class Gcs:
             self.error = exc
 
     async def _connect(self, system: int) -> Peer:
+        """A ground station on the autopilot's second endpoint, beating at 1 Hz for the whole
+        flight as QGC and MAVProxy do: a UDP server (ArduPilot's, the simulator's) forgets a
+        sender it has not heard for a while (sim_bridge.server.UDP_IDLE_S)."""
         peer = Peer(f"udpout:127.0.0.1:{self.port}", system=system, component=190)
+        peer.start_heartbeats(1.0, gcs=True)
         while True:   # the endpoint opens after the hook: beat until the companion is heard
-            peer.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             try:
                 await peer.wait("HEARTBEAT", 1.0, cond=lambda m: m.get_srcComponent() == 191)
                 return peer
@@ -56,9 +60,11 @@ class Gcs:
                 continue
 
     async def _text(self, peer: Peer, part: str, timeout: float = 600.0) -> None:
+        self.step = f"waiting for the text {part!r}"
         await peer.wait("STATUSTEXT", timeout, cond=lambda m: part in m.text)
 
     async def cmd(self, peer: Peer, label: str, command: int, p1: float = 0.0) -> int:
+        self.step = f"waiting for the ACK of {label!r}"
         start = len(peer.received)
         peer.mav.command_long_send(1, 191, command, 0, p1, 0, 0, 0, 0, 0, 0)
         ack = await peer.wait("COMMAND_ACK", 5.0, cond=lambda m: m.command == command,
@@ -91,7 +97,7 @@ def test_pause_skip_resume_abort_from_a_gcs_in_flight(tmp_path: Path):
     gcs = Gcs(port)
     s = fly(tmp_path, panels=2, hook=gcs,
             sim_endpoints=["udpin:127.0.0.1:0", f"udpin:127.0.0.1:{port}"])
-    assert gcs.error is None, repr(gcs.error)
+    assert gcs.error is None, f"{gcs.error!r} {gcs.step}"
     assert gcs.acks == [("rogue pause", D), ("pause", A), ("skip while paused", A),
                         ("resume", A), ("abort", A), ("resume after abort", D)]
     t1, t2 = s["panels"]

@@ -97,14 +97,20 @@ class Peer:
     def of_type(self, mtype: str) -> list:
         return [m for m in self.received if m.get_type() == mtype]
 
-    def heartbeat(self, custom_mode: int = 4, base_mode: int = 1) -> None:
+    def heartbeat(self, custom_mode: int = 4, base_mode: int = 1, gcs: bool = False) -> None:
+        """An autopilot's HEARTBEAT (ArduCopter, ``custom_mode`` 4 GUIDED), or with ``gcs`` a
+        ground station's (MAV_TYPE_GCS, no autopilot), as QGC and MAVProxy send it."""
+        if gcs:
+            self.mav.heartbeat_send(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
+                                    mavlink2.MAV_STATE_ACTIVE)
+            return
         self.mav.heartbeat_send(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                 base_mode, custom_mode, mavlink2.MAV_STATE_STANDBY)
 
-    def start_heartbeats(self, rate_hz: float = 1.0) -> None:
+    def start_heartbeats(self, rate_hz: float = 1.0, gcs: bool = False) -> None:
         async def beat() -> None:
             while True:
-                self.heartbeat()
+                self.heartbeat(gcs=gcs)
                 await asyncio.sleep(1.0 / rate_hz)
         self._hb_task = asyncio.get_running_loop().create_task(beat())
 
