@@ -8,7 +8,7 @@ Each :class:`Claim` is a pattern over README.md with one group per number (white
 pattern matches any run of spaces and line breaks, as the text is reflowed) and a function
 that measures the same numbers by running the command the README names. Exit 1 when a number
 differs from the measurement (beyond the claim's tolerance), 0 otherwise.
-``tests/test_readme_numbers.py`` runs the short claims in CI.
+``tests/cli/test_readme_numbers.py`` runs the short claims in CI.
 """
 
 from __future__ import annotations

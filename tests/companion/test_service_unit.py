@@ -1,4 +1,4 @@
-"""The service on its own: ``run_service`` wired with a fake vehicle (tests/port_fakes.py, a
+"""The service on its own: ``run_service`` wired with a fake vehicle (tests/helpers/port_fakes.py, a
 :class:`companion.contracts.VehicleView` without MAVLink) and the simulated machine's devices
 (``standalone_sim_hardware``), on the lockstep loop. Its tasks run for real: the control loop,
 the supervisor (a low battery comes from the fake's charge), telemetry, the sortie loop and the
@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from port_fakes import TeleportVehicle, strokes_of, tilted_mission
 
 from companion.executor import ExecutorConfig
 from companion.journal import Journal
 from companion.service import FlightResult, ServiceConfig, run_service
 from companion.summary import read_control_csv, read_events
+from helpers.port_fakes import TeleportVehicle, strokes_of, tilted_mission
 from mission.planner import plan_mission
 from sim_bridge.clock import run_lockstep
 from sim_bridge.sim_hw import standalone_sim_hardware

@@ -28,7 +28,7 @@ from sim_bridge.clock import run_lockstep
 from sim_bridge.server import start_sim
 from sim_bridge.world import World
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ROOFTOP = ROOT / "examples" / "rooftop-3.yaml"
 
 HEAD = "name: t\n{ref}origin: {{lat: 24.45, lon: 54.37{alt}}}\n"

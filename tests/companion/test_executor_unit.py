@@ -1,5 +1,6 @@
-"""The mission executor on its own, against fakes of its typed ports (tests/port_fakes.py), on
-the lockstep virtual-time loop: the phases and the journal of a clean mission, and its reaction
+"""The mission executor on its own, against fakes of its typed ports
+(tests/helpers/port_fakes.py), on the lockstep virtual-time loop: the phases and the journal of
+a clean mission, and its reaction
 to each kind of supervisor reaction (refuse on coarse positioning, low battery, pilot takeover,
 hold, device fault). The same behaviours flown end to end against the simulator are in
 test_executor.py and test_supervisor.py."""
@@ -11,12 +12,12 @@ from collections.abc import Awaitable, Callable
 from pathlib import Path
 
 import pytest
-from port_fakes import RecordingArm, TeleportVehicle, strokes_of, tilted_mission
 
 from companion.contracts import Phase
 from companion.executor import ExecutorConfig, MissionExecutor, MissionResult
 from companion.journal import Journal, StrokeKey
 from companion.supervisor import Action, Fault, Reaction, Severity
+from helpers.port_fakes import RecordingArm, TeleportVehicle, strokes_of, tilted_mission
 from mission.planner import plan_mission
 from sim_bridge.clock import run_lockstep
 

@@ -18,7 +18,7 @@ from companion.link import SigningKeyError, load_private_signing_key
 from sim_bridge.server import start_sim
 
 KEY = bytes(range(32))
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def _key(tmp_path: Path, mode: int) -> Path:

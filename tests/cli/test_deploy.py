@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
+DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 UNIT = DEPLOY / "panelsweep.service"
 ROUTER = DEPLOY / "mavlink-router.conf"
 MAX_EXPOSURE = 4.0

@@ -5,7 +5,7 @@ The flight claims (`--long`) take minutes each and are rerun by hand."""
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools"))
 
 import readme_numbers  # noqa: E402
