@@ -177,8 +177,6 @@ MAX_LINES = 800
 #: modules still over MAX_LINES while their split is under way in another branch of this wave,
 #: each with who splits it. Remove an entry when its split lands; empty once they all have.
 OVER_LONG_ALLOWED: dict[str, str] = {
-    # speed12 (issue 12) is moving parts out of the plant; 801 lines on main at 13:35 UTC
-    "sim_bridge/vehicle.py": "speed12: the hexacopter plant (battery, wind, rigid helpers split)",
     # the composition root grew to 940 lines with the operator channel, GCS and parameter
     # wiring landed at 14:10 UTC (security13); its split (sim / Pi wiring, progress display,
     # reboot / battery swap) is left to the next session
