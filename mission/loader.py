@@ -33,6 +33,7 @@ from mission.schema import (
     CleaningSpec,
     MissionSpec,
     PanelSpec,
+    PoseUncertaintySpec,
 )
 from mission.tomlfile import read_text_bounded
 
@@ -50,6 +51,7 @@ __all__ = [
     "Cleaning",
     "Mission",
     "Panel",
+    "PoseUncertainty",
     "load_mission",
     "mission_from_dict",
     "select_panels",
@@ -102,13 +104,30 @@ planner's arrays; a 10 m panel with the default 100 mm brush and 30 mm overlap n
 
 
 @dataclass(frozen=True)
+class PoseUncertainty:
+    """How far a panel's pose in the mission may be from the truth (issue 17), SI: the corner's
+    position (any direction) within ``position_m`` m, the slope α_S within ``tilt_rad`` and the
+    bearing it faces within ``azimuth_rad`` (rad, half-widths)."""
+
+    position_m: float
+    tilt_rad: float
+    azimuth_rad: float
+
+    @property
+    def exact(self) -> bool:
+        """All three zero: a surveyed pose, flown as planned."""
+        return self.position_m == 0 and self.tilt_rad == 0 and self.azimuth_rad == 0
+
+
+@dataclass(frozen=True)
 class Panel:
     """One panel in SI and mission-local NED.
 
     ``corner_ned_m``: bottom-left corner (origin of F_S), m. ``azimuth_rad``: compass bearing the
     panel faces (down-slope), clockwise from north. ``tilt_rad``: α_S. ``width_m``: W_S along
     X_S. ``length_m``: L_S along the slope. ``line``: the YAML line of the panel (0 if built in
-    code).
+    code). ``pose_uncertainty``: how well the pose is known (the panel's own or the mission's),
+    None for an exact pose.
     """
 
     id: str
@@ -118,6 +137,7 @@ class Panel:
     width_m: float
     length_m: float
     line: int = 0
+    pose_uncertainty: PoseUncertainty | None = None
 
     @property
     def psi_S_rad(self) -> float:
@@ -127,8 +147,10 @@ class Panel:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Panel):
             return NotImplemented
-        return (self.id, self.azimuth_rad, self.tilt_rad, self.width_m, self.length_m) == (
-            other.id, other.azimuth_rad, other.tilt_rad, other.width_m, other.length_m) and \
+        return (self.id, self.azimuth_rad, self.tilt_rad, self.width_m, self.length_m,
+                self.pose_uncertainty) == (
+            other.id, other.azimuth_rad, other.tilt_rad, other.width_m, other.length_m,
+            other.pose_uncertainty) and \
             bool(np.array_equal(self.corner_ned_m, other.corner_ned_m))
 
     __hash__ = None  # type: ignore[assignment]
@@ -412,8 +434,8 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
     for k in ("name", "origin", "panels"):
         if k not in data:
             probs.append(FieldProblem(f, k, None, "missing field", 1))
-    head = {k: data[k] for k in ("name", "altitude_ref", "origin", "airframe", "cleaning")
-            if k in data}
+    head = {k: data[k] for k in ("name", "altitude_ref", "origin", "airframe", "cleaning",
+                                 "pose_uncertainty") if k in data}
     head_spec = None
     try:
         head_spec = MissionSpec.model_validate({**head, "panels": [_DUMMY_PANEL],
@@ -490,7 +512,8 @@ def mission_from_dict(data: Any, source: str = "<memory>", lines: dict[Path_, in
 
     mission = None
     if head_spec is not None and cleaning is not None and origin is not None and af is not None:
-        panels = [_panel(ps, origin, _line_of(lines, ("panels", i)) or 0)
+        mission_pu = _pose_uncertainty(head_spec.pose_uncertainty)
+        panels = [_panel(ps, origin, _line_of(lines, ("panels", i)) or 0, mission_pu)
                   for i, ps in panel_specs]
         if panels and len(panel_specs) == len(raw_panels or []):
             top = max(panels, key=lambda p: -p.corner_ned_m[2] + p.length_m * math.sin(p.tilt_rad))
@@ -721,7 +744,15 @@ def _cleaning(c: CleaningSpec, af: Airframe) -> Cleaning:
                        if c.end_overrun_m == "auto" else float(c.end_overrun_m)))
 
 
-def _panel(ps: PanelSpec, origin: Geodetic, line: int) -> Panel:
+def _pose_uncertainty(spec: PoseUncertaintySpec | None) -> PoseUncertainty | None:
+    if spec is None:
+        return None
+    return PoseUncertainty(position_m=spec.position_m, tilt_rad=math.radians(spec.tilt_deg),
+                           azimuth_rad=math.radians(spec.azimuth_deg))
+
+
+def _panel(ps: PanelSpec, origin: Geodetic, line: int,
+           mission_pu: PoseUncertainty | None = None) -> Panel:
     c = ps.corner
     if c.is_geodetic:
         ned = geodetic_to_ned(c.lat, c.lon, c.alt_m, origin)
@@ -729,4 +760,6 @@ def _panel(ps: PanelSpec, origin: Geodetic, line: int) -> Panel:
         ned = np.array([c.north_m, c.east_m, -c.up_m], float)
     return Panel(id=ps.id, corner_ned_m=np.asarray(ned, float).reshape(3),
                  azimuth_rad=math.radians(ps.azimuth_deg), tilt_rad=math.radians(ps.tilt_deg),
-                 width_m=ps.width_m, length_m=ps.length_m, line=line)
+                 width_m=ps.width_m, length_m=ps.length_m, line=line,
+                 pose_uncertainty=(_pose_uncertainty(ps.pose_uncertainty)
+                                   if ps.pose_uncertainty is not None else mission_pu))

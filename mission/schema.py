@@ -26,6 +26,9 @@ Conventions (see examples/README.md):
   paper's ψ_S (angle of X_S in an east-north-up F_E, counter-clockwise) is π − azimuth.
 - ``tilt_deg``: α_S, the panel's slope from horizontal, 0-75°.
 - ``width_m`` W_S along X_S (the bottom edge), ``length_m`` L_S along the slope.
+- ``pose_uncertainty`` (issue 17): ``position_m``, ``tilt_deg``, ``azimuth_deg``, the largest
+  error the file's pose may have, for the whole mission or per panel (the panel's wins); none
+  means the pose is exact (surveyed to the centimetre, the only case before issue 17).
 """
 
 from __future__ import annotations
@@ -44,9 +47,13 @@ __all__ = [
     "MIN_ALT_AMSL_M",
     "CleaningSpec",
     "CornerSpec",
+    "MAX_AZIMUTH_UNCERTAINTY_DEG",
+    "MAX_POSITION_UNCERTAINTY_M",
+    "MAX_TILT_UNCERTAINTY_DEG",
     "MissionSpec",
     "OriginSpec",
     "PanelSpec",
+    "PoseUncertaintySpec",
 ]
 
 ALTITUDE_REFS = ("home", "amsl", "ellipsoid")
@@ -73,6 +80,21 @@ MIN_ALT_AMSL_M, MAX_ALT_AMSL_M = -500.0, 9000.0
 MAX_PANEL_SIZE_M = 10.0
 """Widest and longest panel, m: a table of a few modules; sizes set the planner's array sizes
 (strokes across, segments along, the coverage grid)."""
+
+MAX_POSITION_UNCERTAINTY_M = 1.0
+"""Largest stated position uncertainty of a panel pose, m (issue 17). The scan at the approach
+looks for the panel within this distance of where the file puts it: the arm's sweep reaches
+about half a metre in its plane and the vehicle steps sideways for the rest; beyond a metre
+the pose is not a pose but a guess (survey it, or take it from imagery first)."""
+
+MAX_TILT_UNCERTAINTY_DEG = 10.0
+"""Largest stated tilt uncertainty, deg: the hover point of the approach is planned for the
+stated tilt, and W_c's margins (a few centimetres at the brush) no longer hold a brush path
+10° off the slope it was planned for."""
+
+MAX_AZIMUTH_UNCERTAINTY_DEG = 20.0
+"""Largest stated azimuth uncertainty, deg: the arm plane crosses the panel at the azimuth
+error; past 20° the scan's line across the panel is too oblique to find both side edges."""
 
 # Every number of a mission file has a physical range (issue 13); examples/README.md states them.
 AltAmsl = Annotated[float, Field(ge=MIN_ALT_AMSL_M, le=MAX_ALT_AMSL_M)]
@@ -187,6 +209,21 @@ class CleaningSpec(_Spec):
         return v
 
 
+class PoseUncertaintySpec(_Spec):
+    """How well the file knows a panel's pose (issue 17): half-widths of the errors it may have.
+
+    All three are needed (an uncertainty left out is not "exact", it is unknown). Zero in all
+    three is a pose known to the centimetre (surveyed with RTK): the plan is flown as planned.
+    """
+
+    position_m: Annotated[float, Field(ge=0, le=MAX_POSITION_UNCERTAINTY_M)] = Field(
+        description="position of the corner, any direction, m")
+    tilt_deg: Annotated[float, Field(ge=0, le=MAX_TILT_UNCERTAINTY_DEG)] = Field(
+        description="slope α_S, deg")
+    azimuth_deg: Annotated[float, Field(ge=0, le=MAX_AZIMUTH_UNCERTAINTY_DEG)] = Field(
+        description="the bearing the panel faces, deg")
+
+
 class PanelSpec(_Spec):
     """One panel (Fig. 10): its bottom-left corner, orientation and size."""
 
@@ -197,6 +234,9 @@ class PanelSpec(_Spec):
     tilt_deg: Annotated[float, Field(ge=0, le=MAX_TILT_DEG)] = Field(description="α_S, deg")
     width_m: Size = Field(description="W_S along X_S, m")
     length_m: Size = Field(description="L_S along the slope, m")
+    pose_uncertainty: PoseUncertaintySpec | None = Field(
+        default=None, description="how well this panel's pose is known; default the "
+        "mission's pose_uncertainty")
 
     @field_validator("id", mode="before")
     @classmethod
@@ -217,4 +257,7 @@ class MissionSpec(_Spec):
     airframe: str = Field(default="f550", description="preset name or TOML path (relative to "
                           "the mission file)")
     cleaning: CleaningSpec = CleaningSpec()
+    pose_uncertainty: PoseUncertaintySpec | None = Field(
+        default=None, description="how well every panel's pose is known (a panel's own "
+        "pose_uncertainty wins); none: the poses are exact (surveyed)")
     panels: Annotated[list[PanelSpec], Field(min_length=1)]

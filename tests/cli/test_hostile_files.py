@@ -140,6 +140,25 @@ MISSION_CASES: list[tuple[str, str | bytes, str]] = [
      "cleaning.max_brush_tilt_deg"),
     ("slider-lag-1e300", _cleaning("slider_lag_s: 1.0e300"), "cleaning.slider_lag_s"),
     ("min-margin-minus-1e300", _cleaning("min_margin_mm: -1.0e300"), "cleaning.min_margin_mm"),
+    # pose_uncertainty (issue 17)
+    ("pose-uncertainty-position-1e300",
+     _sub("panels:", "pose_uncertainty: {position_m: 1.0e300, tilt_deg: 3, azimuth_deg: 5}\n"
+          "panels:"), "pose_uncertainty.position_m"),
+    ("pose-uncertainty-tilt-inf",
+     _sub("panels:", "pose_uncertainty: {position_m: 0.3, tilt_deg: .inf, azimuth_deg: 5}\n"
+          "panels:"), "pose_uncertainty.tilt_deg"),
+    ("pose-uncertainty-azimuth-negative",
+     _sub("panels:", "pose_uncertainty: {position_m: 0.3, tilt_deg: 3, azimuth_deg: -5}\n"
+          "panels:"), "pose_uncertainty.azimuth_deg"),
+    ("pose-uncertainty-a-list",
+     _sub("panels:", "pose_uncertainty: [0.3, 3, 5]\npanels:"), "pose_uncertainty"),
+    ("panel-pose-uncertainty-5000-digits",
+     _sub("    length_m: 0.42\n", "    length_m: 0.42\n    pose_uncertainty: {position_m: "
+          + "1" * 5000 + ".0, tilt_deg: 3, azimuth_deg: 5}\n"),
+     "panels[0].pose_uncertainty.position_m"),
+    ("panel-pose-uncertainty-missing-tilt",
+     _sub("    length_m: 0.42\n", "    length_m: 0.42\n    pose_uncertainty: {position_m: 0.3,"
+          " azimuth_deg: 5}\n"), "panels[0].pose_uncertainty.tilt_deg"),
     ("panel-id-10000-chars", _sub("id: A", "id: " + "A" * 10_000), "panels[0].id"),
     ("panel-id-a-list", _sub("id: A", "id: [1, 2]"), "panels[0].id"),
     ("name-a-mapping", _sub("name: t", "name: {a: 1}"), "name"),

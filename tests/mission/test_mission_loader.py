@@ -115,6 +115,23 @@ def test_good_file_loads_in_si(tmp_path):
      "cleaning.end_overrun_m", 0.08, 5, "less than half the brush length d_n/2"),
     ("  transit_alt_m: 8", "  transit_alt_m: 8\n  end_overrun_m: -0.01",
      "cleaning.end_overrun_m", -0.01, 5, "greater than or equal to 0"),
+    # pose_uncertainty (issue 17): for the mission, or per panel
+    ("panels:", "pose_uncertainty: {position_m: 1.5, tilt_deg: 3, azimuth_deg: 5}\npanels:",
+     "pose_uncertainty.position_m", 1.5, 5, "less than or equal to 1"),
+    ("panels:", "pose_uncertainty: {position_m: 0.3, tilt_deg: -1, azimuth_deg: 5}\npanels:",
+     "pose_uncertainty.tilt_deg", -1, 5, "greater than or equal to 0"),
+    ("panels:", "pose_uncertainty: {position_m: 0.3, tilt_deg: 3}\npanels:",
+     "pose_uncertainty.azimuth_deg", None, 5, "missing field"),
+    ("panels:", "pose_uncertainty: {position_m: 0.3, tilt_deg: 3, azimuth_deg: 5, yaw: 1}\n"
+     "panels:", "pose_uncertainty.yaw", 1, 5, "unknown key"),
+    ("panels:", "pose_uncertainty: 0.3\npanels:", "pose_uncertainty", 0.3, 5,
+     "valid dictionary"),
+    ("    length_m: 0.42\n", "    length_m: 0.42\n    pose_uncertainty:\n      position_m: 0.3"
+     "\n      tilt_deg: 3\n      azimuth_deg: 25\n", "panels[0].pose_uncertainty.azimuth_deg",
+     25, 15, "less than or equal to 20"),
+    ("    length_m: 0.42\n", "    length_m: 0.42\n    pose_uncertainty: {position_m: .nan, "
+     "tilt_deg: 3, azimuth_deg: 5}\n", "panels[0].pose_uncertainty.position_m", "nan", 12,
+     "finite number"),
 ])
 def test_each_problem_names_file_line_field_value_reason(tmp_path, old, new, field, value, line,
                                                           reason):
@@ -130,6 +147,27 @@ def test_each_problem_names_file_line_field_value_reason(tmp_path, old, new, fie
     assert reason in q.reason
     text = str(q)
     assert text.startswith(f"{path}:{line}: {field} = ")
+
+
+def test_pose_uncertainty_mission_wide_and_per_panel_in_si(tmp_path):
+    text = GOOD.replace("panels:", "pose_uncertainty: {position_m: 0.3, tilt_deg: 3, "
+                        "azimuth_deg: 5}\npanels:") + """\
+  - id: B
+    corner: {east_m: 3.0, north_m: 2.0, up_m: 0.3}
+    azimuth_deg: 180
+    tilt_deg: 20
+    width_m: 0.65
+    length_m: 0.42
+    pose_uncertainty: {position_m: 0, tilt_deg: 0, azimuth_deg: 0}
+"""
+    a, b = load_mission(_write(tmp_path, text)).panels
+    assert a.pose_uncertainty.position_m == 0.3
+    assert a.pose_uncertainty.tilt_rad == pytest.approx(math.radians(3))
+    assert a.pose_uncertainty.azimuth_rad == pytest.approx(math.radians(5))
+    assert not a.pose_uncertainty.exact
+    assert b.pose_uncertainty.exact          # the panel's own wins over the mission's
+    assert a != b.__class__(**{**a.__dict__, "pose_uncertainty": None})
+    assert load_mission(_write(tmp_path, GOOD, "g.yaml")).panels[0].pose_uncertainty is None
 
 
 def test_every_mistake_reported_at_once(tmp_path):
