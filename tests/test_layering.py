@@ -122,7 +122,7 @@ def _sources() -> list[Path]:
 def test_every_package_file_is_scanned() -> None:
     files = {str(p.relative_to(ROOT)) for p in _sources()}
     for must in ("mission/kinematics.py", "hardware/pi/servos.py", "sim_bridge/sim_hw.py",
-                 "companion/cli/fly.py", "companion/service/__init__.py"):
+                 "companion/cli/fly/sim.py", "companion/service/__init__.py"):
         assert must in files
 
 
@@ -176,12 +176,7 @@ NO_PROBING = ("companion/executor.py", "companion/loops.py", "companion/supervis
 MAX_LINES = 800
 #: modules still over MAX_LINES while their split is under way in another branch of this wave,
 #: each with who splits it. Remove an entry when its split lands; empty once they all have.
-OVER_LONG_ALLOWED: dict[str, str] = {
-    # the composition root grew to 940 lines with the operator channel, GCS and parameter
-    # wiring landed at 14:10 UTC (security13); its split (sim / Pi wiring, progress display,
-    # reboot / battery swap) is left to the next session
-    "companion/cli/fly.py": "next session: split the composition root by backend",
-}
+OVER_LONG_ALLOWED: dict[str, str] = {}
 
 
 def _files(roots: tuple[str, ...], root: Path = ROOT) -> list[Path]:

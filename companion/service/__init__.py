@@ -31,7 +31,7 @@ The package, one module per part of :func:`run_service`:
 * ``reporting`` - contact record, CoG column, ``summary.json``, plots;
 * ``mavlink_vehicle`` - :class:`AutopilotVehicle`, the vehicle view over the MAVLink facade.
 
-The service never imports the simulator: the command line (``companion/cli/fly.py``) is the
+The service never imports the simulator: the command line (``companion/cli/fly/``) is the
 composition root that hands it a vehicle and a machine, simulated or real.
 
 Cancellation (Ctrl-C, systemd stop) leaves the hardware safe: the control task's ``finally``

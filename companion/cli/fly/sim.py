@@ -1,0 +1,141 @@
+"""``fly --sim``: the simulated world, autopilot and machine in this process, the service
+driving them over MAVLink on the lockstep loop; faults injected at their simulated times."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from companion.cli.fly.battery import _swap_battery
+from companion.cli.fly.config import FlyConfig, _flight_dir, _journal_path, _service_config
+from companion.cli.fly.progress import _progress_task
+from companion.cli.fly.wiring import _altitude_check, _connect, _ground_control, _operator, _Stop
+
+
+async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
+                   world_hook: Any, faults: list[Any],
+                   link_kw: dict[str, Any] | None = None) -> dict[str, Any]:
+    import asyncio
+
+    import numpy as np
+
+    from companion.journal import Journal
+    from companion.service import AutopilotVehicle, run_service
+    from mission.geodesy import ned_to_geodetic
+    from sim_bridge.server import start_sim
+    from sim_bridge.sim_hw import sim_hardware
+    from sim_bridge.world import World
+
+    if cfg.takeoff_alt is None:  # nobody else arms a simulated vehicle: take off to transit
+        cfg.takeoff_alt = float(plan.transit_alt_m)
+    flight_dir = _flight_dir(cfg, mission.name)
+    flight_dir.mkdir(parents=True, exist_ok=True)
+    journal = Journal.open(_journal_path(cfg, flight_dir, mission.name), plan, mission.name,
+                           fresh=cfg.fresh)
+    # home a few metres from the mission origin, so the frame mapping is really exercised
+    lat, lon, alt = ned_to_geodetic(np.array([-3.0, -2.0, 0.0]), tuple(mission.origin))
+    kw: dict[str, Any] = {"gps_error_m": cfg.gps_error_m, "seed": cfg.seed,
+                          "origin": (float(lat), float(lon), float(alt))}
+    if cfg.wind_ned is not None:
+        kw["wind"] = cfg.wind_ned
+    world = World.from_mission(mission, home_alt_amsl_m=cfg.sim_home_alt_m, **kw)
+    if world_hook is not None:
+        world_hook(world)
+    loop = asyncio.get_running_loop()
+    for spec in faults:
+        loop.call_at(spec.t, _inject, world, spec)
+    channel = _operator(cfg, mission, flight_dir)
+    stop = _Stop(channel, cfg.end)
+    link_kw = link_kw or {}
+    async with start_sim(cfg.flavor, endpoints=cfg.sim_endpoints or ["udpin:127.0.0.1:0"],
+                         world=world, signing_key=link_kw.get("signing_key")) as sim:
+        port = sim.endpoints[0].address[1]
+        link, ap, ground = await _connect(f"udpout://127.0.0.1:{port}", flight_dir, cfg.flavor,
+                                          **link_kw)
+        gc = _ground_control(cfg, link, ground, channel)
+        stop.install()
+        vehicle = AutopilotVehicle(ap, tuple(mission.origin),
+                                   rotors=mission.airframe.hexacopter.rotors, ground=ground)
+        await vehicle.start()
+        hw = sim_hardware(world)
+
+        def contact(path: Path) -> None:
+            _write_sim_contact(world, path)
+
+        async def swap_battery() -> bool:
+            # the operator's pack change, on the ground and disarmed: a full pack in the
+            # world, then the autopilot rebooted over MAVLink as the power cycle does (its
+            # latched battery failsafe and consumed charge cleared, its EKF and streams
+            # starting over); the companion waits for it to be back and ready
+            return await _swap_battery(ap, ground, world.swap_battery)
+
+        _altitude_check(cfg, ap, vehicle, mission)
+        try:
+            limit = (cfg.max_sim_s if cfg.max_sim_s is not None
+                     else 1800.0 + 3.0 * float(plan.duration_s))
+            res = await _bounded(limit, run_service(
+                plan=plan, mission=mission, vehicle=vehicle, hw=hw, journal=journal,
+                flight_dir=flight_dir, cfg=_service_config(cfg, mission.airframe),
+                contact_writer=contact,
+                contact_source="sim",
+                meta={"flavor": cfg.flavor, "sim": True, "gps_error_m": cfg.gps_error_m,
+                      "seed": cfg.seed, "sim_energy_j": None},
+                progress=_progress_task(plan, sim=True) if show else None,
+                between_sorties=swap_battery,
+                max_sorties=cfg.sorties if cfg.sorties is not None else 10**6,
+                operator=channel))
+        finally:
+            stop.remove()
+            await gc.close()
+            await vehicle.close()
+            await ap.close()
+            await ground.close()
+            await link.close()
+        s = res.summary
+        s["sim_energy_j"] = round(float(world.vehicle.state.energy_j), 1)
+        s["sim_time_s"] = round(float(world.t), 2)
+        stop.mark(s)
+        return s
+
+
+def _inject(world: Any, spec: Any) -> None:
+    """Inject ``spec`` (checked beforehand) into the simulated world; should the world still
+    refuse it, one log line says so (never an event-loop traceback mid-flight)."""
+    import logging
+
+    try:
+        spec.inject(world.faults)
+    except (ValueError, RuntimeError, AttributeError) as exc:
+        logging.getLogger(__name__).error("--fault %s at %.1f s not injected: %s", spec.kind,
+                                          spec.t, exc)
+
+
+async def _bounded(limit_s: float, aw: Any) -> Any:
+    """A simulated flight that has not ended after ``limit_s`` simulated seconds is stopped
+    (the service cleans up on cancellation) and reported: it can only be a stuck mission."""
+    import asyncio
+
+    from mission.errors import PanelsweepError
+
+    try:
+        return await asyncio.wait_for(aw, limit_s)
+    except TimeoutError:
+        raise PanelsweepError(f"--sim: the flight did not end within {limit_s:.0f} s of "
+                              "simulated time (see the flight dir's events.jsonl)") from None
+
+
+def _write_sim_contact(world: Any, path: Path) -> None:
+    """The simulated brush contact record -> contact.csv (force 0 where the brush was not
+    spinning: only brushing counts as cleaning)."""
+    import csv
+
+    from companion.summary import CONTACT_COLUMNS
+
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(CONTACT_COLUMNS)
+        for pid in world.arm.contact_panels():
+            cp = world.arm.contact_path(pid)
+            force = cp["force"] * (cp["duty"] > 0)
+            for t, x, u, fn in zip(cp["t"], cp["x_s"], cp["y_s"], force):
+                w.writerow([f"{t:.3f}", pid, f"{x:.4f}", f"{u:.4f}", f"{fn:.3f}"])
