@@ -338,6 +338,16 @@ class ArmPlant:
         self._loaded = False
         self._update_kinematics(0.0, first=True)
 
+    def set_airframe(self, af: Airframe) -> None:
+        """The machine's masses changed in flight (``sim_bridge.machine_error.WetBrush``): the
+        component CoGs are evaluated again with ``af`` at the next kinematic sample."""
+        self.af = af
+        self._m_T = af.m_T
+        self._pred = []
+        self._evaluate(self.q_a)
+        self._d_last = math.nan   # the next sample recomputes the payload CoG with them
+        self._h_prev = None       # and does not read the mass step as angular momentum
+
     # ---- inputs ------------------------------------------------------------------------------
     @property
     def q_a(self) -> tuple[float, float]:

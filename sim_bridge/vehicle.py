@@ -119,6 +119,7 @@ class Hexacopter:
         self._ext_f = (0.0, 0.0, 0.0)
         self._ext_tau_b = (0.0, 0.0, 0.0)
         self._ext_point_b = (0.0, 0.0, 0.0)
+        self._hex_cog = (0.0, 0.0, 0.0)   # the carrier's own CoG in F_B (machine error)
         self._update_mass_props()
         # rigid-body state about the composite CoG
         r = self._r_cg
@@ -166,6 +167,20 @@ class Hexacopter:
         self._ext_f = (float(force_ned[0]), float(force_ned[1]), float(force_ned[2]))
         self._ext_point_b = (float(point_body[0]), float(point_body[1]), float(point_body[2]))
 
+    def set_body_cog(self, cog_body: Sequence[float]) -> None:
+        """The hexacopter's own CoG (m, FRD) off its rotor centre F_B (a machine error:
+        ``sim_bridge.machine_error``); set before flight."""
+        self._hex_cog = (float(cog_body[0]), float(cog_body[1]), float(cog_body[2]))
+        self._update_mass_props()
+        r = self._r_cg
+        self._pc = [r[0], r[1], r[2]]
+
+    def set_payload_mass(self, m_pay: float) -> None:
+        """The manipulator system's mass m_T (kg) changed in flight (water in the brush)."""
+        self.m_pay = float(m_pay)
+        self.mass = self.m_hex + self.m_pay
+        self._update_mass_props()
+
     @property
     def payload_cog_body(self) -> tuple[float, float, float]:
         """The manipulator system's CoG in F_B (m, FRD)."""
@@ -178,14 +193,15 @@ class Hexacopter:
 
     def _update_mass_props(self) -> None:
         m, mp, pc = self.mass, self.m_pay, self._pay_cog
-        r = (mp * pc[0] / m, mp * pc[1] / m, mp * pc[2] / m)
+        mh, oh = self.m_hex, self._hex_cog
+        r = ((mp * pc[0] + mh * oh[0]) / m, (mp * pc[1] + mh * oh[1]) / m,
+             (mp * pc[2] + mh * oh[2]) / m)
         self._r_cg = r
-        # inertia about the composite CoG: hexacopter (diag about F_B's origin, displaced by −r),
-        # payload (its own inertia about its CoG, displaced by pc − r)
-        hx, hy, hz = -r[0], -r[1], -r[2]
+        # inertia about the composite CoG: hexacopter (diag about its own CoG, displaced by
+        # oh − r), payload (its own inertia about its CoG, displaced by pc − r)
+        hx, hy, hz = oh[0] - r[0], oh[1] - r[1], oh[2] - r[2]
         px, py, pz = pc[0] - r[0], pc[1] - r[1], pc[2] - r[2]
         Ixx_p, Iyy_p, Izz_p, Ixz_p = self._pay_I
-        mh = self.m_hex
         Ixx = self.I_hex[0] + mh * (hy * hy + hz * hz) + Ixx_p + mp * (py * py + pz * pz)
         Iyy = self.I_hex[1] + mh * (hx * hx + hz * hz) + Iyy_p + mp * (px * px + pz * pz)
         Izz = self.I_hex[2] + mh * (hx * hx + hy * hy) + Izz_p + mp * (px * px + py * py)

@@ -28,6 +28,8 @@ from mission.airframe import Airframe, load_airframe
 from mission.frames import panel_surface_axes_ned
 from sim_bridge.arm_plant import ArmPlant
 from sim_bridge.faults import FaultInjector
+from sim_bridge.machine_error import MachineError, WetBrush
+from sim_bridge.machine_error import machine_error as _machine_error
 from sim_bridge.sensors import Sensors
 from sim_bridge.vehicle import Hexacopter, Wind
 
@@ -131,7 +133,10 @@ class World:
     horizontal RMS GPS error (m). ``wind``: a :class:`~sim_bridge.vehicle.Wind` or a mean wind
     (3 values, m/s NED); ``turbulence_m_s`` its turbulence std. ``seed``: every random process.
     ``physics_hz``: rate of the physics steps. ``ekf_delay_s``: boot to EKF position.
-    ``q_a0``/``d_c0``: initial arm (rad) and counterweight (m).
+    ``q_a0``/``d_c0``: initial arm (rad) and counterweight (m). ``machine_error``: a
+    :class:`~sim_bridge.machine_error.MachineError` (or its specs, e.g. ``["brush+60g"]``): the
+    simulated machine is ``airframe`` with that error (``self.airframe``, the truth), while
+    ``self.nominal_airframe`` stays what the companion is given.
     """
 
     def __init__(self, airframe: Airframe | None = None, panels: Iterable[Any] = (), *,
@@ -139,10 +144,16 @@ class World:
                  turbulence_m_s: float = 0.0, seed: int = 0, physics_hz: float = 400.0,
                  origin: Sequence[float] = DEFAULT_ORIGIN, ekf_delay_s: float = 3.0,
                  kinematics_hz: float = 50.0, q_a0: Sequence[float] | None = None,
-                 d_c0: float | None = None, battery_soc: float = 1.0) -> None:
+                 d_c0: float | None = None, battery_soc: float = 1.0,
+                 machine_error: MachineError | Sequence[str] | None = None) -> None:
         if not physics_hz > 0:
             raise ValueError(f"physics_hz must be > 0, got {physics_hz!r}")
-        self.airframe = airframe if airframe is not None else load_airframe()
+        self.nominal_airframe = airframe if airframe is not None else load_airframe()
+        err = (machine_error if isinstance(machine_error, MachineError)
+               else _machine_error(machine_error))
+        self.machine_error = err
+        # the machine the physics flies: the model plus its error (applied here, once)
+        self.airframe = err.apply(self.nominal_airframe)
         self.origin = (float(origin[0]), float(origin[1]), float(origin[2]))
         self.seed = int(seed)
         self.physics_hz = float(physics_hz)
@@ -155,6 +166,8 @@ class World:
             w = Wind(mean_ned=(0.0, 0.0, 0.0) if wind is None else wind,
                      turbulence_m_s=turbulence_m_s, seed=self.seed * 1000 + 1)
         self.vehicle = Hexacopter(self.airframe, wind=w, battery_soc=battery_soc)
+        if err.body_cog_m != (0.0, 0.0):
+            self.vehicle.set_body_cog((err.body_cog_m[0], 0.0, err.body_cog_m[1]))
         self.sensors = Sensors(self.vehicle, self.origin, gps_error_m=gps_error_m,
                                ekf_delay_s=ekf_delay_s, seed=self.seed * 1000 + 2)
         self.vehicle.nav = self.sensors.position_error_ned
@@ -165,6 +178,10 @@ class World:
         self.faults = FaultInjector(clock=lambda: self.t, vehicle=self.vehicle,
                                     sensors=self.sensors, arm=self.arm)
         self._hooks: list[Callable[[World], None]] = []
+        self.wet_brush: WetBrush | None = None
+        if err.wet_brush_g_per_s > 0:
+            self.wet_brush = WetBrush(self.airframe, err.wet_brush_g_per_s, err.wet_brush_max_g)
+            self.on_step(self.wet_brush)
         self.running = False
         self.late_steps_dropped = 0
 
@@ -223,6 +240,13 @@ class World:
         if not st.landed:
             raise RuntimeError("battery swap refused: the vehicle is in the air")
         self.vehicle.battery.set_soc(soc)
+
+    def set_machine(self, af: Airframe) -> None:
+        """The simulated machine's masses change in flight (the wet brush): the arm plant and
+        the vehicle take ``af``'s masses from their next step."""
+        self.airframe = af
+        self.arm.set_airframe(af)
+        self.vehicle.set_payload_mass(af.m_T)
 
     def on_step(self, hook: Callable[[World], None]) -> None:
         """Call ``hook(world)`` after every physics step (keep it cheap)."""
