@@ -6,9 +6,9 @@ that did not carry the panel's tilt gave: the executor read a tilt of 0 for ever
 slides down the slope by press·sin(tilt), 18 mm on a 20° panel with the f550's 52 mm press,
 and the arm's pose correction is handed a station that is off the panel's normal.
 
-The executor runs on the lockstep virtual-time loop against fakes of its two ports: a vehicle
-that is where it is told to be, an arm that records the station it is given and takes a
-stroke's duration to follow it. The reference geometry is the panel frame F_S of
+The executor runs on the lockstep virtual-time loop against the shared fakes of its two ports
+(tests/helpers/port_fakes.py, with its tilted mission): a vehicle that is where it is told to
+be, an arm that records the station it is given and takes a stroke's duration to follow it. The reference geometry is the panel frame F_S of
 mission/panels.py, not the executor's own normal.
 """
 
@@ -20,171 +20,25 @@ import math
 import numpy as np
 import pytest
 
-from companion.contracts import (
-    ArmContext,
-    Attitude,
-    AttitudeTarget,
-    BatterySample,
-    HoverSetpoint,
-    Station,
-)
 from companion.executor import ExecutorConfig, MissionExecutor
 from companion.journal import Journal
+from helpers.port_fakes import RecordingArm, TeleportVehicle, tilted_mission
 from mission.cog import hexacopter_centre
 from mission.kinematics import forward_kinematics
-from mission.loader import load_mission
 from mission.panels import brush_on_panel_error, brush_orientation_S, panel_axes_ned
 from mission.planner import plan_mission
 from sim_bridge.clock import run_lockstep
-
-MISSION = """\
-name: tilted
-altitude_ref: amsl
-origin: {lat: 24.4539, lon: 54.3773, alt_m: 12.0}
-airframe: f550
-cleaning:
-  passes: 1
-  stroke_speed_m_s: max
-  hover_offset_y_m: auto
-  hover_offset_z_m: auto
-  transit_alt_m: 3.0
-panels:
-  - id: T1
-    corner: {east_m: 1.0, north_m: 2.0, up_m: 0.3}
-    azimuth_deg: 210
-    tilt_deg: 20
-    width_m: 0.30
-    length_m: 0.25
-"""
-
-
-class Vehicle:
-    """A :class:`companion.contracts.VehicleView` that is where it is told to be, at once,
-    level, heading as commanded."""
-
-    link_ok = True
-    in_control = True
-
-    def __init__(self) -> None:
-        self.sp = np.zeros(3)
-        self.yaw_sp = 0.0
-
-    async def wait_ready(self, timeout: float) -> None:
-        return None
-
-    async def takeoff(self, alt_m: float, timeout: float) -> None:
-        self.sp = np.array([0.0, 0.0, -alt_m])
-
-    async def goto(self, sp: HoverSetpoint) -> None:
-        self.sp, self.yaw_sp = np.array(sp.ned, dtype=float), float(sp.yaw)
-
-    async def rtl(self) -> None:
-        return None
-
-    async def land(self) -> None:
-        return None
-
-    def position(self) -> np.ndarray:
-        return self.sp.copy()
-
-    def velocity(self) -> np.ndarray:
-        return np.zeros(3)
-
-    def position_accuracy(self) -> float:
-        return 0.02
-
-    def attitude(self) -> Attitude:
-        return Attitude(0.0, 0.0, 0.0, self.yaw_sp, 0.0)
-
-    def attitude_target(self) -> AttitudeTarget | None:
-        return None
-
-    def setpoint(self) -> HoverSetpoint:
-        return HoverSetpoint(self.sp.copy(), self.yaw_sp)
-
-    def landed(self) -> bool:
-        return False
-
-    def battery(self) -> BatterySample | None:
-        return None
-
-    def battery_remaining(self) -> float | None:
-        return None
-
-    def motor_imbalance(self) -> float:
-        return math.nan
-
-    def keep_control_available(self, on: bool) -> None:
-        return None
-
-    def statustext(self, text: str, severity: int) -> None:
-        return None
-
-    def named_value(self, name: str, value: float) -> None:
-        return None
-
-    def to_local(self, mission_ned: np.ndarray) -> np.ndarray:
-        return np.array(mission_ned, dtype=float)   # the autopilot's origin is the mission's
-
-
-class Arm:
-    """A :class:`companion.contracts.ArmPort` that records the station and the vehicle's
-    set-point at the start of every stroke."""
-
-    def __init__(self, af: object, vehicle: Vehicle) -> None:
-        self.af = af
-        self.vehicle = vehicle
-        self.station: Station | None = None
-        self.strokes: list[tuple[object, np.ndarray, Station | None]] = []
-
-    async def move_to(self, q_a: np.ndarray, timeout: float) -> None:
-        self.station = None
-        await asyncio.sleep(0.5)
-
-    async def stow(self, timeout: float) -> None:
-        self.station = None
-        await asyncio.sleep(0.5)
-
-    async def follow(self, stroke, offset_s: float = 0.0) -> float:
-        self.strokes.append((stroke, self.vehicle.sp.copy(), self.station))
-        await asyncio.sleep(float(stroke.duration_s) - offset_s)
-        return float(stroke.duration_s)
-
-    def freeze(self) -> float:
-        return 0.0
-
-    def set_brush(self, on: bool) -> None:
-        return None
-
-    def set_context(self, ctx: ArmContext) -> None:
-        return None
-
-    def force_static(self, on: bool) -> None:
-        return None
-
-    def slider_enabled(self, on: bool) -> None:
-        return None
-
-    def set_station(self, station: Station | None) -> None:
-        self.station = station
-
-    async def wait_slider(self, timeout: float) -> bool:
-        return True
-
-    def slider_fault(self) -> None:
-        return None
 
 
 @pytest.fixture(scope="module")
 def flown(tmp_path_factory: pytest.TempPathFactory):
     d = tmp_path_factory.mktemp("tilt")
-    (d / "m.yaml").write_text(MISSION)
-    mission = load_mission(d / "m.yaml")
+    mission = tilted_mission(d)   # one 0.30 x 0.25 m panel, 20° facing 210°: five strokes
     plan = plan_mission(mission)
     af = mission.airframe
     press = float(af.brush.nominal_press_m)
-    vehicle = Vehicle()
-    arm = Arm(af, vehicle)
+    vehicle = TeleportVehicle()
+    arm = RecordingArm(af, vehicle)
     journal = Journal.open(d / "journal.json", plan, mission.name)
 
     async def run():
@@ -200,7 +54,8 @@ def flown(tmp_path_factory: pytest.TempPathFactory):
 def test_the_mission_is_flown_whole(flown):
     _mission, plan, arm, _press, result = flown
     assert result.completed and result.panel_status["T1"]["status"] == "cleaned"
-    assert len(arm.strokes) == plan.panels[0].n_strokes >= 4
+    assert len(arm.follows) == plan.panels[0].n_strokes >= 4
+    assert all(f.stopped_at is None and f.offset_s == 0.0 for f in arm.follows)
 
 
 def test_press_and_station_along_the_panel_normal(flown):
@@ -212,7 +67,8 @@ def test_press_and_station_along_the_panel_normal(flown):
     yaw_plan = plan.panels[0].segments[0].yaw_rad
     a_ned = brush_orientation_S(panel.tilt_rad)[:, 2] @ panel_axes_ned(panel.azimuth_rad)
     assert a_ned[2] == pytest.approx(math.cos(math.radians(20)))   # into the panel: down ...
-    for stroke, sp, station in arm.strokes:
+    for f in arm.follows:
+        stroke, sp, station = f.stroke, f.sp, f.station
         moved = sp - np.asarray(stroke.hover_ned_m, dtype=float)
         # ... and up-slope by press·sin 20° = 18 mm
         assert moved == pytest.approx(press * a_ned, abs=1e-6)
@@ -239,14 +95,14 @@ def test_contact_point_does_not_slide_down_the_slope(flown):
         depth, u = brush_on_panel_error(p_S[1:], brush_M, panel.tilt_rad, centre)
         return float(depth), float(u)
 
-    for stroke, sp, _station in arm.strokes:
+    for f in arm.follows:
+        stroke, sp = f.stroke, f.sp
         q0 = np.asarray(stroke.q_a[0], dtype=float)
         d_plan, u_plan = on_panel(stroke.hover_ned_m, q0)
         d_fly, u_fly = on_panel(sp, q0)
         assert abs(d_plan) < 1e-6                         # the plan puts it on the surface
         assert u_fly == pytest.approx(u_plan, abs=1e-4)   # a vertical press: 18 mm down-slope
         assert d_fly == pytest.approx(-press, abs=1e-6)   # pressed in by the press
-
 
 
 def test_the_plan_carries_the_panels_pose_and_refuses_a_plan_without_it(flown):
