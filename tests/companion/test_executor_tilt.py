@@ -8,8 +8,9 @@ and the arm's pose correction is handed a station that is off the panel's normal
 
 The executor runs on the lockstep virtual-time loop against the shared fakes of its two ports
 (tests/helpers/port_fakes.py, with its tilted mission): a vehicle that is where it is told to
-be, an arm that records the station it is given and takes a stroke's duration to follow it. The reference geometry is the panel frame F_S of
-mission/panels.py, not the executor's own normal.
+be, an arm that records the station it is given and takes a stroke's duration to follow it.
+The reference geometry is the panel frame F_S of mission/panels.py, not the executor's own
+normal.
 """
 
 from __future__ import annotations
