@@ -17,6 +17,7 @@ __all__ = [
     "FlyConfig",
     "exit_code",
     "parse_faults",
+    "parse_machine_error",
     "refuse_nothing_to_clean",
 ]
 
@@ -87,6 +88,7 @@ class FlyConfig:
     max_below_home_m: float = 10.0       # companion.altitude.MAX_BELOW_HOME_M
     max_above_home_m: float = 60.0       # companion.altitude.MAX_ABOVE_HOME_M
     sim_home_alt_m: float | None = None  # --sim: home AMSL (None: the mission origin's)
+    machine_error: tuple[str, ...] = ()  # --sim: sim_bridge.machine_error presets / overrides
 
     @classmethod
     def from_args(cls, a: argparse.Namespace) -> FlyConfig:
@@ -104,7 +106,8 @@ class FlyConfig:
                    connect_timeout_s=a.connect_timeout, signing_key=a.signing_key,
                    autopilot_sysid=a.autopilot_sysid,
                    max_below_home_m=a.max_below_home, max_above_home_m=a.max_above_home,
-                   sim_home_alt_m=a.sim_home_alt)
+                   sim_home_alt_m=a.sim_home_alt,
+                   machine_error=tuple(a.machine_error or ()))
 
 
 def parse_faults(cfg: FlyConfig) -> list[Any]:
@@ -123,6 +126,18 @@ def parse_faults(cfg: FlyConfig) -> list[Any]:
         except ValueError as exc:
             raise PanelsweepError(f"--fault {exc}") from None
     return out
+
+
+def parse_machine_error(cfg: FlyConfig) -> Any:
+    """``--machine-error`` of ``cfg`` as a :class:`sim_bridge.machine_error.MachineError`; a bad
+    spec (or any without ``--sim``) raises PanelsweepError before anything is planned."""
+    from mission.errors import PanelsweepError
+    from sim_bridge.machine_error import machine_error
+
+    if cfg.machine_error and not cfg.sim:
+        raise PanelsweepError(f"--machine-error = {cfg.machine_error[0]!r}: the machine error "
+                              "is the simulator's (--sim); a real machine has its own")
+    return machine_error(cfg.machine_error)
 
 
 def refuse_nothing_to_clean(mission: Any, plan: Any) -> None:

@@ -67,6 +67,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="T:KIND[:ARG]",
                    help="--sim: inject a fault at simulated time T s (e.g. 120:slider_jam, "
                         "90:pilot_mode_change:LOITER, 60:low_battery); repeatable")
+    p.add_argument("--machine-error", action="append", default=[], metavar="NAME",
+                   help="--sim: the simulated machine differs from the airframe the companion "
+                        "plans with: brush+60g, rail-cog+15mm, pack-heavy, link-mass+20%%, "
+                        "body-cog+8mm, wet-brush, or SECTION.KEY=VALUE / +=DELTA / *=FACTOR "
+                        "(repeatable, applied in order; sim_bridge/machine_error.py)")
     p.add_argument("--panels", default="", metavar="ID[,ID...]",
                    help="fly only these panels of the mission (default: all)")
     p.add_argument("--seed", type=int, default=0, help="--sim: random seed of the simulator")

@@ -5,7 +5,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from companion.cli.fly.config import FlyConfig, _link_options, parse_faults, refuse_nothing_to_clean
+from companion.cli.fly.config import (
+    FlyConfig,
+    _link_options,
+    parse_faults,
+    parse_machine_error,
+    refuse_nothing_to_clean,
+)
 from companion.cli.fly.real import _fly_real
 from companion.cli.fly.sim import _fly_sim
 
@@ -30,6 +36,7 @@ def fly_mission(cfg: FlyConfig, *, progress: bool | None = None,
                               "its own plant; the JSON physics is for --connect to ArduPilot "
                               "SITL (--model JSON)")
     faults = parse_faults(cfg)   # refused before anything is planned, connected or written
+    parse_machine_error(cfg)
     link_kw = _link_options(cfg)
     mission = select_panels(load_mission(cfg.mission,
                                          allow_airframe_path=cfg.allow_airframe_path),

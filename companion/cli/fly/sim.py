@@ -7,7 +7,13 @@ from pathlib import Path
 from typing import Any
 
 from companion.cli.fly.battery import _swap_battery
-from companion.cli.fly.config import FlyConfig, _flight_dir, _journal_path, _service_config
+from companion.cli.fly.config import (
+    FlyConfig,
+    _flight_dir,
+    _journal_path,
+    _service_config,
+    parse_machine_error,
+)
 from companion.cli.fly.progress import _progress_task
 from companion.cli.fly.wiring import _altitude_check, _connect, _ground_control, _operator, _Stop
 
@@ -38,6 +44,9 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
                           "origin": (float(lat), float(lon), float(alt))}
     if cfg.wind_ned is not None:
         kw["wind"] = cfg.wind_ned
+    # the simulated machine may differ from the model; the companion keeps mission.airframe
+    err = parse_machine_error(cfg)
+    kw["machine_error"] = err
     world = World.from_mission(mission, home_alt_amsl_m=cfg.sim_home_alt_m, **kw)
     if world_hook is not None:
         world_hook(world)
@@ -79,7 +88,8 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
                 contact_writer=contact,
                 contact_source="sim",
                 meta={"flavor": cfg.flavor, "sim": True, "gps_error_m": cfg.gps_error_m,
-                      "seed": cfg.seed, "sim_energy_j": None},
+                      "seed": cfg.seed, "sim_energy_j": None,
+                      "machine_error": list(err.names)},
                 progress=_progress_task(plan, sim=True) if show else None,
                 between_sorties=swap_battery,
                 max_sorties=cfg.sorties if cfg.sorties is not None else 10**6,
