@@ -1,0 +1,608 @@
+"""Find a panel from range samples before touching it (issue 17): plane, edges, pose, quality.
+
+Pure numpy. The companion scans at the approach (a sweep of the arm and/or steps of the
+vehicle); every sample is a ray of the rangefinder, known from the vehicle's pose and the arm's
+(:func:`sensor_rays_ned`), and the range it measured (NaN: no reading). From these:
+
+1. :func:`fit_plane`: the panel's plane. A RANSAC over point triples keeps only planes the
+   mission's pose allows (tilt and azimuth within the stated uncertainty of the mission's, the
+   plane within the stated position uncertainty of the mission's at the panel centre), which
+   keeps the ground or a neighbouring roof out; then a total-least-squares refit (SVD) on the
+   inliers, trimmed at 3σ. Outward normal n (upwards, n_z < 0 in NED); tilt α_S = acos(−n_z);
+   azimuth = the bearing of n's horizontal part (the down-slope direction the panel faces, as
+   the mission file's ``azimuth_deg``; undefined on a flat panel, where the mission's is kept).
+2. :func:`find_edges`: along each sweep, where the samples pass from the plane to off it (a
+   range jump, or no reading) for at least ``min_run`` samples in a row (a lone dropout is not
+   an edge). The edge lies between the two rays' intersections with the fitted plane; the
+   crossing's direction in the plane says whether it is a side edge (across X_S) or an end
+   edge (across the slope).
+3. :func:`estimate_panel`: the plane fixes the normal, and with it X_S (horizontal, in the
+   plane: the mission format's bottom edge is level) and the up-slope axis; the edges fix the
+   corner in the plane (side edges: x, end edges: u, against the mission's width and length).
+4. :func:`refusal`: why an estimate is too poor to clean on (residual, points, an edge not
+   found, a size that does not match, a pose outside the stated uncertainty), or None.
+
+Frames: mission-local (or autopilot) NED, m; angles rad; the panel frame F_S and the surface
+axes of :func:`mission.frames.panel_surface_axes_ned` (rows X_S, up-slope U, outward normal N).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from mission.errors import PanelsweepError
+from mission.frames import body_to_ned, panel_surface_axes_ned, wrap_pi
+
+__all__ = [
+    "AlignmentError",
+    "EdgeHit",
+    "FitLimits",
+    "PanelEstimate",
+    "PlaneFit",
+    "PriorPose",
+    "estimate_panel",
+    "find_edges",
+    "fit_plane",
+    "panel_runs",
+    "plane_errors",
+    "refusal",
+    "scan_pattern",
+    "sensor_rays_ned",
+]
+
+FLAT_TILT_RAD = math.radians(1.0)
+"""Below this slope the normal gives no usable azimuth: the mission's is kept."""
+
+
+class AlignmentError(PanelsweepError, ValueError):
+    """Bad arguments to an alignment function (shapes, non-finite poses)."""
+
+
+@dataclass(frozen=True)
+class PriorPose:
+    """What the mission says of the panel and how well it knows it (SI, NED).
+
+    ``corner_ned`` (3,) the bottom-left corner, ``azimuth_rad`` the bearing it faces,
+    ``tilt_rad`` α_S, ``width_m`` W_S, ``length_m`` L_S; ``position_m``, ``tilt_unc_rad``,
+    ``azimuth_unc_rad`` the stated uncertainty (half-widths, ``mission.loader.PoseUncertainty``).
+    """
+
+    corner_ned: np.ndarray
+    azimuth_rad: float
+    tilt_rad: float
+    width_m: float
+    length_m: float
+    position_m: float = 0.0
+    tilt_unc_rad: float = 0.0
+    azimuth_unc_rad: float = 0.0
+
+    def axes(self) -> np.ndarray:
+        """Rows X_S, U (up-slope), N (outward normal), NED."""
+        return panel_surface_axes_ned(self.azimuth_rad, self.tilt_rad)
+
+    def centre(self) -> np.ndarray:
+        """The panel centre, NED (3,), m."""
+        X, U, _ = self.axes()
+        return np.asarray(self.corner_ned, float) + 0.5 * self.width_m * X + \
+            0.5 * self.length_m * U
+
+
+@dataclass(frozen=True)
+class FitLimits:
+    """What a fit must reach to be cleaned on (:func:`refusal`). SI.
+
+    ``max_rms_m``: RMS distance of the inliers from the plane. ``min_points``: inliers.
+    ``need_side`` / ``need_end``: a side edge (fixes x) / an end edge (fixes u) must be found.
+    ``size_tol_m``: a width or length measured between two opposite edges must match the
+    mission's within this. ``margin``: how far beyond the stated uncertainty (as a factor) the
+    estimate may lie before it is called "something else than the panel". ``inlier_tol_m``:
+    a point this close to a candidate plane supports it. An edge is found when at least
+    ``min_edge_hits`` crossings agree within ``edge_agree_m`` of their median.
+    """
+
+    max_rms_m: float = 0.005
+    min_points: int = 30
+    need_side: bool = True
+    need_end: bool = True
+    size_tol_m: float = 0.05
+    margin: float = 1.5
+    inlier_tol_m: float = 0.012
+    min_edge_hits: int = 2
+    edge_agree_m: float = 0.02
+
+
+@dataclass(frozen=True)
+class PlaneFit:
+    """A plane in NED: outward unit ``normal`` (3,) (n_z < 0), a ``point`` on it (3,), m; the
+    ``inliers`` mask over the samples given (N,), their ``rms_m`` distance from the plane."""
+
+    normal: np.ndarray
+    point: np.ndarray
+    inliers: np.ndarray
+    rms_m: float
+
+    @property
+    def tilt_rad(self) -> float:
+        """α_S: the angle between the normal and straight up."""
+        return float(math.acos(min(1.0, max(-1.0, -float(self.normal[2])))))
+
+    @property
+    def azimuth_rad(self) -> float:
+        """Bearing of the normal's horizontal part (where the panel faces), [0, 2π)."""
+        return float(math.atan2(self.normal[1], self.normal[0]) % (2 * math.pi))
+
+    def height(self, p: ArrayLike) -> np.ndarray:
+        """Signed distance of points (..., 3) above the plane (along the normal), m."""
+        return (np.asarray(p, float) - self.point) @ self.normal
+
+    def intersect(self, origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """Where rays (N, 3) meet the plane (N, 3); NaN for rays parallel to it."""
+        den = dirs @ self.normal
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = ((self.point - origins) @ self.normal) / den
+        t = np.where(np.abs(den) > 1e-9, t, np.nan)
+        return origins + t[:, None] * dirs
+
+
+@dataclass(frozen=True)
+class EdgeHit:
+    """One crossing of a panel edge by a sweep: ``point`` (3,) NED on the fitted plane (the
+    midpoint between the last sample on the panel and the first off it), ``gap_m`` the distance
+    between them (the crossing's resolution), ``step`` (3,) the unit direction of the sweep
+    there (from the panel outwards)."""
+
+    point: np.ndarray
+    gap_m: float
+    step: np.ndarray
+
+
+@dataclass(frozen=True)
+class PanelEstimate:
+    """The panel as found: ``corner_ned`` (3,), ``azimuth_rad``, ``tilt_rad`` (the estimated
+    pose, in the prior's frame), the ``plane``; edges found per side (``left``, ``right``,
+    ``bottom``, ``top``: lists of the edge coordinate measured, m, x for the sides and u for the
+    ends, in the estimated panel frame); the measured width/length where both opposite edges
+    were found (else None); ``points`` the inlier count, ``rms_m`` the plane's residual."""
+
+    corner_ned: np.ndarray
+    azimuth_rad: float
+    tilt_rad: float
+    plane: PlaneFit
+    edges: dict[str, list[float]] = field(default_factory=dict)
+    width_m: float | None = None
+    length_m: float | None = None
+    points: int = 0
+    rms_m: float = math.nan
+    flat: bool = False
+
+    def axes(self) -> np.ndarray:
+        """Rows X_S, U, N of the estimated panel, NED."""
+        return panel_surface_axes_ned(self.azimuth_rad, self.tilt_rad)
+
+
+# ---- rays --------------------------------------------------------------------------------------
+
+def sensor_rays_ned(vehicle_ned: ArrayLike, roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike,
+                    mount_B: ArrayLike, axis_B: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """The rangefinder's rays in NED: origins (N, 3) m and unit directions (N, 3).
+
+    ``vehicle_ned`` (N, 3) the hexacopter centre, ``roll``/``pitch``/``yaw`` (N,) rad (ZYX, FRD
+    body, :func:`mission.frames.body_to_ned`); ``mount_B`` (N, 3) or (3,) the sensor's optical
+    centre in F_B (m, from the hexacopter centre: for a sensor on the arm, the arm's forward
+    kinematics at the sample's q_a, minus p_B^M), ``axis_B`` (N, 3) or (3,) its axis in F_B.
+    """
+    p = np.asarray(vehicle_ned, float).reshape(-1, 3)
+    n = p.shape[0]
+    R = body_to_ned(np.broadcast_to(np.asarray(roll, float), (n,)),
+                    np.broadcast_to(np.asarray(pitch, float), (n,)),
+                    np.broadcast_to(np.asarray(yaw, float), (n,)))
+    m = np.broadcast_to(np.asarray(mount_B, float), (n, 3))
+    a = np.broadcast_to(np.asarray(axis_B, float), (n, 3))
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R)) and np.all(np.isfinite(m))
+            and np.all(np.isfinite(a))):
+        raise AlignmentError("sensor_rays_ned: non-finite vehicle pose or mounting")
+    d = np.einsum("nij,nj->ni", R, a)
+    norm = np.linalg.norm(d, axis=1, keepdims=True)
+    if np.any(norm < 1e-9):
+        raise AlignmentError("sensor_rays_ned: a zero sensor axis")
+    return p + np.einsum("nij,nj->ni", R, m), d / norm
+
+
+def scan_pattern(prior: PriorPose, *, standoff_m: float | None = None, spacing_m: float = 0.01,
+                 lines: int = 3, margin_m: float = 0.08) -> tuple[np.ndarray, np.ndarray,
+                                                                   np.ndarray]:
+    """The rays a scan should take over a panel: origins (N, 3), unit directions (N, 3), NED,
+    and the sweep of each (N,).
+
+    The sensor looks along the approach direction (the prior's inward normal, −N) from
+    ``standoff_m`` above the prior's plane (default 1.5 × the position uncertainty + 0.15 m:
+    a panel that is really that much higher than the mission says is still below the sensor,
+    with room to spare). ``lines`` sweeps up the slope (the arm's sweep in
+    its plane) at x spread over the width, and ``lines`` sweeps across it (the vehicle's
+    sideways steps) at u spread over the length; each runs past the prior's edges by its
+    position uncertainty plus ``margin_m``, with samples ``spacing_m`` apart on the plane.
+    """
+    if standoff_m is None:
+        standoff_m = 1.5 * prior.position_m + 0.15
+    if not (standoff_m > 0 and spacing_m > 0 and lines >= 1):
+        raise AlignmentError("scan_pattern: standoff_m and spacing_m must be > 0, lines >= 1")
+    X, U, N = prior.axes()
+    c = np.asarray(prior.corner_ned, float)
+    ext = prior.position_m + margin_m
+    xs = prior.width_m * (np.arange(lines) + 0.5) / lines
+    us = prior.length_m * (np.arange(lines) + 0.5) / lines
+    run_u = np.arange(-ext, prior.length_m + ext + 1e-9, spacing_m)
+    run_x = np.arange(-ext, prior.width_m + ext + 1e-9, spacing_m)
+    pts, sw = [], []
+    for i, x in enumerate(xs):
+        pts.append(c + x * X + run_u[:, None] * U)
+        sw.append(np.full(run_u.size, i))
+    for j, u in enumerate(us):
+        pts.append(c + run_x[:, None] * X + u * U)
+        sw.append(np.full(run_x.size, lines + j))
+    P = np.concatenate(pts)
+    return P + standoff_m * N, np.broadcast_to(-N, P.shape).copy(), np.concatenate(sw)
+
+
+# ---- the plane ---------------------------------------------------------------------------------
+
+def _svd_plane(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    c = pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+    n = vt[-1]
+    return (n if n[2] < 0 else -n), c
+
+
+def _allowed(prior: PriorPose):
+    """A test of candidate planes (normals (K, 3) with n_z < 0, points (K, 3)) -> (K,) bool:
+    tilt, azimuth (unless the prior is flat) and offset at the prior's centre within 1.5 × the
+    stated uncertainty, plus 2° and 2 cm (so an "exact" prior still allows a fit)."""
+    tilt_tol = 1.5 * prior.tilt_unc_rad + math.radians(2.0)
+    az_tol = 1.5 * prior.azimuth_unc_rad + math.radians(2.0)
+    pos_tol = 1.5 * prior.position_m + 0.02
+    N0 = prior.axes()[2]
+    centre = prior.centre()
+    check_az = prior.tilt_rad > FLAT_TILT_RAD + tilt_tol
+
+    def test(n: np.ndarray, a: np.ndarray) -> np.ndarray:
+        tilt = np.arccos(np.clip(-n[:, 2], -1, 1))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            off = ((a - centre) * n).sum(axis=1) / (n @ N0)
+        ok = (np.abs(tilt - prior.tilt_rad) <= tilt_tol) & (np.abs(off) <= pos_tol)
+        if check_az:
+            az = np.arctan2(n[:, 1], n[:, 0])
+            ok &= np.abs(wrap_pi(az - prior.azimuth_rad)) <= az_tol
+        return ok
+
+    return test
+
+
+def fit_plane(points: ArrayLike, prior: PriorPose, *, inlier_tol_m: float = 0.012,
+              iterations: int = 300, top_k: int = 12, seed: int = 0) -> PlaneFit | None:
+    """The panel's plane from points (N, 3) NED (NaN rows: no reading), or None if no plane
+    the ``prior`` allows has three points.
+
+    RANSAC (``iterations`` triples, ``seed``: deterministic) scores a candidate by its points
+    within ``inlier_tol_m``; candidates whose tilt, azimuth (not for flat panels) or offset at
+    the prior's centre lie outside the prior's stated uncertainty (× 1.5, plus 2° and 2 cm for
+    a prior that says "exact") are not considered. The ``top_k`` best are refined by SVD on
+    their inliers, trimmed at max(3σ, 2 mm) twice; of the refined planes still allowed, the
+    one with the most inliers wins.
+    """
+    P = np.asarray(points, float).reshape(-1, 3)
+    ok = np.all(np.isfinite(P), axis=1)
+    idx = np.flatnonzero(ok)
+    if idx.size < 3:
+        return None
+    Q = P[idx]
+    rng = np.random.default_rng(seed)
+    tri = np.stack([rng.choice(Q.shape[0], 3, replace=False) for _ in range(iterations)])
+    a, b, c = Q[tri[:, 0]], Q[tri[:, 1]], Q[tri[:, 2]]
+    n = np.cross(b - a, c - a)
+    norm = np.linalg.norm(n, axis=1)
+    good = norm > 1e-9
+    n = n[good] / norm[good, None]
+    a = a[good]
+    n = np.where(n[:, 2:3] < 0, n, -n)
+    allowed_fn = _allowed(prior)
+    ok_c = allowed_fn(n, a)
+    if not np.any(ok_c):
+        return None
+    n, a = n[ok_c], a[ok_c]
+    dist = np.abs((Q[None, :, :] - a[:, None, :]) @ n[..., None])[..., 0]
+    score = (dist < inlier_tol_m).sum(axis=1)
+    # refine the best few: a plane through a strip of another surface (the ground where the
+    # prior's plane meets it) can gather as many points as the panel, but its refit turns
+    # towards that surface and out of what the prior allows
+    best_inl, best_n = None, -1
+    for cand in np.argsort(-score)[:top_k]:
+        if score[cand] < 3:
+            break
+        inl = dist[cand] < inlier_tol_m
+        normal, point = n[cand], a[cand]
+        for tol in (inlier_tol_m, None, None):
+            if inl.sum() < 3:
+                break
+            normal, point = _svd_plane(Q[inl])
+            h = np.abs((Q - point) @ normal)
+            sigma = float(np.sqrt(np.mean(h[inl] ** 2)))
+            inl = h < (tol if tol is not None else max(3 * sigma, 0.002))
+        if inl.sum() >= 3 and allowed_fn(normal[None], point[None])[0] and \
+                inl.sum() > best_n:
+            best_inl, best_n, best_plane = inl, int(inl.sum()), (normal, point)
+    if best_inl is None:
+        return None
+    inl = best_inl
+    normal, point = best_plane
+    mask = np.zeros(P.shape[0], bool)
+    mask[idx[inl]] = True
+    h = (P[mask] - point) @ normal
+    return PlaneFit(normal=normal, point=point, inliers=mask,
+                    rms_m=float(np.sqrt(np.mean(h ** 2))) if h.size else math.nan)
+
+
+# ---- the edges ---------------------------------------------------------------------------------
+
+def panel_runs(sweep: ArrayLike, inliers: ArrayLike, *, min_run: int = 2) -> np.ndarray:
+    """The samples on the panel itself (N,) bool: per sweep, the longest run of plane inliers,
+    gaps shorter than ``min_run`` samples (dropouts) bridged. A sweep crosses a convex panel
+    once; other inliers are surfaces that happen to touch the plane (the ground where the
+    plane, extended past the panel's bottom edge, meets it)."""
+    s = np.asarray(sweep).reshape(-1)
+    on = np.asarray(inliers, bool).reshape(-1)
+    out = np.zeros_like(on)
+    for sw in np.unique(s):
+        ii = np.flatnonzero(s == sw)
+        best, best_len = None, 0
+        start = None
+        gap = 0
+        for k, v in enumerate(on[ii]):
+            if v:
+                if start is None:
+                    start = k
+                gap = 0
+                end = k
+            elif start is not None:
+                gap += 1
+                if gap >= min_run:
+                    if end - start + 1 > best_len:
+                        best, best_len = (start, end), end - start + 1
+                    start, gap = None, 0
+        if start is not None and end - start + 1 > best_len:
+            best, best_len = (start, end), end - start + 1
+        if best is not None:
+            out[ii[best[0]:best[1] + 1]] = True
+    return out & on
+
+
+def find_edges(origins: ArrayLike, dirs: ArrayLike, sweep: ArrayLike, plane: PlaneFit,
+               on_panel: ArrayLike | None = None, *, min_run: int = 2) -> list[EdgeHit]:
+    """Edge crossings of every sweep (see the module docstring): the two ends of each sweep's
+    run on the panel (``on_panel``, default :func:`panel_runs` of the fit's inliers), where
+    the run does not reach the sweep's own end.
+
+    ``origins``/``dirs`` (N, 3) the samples' rays, ``sweep`` (N,) ints: which sweep a sample
+    belongs to (samples of a sweep in the order taken). The edge point lies midway between the
+    intersections with the plane of the run's last ray and the next one (off the panel).
+    """
+    O = np.asarray(origins, float).reshape(-1, 3)
+    D = np.asarray(dirs, float).reshape(-1, 3)
+    s = np.asarray(sweep).reshape(-1)
+    if not (O.shape == D.shape and s.shape[0] == O.shape[0] == plane.inliers.shape[0]):
+        raise AlignmentError("find_edges: origins, dirs, sweep and the fit's samples differ "
+                             "in length")
+    on = (panel_runs(s, plane.inliers, min_run=min_run) if on_panel is None
+          else np.asarray(on_panel, bool).reshape(-1))
+    hits = plane.intersect(O, D)
+    out: list[EdgeHit] = []
+    for sw in np.unique(s):
+        ii = np.flatnonzero(s == sw)
+        k = np.flatnonzero(on[ii])
+        if k.size == 0:
+            continue
+        for j_on, j_off in ((k[0], k[0] - 1), (k[-1], k[-1] + 1)):
+            if j_off < 0 or j_off >= ii.size:
+                continue            # the run reaches the sweep's end: no edge seen there
+            a, b = hits[ii[j_on]], hits[ii[j_off]]
+            if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+                continue
+            v = b - a
+            gap = float(np.linalg.norm(v))
+            if gap < 1e-9:
+                continue
+            out.append(EdgeHit(point=0.5 * (a + b), gap_m=gap, step=v / gap))
+    return out
+
+
+# ---- the pose ----------------------------------------------------------------------------------
+
+def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges: ArrayLike,
+                   sweep: ArrayLike, *, limits: FitLimits | None = None,
+                   seed: int = 0) -> PanelEstimate | None:
+    """The panel's pose from one scan (see the module docstring); None when no plane the prior
+    allows was found (:func:`refusal` then says so). ``ranges`` (N,) m, NaN for no reading.
+
+    The estimated corner: the prior's corner projected onto the fitted plane, moved in the
+    plane by the mean of what the side edges say of x (left edge at x = 0, right at W_S) and
+    the end edges say of u (bottom at u = 0, top at L_S); an edge not found leaves that
+    coordinate at the prior's.
+    """
+    lim = limits or FitLimits()
+    O = np.asarray(origins, float).reshape(-1, 3)
+    D = np.asarray(dirs, float).reshape(-1, 3)
+    r = np.asarray(ranges, float).reshape(-1)
+    if not (O.shape == D.shape and r.shape[0] == O.shape[0]):
+        raise AlignmentError("estimate_panel: origins, dirs and ranges differ in length")
+    D = D / np.linalg.norm(D, axis=1, keepdims=True)
+    P = O + r[:, None] * D
+    plane = fit_plane(P, prior, inlier_tol_m=lim.inlier_tol_m, seed=seed)
+    if plane is None:
+        return None
+    on = panel_runs(sweep, plane.inliers)
+    if on.sum() < 3:
+        return None
+    normal, point = _svd_plane(P[on])
+    if not _allowed(prior)(normal[None], point[None])[0]:
+        return None
+    h = (P[on] - point) @ normal
+    plane = PlaneFit(normal=normal, point=point, inliers=on,
+                     rms_m=float(np.sqrt(np.mean(h ** 2))))
+    flat = plane.tilt_rad < FLAT_TILT_RAD
+    az = prior.azimuth_rad if flat else plane.azimuth_rad
+    tilt = plane.tilt_rad
+    X, U, _ = panel_surface_axes_ned(az, tilt)
+    if flat:
+        # a level panel: X_S from the prior's bearing, the normal from the fit
+        X = X - (X @ plane.normal) * plane.normal
+        X /= np.linalg.norm(X)
+        U = np.cross(plane.normal, X)
+    c0 = np.asarray(prior.corner_ned, float)
+    c0 = c0 - plane.height(c0) * plane.normal
+    edges, wide = _classify([(float((e.point - c0) @ X), float((e.point - c0) @ U),
+                        float(e.step @ X), float(e.step @ U))
+                       for e in find_edges(O, D, sweep, plane, on)],
+                      prior.width_m, prior.length_m, 1.5 * prior.position_m + 0.05)
+    # the sizes between opposite edges, before the edges are made to agree on one shift
+    width = _size(wide["left"], wide["right"], lim.edge_agree_m, lim.min_edge_hits)
+    length = _size(wide["bottom"], wide["top"], lim.edge_agree_m, lim.min_edge_hits)
+    for lo, hi, size in (("left", "right", prior.width_m), ("bottom", "top", prior.length_m)):
+        # an axis is fixed when at least min_edge_hits crossings (of either edge of the pair)
+        # agree on the shift; one stray crossing is no edge
+        says = [*edges[lo], *(e - size for e in edges[hi])]
+        med = float(np.median(says)) if says else 0.0
+        edges[lo] = [e for e in edges[lo] if abs(e - med) <= lim.edge_agree_m]
+        edges[hi] = [e for e in edges[hi] if abs(e - size - med) <= lim.edge_agree_m]
+        if len(edges[lo]) + len(edges[hi]) < lim.min_edge_hits:
+            edges[lo], edges[hi] = [], []
+    dx = _shift(edges["left"], edges["right"], prior.width_m)
+    du = _shift(edges["bottom"], edges["top"], prior.length_m)
+    corner = c0 + dx * X + du * U
+    return PanelEstimate(corner_ned=corner, azimuth_rad=float(az % (2 * math.pi)),
+                         tilt_rad=float(tilt), plane=plane, edges=edges, width_m=width,
+                         length_m=length, points=int(plane.inliers.sum()), rms_m=plane.rms_m,
+                         flat=flat)
+
+
+def _shift(low: list[float], high: list[float], size: float) -> float:
+    says = [*low, *(h - size for h in high)]
+    return float(np.median(says)) if says else 0.0
+
+
+def _cluster(v: list[float], tol: float, need: int) -> float | None:
+    """The mean of the largest group of values within ``tol`` of one of them, if it has at
+    least ``need`` members (strays from oblique crossings left out), else None."""
+    if not v:
+        return None
+    a = np.asarray(v, float)
+    near = np.abs(a[:, None] - a[None, :]) <= tol
+    k = int(near.sum(axis=1).argmax())
+    if near[k].sum() < need:
+        return None
+    return float(a[near[k]].mean())
+
+
+def _size(low: list[float], high: list[float], tol: float, need: int) -> float | None:
+    """The distance between two opposite edges, each its :func:`_cluster`, or None."""
+    lo, hi = _cluster(low, tol, need), _cluster(high, tol, need)
+    return None if lo is None or hi is None else hi - lo
+
+
+def _classify(hits: list[tuple[float, float, float, float]], width: float, length: float,
+              gate: float) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+    """Edge hits (x, u, s_x, s_u) in the prior's panel frame (position, and the sweep's
+    outward direction there) sorted onto the rectangle's sides.
+
+    The outward direction says which side of a pair: a sweep leaving the (convex) panel
+    towards +u leaves through the top, towards −x through the left, whatever the shift. Of
+    the two sides its components point to (mostly along u: bottom/top first; a sweep leaving
+    obliquely through a side edge: the side), the one nearer the rectangle [0, W] × [0, L]
+    moved by the current shift is taken, when within ``gate`` (m); three rounds, the gate
+    shrinking to 3 cm as the shift settles. Returns the x of side hits (left, right) and the
+    u of end hits (bottom, top), of the last round and of the first (the wide gate: a panel
+    of another size than the mission's still has both its edges there)."""
+    dx = du = 0.0
+    out: dict[str, list[float]] = {"left": [], "right": [], "bottom": [], "top": []}
+    first = out
+    for g in (gate, max(0.05, gate / 3), 0.03):
+        out = {"left": [], "right": [], "bottom": [], "top": []}
+        for x, u, sx, su in hits:
+            xl, ul = x - dx, u - du
+            cu = min(max(ul, 0.0), length)
+            cx = min(max(xl, 0.0), width)
+            side = "right" if sx > 0 else "left"
+            end = "top" if su > 0 else "bottom"
+            d_side = math.hypot(xl - (width if sx > 0 else 0.0), ul - cu)
+            d_end = math.hypot(ul - (length if su > 0 else 0.0), xl - cx)
+            # prefer the side the sweep mostly moved across; the other only if clearly nearer
+            major, minor = ((side, d_side), (end, d_end)) if abs(sx) >= abs(su) else \
+                ((end, d_end), (side, d_side))
+            pick = minor if minor[1] < 0.5 * major[1] else major
+            if pick[1] <= g:
+                out[pick[0]].append(x if pick[0] in ("left", "right") else u)
+        if g == gate:
+            first = out
+        dx = _shift(out["left"], out["right"], width)
+        du = _shift(out["bottom"], out["top"], length)
+    return out, first
+
+
+def refusal(est: PanelEstimate | None, prior: PriorPose,
+            limits: FitLimits | None = None) -> str | None:
+    """Why ``est`` is too poor to clean on, or None: the first of no plane found, too few
+    points, too large a residual, a side or end edge not found, a measured width or length
+    off the mission's, a tilt, azimuth or position beyond the stated uncertainty."""
+    lim = limits or FitLimits()
+    if est is None:
+        return "no plane found where the mission puts the panel (within its stated uncertainty)"
+    if est.points < lim.min_points:
+        return f"only {est.points} points on the plane (at least {lim.min_points})"
+    if est.rms_m > lim.max_rms_m:
+        return (f"plane residual {est.rms_m * 1000:.1f} mm RMS (at most "
+                f"{lim.max_rms_m * 1000:g} mm)")
+    if lim.need_side and not (est.edges.get("left") or est.edges.get("right")):
+        return "no side edge found (the cross-slope position is unknown)"
+    if lim.need_end and not (est.edges.get("bottom") or est.edges.get("top")):
+        return "no bottom or top edge found (the position up the slope is unknown)"
+    for what, got, want in (("width", est.width_m, prior.width_m),
+                            ("length", est.length_m, prior.length_m)):
+        if got is not None and abs(got - want) > lim.size_tol_m:
+            return (f"measured {what} {got:.3f} m between its edges, the mission says "
+                    f"{want:.3f} m (tolerance {lim.size_tol_m * 1000:g} mm)")
+    dt = abs(est.tilt_rad - prior.tilt_rad)
+    if dt > lim.margin * prior.tilt_unc_rad + math.radians(2.0):
+        return (f"tilt {math.degrees(est.tilt_rad):.1f}° is {math.degrees(dt):.1f}° from the "
+                f"mission's, beyond its stated ±{math.degrees(prior.tilt_unc_rad):g}°")
+    da = abs(float(wrap_pi(est.azimuth_rad - prior.azimuth_rad)))
+    if not est.flat and da > lim.margin * prior.azimuth_unc_rad + math.radians(2.0):
+        return (f"azimuth {math.degrees(est.azimuth_rad):.1f}° is {math.degrees(da):.1f}° from "
+                f"the mission's, beyond its stated ±{math.degrees(prior.azimuth_unc_rad):g}°")
+    dp = float(np.linalg.norm(est.corner_ned - np.asarray(prior.corner_ned, float)))
+    if dp > lim.margin * prior.position_m + 0.02:
+        return (f"corner {dp:.3f} m from the mission's, beyond its stated "
+                f"±{prior.position_m:g} m")
+    return None
+
+
+def plane_errors(est: PanelEstimate, corner_ned: ArrayLike, azimuth_rad: float,
+                 tilt_rad: float, width_m: float, length_m: float) -> dict[str, float]:
+    """The estimate against a true pose (simulator, tests): ``offset_m`` the estimated plane's
+    distance from the true one along the true normal at the true centre (signed), ``tilt_deg``
+    the slope error |α_est − α|, ``normal_deg`` the angle between the normals,
+    ``azimuth_deg`` the bearing error, ``corner_m`` the corner's distance (3-D),
+    ``along_m`` / ``across_m`` its error up the slope / along X_S."""
+    X, U, N = panel_surface_axes_ned(azimuth_rad, tilt_rad)
+    c = np.asarray(corner_ned, float)
+    centre = c + 0.5 * width_m * X + 0.5 * length_m * U
+    den = float(N @ est.plane.normal)
+    off = float(((est.plane.point - centre) @ est.plane.normal) / den)
+    dc = est.corner_ned - c
+    return {"offset_m": off,
+            "tilt_deg": math.degrees(abs(est.tilt_rad - tilt_rad)),
+            "normal_deg": math.degrees(math.acos(min(1.0, abs(den)))),
+            "azimuth_deg": math.degrees(abs(float(wrap_pi(est.azimuth_rad - azimuth_rad)))),
+            "corner_m": float(np.linalg.norm(dc)),
+            "along_m": float(dc @ U), "across_m": float(dc @ X)}
