@@ -41,16 +41,21 @@ __all__ = [
     "DeviceFaultKind",
     "HardwareError",
     "HardwareSet",
+    "HolderSample",
+    "HolderTravel",
     "HomingError",
     "Imu",
     "ImuSample",
     "JointServo",
+    "RangeSample",
+    "Rangefinder",
     "RateLimitedCommand",
     "Slider",
     "SliderLogic",
     "SliderStatus",
     "checked_command",
     "closing_all",
+    "holder_force",
     "rate_limit_step",
     "stall_fault",
     "stall_timer_restarts",
@@ -201,6 +206,70 @@ class Imu(Protocol):
     def close(self) -> None:
         """Release the sensor. Idempotent."""
         ...
+
+
+@dataclass(frozen=True, slots=True)
+class RangeSample:
+    """One rangefinder reading (issue 17): ``range_m`` along the sensor's axis, m, or None
+    (no target, out of range, a bad range status); ``t`` seconds on the backend's clock."""
+
+    t: float
+    range_m: float | None
+
+
+@runtime_checkable
+class Rangefinder(Protocol):
+    """A distance sensor: the arm's ToF part (on the arm plane, looking along the brush's
+    approach direction) or the autopilot's own (DISTANCE_SENSOR)."""
+
+    name: str
+    min_range_m: float
+    max_range_m: float
+
+    def read(self) -> RangeSample | None:
+        """The newest reading, or ``None`` if none has arrived since the last call."""
+        ...
+
+    def close(self) -> None:
+        """Stop ranging and release the device. Idempotent."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class HolderSample:
+    """One reading of the spring-loaded brush holder (issue 17): ``compression_m`` from its
+    free length (0) to its full travel, m; ``force_n`` the contact force it stands for
+    (:func:`holder_force`), N; ``valid`` False when the sensor's signal is implausible (a
+    broken wire: outside the calibrated span by more than its tolerance)."""
+
+    t: float
+    compression_m: float
+    force_n: float
+    valid: bool = True
+
+
+@runtime_checkable
+class HolderTravel(Protocol):
+    """The travel sensor on the brush holder: its compression is the contact force."""
+
+    name: str
+    travel_m: float
+
+    def read(self) -> HolderSample:
+        """One reading now."""
+        ...
+
+    def close(self) -> None:
+        """Release the device. Idempotent."""
+        ...
+
+
+def holder_force(compression_m: float, stiffness_n_m: float, preload_n: float = 0.0) -> float:
+    """Contact force (N) of a spring holder compressed by ``compression_m`` (m) from its free
+    length: the preload, then Hooke's law (0 with no compression: the brush is off the panel)."""
+    if compression_m <= 0:
+        return 0.0
+    return preload_n + stiffness_n_m * compression_m
 
 
 @runtime_checkable

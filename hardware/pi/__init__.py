@@ -4,8 +4,11 @@ Drivers for the electronics of the paper's section II-E / Fig. 6: the joint serv
 (:mod:`hardware.pi.servos`, PCA9685 or pigpio hardware PWM), the counterweight slider
 (:mod:`hardware.pi.slider`: H-bridge motor, quadrature encoder, limit switches, homing, stall
 detector), the attitude source (:mod:`hardware.pi.imu`: BNO055, or the autopilot's ATTITUDE) and
-the brush (:mod:`hardware.pi.brush`). :func:`hardware.factory.open_hardware` builds them from the
-hardware config file.
+the brush (:mod:`hardware.pi.brush`), and for issue 17 the rangefinder
+(:mod:`hardware.pi.rangefinder`: VL53L1X, or the autopilot's DISTANCE_SENSOR) and the brush
+holder's travel sensor (:mod:`hardware.pi.holder`: a potentiometer on an ADS1115).
+:func:`hardware.factory.open_hardware` builds the first four from the hardware config file
+(the issue 17 sensors are not in the config and the HardwareSet yet).
 
 The libraries (gpiozero, pigpio, adafruit-circuitpython-*) are imported only when a device is
 opened, so this package imports on any machine; :func:`require` turns a missing one into one
@@ -31,6 +34,8 @@ PI_LIBRARIES: dict[str, str] = {
     "adafruit_bno055": "adafruit-circuitpython-bno055",
     "pigpio": "pigpio",
     "Adafruit_PureIO": "Adafruit-PureIO",
+    "adafruit_vl53l1x": "adafruit-circuitpython-vl53l1x",
+    "adafruit_ads1x15": "adafruit-circuitpython-ads1x15",
 }
 
 

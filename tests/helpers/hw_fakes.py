@@ -11,6 +11,7 @@ import asyncio
 import math
 import struct
 import types
+from typing import ClassVar
 
 import pytest
 
@@ -240,6 +241,100 @@ test_airframe.__test__ = False  # helpers, not tests
 test_config.__test__ = False
 
 _SEQ = [(0, 0), (1, 0), (1, 1), (0, 1)]  # A leads B when d_c grows
+
+
+class Vl53l1xModel(RegisterDevice):
+    """VL53L1X as its driver sees it: 16-bit register addresses (big-endian, the first two
+    bytes of a write), the model id at 0x010F, the data-ready bit 0 of GPIO__TIO_HV_STATUS
+    (0x0031; GPIO_HV_MUX__CTRL 0x0030 bit 4 clear: ready reads 1), the range status (0x0089,
+    0x09 = valid) and the range in mm (0x0096, big-endian)."""
+
+    def __init__(self, address: int = 0x29):
+        super().__init__(address)
+        self.regs = bytearray(0x10000)
+        self.regs[0x010F:0x0112] = bytes([0xEA, 0xCC, 0x10])
+        self.regs[0x0030] = 0x00              # polarity bit 4 clear: data ready when bit0 = 1
+        self.ranging = False
+        self.range_mm: int | None = 500
+        self.clears = 0
+        self._ready = False
+
+    def write(self, data: bytes) -> None:
+        if not data:
+            return
+        self.writes.append(bytes(data))
+        self.ptr = (data[0] << 8) | data[1]
+        for i, b in enumerate(data[2:]):
+            self.write_reg(self.ptr + i, b)
+
+    def read(self, n: int) -> bytes:
+        out = bytes(self.read_reg(self.ptr + i) for i in range(n))
+        return out
+
+    def new_sample(self, range_mm: int | None) -> None:
+        """The chip finishes a measurement: None is an invalid range status."""
+        self.range_mm = range_mm
+        self._ready = True
+
+    def write_reg(self, reg: int, value: int) -> None:
+        self.regs[reg] = value
+        if reg == 0x0087:
+            self.ranging = value == 0x40
+            self._ready = self.ranging          # the first measurement completes at once
+        elif reg == 0x0086 and value == 0x01:
+            self.clears += 1
+            self._ready = False
+
+    def read_reg(self, reg: int) -> int:
+        if reg == 0x0031:
+            return 0x01 if self._ready else 0x00
+        if reg == 0x0089:
+            return 0x09 if self.range_mm is not None else 0x04   # 4: out of bounds
+        if reg in (0x0096, 0x0097):
+            mm = self.range_mm or 0
+            return (mm >> 8) & 0xFF if reg == 0x0096 else mm & 0xFF
+        return self.regs[reg]
+
+
+class Ads1115Model(RegisterDevice):
+    """ADS1115: a pointer byte, then 16-bit registers (big-endian); a config write with OS set
+    starts a single-shot conversion of the MUX's channel, done at once (OS reads 1); the
+    conversion register holds volts / LSB of the PGA's range (gain 1: ±4.096 V)."""
+
+    PGA_V: ClassVar[dict[int, float]] = {0: 6.144, 1: 4.096, 2: 2.048, 3: 1.024, 4: 0.512, 5: 0.256}
+
+    def __init__(self, address: int = 0x48):
+        super().__init__(address)
+        self.volts = [0.0, 3.3, 0.0, 0.0]       # A0..A3
+        self.config = 0x8583
+        self.conversion = 0
+        self.conversions = 0
+        self._buf = bytearray()
+
+    def write(self, data: bytes) -> None:
+        if not data:
+            return
+        self.writes.append(bytes(data))
+        self.ptr = data[0]
+        if len(data) == 3:
+            value = (data[1] << 8) | data[2]
+            if self.ptr == 0x01:
+                self.config = value & 0x7FFF
+                if value & 0x8000:
+                    self._convert()
+
+    def _convert(self) -> None:
+        mux = (self.config >> 12) & 0x7
+        if mux < 4:
+            raise AssertionError("differential inputs are not used by the holder")
+        fs = self.PGA_V[(self.config >> 9) & 0x7]
+        code = round(self.volts[mux - 4] / fs * 32768)
+        self.conversion = max(-32768, min(32767, code)) & 0xFFFF
+        self.conversions += 1
+
+    def read(self, n: int) -> bytes:
+        v = self.conversion if self.ptr == 0x00 else (self.config | 0x8000)
+        return bytes([(v >> 8) & 0xFF, v & 0xFF])[:n]
 
 
 class SliderRig:
