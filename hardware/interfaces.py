@@ -293,24 +293,31 @@ class Brush(Protocol):
 
 @dataclass
 class HardwareSet:
-    """The devices of one machine, as the companion uses them."""
+    """The devices of one machine, as the companion uses them. ``rangefinder`` and ``holder``
+    (issue 17): the arm's rangefinder and the brush holder's travel sensor, None where the
+    machine has none."""
 
     servos: tuple[JointServo, JointServo]
     slider: Slider
     imu: Imu | None
     brush: Brush
+    rangefinder: Rangefinder | None = None
+    holder: HolderTravel | None = None
 
     def devices(self) -> list[object]:
-        """Every device of the set: both servos, the slider, the brush and the IMU if any."""
+        """Every device of the set: both servos, the slider, the brush and the IMU,
+        rangefinder and holder sensor if any."""
         devs: list[object] = [*self.servos, self.slider, self.brush]
-        if self.imu is not None:
-            devs.append(self.imu)
+        for dev in (self.imu, self.rangefinder, self.holder):
+            if dev is not None:
+                devs.append(dev)
         return devs
 
     def close(self) -> None:
         """Make everything safe: brush off and slider motor off first, then the rest."""
         errors: list[BaseException] = []
-        for dev in (self.brush, self.slider, *self.servos, self.imu):
+        for dev in (self.brush, self.slider, *self.servos, self.imu, self.rangefinder,
+                    self.holder):
             if dev is None:
                 continue
             try:

@@ -14,6 +14,12 @@ as the Raspberry Pi backend (``hardware.pi``):
   (``hardware.interfaces.SLIDER_*``, which ``hardware.config.SliderConfig`` uses too).
 - :class:`SimImu`: the simulated IMU (attitude and rates with noise) of the world's sensors.
 - :class:`SimBrush`: the brush motor duty.
+- :class:`SimRangefinder` (issue 17): the arm's rangefinder, mounted on the brush holder and
+  looking along a fixed axis of F_B (the brush's approach direction), its ray cast into the
+  world's panels and ground through :class:`sim_bridge.rangefinder.RangefinderModel` (beam
+  width, noise, range limits, dropouts, panel edges) at the part's rate.
+- :class:`SimHolderTravel` (issue 17): the brush holder's compression, the contact force of
+  the plant through the holder's stiffness and preload, with the sensor's noise.
 
 :func:`sim_hardware` wires these to a :class:`~sim_bridge.world.World` (the world steps the
 plant); :func:`standalone_sim_hardware` builds an arm plant of its own for flying another
@@ -38,21 +44,28 @@ from hardware.interfaces import (
     SLIDER_HOMING_POLL_S,
     SLIDER_STALL_MIN_DUTY,
     SLIDER_STALL_TIMEOUT_S,
+    HardwareError,
     HardwareSet,
+    HolderSample,
     ImuSample,
+    RangeSample,
     RateLimitedCommand,
     SliderLogic,
     checked_command,
+    holder_force,
 )
 from mission.airframe import Airframe, load_airframe
 from sim_bridge.arm_plant import ArmPlant, ServoPlant, SliderPlant
 from sim_bridge.faults import FaultInjector
+from sim_bridge.rangefinder import VL53L1X_SHORT, RangefinderModel
 
 __all__ = [
     "HOMING_POLL_S",
     "SimBrush",
+    "SimHolderTravel",
     "SimImu",
     "SimJointServo",
+    "SimRangefinder",
     "SimSlider",
     "StandaloneArm",
     "sim_hardware",
@@ -207,6 +220,114 @@ class SimBrush:
         self._closed = True
 
 
+def _arm_pose(arm: ArmPlant) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(body position NED (3), rotation body -> NED row-major (9)) of the arm's base."""
+    if arm.vehicle is not None:
+        return arm.vehicle.body_position, arm.vehicle.rotation
+    pos, R = arm.base_pose
+    return pos, R
+
+
+class SimRangefinder:
+    """The arm's rangefinder (``hardware.interfaces.Rangefinder``) on the simulated machine.
+
+    Mounted ``offset_B`` (m, F_B axes) from the brush point, looking along ``axis_B`` (F_B);
+    a new reading every ``period_s`` (the VL53L1X's 50 ms timing budget), the model's answer
+    for the ray at that moment against the arm plant's panels and the ground at
+    ``ground_down_m`` (the world's NED; None: no ground). ``seed``: the noise and dropouts.
+    """
+
+    def __init__(self, arm: ArmPlant, clock: Callable[[], float], sync: Callable[[], None], *,
+                 model: RangefinderModel = VL53L1X_SHORT,
+                 axis_B: Sequence[float] = (0.34202, 0.0, 0.93969),
+                 offset_B: Sequence[float] = (0.0, 0.0, -0.03), period_s: float = 0.05,
+                 ground_down_m: float | None = 0.0, seed: int = 0,
+                 name: str = "rangefinder") -> None:
+        import numpy as np
+
+        self.name = name
+        self._np = np
+        self._arm = arm
+        self._clock = clock
+        self._sync = sync
+        self.model = model
+        self.min_range_m = model.min_range_m
+        self.max_range_m = model.max_range_m
+        a = np.asarray(axis_B, float)
+        self._axis = a / np.linalg.norm(a)
+        self._offset = np.asarray(offset_B, float)
+        self._period = float(period_s)
+        self._ground = ground_down_m
+        self._rng = np.random.default_rng(seed)
+        self._t_last = -math.inf
+        self._closed = False
+
+    def ray(self) -> tuple[Any, Any]:
+        """The sensor's ray now: origin (3,) and unit axis (3,), world NED."""
+        np = self._np
+        _pos, R = _arm_pose(self._arm)
+        M = np.asarray(R, float).reshape(3, 3)
+        o = np.asarray(self._arm.brush_ned, float) + M @ self._offset
+        return o, M @ self._axis
+
+    def read(self) -> RangeSample | None:
+        """A new reading if ``period_s`` has passed since the last, else None."""
+        if self._closed:
+            raise HardwareError(f"{self.name}: read after close()")
+        self._sync()
+        t = self._clock()
+        if t - self._t_last < self._period - 1e-9:
+            return None
+        self._t_last = t
+        o, d = self.ray()
+        r = float(self.model.ranges(o[None], d[None], self._arm.panels, self._ground,
+                                    self._rng)[0])
+        return RangeSample(t, None if math.isnan(r) else r)
+
+    def close(self) -> None:
+        """Stop ranging. Idempotent."""
+        self._closed = True
+
+
+class SimHolderTravel:
+    """The brush holder's travel sensor (``hardware.interfaces.HolderTravel``) simulated.
+
+    Its compression is the plant's normal contact force less the ``preload_n`` (N) over the
+    holder's ``stiffness_n_m`` (N/m), within [0, ``travel_m``], read with Gaussian noise
+    ``noise_m`` (the ADC and the potentiometer). The plant's dynamics do not contain the
+    holder's own compliance (the bristles' stiffness is the contact's): the sensor is
+    consistent with the force the plant applies, which is what press control acts on.
+    """
+
+    def __init__(self, arm: ArmPlant, clock: Callable[[], float], sync: Callable[[], None], *,
+                 travel_m: float = 0.02, stiffness_n_m: float = 200.0, preload_n: float = 0.5,
+                 noise_m: float = 5e-5, seed: int = 0, name: str = "holder") -> None:
+        import numpy as np
+
+        self.name = name
+        self._arm = arm
+        self._clock = clock
+        self._sync = sync
+        self.travel_m = float(travel_m)
+        self._k, self._pre, self._noise = float(stiffness_n_m), float(preload_n), noise_m
+        self._rng = np.random.default_rng(seed)
+        self._closed = False
+
+    def read(self) -> HolderSample:
+        """One reading now."""
+        if self._closed:
+            raise HardwareError(f"{self.name}: read after close()")
+        self._sync()
+        f = float(self._arm.normal_force)
+        x = (f - self._pre) / self._k if f > self._pre else 0.0
+        x = min(max(x + float(self._rng.normal(0.0, self._noise)), 0.0), self.travel_m)
+        return HolderSample(self._clock(), x, holder_force(x, self._k, self._pre))
+
+    def close(self) -> None:
+        """Stop reading. Idempotent."""
+        self._closed = True
+
+
 class StandaloneArm:
     """An arm plant on its own clock (no vehicle): advanced lazily to ``clock()``.
 
@@ -264,7 +385,9 @@ def sim_hardware(world: Any, *, servo_speed_rad_s: float | None = None,
               SimJointServo("q2", arm.servos[1], clock, sync, speed))
     slider = SimSlider(arm.slider, world.airframe, clock, sync, prehomed=prehomed)
     return HardwareSet(servos=servos, slider=slider, imu=SimImu(world.sensors, clock),
-                       brush=SimBrush(arm, sync))
+                       brush=SimBrush(arm, sync),
+                       rangefinder=SimRangefinder(arm, clock, sync, seed=world.seed * 1000 + 7),
+                       holder=SimHolderTravel(arm, clock, sync, seed=world.seed * 1000 + 8))
 
 
 def standalone_sim_hardware(airframe: Airframe | str | None = None, *,
@@ -287,9 +410,12 @@ def standalone_sim_hardware(airframe: Airframe | str | None = None, *,
               SimJointServo("q2", sa.arm.servos[1], sa.clock, sa.sync, speed))
     slider = SimSlider(sa.arm.slider, af, sa.clock, sa.sync, prehomed=prehomed)
     brush = SimBrush(sa.arm, sa.sync)
-    for dev in (*servos, slider, brush):
+    rangefinder = SimRangefinder(sa.arm, sa.clock, sa.sync)
+    holder = SimHolderTravel(sa.arm, sa.clock, sa.sync)
+    for dev in (*servos, slider, brush, rangefinder, holder):
         dev.standalone = sa  # type: ignore[attr-defined]
-    return HardwareSet(servos=servos, slider=slider, imu=None, brush=brush)
+    return HardwareSet(servos=servos, slider=slider, imu=None, brush=brush,
+                       rangefinder=rangefinder, holder=holder)
 
 
 def _no_sync() -> None:

@@ -97,3 +97,61 @@ def test_a_model_with_a_narrow_beam_reads_centimetres():
     r = replace(ap, noise_m=0, noise_per_m=0, dropout_p=0).ranges(
         O, D, [FLAT], 0.0, np.random.default_rng(0))
     assert r[0] == pytest.approx(3.0, abs=0.005)
+
+
+# ---- the simulated devices (sim_bridge.sim_hw) ---------------------------------------------------
+
+class _Clock:
+    t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def _standalone_over(below_brush_m: float):
+    from hardware.interfaces import HolderTravel, Rangefinder
+    from sim_bridge.sim_hw import standalone_sim_hardware
+
+    clock = _Clock()
+    hw = standalone_sim_hardware(clock=clock)
+    sa = hw.rangefinder.standalone
+    sa.arm.base_pose = ((0.0, 0.0, -1.0), (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0))
+    sa.sync()                                   # the plant's clock starts at 0
+    clock.t = 0.5
+    sa.sync()
+    b = sa.arm.brush_ned
+    # a level panel under the brush point, big enough to catch the beam wherever it points
+    panel = Panel("P", (b[0] - 1.0, b[1] - 1.0, b[2] + below_brush_m), math.pi, 0.0, 2.0, 2.0)
+    sa.arm.add_panel(panel)
+    assert isinstance(hw.rangefinder, Rangefinder) and isinstance(hw.holder, HolderTravel)
+    return hw, sa, clock
+
+
+def test_sim_rangefinder_reads_the_panel_under_the_arm_at_its_rate():
+    hw, sa, clock = _standalone_over(below_brush_m=0.15)
+    rf = hw.rangefinder
+    rf.model = replace(rf.model, noise_m=0.0, noise_per_m=0.0, dropout_p=0.0)
+    o, d = rf.ray()
+    expect = (sa.arm.panels[0].corner_ned[2] - o[2]) / d[2]   # to the level panel
+    assert 0.04 < expect < 1.3
+    clock.t = 0.6
+    s = rf.read()
+    assert s.range_m == pytest.approx(expect, abs=0.002) and s.t == pytest.approx(0.6)
+    assert rf.read() is None                     # the next one after 50 ms
+    clock.t = 0.66
+    assert rf.read() is not None
+    hw.close()
+    with pytest.raises(Exception, match="after close"):
+        rf.read()
+
+
+def test_sim_holder_reads_the_contact_force_through_its_spring():
+    hw, sa, _clock = _standalone_over(below_brush_m=0.15)
+    h = hw.holder
+    assert h.read().compression_m == pytest.approx(0.0, abs=3e-4)     # off the panel
+    sa.arm.normal_force = 2.5                   # the plant presses with 2.5 N
+    s = h.read()
+    assert s.compression_m == pytest.approx((2.5 - 0.5) / 200.0, abs=3e-4)
+    assert s.force_n == pytest.approx(2.5, abs=0.1)
+    sa.arm.normal_force = 100.0                 # beyond the travel: clipped
+    assert h.read().compression_m == h.travel_m
