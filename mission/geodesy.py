@@ -24,6 +24,9 @@ All functions are vectorised: inputs broadcast, the last axis of a point array h
 
 from __future__ import annotations
 
+import math
+from functools import lru_cache
+
 import numpy as np
 import pymap3d
 from numpy.typing import ArrayLike
@@ -37,6 +40,7 @@ __all__ = [
     "mission_ned_to_autopilot_ned",
     "ned_to_enu",
     "ned_to_geodetic",
+    "ned_to_geodetic_point",
     "origin_amsl",
 ]
 
@@ -58,6 +62,54 @@ def ned_to_geodetic(ned_m: ArrayLike,
     p = np.asarray(ned_m, float)
     lat, lon, alt = pymap3d.ned2geodetic(p[..., 0], p[..., 1], p[..., 2], *origin)
     return np.asarray(lat, float), np.asarray(lon, float), np.asarray(alt, float)
+
+
+_WGS84_A = 6378137.0
+_WGS84_B = 6356752.31424518
+"""WGS84 semi-axes (m), pymap3d's ``Ellipsoid.from_name("wgs84")``."""
+
+
+@lru_cache(maxsize=16)
+def _origin_ecef(origin: Geodetic) -> tuple[float, ...]:
+    """ECEF (m) of ``origin`` and the sines/cosines of its latitude and longitude."""
+    lat, lon = math.radians(origin[0]), math.radians(origin[1])
+    a, b = _WGS84_A, _WGS84_B
+    cl, sl, co, so = math.cos(lat), math.sin(lat), math.cos(lon), math.sin(lon)
+    N = a * a / math.hypot(a * cl, b * sl)
+    h0 = origin[2]
+    return ((N + h0) * cl * co, (N + h0) * cl * so, (N * (b / a) ** 2 + h0) * sl, sl, cl, so, co)
+
+
+def ned_to_geodetic_point(n: float, e: float, d: float,
+                          origin: Geodetic) -> tuple[float, float, float]:
+    """One NED point (m) about ``origin`` to (lat deg, lon deg, alt m) in plain floats: the
+    steps of pymap3d's ``ned2geodetic`` (ENU -> ECEF, then You (2000)'s closed form, eqs 4a,
+    4b, 13, 4c, 7) for one point, ~100x cheaper than the numpy path (the simulated GPS and
+    autopilot convert several times a second). Equal to :func:`ned_to_geodetic` to rounding
+    (tests/mission/test_mission_geodesy.py: 1e-12 deg, 1e-6 m). Not for points at the poles or
+    the centre of the Earth (pymap3d's special cases are not repeated)."""
+    x0, y0, z0, sl, cl, so, co = _origin_ecef((float(origin[0]), float(origin[1]),
+                                               float(origin[2])))
+    up = -d
+    tt = cl * up - sl * n
+    z = z0 + (sl * up + cl * n)
+    x = x0 + (co * tt - so * e)
+    y = y0 + (so * tt + co * e)
+    a, b = _WGS84_A, _WGS84_B
+    r = math.sqrt(x * x + y * y + z * z)
+    E = math.sqrt(a * a - b * b)
+    u = math.sqrt(0.5 * (r * r - E * E) + 0.5 * math.hypot(r * r - E * E, 2 * E * z))
+    hxy = math.hypot(x, y)
+    huE = math.hypot(u, E)
+    beta = math.atan(huE / u * z / hxy)
+    beta += ((b * u - a * huE + E * E) * math.sin(beta)) / (
+        a * huE * 1 / math.cos(beta) - E * E * math.cos(beta))
+    lat = math.atan(a / b * math.tan(beta))
+    lon = math.atan2(y, x)
+    alt = math.hypot(z - b * math.sin(beta), hxy - a * math.cos(beta))
+    if x * x / (a * a) + y * y / (a * a) + z * z / (b * b) < 1:
+        alt = -alt
+    return math.degrees(lat), math.degrees(lon), alt
 
 
 def geodetic_to_enu(lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike,

@@ -379,16 +379,18 @@ class ArmPlant:
     def step(self, t: float, dt: float) -> None:
         """Advance the arm plant to time t (s) by dt (s) and load the vehicle with it."""
         self.t = t
-        for s in self.servos:
-            s.step(dt)
+        s0, s1 = self.servos
+        s0.step(dt)
+        s1.step(dt)
         if t + 1e-12 >= self._kin_next:
             self._update_kinematics(t)
 
         # pose of the body
-        if self.vehicle is not None:
-            R = self.vehicle.rotation
-            pos = self.vehicle.body_position
-            acc = self.vehicle.acceleration_ned
+        veh = self.vehicle
+        if veh is not None:
+            R = veh.rotation_ref
+            pos = veh.body_position
+            acc = veh.acceleration_ned
         else:
             pos, R = self.base_pose
             acc = (0.0, 0.0, 0.0)
@@ -400,8 +402,8 @@ class ArmPlant:
         # brush point: the kinematic sample moved on by the joints since (J_b Δq, first order)
         J = self._Jb
         qk = self._q_kin
-        dq0 = self.servos[0].q - qk[0]
-        dq1 = self.servos[1].q - qk[1]
+        dq0 = s0.q - qk[0]
+        dq1 = s1.q - qk[1]
         bx = self.brush_body[0] + J[0] * dq0 + J[1] * dq1
         bz = self.brush_body[2] + J[2] * dq0 + J[3] * dq1
         bw = (pos[0] + R[0] * bx + R[2] * bz, pos[1] + R[3] * bx + R[5] * bz,
@@ -419,11 +421,11 @@ class ArmPlant:
             F = self._spring_force
             fbx = R[0] * F[0] + R[3] * F[1] + R[6] * F[2]
             fbz = R[2] * F[0] + R[5] * F[1] + R[8] * F[2]
-            self.servos[0].load_torque = J[0] * fbx + J[2] * fbz
-            self.servos[1].load_torque = J[1] * fbx + J[3] * fbz
+            s0.load_torque = J[0] * fbx + J[2] * fbz
+            s1.load_torque = J[1] * fbx + J[3] * fbz
             self._loaded = self.in_contact
-        if self.vehicle is not None:
-            self.vehicle.aux_power_w = self.electrical_power_w
+        if veh is not None:
+            veh.aux_power_w = self.electrical_power_w
 
     @property
     def electrical_power_w(self) -> float:

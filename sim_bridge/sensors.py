@@ -24,7 +24,7 @@ import random
 
 import numpy as np
 
-from mission.geodesy import ned_to_geodetic
+from mission.geodesy import ned_to_geodetic_point
 from sim_bridge.contracts import GpsReading, VehicleState
 
 __all__ = [
@@ -174,8 +174,8 @@ class Sensors:
         gl = self._glitch if self.glitch_active() else (0.0, 0.0, 0.0)
         p = st.pos_ned
         e = [self._bias[k] + self._noise[k] + gl[k] for k in range(3)]
-        lat, lon, alt = ned_to_geodetic(np.array([p[0] + e[0], p[1] + e[1], p[2] + e[2]]),
-                                        self.origin)
+        lat, lon, alt = ned_to_geodetic_point(float(p[0] + e[0]), float(p[1] + e[1]),
+                                              float(p[2] + e[2]), self.origin)
         g = self._rng.gauss
         v = st.vel_ned
         vel = (float(v[0]) + g(0.0, self.vel_noise), float(v[1]) + g(0.0, self.vel_noise),

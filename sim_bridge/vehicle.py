@@ -96,6 +96,7 @@ class Hexacopter:
         self._mix = tuple(tuple(float(v) for v in row) for row in P)
         self._mix_rp = tuple((row[1], row[2]) for row in self._mix)
         self._mix_y = tuple(row[3] for row in self._mix)
+        self._mix_rp_flat = tuple(v for row in self._mix_rp for v in row)
         # torque authority (N·m) for the rate integrator limits
         self._tau_max_rp = self.f_max * sum(abs(v) for v in self._rx) / 2
         self._tau_max_y = self.f_max * sum(abs(v) for v in self._kyaw) / 2
@@ -295,28 +296,36 @@ class Hexacopter:
             raise ValueError(f"dt must be > 0, got {dt!r}")
         self._t += dt
         wind = self.wind.step(self._t, dt)
+        # what the pack can spin the props up to now (the battery steps after the rotors, so
+        # the mixer's and the rotors' ceiling are the same number: computed once)
+        ceil = self.f_max * min((self.battery.voltage_v / self._v_thrust_ref) ** 2, 1.0)
         ext = self._ext_cmd
+        fc = self._f_cmd
         if ext is not None:
-            for i in range(6):
-                self._f_cmd[i] = ext[i]
+            fc[:] = ext
         elif self._armed:
-            self._control(dt)
+            if self._t + 1e-12 >= self._next_outer:
+                h = self._t - self._t_outer if self._t_outer is not None else dt
+                self._t_outer = self._t
+                self._next_outer = self._t + 1.0 / self.OUTER_HZ
+                self._outer(max(h, dt))
+            self._inner(dt, ceil)
         else:
-            for i in range(6):
-                self._f_cmd[i] = 0.0
+            fc[0] = fc[1] = fc[2] = fc[3] = fc[4] = fc[5] = 0.0
         # rotor lag (first order, exact for a constant command over the step)
         if dt != self._lag_dt:
             self._lag_dt, self._lag_a = dt, 1.0 - math.exp(-dt / self.tau_motor)
         a = self._lag_a
         f = self._f
-        fc = self._f_cmd
-        ceil = self.thrust_ceiling_n  # what the pack can spin the props up to now
+        p_rot = 0.0
         for i in range(6):
-            fi = f[i] + (fc[i] - f[i]) * a
-            f[i] = ceil if fi > ceil else fi
+            fi = f[i]
+            fi = fi + (fc[i] - fi) * a
+            if fi > ceil:
+                fi = ceil
+            f[i] = fi
         self._integrate(dt, wind)
         # battery: rotors by momentum theory, plus avionics and the payload's loads
-        p_rot = 0.0
         for fi in f:
             if fi > 0:
                 p_rot += fi * math.sqrt(fi)
@@ -350,14 +359,6 @@ class Hexacopter:
     OUTER_HZ = 100.0
     """Rate of the position/velocity loops (ArduCopter runs them at 50-400 Hz); the attitude
     and rate loops and the mixer run at every physics step."""
-
-    def _control(self, dt: float) -> None:
-        if self._t + 1e-12 >= self._next_outer:
-            h = self._t - self._t_outer if self._t_outer is not None else dt
-            self._t_outer = self._t
-            self._next_outer = self._t + 1.0 / self.OUTER_HZ
-            self._outer(max(h, dt))
-        self._inner(dt)
 
     def _outer(self, dt: float) -> None:
         g = self.gains
@@ -445,9 +446,13 @@ class Hexacopter:
         self._az_up = az_up
         self._climb = vd[2] <= -0.1
 
-    def _inner(self, dt: float) -> None:
-        """Attitude P -> rate PID -> mixer, every physics step (unrolled scalar code: this and
-        the rigid body are most of the plant's cost)."""
+    def _inner(self, dt: float, fmax: float) -> None:
+        """Attitude P -> rate PID -> mixer, every physics step, into the rotor commands
+        (unrolled scalar code on locals: this and the rigid body are most of the plant's
+        cost). ``fmax``: the rotors' thrust ceiling now (N).
+
+        The mixer is AP_MotorsMatrix-style allocation: roll/pitch first (scaled down as a whole
+        if its span exceeds ``fmax``), then throttle within what is left, then yaw."""
         g = self.gains
         roll_t, pitch_t, yaw_t = self.att_target
         R = self._R
@@ -497,9 +502,9 @@ class Hexacopter:
             a = ir[2] + g.rate_y_i * e2 * dt
             ir[2] = -l2 if a < -l2 else (l2 if a > l2 else a)
         kp, kd = g.rate_rp_p, g.rate_rp_d / dt
-        t0 = Jc[0] * (kp * e0 + ir[0] + kd * (e0 - prev[0]))
-        t1 = Jc[1] * (kp * e1 + ir[1] + kd * (e1 - prev[1]))
-        t2 = Jc[2] * (g.rate_y_p * e2 + ir[2])
+        tx = Jc[0] * (kp * e0 + ir[0] + kd * (e0 - prev[0]))
+        ty = Jc[1] * (kp * e1 + ir[1] + kd * (e1 - prev[1]))
+        tz = Jc[2] * (g.rate_y_p * e2 + ir[2])
         prev[0], prev[1], prev[2] = e0, e1, e2
         if on_ground:
             # ArduCopter's land detector relaxes the loops on the ground
@@ -509,14 +514,12 @@ class Hexacopter:
                 iv[0] = iv[1] = 0.0
                 if iv[2] > 0.0:
                     iv[2] = 0.0
-        self._mix_out(thrust, (t0, t1, t2))
-
-    def _mix_out(self, thrust: float, tau: Sequence[float]) -> None:
-        """AP_MotorsMatrix-style allocation: roll/pitch first, then throttle, then yaw."""
-        fmax = self.thrust_ceiling_n
-        tx, ty, tz = tau
-        rp = [m1 * tx + m2 * ty for m1, m2 in self._mix_rp]
-        yw = [m3 * tz for m3 in self._mix_y]
+        # ---- mixer ----
+        a0, b0, a1, b1, a2, b2, a3, b3, a4, b4, a5, b5 = self._mix_rp_flat
+        rp = [a0 * tx + b0 * ty, a1 * tx + b1 * ty, a2 * tx + b2 * ty, a3 * tx + b3 * ty,
+              a4 * tx + b4 * ty, a5 * tx + b5 * ty]
+        y0, y1, y2, y3, y4, y5 = self._mix_y
+        yw = [y0 * tz, y1 * tz, y2 * tz, y3 * tz, y4 * tz, y5 * tz]
         lo, hi = min(rp), max(rp)
         span = hi - lo
         if span > fmax:
@@ -692,6 +695,12 @@ class Hexacopter:
     def rotation(self) -> tuple[float, ...]:
         """Body-to-NED rotation matrix R_B^E, row-major 9-tuple."""
         return tuple(self._R)
+
+    @property
+    def rotation_ref(self) -> Sequence[float]:
+        """R_B^E as the plant's own row-major list, not a copy: for the arm plant's per-step
+        read (valid until the next step; never to be written)."""
+        return self._R
 
     @property
     def body_position(self) -> tuple[float, float, float]:

@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 import pymap3d
 
+from mission.geodesy import ned_to_geodetic_point
 from sim_bridge.autopilot.arducopter import ArduCopter
 from sim_bridge.autopilot.commands import Commands
 from sim_bridge.autopilot.flavour import Flavour
@@ -328,9 +329,8 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
     def ned_to_global(self, ned: np.ndarray) -> tuple[float, float, float]:
         """Local NED (m) about the EKF origin -> (lat deg, lon deg, alt m AMSL)."""
         lat0, lon0, h0 = self.world.origin
-        lat, lon, h = pymap3d.ned2geodetic(float(ned[0]), float(ned[1]), float(ned[2]),
-                                           lat0, lon0, h0)
-        return float(lat), float(lon), float(h)
+        return ned_to_geodetic_point(float(ned[0]), float(ned[1]), float(ned[2]),
+                                     (lat0, lon0, h0))
 
     def global_to_ned(self, lat: float, lon: float, alt_amsl: float) -> np.ndarray:
         """(lat deg, lon deg, alt m AMSL) -> local NED (m) about the EKF origin."""

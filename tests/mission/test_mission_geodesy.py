@@ -12,6 +12,7 @@ from mission.geodesy import (
     mission_ned_to_autopilot_ned,
     ned_to_enu,
     ned_to_geodetic,
+    ned_to_geodetic_point,
 )
 
 ORIGIN = (24.45, 54.37, 12.0)
@@ -67,3 +68,21 @@ def test_scalar_shapes():
     ned = geodetic_to_ned(ORIGIN[0], ORIGIN[1], ORIGIN[2] + 2.0, ORIGIN)
     assert ned.shape == (3,)
     assert ned[2] == pytest.approx(-2.0, abs=1e-6)
+
+
+def test_point_conversion_equals_pymap3d_to_rounding():
+    """The plain-float path the simulated GPS and autopilot use (issue 12) is pymap3d's
+    ned2geodetic to rounding, for origins all over the globe and points up to 2 km away."""
+    rng = np.random.default_rng(7)
+    exact = 0
+    for _ in range(500):
+        origin = (float(rng.uniform(-80, 80)), float(rng.uniform(-179, 179)),
+                  float(rng.uniform(-100, 3000)))
+        n, e, d = (float(v) for v in rng.uniform(-2000, 2000, 3))
+        want = pymap3d.ned2geodetic(n, e, d, *origin)
+        got = ned_to_geodetic_point(n, e, d, origin)
+        assert got[0] == pytest.approx(float(want[0]), abs=1e-12)
+        assert got[1] == pytest.approx(float(want[1]), abs=1e-12)
+        assert got[2] == pytest.approx(float(want[2]), abs=1e-6)
+        exact += got == tuple(float(v) for v in want)
+    assert exact > 250   # mostly bit for bit: the same operations in the same order
