@@ -14,7 +14,9 @@ true panel is the mission's moved by errors drawn up to 0.3 m (position, uniform
    first-order Gauss-Markov process (RTK: 10 mm horizontal and 15 mm vertical RMS over a
    300 s correlation time, its multipath and atmosphere; plain GPS: 0.8 m and 1.0 m over
    120 s, an EKF on GPS alone); what the scan and the cleaning share of it cancels, what
-   changes between them does not. The fit's errors are against the truth as the vehicle
+   changes between them does not. The scan's search window is the pose's uncertainty and
+   twice the vehicle's horizontal RMS in quadrature (``mission.replan.prior_pose``). The
+   fit's errors are against the truth as the vehicle
    sees it (moved by the mean error during the scan): the panel-relative pose that counts;
 2. the fit (``estimate_panel``, ``refusal``: a refused panel counts as not cleaned);
 3. the re-plan on the estimate (``mission.replan.replan_panel``: eqs 15-19, W_c);
@@ -120,7 +122,8 @@ def run_case(mission, case: str, seeds: int, exact: bool = False) -> dict:
     plan0 = {pp.id: pp for pp in plan_mission(mission).panels}
     for panel in mission.panels:
         panel = replace(panel, pose_uncertainty=UNCERTAINTY)
-        prior = prior_pose(panel)
+        # the search window: the pose's uncertainty and the vehicle's own (2 sigma horizontal)
+        prior = prior_pose(panel, 2 * GNSS["rtk" if exact else case][0])
         for seed in range(seeds):
             rng = np.random.default_rng(zlib.crc32(f"{panel.id}/{seed}/{case}".encode()))
             if exact:
