@@ -44,9 +44,10 @@ panels); :func:`plan_mission` accepts a progress callback ``progress(done, total
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from typing import IO
 
 import numpy as np
 from scipy import ndimage
@@ -63,7 +64,7 @@ from mission.panels import (
     stroke_x,
     yaw_over_panel,
 )
-from mission.plan_io import PanelPlan, PanelPose, Plan, Segment, Stroke, Waypoint
+from mission.plan_io import PanelPlan, PanelPose, Plan, PlanWriter, Segment, Stroke, Waypoint
 from mission.workspace import workspace_masks
 
 __all__ = [
@@ -72,9 +73,14 @@ __all__ = [
     "N_SAMPLES",
     "SETTLE_S",
     "L_x_star",
+    "PlanOutline",
+    "RouteStop",
     "WorkspaceField",
+    "iter_panel_plans",
     "plan_mission",
+    "plan_route",
     "route_order",
+    "stream_plan",
     "time_scale",
     "workspace_field",
 ]
@@ -536,20 +542,86 @@ def plan_mission(mission: Mission, progress: ProgressFn | None = None,
 
     ``progress(done, total)`` is called after each chunk of panels.
     """
-    af, cl = mission.airframe, mission.cleaning
-    fld = workspace_field(af, cl.cog_bounds_m)
+    out = [pp for part in iter_panel_plans(mission, progress, chunk) for pp in part]
+    plan = Plan(mission=mission.name, origin=tuple(mission.origin),
+                airframe=mission.airframe.name, transit_alt_m=mission.cleaning.transit_alt_m,
+                panels=out, settings=_settings(mission.cleaning))
+    plan.route, plan.waypoints, plan.duration_s = plan_route(
+        mission, [RouteStop.of(pp) for pp in out if pp.feasible])
+    return plan
+
+
+def iter_panel_plans(mission: Mission, progress: ProgressFn | None = None,
+                     chunk: int = _CHUNK) -> Iterator[list[PanelPlan]]:
+    """The panels' plans, ``chunk`` at a time in the mission's order (what
+    :func:`plan_mission` collects; a caller that writes and drops each chunk never holds the
+    farm's plan whole). ``progress(done, total)`` after each chunk."""
+    fld = workspace_field(mission.airframe, mission.cleaning.cog_bounds_m)
     cache: dict = {}
     total = len(mission.panels)
-    out: list[PanelPlan] = []
     for c0 in range(0, total, chunk):
-        out.extend(_plan_chunk(mission, fld, mission.panels[c0:c0 + chunk], cache))
+        part = _plan_chunk(mission, fld, mission.panels[c0:c0 + chunk], cache)
         if progress is not None:
             progress(min(c0 + chunk, total), total)
-    plan = Plan(mission=mission.name, origin=tuple(mission.origin), airframe=af.name,
-                transit_alt_m=cl.transit_alt_m, panels=out,
-                settings=_settings(cl))
-    _route(plan, mission)
-    return plan
+        yield part
+
+
+@dataclass(frozen=True)
+class RouteStop:
+    """What the route needs of a cleanable panel: its id, the first and last hover points
+    (mission NED, m), its yaw (rad) and its cleaning time (s)."""
+
+    id: str
+    first_ned_m: np.ndarray
+    last_ned_m: np.ndarray
+    yaw_rad: float
+    duration_s: float
+
+    @classmethod
+    def of(cls, pp: PanelPlan) -> RouteStop:
+        """The stop of a feasible panel's plan."""
+        return cls(pp.id, pp.segments[0].strokes[0].hover_ned_m, pp.strokes[-1].hover_ned_m,
+                   pp.segments[0].yaw_rad, float(pp.duration_s))
+
+
+@dataclass
+class PlanOutline:
+    """What :func:`stream_plan` keeps of a plan it wrote: the route, the counts, and the
+    first ``keep`` panels' plans (for a table)."""
+
+    mission: str
+    airframe: str
+    route: list[str]
+    waypoints: list[Waypoint]
+    duration_s: float
+    n_panels: int
+    n_feasible: int
+    first_panels: list[PanelPlan]
+
+
+def stream_plan(mission: Mission, out: IO[str] | None, progress: ProgressFn | None = None,
+                chunk: int = _CHUNK, keep: int = 60) -> PlanOutline:
+    """Plan ``mission`` and write its JSON to ``out`` (None: nowhere) chunk by chunk
+    (:class:`mission.plan_io.PlanWriter`): the same text as ``plan_mission(mission).to_json()``,
+    but no more than one chunk of panels, the route's stops and ``keep`` panels in memory."""
+    cl = mission.cleaning
+    writer = None if out is None else PlanWriter(out, Plan(
+        mission=mission.name, origin=tuple(mission.origin), airframe=mission.airframe.name,
+        transit_alt_m=cl.transit_alt_m, panels=[], settings=_settings(cl)).head())
+    stops: list[RouteStop] = []
+    first: list[PanelPlan] = []
+    n = 0
+    for part in iter_panel_plans(mission, progress, chunk):
+        if writer is not None:
+            writer.add(part)
+        stops += [RouteStop.of(pp) for pp in part if pp.feasible]
+        first += part[:max(0, keep - len(first))]
+        n += len(part)
+    route, waypoints, duration = plan_route(mission, stops)
+    if writer is not None:
+        writer.close(route, waypoints, duration)
+    return PlanOutline(mission.name, mission.airframe.name, route, waypoints, duration, n,
+                       len(stops), first)
 
 
 def _stroke_patch(af, cl: Cleaning) -> float:
@@ -743,7 +815,8 @@ def _assemble(panel, ch, sp, lla, t, qa, d_c, shift, tilt_err, margin, line, Lx,
                             yaw_rad=yaw))
     seg_of, xs, ups, hov = sp["seg"].tolist(), sp["x"].tolist(), sp["is_up"].tolist(), \
         sp["hov_ned"]
-    y_up, y_down = sp["y_up"], sp["y_down"]
+    # one y_S array per segment and direction, shared by its strokes (as t, q_a, ... are)
+    y_up, y_down = list(sp["y_up"]), list(sp["y_down"])
     for j in range(len(xs)):
         tt, qq, dd, sh = up if ups[j] else down
         k = seg_of[j]
@@ -767,29 +840,30 @@ def _assemble(panel, ch, sp, lla, t, qa, d_c, shift, tilt_err, margin, line, Lx,
                      stroke_length_m=ell)
 
 
-def _route(plan: Plan, mission: Mission) -> None:
+def plan_route(mission: Mission,
+               stops: list[RouteStop]) -> tuple[list[str], list[Waypoint], float]:
+    """The visiting order of the cleanable panels (ids), the route's waypoints (home, transit,
+    each panel's first hover point from straight above) and the mission's predicted duration
+    (s: climbs, transits, descents and every panel's cleaning time)."""
     cl = mission.cleaning
-    feas = [p for p in plan.panels if p.feasible]
-    if not feas:
-        plan.route, plan.waypoints = [], []
-        plan.duration_s = 0.0
-        return
-    entry = np.stack([p.segments[0].strokes[0].hover_ned_m for p in feas])
+    if not stops:
+        return [], [], 0.0
+    entry = np.stack([st.first_ned_m for st in stops])
     order = route_order(entry[:, :2])
-    plan.route = [feas[i].id for i in order]
+    route = [stops[i].id for i in order]
     up = -cl.transit_alt_m
     pts, kinds, ids, yaws = [np.array([0.0, 0.0, up])], ["transit"], [None], [None]
     dur = cl.transit_alt_m / 1.0   # climb at ~1 m/s
     prev = pts[0]
     for i in order:
-        p = feas[i]
-        first = p.segments[0].strokes[0].hover_ned_m
-        last = p.strokes[-1].hover_ned_m
+        p = stops[i]
+        first = p.first_ned_m
+        last = p.last_ned_m
         above = np.array([first[0], first[1], up])
         pts += [above, first.copy(), np.array([last[0], last[1], up])]
         kinds += ["transit", "hover", "transit"]
         ids += [p.id, p.id, p.id]
-        yaws += [p.segments[0].yaw_rad] * 3
+        yaws += [p.yaw_rad] * 3
         dur += (np.hypot(*(above - prev)[:2]) / cl.transit_speed_m_s
                 + 2 * abs(up - first[2]) / 1.0 + p.duration_s)
         prev = pts[-1]
@@ -800,7 +874,7 @@ def _route(plan: Plan, mission: Mission) -> None:
     dur += np.hypot(*prev[:2]) / cl.transit_speed_m_s + cl.transit_alt_m / 1.0
     P = np.stack(pts)
     lat, lon, alt = ned_to_geodetic(P, mission.origin)
-    plan.waypoints = [Waypoint(kind=k, ned_m=P[j], lla=(float(lat[j]), float(lon[j]),
-                                                        float(alt[j])), panel_id=ids[j],
-                               yaw_rad=yaws[j]) for j, k in enumerate(kinds)]
-    plan.duration_s = float(dur)
+    waypoints = [Waypoint(kind=k, ned_m=P[j], lla=(float(lat[j]), float(lon[j]),
+                                                   float(alt[j])), panel_id=ids[j],
+                          yaw_rad=yaws[j]) for j, k in enumerate(kinds)]
+    return route, waypoints, float(dur)

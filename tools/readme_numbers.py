@@ -53,6 +53,11 @@ def _plan(path: str, panels: tuple[str, ...] = ()):
     return plan_mission(select_panels(load_mission(ROOT / path), panels))
 
 
+def _plan_kb_per_panel() -> list[str]:
+    plan = _plan("examples/row-12.yaml")
+    return [f"{len(plan.to_json().encode()) / len(plan.panels) / 1000:.1f}"]
+
+
 def _module() -> list[str]:
     pp = _plan("examples/row-12.yaml", ("P01",)).panels[0]
     return [str(len(pp.segments))]
@@ -125,6 +130,9 @@ CLAIMS: list[Claim] = [
           "minutes.", _stroke_and_module, "panelsweep plan examples/row-12.yaml (P01)", tol=0.1),
     Claim("rooftop-3 strokes", "segments instead of one ({} strokes,", _rooftop_strokes,
           "panelsweep plan examples/rooftop-3.yaml"),
+    Claim("plan file size", "one panel a line, written as it is planned ({} KB a panel on "
+          "row-12)", _plan_kb_per_panel, "panelsweep plan examples/row-12.yaml --json OUT",
+          tol=0.05),
     Claim("commands with --json", "Commands that take `--json`: {}.", _json_commands,
           "panelsweep COMMAND --help"),
     Claim("the demo", "in lockstep time (~{} simulated minutes, {} sorties;", _demo,

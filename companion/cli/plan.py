@@ -10,11 +10,16 @@ with the brush path in the manipulator plane), ``--qgc`` a QGroundControl .plan 
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING
+import contextlib
+from collections.abc import Callable
+from typing import IO, TYPE_CHECKING, TypeVar
 
 if TYPE_CHECKING:  # annotations only: --help stays fast
     from mission.loader import Mission
     from mission.plan_io import Plan
+    from mission.planner import PlanOutline
+
+T = TypeVar("T")
 
 __all__ = ["MAX_PANEL_DETAILS", "plan_figure", "plot_plan", "register"]
 
@@ -47,7 +52,7 @@ def _run(args: argparse.Namespace) -> int:
     from companion.cli._args import check_output
     from companion.naming import shown
     from mission.loader import load_mission
-    from mission.planner import plan_mission
+    from mission.planner import PlanOutline, plan_mission, stream_plan
 
     check_output("--json", args.json)
     check_output("--plot", args.plot, ".png")
@@ -58,23 +63,33 @@ def _run(args: argparse.Namespace) -> int:
     # a pipe or file gets a wide table rather than rich's 80-column default
     console = Console(file=out, width=None if out.isatty() else 130)
     n = len(mission.panels)
-    if n > 200:
-        with Progress(TextColumn("planning"), BarColumn(), MofNCompleteColumn(),
-                      console=Console(file=sys.stderr), transient=True) as prog:
+    with contextlib.ExitStack() as stack:
+        progress = None
+        if n > 200:
+            prog = stack.enter_context(Progress(
+                TextColumn("planning"), BarColumn(), MofNCompleteColumn(),
+                console=Console(file=sys.stderr), transient=True))
             task = prog.add_task("plan", total=n)
-            plan = plan_mission(mission, progress=lambda done, total: prog.update(
-                task, completed=done))
-    else:
-        plan = plan_mission(mission)
-    _table(console, mission, plan)
-    if args.json:
-        text = plan.to_json(indent=1)
-        if to_stdout:
-            sys.stdout.write(text + "\n")
-        else:
-            with open(args.json, "w", encoding="utf-8") as f:
-                f.write(text)
-            console.print(f"wrote {shown(args.json)}")
+
+            def progress(done: int, total: int) -> None:
+                prog.update(task, completed=done)
+
+        if args.plot or args.qgc:   # both draw on the whole plan
+            plan = plan_mission(mission, progress=progress)
+            if args.json:
+                _write_json(args.json, plan.write)
+            outline = PlanOutline(plan.mission, plan.airframe, plan.route, plan.waypoints,
+                                  plan.duration_s, len(plan.panels),
+                                  sum(p.feasible for p in plan.panels), plan.panels[:60])
+        else:   # the plan streamed to its file: a farm's is never in memory whole
+            plan = None
+            if args.json:
+                outline = _write_json(args.json, lambda f: stream_plan(mission, f, progress))
+            else:
+                outline = stream_plan(mission, None, progress)
+    _table(console, mission, outline)
+    if args.json and not to_stdout:
+        console.print(f"wrote {shown(args.json)}")
     if args.qgc:
         from mission.qgc import write_qgc
 
@@ -86,20 +101,41 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _table(console, mission, plan) -> None:
+def _write_json(dest: str, write: Callable[[IO[str]], T]) -> T:
+    """``write(f)`` the plan's JSON to ``dest`` ('-': stdout); a file is written next to its
+    place and moved there only when whole (a failed plan leaves no half-written file)."""
+    import os
+    import sys
+    from pathlib import Path
+
+    if dest == "-":
+        return write(sys.stdout)
+    path = Path(dest)
+    part = path.with_name(path.name + ".part")
+    try:
+        with open(part, "w", encoding="utf-8") as f:
+            out = write(f)
+        os.replace(part, path)
+    except BaseException:
+        part.unlink(missing_ok=True)
+        raise
+    return out
+
+
+def _table(console, mission, plan: PlanOutline) -> None:
     from rich.table import Table
 
     from companion.naming import shown
 
     # names, ids and reasons come from files: shown() escapes them (a '[/x]' is not markup)
-    t = Table(title=f"{shown(mission.name)}: {len(plan.route)}/{len(plan.panels)} panels "
+    t = Table(title=f"{shown(mission.name)}: {len(plan.route)}/{plan.n_panels} panels "
                     f"planned, airframe {shown(plan.airframe)}, predicted "
                     f"{plan.duration_s / 60:.1f} min")
     for col in ("panel", "strokes", "segs", "Δp_y m", "Δp_z m", "margin mm", "tilt err°",
                 "time s", "CoG %L_x*", "note"):
         t.add_column(col, justify="left" if col in ("panel", "note") else "right",
                      no_wrap=col != "note")
-    rows = plan.panels if len(plan.panels) <= 60 else plan.panels[:60]
+    rows = plan.first_panels[:60]
     for p in rows:
         if p.feasible:
             dy, dz = p.segments[0].hover_offset_m
@@ -110,9 +146,9 @@ def _table(console, mission, plan) -> None:
             t.add_row(shown(p.id), "-", "-", "-", "-", "-", "-", "-", "-",
                       f"[red]not cleanable: {shown(p.reason, 400)}[/red]")
     console.print(t)
-    if len(plan.panels) > len(rows):
-        bad = sum(not p.feasible for p in plan.panels)
-        console.print(f"... {len(plan.panels) - len(rows)} more panels not shown "
+    if plan.n_panels > len(rows):
+        bad = plan.n_panels - plan.n_feasible
+        console.print(f"... {plan.n_panels - len(rows)} more panels not shown "
                       f"({bad} not cleanable in all)")
 
 

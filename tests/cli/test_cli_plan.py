@@ -1,9 +1,12 @@
 """`panelsweep plan`: table, JSON keys, plot, QGC file; a bad mission exits 2 with the errors."""
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 from companion.cli import main
 from mission.plan_io import Plan
@@ -26,9 +29,14 @@ def test_plan_writes_json_plot_qgc(tmp_path, capsys):
         assert p["feasible"] is True and p["reason"] is None
         assert p["segments"] == 2 and p["strokes"] >= 10  # the 30 mm end overrun
         assert p["duration_s"] > 0 and p["max_cog_shift_pct"] > 0 and p["margin_mm"] > 0
-        for h in p["hover_points"]:
-            assert len(h["ned_m"]) == 3 and {"lat", "lon", "alt_m"} <= set(h)
-    assert Plan.from_json(out.read_text()).to_json(indent=1) == out.read_text()
+        cols = [seg["strokes"] for seg in p["segment_plans"]]
+        assert sum(len(c["direction"]) for c in cols) == p["strokes"]
+        assert all(len(c["x_S_m"]) == len(c["profile"]) == len(c["direction"]) for c in cols)
+        assert len(p["profiles"]) == 1   # one arm motion per panel: the down strokes reverse it
+    back = Plan.from_json(out.read_text())
+    assert back.to_json() == out.read_text()
+    for st in back.panels[0].strokes:   # lat/lon/alt computed again on load
+        assert len(st.hover_ned_m) == 3 and all(map(math.isfinite, st.hover_lla))
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
     q = json.loads(qgc.read_text())
     assert q["fileType"] == "Plan" and q["mission"]["items"]
@@ -118,3 +126,25 @@ def test_plan_figure_details_every_panel_with_a_stroke_legend():
         assert "down stroke" in labels and "brush footprint W_b" in labels
     finally:
         plt.close(fig)
+
+
+def test_json_plan_is_streamed_whole_or_not_at_all(tmp_path, monkeypatch, capsys):
+    """Without --plot/--qgc the plan is streamed to its file (the same text as the whole
+    plan's); a failure on the way leaves neither the file nor its partial copy."""
+    from mission.loader import load_mission
+    from mission.plan_io import PlanWriter
+    from mission.planner import plan_mission
+
+    out = tmp_path / "p.json"
+    assert main(["plan", str(EXAMPLES / "rooftop-3.yaml"), "--json", str(out)]) == 0
+    assert out.read_text() == plan_mission(load_mission(EXAMPLES / "rooftop-3.yaml")).to_json()
+    assert "3/3 panels planned" in capsys.readouterr().out
+    out.unlink()
+
+    def broken(self, *a, **kw):
+        raise ValueError("disk full, say")
+
+    monkeypatch.setattr(PlanWriter, "close", broken)
+    with pytest.raises(ValueError, match="disk full"):
+        main(["plan", str(EXAMPLES / "rooftop-3.yaml"), "--json", str(out)])
+    assert list(tmp_path.iterdir()) == []

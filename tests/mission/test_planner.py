@@ -289,14 +289,14 @@ def test_json_round_trip_identical(rooftop):
     assert np.array_equal(s0.q_a, b0.q_a) and np.array_equal(s0.t, b0.t)
     d = json.loads(text)["panels"][0]
     for key in ("id", "feasible", "reason", "segments", "strokes", "duration_s",
-                "max_cog_shift_pct", "margin_mm", "hover_points"):
+                "max_cog_shift_pct", "margin_mm", "profiles", "segment_plans"):
         assert key in d
-    h = d["hover_points"][0]
-    assert set(h) >= {"ned_m", "lat", "lon", "alt_m"}
     # 0.65 m panel, 0.10 m brush, auto overlap 2 x 15 mm: (0.65 + 0.03) strip, 10 strokes
     # (the paper's (17) without the overlap gives 7), in each of the 2 segments the auto
     # 40 mm end overrun needs
-    assert d["strokes"] == len(d["hover_points"]) == 20 and d["segments"] == 2
+    cols = [seg["strokes"] for seg in d["segment_plans"]]
+    assert [len(c["x_S_m"]) for c in cols] == [10, 10]
+    assert d["strokes"] == 20 and d["segments"] == 2
 
 
 def test_hover_lat_lon_match_ned(rooftop):

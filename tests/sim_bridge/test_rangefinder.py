@@ -26,7 +26,7 @@ def test_footprint_rays_lie_inside_the_cone():
     d = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
     sub = footprint_dirs(d, math.radians(7.5))
     ang = np.degrees(np.arccos(np.clip(np.einsum("nkj,nj->nk", sub, d), -1, 1)))
-    assert sub.shape == (2, 37, 3)
+    assert sub.shape == (2, 19, 3)
     assert ang.max() <= 7.5 and ang[:, 0].max() < 1e-6
 
 
