@@ -7,7 +7,10 @@ service loads it and resumes with the first stroke not yet done: nothing is done
 skipped.
 
 A journal belongs to one plan: it stores a digest of the plan's stroke structure, and a journal
-written for another plan is refused (:class:`JournalError`) rather than silently applied.
+written for another plan is refused (:class:`JournalError`) rather than silently applied. It
+also names the flight directory its runs log into (``flight_dir``) and says when the flight is
+over (``finished``: complete and its summary written); :mod:`companion.flightdir` finds the
+journal of an unfinished flight by mission and plan digest.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import hashlib
 import json
 import os
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -145,7 +148,11 @@ class Journal:
 
     ``done`` lists finished strokes in the order they finished; ``panels`` maps a panel id to
     ``{"status": "cleaned"|"skipped"|"aborted", "reason": str}`` once the panel is over.
-    ``runs`` counts how many times a service started on this journal.
+    ``runs`` counts how many times a service started on this journal (and each sortie after
+    the first). ``flight_dir`` is where its runs log; ``finished`` is set once the flight is
+    complete and its summary is written: a finished flight is never resumed. The callables in
+    ``before_save`` run before every write (the simulator's contact record is flushed there, so
+    a stroke on disk as done always has its brush contact on disk too).
     """
 
     def __init__(self, path: str | Path, digest: str, mission_name: str = ""):
@@ -157,12 +164,16 @@ class Journal:
         self.panels: dict[str, dict[str, str]] = {}
         self.runs = 0
         self.complete = False
+        self.finished = False
+        self.flight_dir = ""
+        self.before_save: list[Callable[[], None]] = []
 
     # ---- construction ------------------------------------------------------------------------
     @classmethod
     def open(cls, path: str | Path, plan: Plan, mission_name: str = "",
-             fresh: bool = False) -> Journal:
-        """Open (or create) the journal at ``path`` for ``plan`` and count this run.
+             fresh: bool = False, flight_dir: str | Path | None = None) -> Journal:
+        """Open (or create) the journal at ``path`` for ``plan`` and count this run;
+        ``flight_dir`` (when given) is recorded as where the flight logs.
 
         Raises :class:`JournalError` if the file exists, ``fresh`` is false and it is corrupt or
         was written for a different plan.
@@ -170,6 +181,8 @@ class Journal:
         j = cls(path, plan_digest(plan), mission_name)
         if j.path.exists() and not fresh:
             j._load()
+        if flight_dir is not None:
+            j.flight_dir = str(flight_dir)
         j.runs += 1
         j.save()
         return j
@@ -196,6 +209,8 @@ class Journal:
         self.panels = panels
         self.runs = runs
         self.complete = bool(data.get("complete", False))
+        self.finished = bool(data.get("finished", False))
+        self.flight_dir = str(data.get("flight_dir", ""))
 
     # ---- queries -----------------------------------------------------------------------------
     def is_done(self, key: StrokeKey) -> bool:
@@ -226,6 +241,11 @@ class Journal:
         self.complete = True
         self.save()
 
+    def mark_finished(self) -> None:
+        """The flight is over: complete and its summary written (a new start flies anew)."""
+        self.finished = True
+        self.save()
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "version": _VERSION,
@@ -235,7 +255,11 @@ class Journal:
             "done": [k.as_list() for k in self.done],
             "panels": self.panels,
             "complete": self.complete,
+            "finished": self.finished,
+            "flight_dir": self.flight_dir,
         }
 
     def save(self) -> None:
+        for flush in self.before_save:
+            flush()
         atomic_write_text(self.path, json.dumps(self.to_dict(), indent=1) + "\n")

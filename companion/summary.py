@@ -35,11 +35,14 @@ __all__ = [
     "CONTROL_COLUMNS",
     "CONTROL_HEADER",
     "CONTROL_UNITS",
+    "RUN_GAP_S",
     "ControlLog",
     "EventLog",
     "PanelInfo",
     "build_summary",
+    "continued_time",
     "coverage_grid",
+    "last_logged_time",
     "panel_metrics",
     "read_contact_csv",
     "read_control_csv",
@@ -80,25 +83,39 @@ def reference_length_x(af: Any) -> float:
 
 
 class ControlLog:
-    """CSV writer of control ticks; rows are buffered and flushed every ``flush_every`` rows."""
+    """CSV writer of control ticks; rows are buffered and flushed every ``flush_every`` rows.
 
-    def __init__(self, path: str | Path, flush_every: int = 200):
+    ``append``: a resumed flight's run adds its rows to the file the earlier runs wrote (a
+    torn last row from a kill is ended first, so it stays one bad row the reader skips);
+    ``t_offset`` (s) is added to every row's ``t``, so the runs follow one another on one time
+    axis (:func:`continued_time`)."""
+
+    def __init__(self, path: str | Path, flush_every: int = 200, *, append: bool = False,
+                 t_offset: float = 0.0):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f: IO[str] = open(self.path, "w", newline="", encoding="utf-8")
+        self.t_offset = float(t_offset)
+        resume = append and self.path.exists() and self.path.stat().st_size > 0
+        self._f: IO[str] = _open_continued(self.path) if resume else \
+            open(self.path, "w", newline="", encoding="utf-8")
         self._w = csv.writer(self._f)
-        self._w.writerow(CONTROL_HEADER)
+        if not resume:
+            self._w.writerow(CONTROL_HEADER)
         self._buf: list[Sequence[Any]] = []
         self.flush_every = flush_every
         self.rows = 0
 
     def write(self, row: Mapping[str, Any]) -> None:
+        if self.t_offset and isinstance(row.get("t"), float | int):
+            row = {**row, "t": float(row["t"]) + self.t_offset}
         self._buf.append([_fmt(row.get(c, "")) for c in CONTROL_COLUMNS])
         self.rows += 1
         if len(self._buf) >= self.flush_every:
             self.flush()
 
     def flush(self) -> None:
+        if self._f.closed:
+            return
         if self._buf:
             self._w.writerows(self._buf)
             self._buf.clear()
@@ -110,6 +127,71 @@ class ControlLog:
             self._f.close()
 
 
+def _open_continued(path: Path) -> IO[str]:
+    """``path`` opened for appending, after a newline if a kill left its last line torn."""
+    with open(path, "rb") as f:
+        f.seek(-1, 2)
+        torn = f.read(1) != b"\n"
+    f2 = open(path, "a", newline="", encoding="utf-8")
+    if torn:
+        f2.write("\n")
+    return f2
+
+
+#: seconds between the end of one run's records and the start of the next on the flight's time
+#: axis (a resumed flight: :func:`continued_time`)
+RUN_GAP_S = 1.0
+
+
+def last_logged_time(flight_dir: str | Path) -> float | None:
+    """The latest ``t`` (s) in the flight's control.csv and events.jsonl (None: nothing yet);
+    read from their tails (a torn last line is skipped)."""
+    d = Path(flight_dir)
+    best: float | None = None
+    for name, parse in (("control.csv", _csv_t), ("events.jsonl", _json_t)):
+        p = d / name
+        if not p.exists():
+            continue
+        with open(p, "rb") as f:
+            f.seek(0, 2)
+            f.seek(max(0, f.tell() - 65536))
+            lines = f.read().decode("utf-8", "replace").splitlines()
+        for line in reversed(lines):
+            t = parse(line)
+            if t is not None:
+                best = t if best is None else max(best, t)
+                break
+    return best
+
+
+def _csv_t(line: str) -> float | None:
+    cells = line.split(",")
+    if len(cells) != len(CONTROL_COLUMNS):
+        return None
+    try:
+        t = float(cells[0])
+    except ValueError:
+        return None
+    return t if math.isfinite(t) else None
+
+
+def _json_t(line: str) -> float | None:
+    try:
+        t = float(json.loads(line)["t"])
+    except (ValueError, KeyError, TypeError):
+        return None
+    return t if math.isfinite(t) else None
+
+
+def continued_time(flight_dir: str | Path, now: float) -> float:
+    """The offset (s) to add to this run's clock (``now``: its reading at the start) so that
+    its records follow the earlier runs' in ``flight_dir`` by :data:`RUN_GAP_S`; 0 when the
+    flight has no records yet. The simulator's clock starts at 0 in every run and a real
+    flight's monotonic clock at an arbitrary value: both end up on one time axis."""
+    last = last_logged_time(flight_dir)
+    return 0.0 if last is None else last + RUN_GAP_S - float(now)
+
+
 def _fmt(v: Any) -> Any:
     if isinstance(v, float):
         return "" if math.isnan(v) else f"{v:.6g}"
@@ -119,16 +201,24 @@ def _fmt(v: Any) -> Any:
 
 
 class EventLog:
-    """JSON-lines event log; each event is flushed at once (events are rare and precious)."""
+    """JSON-lines event log; each event is flushed at once (events are rare and precious).
 
-    def __init__(self, path: str | Path):
+    ``append`` (default): add to the events the flight's earlier runs wrote (a torn last line
+    from a kill is ended first); otherwise the log starts empty. ``t_offset`` as in
+    :class:`ControlLog`."""
+
+    def __init__(self, path: str | Path, *, append: bool = True, t_offset: float = 0.0):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f: IO[str] = open(self.path, "a", encoding="utf-8")
+        self.t_offset = float(t_offset)
+        if append and self.path.exists() and self.path.stat().st_size > 0:
+            self._f: IO[str] = _open_continued(self.path)
+        else:
+            self._f = open(self.path, "a" if append else "w", encoding="utf-8")
 
     def write(self, t: float, kind: str, **fields: Any) -> None:
-        self._f.write(json.dumps({"t": round(float(t), 4), "kind": kind, **fields},
-                                 default=str) + "\n")
+        self._f.write(json.dumps({"t": round(float(t) + self.t_offset, 4), "kind": kind,
+                                  **fields}, default=str) + "\n")
         self._f.flush()
 
     def close(self) -> None:

@@ -91,7 +91,8 @@ async def run_service(*, plan: Plan, mission: Mission, vehicle: VehicleView, hw:
                       resume_event: asyncio.Event | None = None,
                       between_sorties: Callable[[], Awaitable[bool]] | None = None,
                       max_sorties: int = 1,
-                      operator: OperatorChannel | None = None) -> FlightResult:
+                      operator: OperatorChannel | None = None,
+                      t_offset: float | None = None) -> FlightResult:
     """Fly ``plan`` with the given vehicle and hardware; write logs; return the summary.
 
     ``contact_writer(path)``, when given (the simulator's brush contact record), writes
@@ -105,9 +106,15 @@ async def run_service(*, plan: Plan, mission: Mission, vehicle: VehicleView, hw:
     ``operator``: the channel of the operator's requests (``companion.gcs``: the ground
     station's commands, the CLI's signal handler); the service publishes the mission's state
     on it and the executor takes the requests from its queue.
+
+    A resumed flight (the journal has earlier runs) appends to the flight's logs, this run's
+    clock shifted by ``t_offset`` (None: just after the earlier runs' records), so the
+    summary, coverage and plots are of every run. Once the flight is complete and its summary
+    written the journal is marked finished: a new start is a new flight.
     """
     svc = wire(plan=plan, mission=mission, vehicle=vehicle, hw=hw, journal=journal,
-               flight_dir=flight_dir, cfg=cfg, resume_event=resume_event, operator=operator)
+               flight_dir=flight_dir, cfg=cfg, resume_event=resume_event, operator=operator,
+               t_offset=t_offset)
     tasks: list[asyncio.Task[None]] = []
     try:
         await start_tasks(svc, tasks, progress)
@@ -116,4 +123,6 @@ async def run_service(*, plan: Plan, mission: Mission, vehicle: VehicleView, hw:
         await shut_down(svc, tasks)
     summary = write_report(svc, outcome, contact_writer=contact_writer,
                            contact_source=contact_source, meta=meta)
+    if summary.get("completed"):
+        journal.mark_finished()
     return FlightResult(summary, outcome.result, svc.current[0])

@@ -3,6 +3,10 @@
 After the tasks have stopped: ``contact.csv`` from the simulator's record (``contact_writer``) or
 estimated from the plan's brush path of the strokes done, the CoG shift (eq 1) of every logged
 tick in one vectorised call, ``summary.json`` (companion/summary.py) and the plots.
+
+A resumed flight's logs hold every run (each run appends, on one time axis: summary.ControlLog),
+so the summary, the coverage and the plots are of the whole flight; the faults and reactions of
+the earlier runs come from the events they logged, this run's from its supervisor.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ from mission.cog import cog_shift_x
 from mission.loader import Mission
 from mission.plan_io import PanelPlan, Plan
 
-__all__ = ["write_report"]
+__all__ = ["report", "write_report"]
 
 
 def write_report(svc: Service, outcome: SortieOutcome, *,
@@ -45,36 +49,69 @@ def write_report(svc: Service, outcome: SortieOutcome, *,
                  contact_source: str = "estimate",
                  meta: dict[str, object] | None = None) -> dict[str, object]:
     """Write contact.csv, the CoG column, summary.json and the plots; returns the summary."""
-    plan, mission, journal, flight_dir = svc.plan, svc.mission, svc.journal, svc.flight_dir
+    sup = svc.supervisor
+    this_run = [{"t": round(r.t + svc.t_offset, 3), "fault": r.fault.value,
+                 "action": r.action.value, "severity": r.severity.name, "message": r.message}
+                for r in sup.history if not r.cleared]
+    return report(svc.plan, svc.mission, svc.journal, svc.flight_dir, law=svc.cfg.law,
+                  result=outcome.result, strokes_this_run=outcome.strokes_run,
+                  sorties=outcome.sorties, faults=dict(sup.counts), reactions=this_run,
+                  t_start=svc.t_start, contact_writer=contact_writer,
+                  contact_source=contact_source, meta=meta)
+
+
+def report(plan: Plan, mission: Mission, journal: Journal, flight_dir: Path, *, law: str,
+           result: MissionResult | None = None, strokes_this_run: list[str] | None = None,
+           sorties: int = 0, faults: dict[str, int] | None = None,
+           reactions: list[dict[str, object]] | None = None, t_start: float = math.inf,
+           contact_writer: Callable[[Path], None] | None = None,
+           contact_source: str = "estimate",
+           meta: dict[str, object] | None = None) -> dict[str, object]:
+    """The flight's report from its files (every run) and this run's own counts: ``faults``
+    and ``reactions`` of this run (its supervisor's), added to those the events before
+    ``t_start`` (s, the flight's time axis) record. Without a ``result`` (a resumed flight
+    whose strokes were all done already: nothing flew this run) the statuses are the
+    journal's. Writes contact.csv (``contact_writer`` or the estimate), the CoG column,
+    summary.json and the plots; returns the summary."""
     af = mission.airframe
-    result = outcome.result
     if contact_writer is None:
-        _estimate_contact(plan, flight_dir)
+        _estimate_contact(plan, flight_dir, journal)
         contact_source = "estimate"
     else:
         contact_writer(flight_dir / "contact.csv")
     control = read_control_csv(flight_dir / "control.csv")
     control["cog_x"] = _cog_column(af, control)
     _rewrite_column(flight_dir / "control.csv", "cog_x", control["cog_x"])
-    sup = svc.supervisor
+    events = read_events(flight_dir / "events.jsonl")
+    earlier = [e for e in events if e.get("kind") == "supervisor" and not e.get("cleared")
+               and float(e.get("t", math.inf)) < t_start]
+    all_faults: dict[str, int] = {}
+    for e in earlier:
+        all_faults[str(e["fault"])] = all_faults.get(str(e["fault"]), 0) + 1
+    for k, n in (faults or {}).items():
+        all_faults[k] = all_faults.get(k, 0) + int(n)
+    prior = [{"t": e["t"], "fault": e["fault"], "action": e.get("action", ""),
+              "severity": e.get("severity", ""), "message": e.get("message", "")}
+             for e in earlier]
+    completed = (result.completed if result is not None else journal.complete) \
+        or not journal.remaining(plan)   # a low battery on the very last stroke: nothing left
     summary: dict[str, object] = build_summary(
         mission=mission.name,
         panels=_panel_infos(plan, mission, result, journal),
         log=control,
         contact=read_contact_csv(flight_dir / "contact.csv"),
-        faults=dict(sup.counts), lx_star_m=reference_length_x(af),
+        faults=all_faults, lx_star_m=reference_length_x(af),
         contact_source=contact_source,
-        meta={**(meta or {}), "law": svc.cfg.law, "lx_star_m": reference_length_x(af),
-              # a low battery on the very last stroke still leaves nothing to do
-              "completed": result.completed or not journal.remaining(plan),
-              "ended_by": result.ended_by,
+        meta={**(meta or {}), "law": law, "lx_star_m": reference_length_x(af),
+              "completed": completed,
+              "ended_by": result.ended_by if result is not None else "none",
               "journal": str(journal.path), "run": journal.runs,
-              "strokes_this_run": outcome.strokes_run, "sorties": outcome.sorties,
+              # the service's starts on this flight (a resumed flight: more than one)
+              "service_runs": max(1, sum(e.get("kind") == "start" for e in events)),
+              "strokes_this_run": list(strokes_this_run or []), "sorties": sorties,
               "plan_duration_s": round(float(plan.duration_s), 1),
               "flight_dir": str(flight_dir)},
-        reactions=[{"t": round(r.t, 3), "fault": r.fault.value, "action": r.action.value,
-                    "severity": r.severity.name, "message": r.message}
-                   for r in sup.history if not r.cleared])
+        reactions=[*prior, *(reactions or [])])
     atomic_write_text(flight_dir / "summary.json", json.dumps(summary, indent=1) + "\n")
     try:
         plot_flight(flight_dir)
@@ -83,8 +120,8 @@ def write_report(svc: Service, outcome: SortieOutcome, *,
     return summary
 
 
-def _panel_infos(plan: Plan, mission: Mission, result: MissionResult, journal: Journal
-                 ) -> list[PanelInfo]:
+def _panel_infos(plan: Plan, mission: Mission, result: MissionResult | None,
+                 journal: Journal) -> list[PanelInfo]:
     brush_w = float(mission.cleaning.brush_width_m)
     done_by_panel: dict[str, int] = {}
     for k in journal.done:
@@ -92,7 +129,8 @@ def _panel_infos(plan: Plan, mission: Mission, result: MissionResult, journal: J
     out = []
     for pp in route_panels(plan):
         pid = str(pp.id)
-        st = result.panel_status.get(pid) or journal.panels.get(pid) or \
+        st = (result.panel_status.get(pid) if result is not None else None) or \
+            journal.panels.get(pid) or \
             {"status": "pending", "reason": ""}
         n_planned = sum(len(s.strokes) for s in pp.segments) if pp.feasible else 0
         out.append(PanelInfo(
@@ -129,21 +167,21 @@ def _rewrite_column(path: Path, name: str, values: np.ndarray) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def _estimate_contact(plan: Plan, flight_dir: Path) -> None:
-    """Without a contact sensor: the planned brush path of the strokes journalled as done in
-    this flight's events, at the plan's samples (``contact_source = estimate``)."""
-    done = {e["key"] for e in read_events(flight_dir / "events.jsonl")
-            if e.get("kind") == "stroke_done"}
-    with open(flight_dir / "contact.csv", "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(CONTACT_COLUMNS)
-        for key, pp, _seg, st in iter_plan_strokes(plan):
-            if str(key) not in done:
-                continue
-            bp = np.asarray(st.brush_panel, dtype=float)
-            u = _surface_u(pp, bp)
-            for ti, (x, uu) in zip(st.t, zip(bp[:, 0], u)):
-                w.writerow([f"{ti:.3f}", pp.id, f"{x:.4f}", f"{uu:.4f}", "1"])
+def _estimate_contact(plan: Plan, flight_dir: Path, journal: Journal) -> None:
+    """Without a contact sensor: the planned brush path of the strokes the journal has as done
+    (every run of the flight), at the plan's samples (``contact_source = estimate``)."""
+    done = {str(k) for k in journal.done}
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(CONTACT_COLUMNS)
+    for key, pp, _seg, st in iter_plan_strokes(plan):
+        if str(key) not in done:
+            continue
+        bp = np.asarray(st.brush_panel, dtype=float)
+        u = _surface_u(pp, bp)
+        for ti, (x, uu) in zip(st.t, zip(bp[:, 0], u)):
+            w.writerow([f"{ti:.3f}", pp.id, f"{x:.4f}", f"{uu:.4f}", "1"])
+    atomic_write_text(flight_dir / "contact.csv", buf.getvalue())
 
 
 def _surface_u(pp: PanelPlan, bp: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from companion.loops import ArmController
 from companion.params import ParamStore
 from companion.service.mavlink_vehicle import AutopilotVehicle
 from companion.service.tasks import SupervisorOutput
-from companion.summary import ControlLog, EventLog
+from companion.summary import ControlLog, EventLog, continued_time
 from companion.supervisor import Fault, Limits, Reaction, Severity, Supervisor
 from hardware.interfaces import HardwareSet
 from mission.compensation import brush_normal_force
@@ -70,6 +70,11 @@ class Service:
     resume_event: asyncio.Event | None
     operator: OperatorChannel | None = None
     current: list[MissionExecutor] = field(default_factory=list)
+    #: this run's start on the flight's time axis (s; the logs' ``t``): a resumed flight's
+    #: earlier runs logged before it (summary.continued_time)
+    t_start: float = 0.0
+    #: added to this run's clock in the logs (0 on a flight's first run)
+    t_offset: float = 0.0
 
     def report(self, fault: Fault, detail: str) -> None:
         """A fault the executor found itself (the pre-clean accuracy check): counted, logged
@@ -110,11 +115,13 @@ class Service:
 def wire(*, plan: Plan, mission: Mission, vehicle: VehicleView, hw: HardwareSet,
          journal: Journal, flight_dir: Path, cfg: ServiceConfig,
          resume_event: asyncio.Event | None = None,
-         operator: OperatorChannel | None = None) -> Service:
+         operator: OperatorChannel | None = None, t_offset: float | None = None) -> Service:
     """Build the service's parts (the flight dir and its logs are created here). ``operator``:
     the channel of the operator's requests (``companion.gcs``: the ground station's commands,
     the CLI's signal handler); the service publishes the mission's state on it, the executor
-    takes the requests from its queue, its parameters are applied to the running parts."""
+    takes the requests from its queue, its parameters are applied to the running parts.
+    ``t_offset``: added to this run's clock in the logs (None: a resumed flight's run follows
+    its earlier runs' records, summary.continued_time; a first run 0)."""
     af = mission.airframe
     flight_dir.mkdir(parents=True, exist_ok=True)
     if not cfg.executor.press_m:
@@ -122,8 +129,19 @@ def wire(*, plan: Plan, mission: Mission, vehicle: VehicleView, hw: HardwareSet,
         # spring-loaded holder its mid travel, so an altitude error of a few centimetres either
         # way neither lifts the brush off nor rams it (airframe brush.nominal_press_m)
         cfg.executor.press_m = {str(p.id): af.brush.nominal_press_m for p in plan.panels}
-    log = ControlLog(flight_dir / "control.csv")
-    events = EventLog(flight_dir / "events.jsonl")
+    # a resumed flight (its journal has runs before this one) logs on after its earlier runs,
+    # on one time axis; a flight's first run starts its logs empty
+    resumed = journal.runs > 1
+    try:
+        now = asyncio.get_running_loop().time()
+    except RuntimeError:   # wired outside a loop (unit tests): the clock starts at 0
+        now = 0.0
+    if t_offset is None:
+        t_offset = continued_time(flight_dir, now) if resumed else 0.0
+    log = ControlLog(flight_dir / "control.csv", append=resumed, t_offset=t_offset)
+    events = EventLog(flight_dir / "events.jsonl", append=resumed, t_offset=t_offset)
+    # the control rows up to a stroke are on disk when the journal says it is done
+    journal.before_save.append(log.flush)
     limits = cfg.limits or Limits.for_airframe(af, max_position_accuracy_m=(
         cfg.executor.max_position_accuracy_m))
     law = make_law(cfg.law, af, LawSettings(loop_rate_hz=cfg.rate_hz))
@@ -139,7 +157,8 @@ def wire(*, plan: Plan, mission: Mission, vehicle: VehicleView, hw: HardwareSet,
     svc = Service(plan=plan, mission=mission, vehicle=vehicle, hw=hw, journal=journal,
                   flight_dir=flight_dir, cfg=cfg, log=log, events=events,
                   supervisor=Supervisor(limits), reactions=asyncio.Queue(), law=law, arm=arm,
-                  published=SupervisorOutput(), resume_event=resume_event, operator=operator)
+                  published=SupervisorOutput(), resume_event=resume_event, operator=operator,
+                  t_start=now + t_offset, t_offset=t_offset)
     svc.current.append(svc.new_executor())
     if isinstance(vehicle, AutopilotVehicle):  # the altitude floor's refusals reach the executor
         vehicle.on_floor_violation = svc.floor_violation
