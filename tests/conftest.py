@@ -18,3 +18,12 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
                         if n in _SHARED_FIXTURES})
         if names:
             item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}:{names[0]}"))
+
+
+@pytest.fixture(autouse=True)
+def _private_state_dir(tmp_path_factory: pytest.TempPathFactory,
+                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every test its own state directory (journals, parameters): `fly` resumes a mission it
+    finds there (companion/flightdir.py), so nothing leaks from one test, or one test run, into
+    another, nor into the user's ~/.local/state."""
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path_factory.mktemp("state")))

@@ -12,7 +12,20 @@ import math
 import os
 from collections.abc import Callable
 
-__all__ = ["add_airframe_path_flag", "check_output", "finite", "whole"]
+__all__ = ["SIGNING_KEY_ENV", "add_airframe_path_flag", "add_signing_key_option", "check_output",
+           "finite", "whole"]
+
+#: the environment variable that sets ``--signing-key`` (the systemd unit reads it from
+#: /etc/panelsweep/panelsweep.conf, deploy/panelsweep.conf): a key file's path; empty = off
+SIGNING_KEY_ENV = "PANELSWEEP_SIGNING_KEY"
+
+
+def add_signing_key_option(p: argparse.ArgumentParser, help_text: str) -> None:
+    """``--signing-key FILE``, its default from :data:`SIGNING_KEY_ENV` (the config file's
+    setting; the option wins). The file is checked where it is read (mode 0600, 32 bytes)."""
+    p.add_argument("--signing-key", metavar="FILE", default=os.environ.get(SIGNING_KEY_ENV) or None,
+                   help=f"{help_text} (default: ${SIGNING_KEY_ENV}, the service's config file; "
+                        "unset or empty: no signing)")
 
 
 def finite(label: str, positive: bool = False,

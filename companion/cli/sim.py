@@ -12,7 +12,7 @@ _DEFAULT_LISTEN = ("udpout:127.0.0.1:14550", "tcpin:127.0.0.1:5760")
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``sim`` to the panelsweep parser."""
-    from companion.cli._args import add_airframe_path_flag
+    from companion.cli._args import add_airframe_path_flag, add_signing_key_option
 
     p = subparsers.add_parser(
         "sim", help="run the simulated autopilot and vehicle for MAVLink clients",
@@ -48,10 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "holds its initial pose: to drive it, let the companion host the physics "
                         "(panelsweep fly --hardware sim --physics-for-ardupilot)")
     add_airframe_path_flag(p)
-    p.add_argument("--signing-key", metavar="FILE", default=None,
-                   help="MAVLink 2 signing: 32-byte key file (raw or 64 hex digits, mode 0600); "
-                        "every link signs and refuses unsigned input but RADIO_STATUS/RADIO, "
-                        "as ArduPilot with a key set")
+    add_signing_key_option(p, "MAVLink 2 signing: 32-byte key file (raw or 64 hex digits, "
+                              "mode 0600); every link signs and refuses unsigned input but "
+                              "RADIO_STATUS/RADIO, as ArduPilot with a key set")
     p.set_defaults(func=_run)
 
 

@@ -56,12 +56,46 @@ def test_unit_has_the_hardening_directives():
     for k in ("ProtectKernelTunables", "ProtectKernelModules", "ProtectControlGroups",
               "RestrictNamespaces", "RestrictSUIDSGID", "LockPersonality"):
         assert one[k] == "yes", k
-    # everything the service writes is inside its state directory (ProtectSystem=strict)
+    # everything the service writes is inside its state directory (ProtectSystem=strict): the
+    # journal in $XDG_STATE_HOME/panelsweep, the flight directories under its working directory
+    # (flights/), both found again on a restart (resume by default: companion/flightdir.py)
     exec_start = one["ExecStart"]
-    for opt in ("--journal", "--flight-dir"):
-        m = re.search(rf"{opt} (\S+)", exec_start)
-        assert m and m.group(1).startswith("/var/lib/panelsweep/"), (opt, exec_start)
+    assert "--journal" not in exec_start and "--flight-dir" not in exec_start, exec_start
+    assert one["WorkingDirectory"] == "/var/lib/panelsweep"
+    env = " ".join(svc["Environment"])
+    assert "XDG_STATE_HOME=/var/lib/panelsweep" in env.split(), env
     assert "127.0.0.1" in exec_start
+
+
+def test_signing_is_a_setting_of_the_config_file_the_unit_reads(tmp_path, monkeypatch, capsys):
+    from companion.cli import main
+    from companion.cli._args import SIGNING_KEY_ENV
+
+    svc = _ini(UNIT)["Service"]
+    assert svc["EnvironmentFile"] == ["-/etc/panelsweep/panelsweep.conf"]
+    conf = {}
+    for line in (DEPLOY / "panelsweep.conf").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            k, _, v = line.partition("=")
+            conf[k] = v
+    assert conf == {SIGNING_KEY_ENV: ""}        # shipped off; the guide says how to turn it on
+    assert f"{SIGNING_KEY_ENV}=/etc/panelsweep/keys/" in (DEPLOY / "panelsweep.conf").read_text()
+    # the setting is --signing-key's: a key others may read is refused the same way (exit 2,
+    # one line, before anything connects), for fly and sim alike
+    key = tmp_path / "k.key"
+    key.write_text("ab" * 32)
+    key.chmod(0o644)
+    monkeypatch.setenv(SIGNING_KEY_ENV, str(key))
+    for argv in (["fly", "--sim", "no-such-mission.yaml"], ["sim", "--listen",
+                                                            "udpin:127.0.0.1:0"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(key) in err[0] and "chmod 600" in err[0], err
+        assert "ab" * 32 not in err[0]
+    # empty means off (the shipped file): fly goes on to the mission, which is what fails here
+    monkeypatch.setenv(SIGNING_KEY_ENV, "")
+    assert main(["fly", "--sim", str(tmp_path / "no-such-mission.yaml")]) == 2
+    assert "no-such-mission.yaml" in capsys.readouterr().err
 
 
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="no systemd-analyze")

@@ -6,15 +6,16 @@ Also: a mission none of whose panels can be cleaned is refused before the vehicl
 from __future__ import annotations
 
 import json
-import os
 import re
 from pathlib import Path
 
 import pytest
 
 from companion.cli import main
-from companion.cli.fly import FlyConfig, _flight_dir, _journal_path, print_summary
+from companion.cli.fly import print_summary
+from companion.flightdir import locate_flight
 from companion.naming import file_stem, shown
+from helpers.journal import small_plan
 from mission.loader import load_mission
 
 HOSTILE_NAMES = ["../../../x", "/tmp/abs-name", "a" * 300, "a\0b", "[/x]", "[bold red]x[/",
@@ -51,13 +52,14 @@ def test_any_name_is_a_label_and_its_file_stem_is_safe(tmp_path, name):
     assert re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]*-[0-9a-f]{8}", stem), stem
     assert len(stem) <= 49 and stem not in (".", "..") and "/" not in stem
     assert file_stem(name) == stem                    # stable: the same mission, the same stem
-    cfg = FlyConfig(mission="m.yaml")
-    fd = _flight_dir(cfg, name)
-    assert fd.parent == Path("flights") and fd.name.startswith(stem)
-    real = FlyConfig(mission="m.yaml", sim=False)
-    j = _journal_path(real, fd, name)
-    state = Path(os.environ.get("XDG_STATE_HOME", Path.home() / ".local" / "state"))
-    assert j.parent == state / "panelsweep" and j.name == f"{stem}.journal.json"
+    for sim in (False, True):
+        place = locate_flight(mission_name=name, plan=small_plan(1, 1), sim=sim,
+                              state_dir=tmp_path / "state")
+        assert place.flight_dir.parent == Path("flights")
+        assert place.flight_dir.name.startswith(stem)
+        j = place.journal
+        assert j.parent == tmp_path / "state" / "flights" and j.name.startswith(f"{stem}.")
+        assert j.name.endswith(".sim.journal.json" if sim else ".journal.json")
 
 
 def test_stems_of_labels_that_slug_alike_differ():

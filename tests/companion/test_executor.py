@@ -105,25 +105,36 @@ def test_pilot_takeover_waits_for_the_operator(tmp_path: Path):
     assert _phases(tmp_path)[-2:] == ["return", "done"]
 
 
+#: how much less of a panel a killed-and-resumed flight may report cleaned than the same
+#: mission flown without a break (absolute fraction): the approach of a resumed run starts from
+#: the ground again, so the strokes are flown a little differently; a kill mid-stroke brushes
+#: part of that stroke twice, which can only add
+RESUME_COVERAGE_TOLERANCE = 0.02
+
+
 @pytest.mark.slow
-def test_kill_and_restart_resumes_with_the_first_stroke_not_done(tmp_path: Path):
-    """SIGKILL `panelsweep fly --sim` mid-mission, start it again on the same journal: the two
-    runs together brush every planned stroke exactly once (a stroke cut off by the kill is
-    brushed again: it was never journalled as done)."""
-    mission = tiny_mission(tmp_path, panels=2)
-    journal = tmp_path / "journal.json"
+def test_kill_and_the_same_command_resumes_and_reports_the_whole_flight(tmp_path: Path):
+    """SIGKILL `panelsweep fly --sim` mid-mission, run the same command again: it finds the
+    flight by mission and plan digest in the state dir and resumes it in the same flight dir;
+    the two runs brush every planned stroke exactly once (a stroke cut off by the kill is
+    brushed again: it was never journalled as done), and the summary covers both runs: every
+    stroke counted once, each panel's cleaned fraction that of an uninterrupted flight."""
+    ref = fly(tmp_path / "ref", panels=2)        # the same mission, no break
+    work = tmp_path / "run"
+    mission = tiny_mission(work, panels=2)
     exe = str(Path(sys.executable).with_name("panelsweep"))
-    base = [exe, "fly", "--sim", str(mission), "--quiet", "--takeoff-alt", "2",
-            "--journal", str(journal)]
-    p1 = subprocess.Popen([*base, "--flight-dir", str(tmp_path / "run1")],
-                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    t_end = time.monotonic() + 120
+    cmd = [exe, "fly", "--sim", str(mission), "--quiet", "--takeoff-alt", "2", "--summary",
+           str(work / "s.json")]
+    state = Path(os.environ["XDG_STATE_HOME"]) / "panelsweep" / "flights"
+    p1 = subprocess.Popen(cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t_end = time.monotonic() + 300
     try:
         while time.monotonic() < t_end:
             time.sleep(0.2)
-            if journal.exists():
+            journals = list(state.glob("*.sim.journal.json")) if state.exists() else []
+            if journals:
                 try:
-                    if len(json.loads(journal.read_text())["done"]) >= 2:
+                    if len(json.loads(journals[0].read_text())["done"]) >= 2:
                         break
                 except ValueError:
                     pass
@@ -131,30 +142,49 @@ def test_kill_and_restart_resumes_with_the_first_stroke_not_done(tmp_path: Path)
         p1.send_signal(signal.SIGKILL)
     finally:
         p1.wait()
-    # what the killed run finished is what its journal says (its event log may lack the very
-    # last stroke if the kill fell between the journal write and the log line)
     from companion.journal import StrokeKey
 
-    first = [str(StrokeKey.from_list(v)) for v in json.loads(journal.read_text())["done"]]
-    logged = [e["key"] for e in read_events(tmp_path / "run1" / "events.jsonl")
+    (jpath,) = state.glob("*.sim.journal.json")
+    first = [str(StrokeKey.from_list(v)) for v in json.loads(jpath.read_text())["done"]]
+    (flight,) = (work / "flights").iterdir()
+    # what the killed run finished is what its journal says (its event log may lack the very
+    # last stroke if the kill fell between the journal write and the log line)
+    logged = [e["key"] for e in read_events(flight / "events.jsonl")
               if e["kind"] == "stroke_done"]
     assert len(first) >= 2 and logged == first[:len(logged)]
-    r2 = subprocess.run([*base, "--flight-dir", str(tmp_path / "run2"), "--summary",
-                         str(tmp_path / "s2.json")], capture_output=True, text=True,
-                        timeout=300, env={**os.environ})
+    r2 = subprocess.run(cmd, cwd=work, capture_output=True, text=True, timeout=600)
     assert r2.returncode == 0, r2.stderr
-    second = [e["key"] for e in read_events(tmp_path / "run2" / "events.jsonl")
-              if e["kind"] == "stroke_done"]
+    note = [ln for ln in r2.stderr.splitlines() if "resuming" in ln]
+    assert len(note) == 1 and str(flight.resolve()) in note[0], r2.stderr
+    assert f"{len(first)} of " in note[0]
+    assert [p.name for p in (work / "flights").iterdir()] == [flight.name]   # one flight dir
     from mission.loader import load_mission
     from mission.planner import plan_mission
 
     plan = plan_mission(load_mission(mission))
     planned = [str(k) for k, *_ in iter_plan_strokes(plan)]
-    assert not set(first) & set(second)          # nothing done twice
-    assert first + second == planned             # nothing skipped, in order
-    s2 = json.loads((tmp_path / "s2.json").read_text())
-    assert s2["run"] == 2 and s2["panels_cleaned"] == 2
-    assert json.loads(journal.read_text())["complete"] is True
+    j = json.loads(jpath.read_text())
+    assert [str(StrokeKey.from_list(v)) for v in j["done"]] == planned   # each once, in order
+    assert j["complete"] is True and j["finished"] is True
+    ev = read_events(flight / "events.jsonl")         # both runs, one time axis
+    done_ev = [e["key"] for e in ev if e["kind"] == "stroke_done"]
+    assert len(done_ev) == len(set(done_ev)) and set(done_ev) <= set(planned)
+    assert not set(done_ev[len(logged):]) & set(first)       # the second run: nothing twice
+    assert [e["run"] for e in ev if e["kind"] == "start"] == [1, 2]
+    k2 = [i for i, e in enumerate(ev) if e["kind"] == "start"][1]
+    assert min(e["t"] for e in ev[k2:]) > max(e["t"] for e in ev[:k2])   # run 2 after run 1
+    s2 = json.loads((work / "s.json").read_text())
+    assert s2["run"] == 2 and s2["service_runs"] == 2 and s2["panels_cleaned"] == 2
+    assert s2["strokes_this_run"] == planned[len(first):]
+    by_id = {p["id"]: p for p in ref["panels"]}
+    for pan in s2["panels"]:
+        assert pan["strokes_done"] == pan["strokes_planned"] == by_id[pan["id"]]["strokes_done"]
+        assert pan["cleaned_fraction"] >= (by_id[pan["id"]]["cleaned_fraction"]
+                                           - RESUME_COVERAGE_TOLERANCE), (pan, by_id[pan["id"]])
+    # the logs hold both runs: the flight took longer than the uninterrupted one
+    assert s2["flight_time_s"] > ref["flight_time_s"]
+    log = read_control_csv(flight / "control.csv")
+    assert np.all(np.diff(log["t"]) > 0)
 
 
 @pytest.mark.slow

@@ -38,9 +38,8 @@ from companion.cli.fly.config import (
     parse_faults,
     refuse_nothing_to_clean,
 )
-from companion.cli.fly.config import _flight_dir as _flight_dir
-from companion.cli.fly.config import _journal_path as _journal_path
 from companion.cli.fly.config import _link_options as _link_options
+from companion.cli.fly.config import _open_flight as _open_flight
 from companion.cli.fly.config import _service_config as _service_config
 from companion.cli.fly.options import register
 from companion.cli.fly.printing import print_summary

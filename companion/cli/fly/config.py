@@ -183,26 +183,42 @@ def _link_options(cfg: FlyConfig) -> dict[str, Any]:
     return out
 
 
-def _flight_dir(cfg: FlyConfig, mission_name: str) -> Path:
-    import time
+def _open_flight(cfg: FlyConfig, mission: Any, plan: Any) -> tuple[Path, Any]:
+    """The flight this run continues (companion.flightdir: found in the state directory by
+    mission identity and plan digest, or the explicit ``--flight-dir``/``--journal``), its
+    directory made and its journal opened; one line on stderr says what was found."""
+    from companion.flightdir import open_flight
+    from companion.params import default_state_dir
 
-    from companion.naming import file_stem
-
-    if cfg.flight_dir:
-        return Path(cfg.flight_dir)
-    stamp = time.strftime("%Y%m%d-%H%M%S")  # a name for people, not a clock for the loop
-    # the name is a label, never a path (issue 13): '../x', '/etc', NUL, 10^4 characters
-    return Path("flights") / f"{file_stem(mission_name)}-{stamp}"
+    return open_flight(mission_name=mission.name, plan=plan, sim=cfg.sim,
+                       state_dir=default_state_dir(), flight_dir=cfg.flight_dir,
+                       journal=cfg.journal, fresh=cfg.fresh)
 
 
-def _journal_path(cfg: FlyConfig, flight_dir: Path, mission_name: str) -> Path:
-    import os
+def _run_offset(journal: Any, flight_dir: Path) -> float:
+    """This run's clock offset in the flight's logs (now: the loop's clock): a resumed flight's
+    run follows the earlier runs' records (companion.summary.continued_time), a first run 0."""
+    import asyncio
 
-    from companion.naming import file_stem
+    from companion.summary import continued_time
 
-    if cfg.journal:
-        return Path(cfg.journal)
-    if cfg.sim:
-        return flight_dir / "journal.json"
-    state = Path(os.environ.get("XDG_STATE_HOME", Path.home() / ".local" / "state"))
-    return state / "panelsweep" / f"{file_stem(mission_name)}.journal.json"
+    if journal.runs <= 1:
+        return 0.0
+    return continued_time(flight_dir, asyncio.get_running_loop().time())
+
+
+def _report_if_all_done(cfg: FlyConfig, mission: Any, plan: Any, flight_dir: Path,
+                        journal: Any, contact_source: str) -> dict[str, Any] | None:
+    """A resumed flight whose strokes were all done already (killed after its last panel, on
+    the way home, before its summary): nothing to fly, only the summary of every run to write.
+    None when there is something left to fly."""
+    if not journal.complete:
+        return None
+    from companion.service.reporting import report
+
+    summary = report(plan, mission, journal, flight_dir, law=cfg.law,
+                     contact_writer=(lambda _p: None) if contact_source == "sim" else None,
+                     contact_source=contact_source,
+                     meta={"flavor": cfg.flavor, "sim": cfg.sim, "flown_this_run": False})
+    journal.mark_finished()
+    return summary

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from companion.cli._args import add_airframe_path_flag, finite, whole
+from companion.cli._args import add_airframe_path_flag, add_signing_key_option, finite, whole
 from companion.cli.fly.config import FlyConfig, exit_code
 from companion.cli.fly.printing import print_summary
 from companion.cli.fly.run import fly_mission
@@ -54,12 +54,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--summary", metavar="OUT.json", default=None,
                    help="also write the summary JSON here")
     p.add_argument("--flight-dir", metavar="DIR", default=None,
-                   help="where the logs go (default flights/<mission stem>-<time>; the stem is the "
-                        "name's safe letters and a hash of it)")
+                   help="where the logs go (default: the unfinished flight of this mission and "
+                        "plan, else a new flights/<mission stem>-<time>; the stem is the name's "
+                        "safe letters and a hash of it); its journal.json resumes it")
     p.add_argument("--journal", metavar="PATH", default=None,
-                   help="progress journal (default: in the flight dir with --sim, else "
-                        "~/.local/state/panelsweep/<mission stem>.journal.json)")
-    p.add_argument("--fresh", action="store_true", help="ignore an existing journal")
+                   help="progress journal (default: ~/.local/state/panelsweep/flights/<mission "
+                        "stem>.<plan digest>[.sim].journal.json, found again by the same "
+                        "mission and plan: the same command resumes an unfinished flight)")
+    p.add_argument("--fresh", action="store_true",
+                   help="start the mission over in a new flight (the default resumes it)")
     p.add_argument("--gps-error-m", type=finite("--gps-error-m", nonnegative=True),
                    default=0.02, metavar="X",
                    help="--sim: GPS position error of the simulated vehicle (default 0.02 m, "
@@ -108,10 +111,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="the companion's parameters set from the ground station (default: "
                         "params.json in the flight dir with --sim, else in "
                         "~/.local/state/panelsweep/)")
-    p.add_argument("--signing-key", metavar="FILE", default=None,
-                   help="MAVLink 2 signing with this 32-byte key file (raw or 64 hex digits, "
-                        "mode 0600): every frame out signed, unsigned or wrongly signed frames "
-                        "in dropped and counted (--sim: the simulated autopilot enforces it too)")
+    add_signing_key_option(p, "MAVLink 2 signing with this 32-byte key file (raw or 64 hex "
+                              "digits, mode 0600): every frame out signed, unsigned or wrongly "
+                              "signed frames in dropped and counted (--sim: the simulated "
+                              "autopilot enforces it too)")
     p.add_argument("--autopilot-sysid", type=whole("--autopilot-sysid"), default=None,
                    metavar="N", help="the autopilot's MAVLink system id (default: the first "
                    "heartbeat with an autopilot type locks the link onto its sender)")

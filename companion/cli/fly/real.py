@@ -3,11 +3,17 @@ sim, or the coupled plant served to ArduPilot SITL as its JSON physics)."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
-from companion.cli.fly.config import FlyConfig, _flight_dir, _journal_path, _service_config
+from companion.cli.fly.config import (
+    FlyConfig,
+    _open_flight,
+    _report_if_all_done,
+    _run_offset,
+    _service_config,
+)
 from companion.cli.fly.progress import _progress_task
-from companion.cli.fly.sim import _write_sim_contact
 from companion.cli.fly.wiring import (
     _altitude_check,
     _connect,
@@ -23,7 +29,7 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
     import asyncio
     import signal
 
-    from companion.journal import Journal
+    from companion.flightdir import ContactStream
     from companion.service import AutopilotVehicle, run_service
     from hardware.factory import open_hardware
     from hardware.interfaces import HardwareError
@@ -57,11 +63,22 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
         except HardwareError as exc:
             raise HardwareError(f"--hardware {backend}: {exc} (without the machine: "
                                 "--hardware sim)") from None
-    flight_dir = _flight_dir(cfg, mission.name)
-    created = not flight_dir.exists()   # removed again if the autopilot never answers
-    flight_dir.mkdir(parents=True, exist_ok=True)
-    journal = Journal.open(_journal_path(cfg, flight_dir, mission.name), plan, mission.name,
-                           fresh=cfg.fresh)
+    created = not (cfg.flight_dir and Path(cfg.flight_dir).exists())
+    flight_dir, journal = _open_flight(cfg, mission, plan)
+    created = created and journal.runs == 1   # removed again if the autopilot never answers
+    done = _report_if_all_done(cfg, mission, plan, flight_dir, journal,
+                               "sim" if physics is not None else "estimate")
+    if done is not None:
+        hw.close()
+        if physics is not None:
+            physics.close()
+        return done
+    t_offset = _run_offset(journal, flight_dir)
+    contact = None
+    if physics is not None:   # the coupled plant's brush contact, streamed as under --sim
+        contact = ContactStream(physics.world.arm, flight_dir / "contact.csv",
+                                append=journal.runs > 1, t_offset=t_offset)
+        journal.before_save.append(contact.flush)
     resume = asyncio.Event()
     loop = asyncio.get_running_loop()
     try:
@@ -77,10 +94,11 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
         hw.close()   # no autopilot, no flight: leave the machine safe (run_service does later)
         if physics is not None:
             physics.close()
-        if created:  # nothing flew: no flight directory left behind
+        if created:  # nothing flew: no flight directory (nor its new journal) left behind
             import shutil
 
             shutil.rmtree(flight_dir, ignore_errors=True)
+            journal.path.unlink(missing_ok=True)
         raise
     finally:
         waiting.cancel()
@@ -96,13 +114,12 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
         res = await run_service(plan=plan, mission=mission, vehicle=vehicle, hw=hw,
                                 journal=journal, flight_dir=flight_dir,
                                 cfg=_service_config(cfg, mission.airframe),
-                                contact_writer=None if physics is None else (
-                                    lambda path: _write_sim_contact(physics.world, path)),
+                                contact_writer=None if contact is None else contact.flush,
                                 contact_source="estimate" if physics is None else "sim",
                                 meta={"flavor": cfg.flavor, "sim": False,
                                       "physics": "ardupilot-json" if physics else None},
                                 progress=_progress_task(plan) if show else None,
-                                resume_event=resume, operator=channel)
+                                resume_event=resume, operator=channel, t_offset=t_offset)
     finally:
         stop.remove()
         await gc.close()

@@ -3,14 +3,14 @@ driving them over MAVLink on the lockstep loop; faults injected at their simulat
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from companion.cli.fly.battery import _swap_battery
 from companion.cli.fly.config import (
     FlyConfig,
-    _flight_dir,
-    _journal_path,
+    _open_flight,
+    _report_if_all_done,
+    _run_offset,
     _service_config,
     parse_machine_error,
 )
@@ -25,7 +25,7 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
 
     import numpy as np
 
-    from companion.journal import Journal
+    from companion.flightdir import ContactStream
     from companion.service import AutopilotVehicle, run_service
     from mission.geodesy import ned_to_geodetic
     from sim_bridge.server import start_sim
@@ -34,10 +34,11 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
 
     if cfg.takeoff_alt is None:  # nobody else arms a simulated vehicle: take off to transit
         cfg.takeoff_alt = float(plan.transit_alt_m)
-    flight_dir = _flight_dir(cfg, mission.name)
-    flight_dir.mkdir(parents=True, exist_ok=True)
-    journal = Journal.open(_journal_path(cfg, flight_dir, mission.name), plan, mission.name,
-                           fresh=cfg.fresh)
+    flight_dir, journal = _open_flight(cfg, mission, plan)
+    done = _report_if_all_done(cfg, mission, plan, flight_dir, journal, "sim")
+    if done is not None:
+        return done
+    t_offset = _run_offset(journal, flight_dir)
     # home a few metres from the mission origin, so the frame mapping is really exercised
     lat, lon, alt = ned_to_geodetic(np.array([-3.0, -2.0, 0.0]), tuple(mission.origin))
     kw: dict[str, Any] = {"gps_error_m": cfg.gps_error_m, "seed": cfg.seed,
@@ -48,6 +49,11 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
     err = parse_machine_error(cfg)
     kw["machine_error"] = err
     world = World.from_mission(mission, home_alt_amsl_m=cfg.sim_home_alt_m, **kw)
+    # the brush contact on disk as it happens: a stroke journalled as done has its contact
+    # there too, whenever the process is killed (the summary of a resumed flight needs it)
+    contact = ContactStream(world.arm, flight_dir / "contact.csv", append=journal.runs > 1,
+                            t_offset=t_offset)
+    journal.before_save.append(contact.flush)
     if world_hook is not None:
         world_hook(world)
     loop = asyncio.get_running_loop()
@@ -68,9 +74,6 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
         await vehicle.start()
         hw = sim_hardware(world)
 
-        def contact(path: Path) -> None:
-            _write_sim_contact(world, path)
-
         async def swap_battery() -> bool:
             # the operator's pack change, on the ground and disarmed: a full pack in the
             # world, then the autopilot rebooted over MAVLink as the power cycle does (its
@@ -85,7 +88,7 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
             res = await _bounded(limit, run_service(
                 plan=plan, mission=mission, vehicle=vehicle, hw=hw, journal=journal,
                 flight_dir=flight_dir, cfg=_service_config(cfg, mission.airframe),
-                contact_writer=contact,
+                contact_writer=contact.flush,
                 contact_source="sim",
                 meta={"flavor": cfg.flavor, "sim": True, "gps_error_m": cfg.gps_error_m,
                       "seed": cfg.seed, "sim_energy_j": None,
@@ -93,7 +96,7 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
                 progress=_progress_task(plan, sim=True) if show else None,
                 between_sorties=swap_battery,
                 max_sorties=cfg.sorties if cfg.sorties is not None else 10**6,
-                operator=channel))
+                operator=channel, t_offset=t_offset))
         finally:
             stop.remove()
             await gc.close()
@@ -132,20 +135,3 @@ async def _bounded(limit_s: float, aw: Any) -> Any:
     except TimeoutError:
         raise PanelsweepError(f"--sim: the flight did not end within {limit_s:.0f} s of "
                               "simulated time (see the flight dir's events.jsonl)") from None
-
-
-def _write_sim_contact(world: Any, path: Path) -> None:
-    """The simulated brush contact record -> contact.csv (force 0 where the brush was not
-    spinning: only brushing counts as cleaning)."""
-    import csv
-
-    from companion.summary import CONTACT_COLUMNS
-
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(CONTACT_COLUMNS)
-        for pid in world.arm.contact_panels():
-            cp = world.arm.contact_path(pid)
-            force = cp["force"] * (cp["duty"] > 0)
-            for t, x, u, fn in zip(cp["t"], cp["x_s"], cp["y_s"], force):
-                w.writerow([f"{t:.3f}", pid, f"{x:.4f}", f"{u:.4f}", f"{fn:.3f}"])
