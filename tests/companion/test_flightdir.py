@@ -230,3 +230,44 @@ def test_the_contact_stream_appends_what_is_new_and_every_run_is_kept(tmp_path):
     ct = read_contact_csv(p)["P,1"]
     assert ct["t"].tolist() == pytest.approx([1.0, 1.1, 100.5])
     assert ct["force"].tolist() == pytest.approx([5.0, 0.0, 6.0])
+
+
+def test_a_resumed_flight_with_every_stroke_done_writes_the_summary_without_flying(tmp_path):
+    """Killed after its last stroke (on the way home), before its summary: the same command
+    flies nothing (no simulator, no link) and writes the summary of every run; the flight is
+    then finished and the next start is a new flight."""
+    from companion.cli.fly import FlyConfig
+    from companion.cli.fly.config import _report_if_all_done
+    from companion.journal import iter_plan_strokes
+    from helpers.flights import tiny_mission
+    from mission.loader import load_mission
+    from mission.planner import plan_mission
+
+    mission = load_mission(tiny_mission(tmp_path, panels=1))
+    plan = plan_mission(mission)
+    fd, j, _ = _open(tmp_path, plan, name=mission.name)
+    log = ControlLog(fd / "control.csv")
+    for i in range(100):
+        log.write({"t": i * 0.02, "phase": "clean", "panel": "T1", "stroke": "1",
+                   "q1": 0.1, "q2": 0.2, "d_c": 0.05, "pitch_err": 0.001,
+                   "battery_v": 16.0, "battery_a": 20.0, "motor_imbalance": 0.01})
+    log.close()
+    EventLog(fd / "events.jsonl", append=False).write(0.0, "start", run=1)
+    keys = [k for k, *_ in iter_plan_strokes(plan)]
+    for k in keys:
+        j.mark_stroke_done(k)
+    j.mark_panel("T1", "cleaned")
+    j.mark_complete()
+    fd2, j2, notes = _open(tmp_path, plan, name=mission.name)
+    assert fd2 == fd and "resuming" in notes[0]
+    cfg = FlyConfig(mission="m.yaml", sim=True)
+    s = _report_if_all_done(cfg, mission, plan, fd2, j2, "sim")
+    assert s is not None and s["completed"] is True and s["flown_this_run"] is False
+    assert s["panels"][0]["strokes_done"] == s["panels"][0]["strokes_planned"] == len(keys)
+    assert s["panels"][0]["status"] == "cleaned"
+    assert json.loads((fd / "summary.json").read_text())["run"] == 2
+    assert json.loads(j2.path.read_text())["finished"] is True
+    fd3, j3, notes = _open(tmp_path, plan, name=mission.name)
+    assert fd3 != fd and not j3.done and "finished" in notes[0]
+    # with strokes left there is something to fly: nothing is written
+    assert _report_if_all_done(cfg, mission, plan, fd3, j3, "sim") is None
