@@ -34,6 +34,9 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
 
     if cfg.takeoff_alt is None:  # nobody else arms a simulated vehicle: take off to transit
         cfg.takeoff_alt = float(plan.transit_alt_m)
+    # the simulated machine may differ from the model; the companion keeps mission.airframe
+    # (a bad preset is refused before the flight directory or its journal exist)
+    err = parse_machine_error(cfg)
     flight_dir, journal = _open_flight(cfg, mission, plan)
     done = _report_if_all_done(cfg, mission, plan, flight_dir, journal, "sim")
     if done is not None:
@@ -45,8 +48,6 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
                           "origin": (float(lat), float(lon), float(alt))}
     if cfg.wind_ned is not None:
         kw["wind"] = cfg.wind_ned
-    # the simulated machine may differ from the model; the companion keeps mission.airframe
-    err = parse_machine_error(cfg)
     kw["machine_error"] = err
     world = World.from_mission(mission, home_alt_amsl_m=cfg.sim_home_alt_m, **kw)
     # the brush contact on disk as it happens: a stroke journalled as done has its contact
