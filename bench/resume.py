@@ -120,6 +120,11 @@ def trial(d: Path, panels: int, kills: int, wall_ref: float, rng: random.Random,
                         os.killpg(p.pid, signal.SIGKILL)   # the process and nice's child
                         p.wait()
                         killed_at.append(round(at, 1))
+                        if _finished(d):
+                            # killed after the flight was over (summary written, journal
+                            # finished: the same command would fly a new flight): done
+                            code = 0
+                            break
                         continue
                 else:
                     code = p.wait(timeout=1800)
@@ -139,6 +144,16 @@ def trial(d: Path, panels: int, kills: int, wall_ref: float, rng: random.Random,
             "wall_s": round(wall, 1),
             "cover": {p["id"]: p["cleaned_fraction"] for p in summary.get("panels", [])},
             "problems": problems}
+
+
+def _finished(d: Path) -> bool:
+    """The trial's flight is over: its journal says finished (its summary is written)."""
+    for p in (d / "state" / "panelsweep" / "flights").glob("*.journal.json"):
+        try:
+            return bool(json.loads(p.read_text()).get("finished"))
+        except ValueError:
+            return False
+    return False
 
 
 def check(d: Path, mission: Path, ref: dict[str, float], tol: float, *, kills: int,
