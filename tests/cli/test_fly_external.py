@@ -164,3 +164,26 @@ def test_no_heartbeat_says_what_it_waits_for_and_leaves_no_flight_dir(tmp_path: 
     assert f"panelsweep: still waiting for {url}: 7 s left" in lines
     assert "no autopilot HEARTBEAT within 12 s" in lines[-1]
     assert not fdir.exists()
+
+
+def test_no_heartbeat_with_the_default_paths_leaves_no_flight_dir_nor_journal(tmp_path: Path):
+    """The same with the state directory's journal (resume by default): a run that never
+    reached the autopilot leaves neither a flight directory nor a journal to resume."""
+    import os
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    mission = tmp_path / "m.yaml"
+    mission.write_text(MISSION)
+    p = subprocess.Popen([sys.executable, "-m", "companion", "fly", str(mission), "--connect",
+                          f"udpin://127.0.0.1:{port}", "--hardware", "sim",
+                          "--connect-timeout", "2", "--quiet"], cwd=tmp_path,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)},
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _out, err = p.communicate(timeout=120)
+    assert p.returncode == 2, err
+    assert not (tmp_path / "flights").exists() or not any((tmp_path / "flights").iterdir())
+    state = Path(os.environ["XDG_STATE_HOME"]) / "panelsweep" / "flights"
+    assert not state.exists() or not list(state.glob("*.journal.json"))
