@@ -11,12 +11,14 @@ and per CPU second of this process (``rtf_cpu``), measured side by side in one r
    UDP, the companion's control loop, executor, supervisor and telemetry, logs and plots
    (skipped with ``--quick``).
 
-``--baseline REV`` also runs this same script against a git worktree of REV (e.g. the commit
-before the speed-ups, ``48bb8e4``) in a subprocess and prints both with the ratios. On a machine
-shared with other work the wall ratio drops while the CPU ratio does not: ``rtf_cpu`` is the
-figure to compare. Target (issue 12): ``rtf_cpu`` >= 40 for the plant.
+``--baseline REV`` measures this checkout and a git worktree of REV (e.g. ``e7ba286``, main
+before issue 12's second round of speed-ups) with this same script, each in a fresh process,
+alternating ``--rounds`` times (default 2) so both see the same mix of load, and prints both
+with the ratios; each side keeps its least-CPU round (contention only adds CPU time). On a
+machine shared with other work the wall ratio swings with the load while the CPU ratio much
+less: ``rtf_cpu`` is the figure to compare. Target (issue 12): ``rtf_cpu`` >= 40 for the plant.
 
-    python bench/sim_speed.py [--seconds 30] [--quick] [--json OUT] [--baseline REV]
+    python bench/sim_speed.py [--seconds 30] [--quick] [--json OUT] [--baseline REV [--rounds N]]
 """
 
 from __future__ import annotations
@@ -141,19 +143,43 @@ def measure(seconds: float, physics_hz: float, flight: bool) -> dict[str, Any]:
     return out
 
 
-def _baseline(rev: str, argv: list[str]) -> dict[str, Any]:
-    """This script run against a detached git worktree of ``rev`` (its sim_bridge, companion
-    and mission), in a subprocess; returns its --json output."""
+def _run_tree(tree: Path, argv: list[str], out: Path) -> dict[str, Any]:
+    """This script run with ``tree``'s sim_bridge, companion and mission in a fresh process;
+    returns its --json output."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    subprocess.run([sys.executable, __file__, *argv, "--json", str(out)], cwd=tree, env=env,
+                   check=True, stdout=subprocess.DEVNULL)
+    return json.loads(out.read_text())
+
+
+def _best(rounds: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per run, the round with the least CPU time (the least disturbed by other work on a shared
+    machine: contention only ever adds CPU time), with every round's rtf_cpu alongside."""
+    best = dict(rounds[0])
+    runs: dict[str, Any] = {}
+    for k in rounds[0]["runs"]:
+        rows = [r["runs"][k] for r in rounds]
+        runs[k] = {**min(rows, key=lambda r: r["cpu_s"]),
+                   "rtf_cpu_rounds": [r["rtf_cpu"] for r in rows]}
+    best["runs"] = runs
+    best["rounds"] = len(rounds)
+    return best
+
+
+def _side_by_side(rev: str, argv: list[str], rounds: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """This checkout and a detached git worktree of ``rev``, each measured in fresh processes,
+    alternating (this, rev, this, rev, ...) ``rounds`` times so that both sides see the same
+    mix of load; returns (this, rev), each the best of its rounds (:func:`_best`)."""
     with tempfile.TemporaryDirectory() as d:
         wt = Path(d) / "baseline"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt), rev],
                        check=True, capture_output=True)
         try:
-            out = Path(d) / "baseline.json"
-            env = dict(os.environ, PYTHONPATH=str(wt))
-            subprocess.run([sys.executable, __file__, *argv, "--json", str(out)], cwd=wt,
-                           env=env, check=True, stdout=subprocess.DEVNULL)
-            return json.loads(out.read_text())
+            now, base = [], []
+            for i in range(rounds):
+                now.append(_run_tree(ROOT, argv, Path(d) / f"now{i}.json"))
+                base.append(_run_tree(wt, argv, Path(d) / f"base{i}.json"))
+            return _best(now), _best(base)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(wt)],
                            check=False, capture_output=True)
@@ -161,21 +187,30 @@ def _baseline(rev: str, argv: list[str]) -> dict[str, Any]:
 
 def _print(now: dict[str, Any], base: dict[str, Any] | None, label: str) -> None:
     print(f"{'run':<10}{'sim s':>8}{'wall s':>9}{'cpu s':>8}{'rtf_wall':>10}{'rtf_cpu':>9}"
-          + (f"   {label + ' rtf_cpu':>20}{'ratio':>8}" if base else ""))
+          + (f"  | {label:>9}{'rtf_wall':>10}{'rtf_cpu':>9} | {'ratio cpu':>10}{'wall':>7}"
+             if base else ""))
     for k, r in now["runs"].items():
         line = (f"{k:<10}{r['sim_s']:8.1f}{r['wall_s']:9.2f}{r['cpu_s']:8.2f}"
                 f"{r['rtf_wall']:9.1f}x{r['rtf_cpu']:8.1f}x")
         if base and k in base["runs"]:
             b = base["runs"][k]
-            line += f"   {b['rtf_cpu']:19.1f}x{r['rtf_cpu'] / b['rtf_cpu']:7.2f}x"
+            line += (f"  | {b['cpu_s']:7.2f} s{b['rtf_wall']:9.1f}x{b['rtf_cpu']:8.1f}x | "
+                     f"{r['rtf_cpu'] / b['rtf_cpu']:9.2f}x{r['rtf_wall'] / b['rtf_wall']:6.2f}x")
         print(line)
+    if base:
+        print(f"each side the least-CPU of {now.get('rounds', 1)} alternating rounds in fresh "
+              f"processes (rtf_cpu per round: now "
+              + ", ".join(f"{k} {r.get('rtf_cpu_rounds')}" for k, r in now["runs"].items())
+              + f"; {label} "
+              + ", ".join(f"{k} {r.get('rtf_cpu_rounds')}" for k, r in base["runs"].items())
+              + ")")
     p = now["runs"]["plant"]
     print(f"per physics step: {p['us_cpu_per_step']:.1f} µs CPU (plant, lockstep), "
           f"{now['runs']['advance']['us_cpu_per_step']:.1f} µs (advance); brush in contact: "
           f"{p['in_contact']}")
     verdict = "OK" if p["rtf_cpu"] >= TARGET_RTF_CPU else "BELOW"
     print(f"plant rtf_cpu {p['rtf_cpu']:.1f}x (target >= {TARGET_RTF_CPU:g}x: {verdict}); "
-          f"machine: {now['machine']}")
+          f"machine: {now['machine']}; load average {now.get('load_average')}")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -188,20 +223,25 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--json", metavar="OUT", help="also write the results as JSON")
     ap.add_argument("--baseline", metavar="REV",
                     help="also measure git revision REV (a worktree) and print the ratios")
+    ap.add_argument("--rounds", type=int, default=2,
+                    help="with --baseline: alternate this checkout and REV this many times, "
+                         "each in a fresh process, and keep each side's least-CPU round")
     args = ap.parse_args(argv)
     seconds = 5.0 if args.quick else args.seconds
 
-    res = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.processor() or ''}"
-                      f" Python {platform.python_version()}".replace(",  ", ", "),
-           "physics_hz": args.physics_hz,
-           "runs": measure(seconds, args.physics_hz, flight=not args.quick)}
+    machine = (f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.processor() or ''}"
+               f" Python {platform.python_version()}".replace(",  ", ", "))
     base = None
     if args.baseline:
         fwd = ["--seconds", str(seconds), "--physics-hz", str(args.physics_hz)]
         if args.quick:
             fwd.append("--quick")
-        base = _baseline(args.baseline, fwd)
+        res, base = _side_by_side(args.baseline, fwd, max(1, args.rounds))
         res["baseline"] = {"rev": args.baseline, **base}
+    else:
+        res = {"machine": machine, "physics_hz": args.physics_hz,
+               "runs": measure(seconds, args.physics_hz, flight=not args.quick)}
+    res["load_average"] = [round(v, 2) for v in os.getloadavg()]
     _print(res, base, args.baseline or "")
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1) + "\n")

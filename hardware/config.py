@@ -41,8 +41,10 @@ __all__ = [
     "PWM_CHANNEL_OF_PIN",
     "BrushConfig",
     "HardwareConfig",
+    "HolderConfig",
     "I2cConfig",
     "ImuConfig",
+    "RangefinderConfig",
     "ServoCalibration",
     "ServosConfig",
     "SliderConfig",
@@ -180,6 +182,34 @@ class BrushConfig(_Section):
     active_high: bool = True
 
 
+class RangefinderConfig(_Section):
+    """The arm's rangefinder (issue 17): a VL53L1X on the I2C bus, the autopilot's own
+    (DISTANCE_SENSOR ``sensor_id`` looking ``orientation``, MAV_SENSOR_ORIENTATION: 25 = down),
+    or none. ``distance_mode`` 1 short (to 1.3 m), 2 long (to 3.6 m); ``timing_budget_ms``
+    (15 only in short mode); ``roi_spads`` the region of interest (a narrower beam)."""
+
+    source: Literal["none", "vl53l1x", "autopilot"] = "none"
+    address: Addr7 = 0x29
+    distance_mode: Literal[1, 2] = 1
+    timing_budget_ms: Literal[15, 20, 33, 50, 100, 200, 500] = 50
+    roi_spads: tuple[Annotated[int, Field(ge=4, le=16)],
+                     Annotated[int, Field(ge=4, le=16)]] = (4, 4)
+    sensor_id: Annotated[int, Field(ge=0, le=255)] = 0
+    orientation: Annotated[int, Field(ge=0, le=100)] = 25
+
+
+class HolderConfig(_Section):
+    """The brush holder's travel sensor (issue 17): a linear potentiometer on an ADS1115
+    (wiper A0, supply A1), or none; its calibration: the wiper/supply ratio at the holder's
+    free length and at full travel. The holder's mechanics (travel, spring, preload) are the
+    airframe's (``brush.mount_*``)."""
+
+    source: Literal["none", "ads1115"] = "none"
+    address: Addr7 = 0x48
+    ratio_free: Annotated[float, Field(ge=0, le=1)] = 0.1
+    ratio_full: Annotated[float, Field(ge=0, le=1)] = 0.9
+
+
 class HardwareConfig(_Section):
     """The whole pin, bus and address map of one machine."""
 
@@ -191,11 +221,15 @@ class HardwareConfig(_Section):
     slider: SliderConfig
     imu: ImuConfig = ImuConfig()
     brush: BrushConfig
+    rangefinder: RangefinderConfig = RangefinderConfig()
+    holder: HolderConfig = HolderConfig()
     source: str = Field(default="", exclude=True)
 
     def uses_i2c(self) -> bool:
-        """True if a device on the I2C bus is configured (PCA9685 servos or the BNO055)."""
-        return self.servos.backend == "pca9685" or self.imu.source == "bno055"
+        """True if a device on the I2C bus is configured (PCA9685 servos, the BNO055, the
+        VL53L1X or the holder's ADS1115)."""
+        return (self.servos.backend == "pca9685" or self.imu.source == "bno055"
+                or self.rangefinder.source == "vl53l1x" or self.holder.source == "ads1115")
 
     def gpio_pins(self) -> dict[str, int]:
         """Every BCM pin this config drives or reads, by field name (``slider.pwm_pin`` ...)."""
@@ -322,6 +356,33 @@ def pin_map_problems(cfg: HardwareConfig, file: str) -> list[FieldProblem]:
             bad("imu.address", hex(a), "a BNO055 answers at 0x28 (ADR low) or 0x29 (ADR high)")
         elif a in addrs:
             bad("imu.address", hex(a), f"already used by {addrs[a]} on I2C bus {cfg.i2c.bus}")
+        else:
+            addrs[a] = "imu.address"
+    rf = cfg.rangefinder
+    if rf.source == "vl53l1x":
+        a = rf.address
+        if not 0x08 <= a <= 0x77:
+            bad("rangefinder.address", hex(a), "not a usable 7-bit address (0x08-0x77)")
+        elif a in addrs:
+            bad("rangefinder.address", hex(a),
+                f"already used by {addrs[a]} on I2C bus {cfg.i2c.bus} (the VL53L1X's address "
+                "is 0x29 at power-on: move the other chip)")
+        else:
+            addrs[a] = "rangefinder.address"
+        if rf.timing_budget_ms == 15 and rf.distance_mode != 1:
+            bad("rangefinder.timing_budget_ms", 15, "15 ms is a short distance mode budget "
+                                                    "(distance_mode = 1)")
+    h = cfg.holder
+    if h.source == "ads1115":
+        if h.address not in (0x48, 0x49, 0x4A, 0x4B):
+            bad("holder.address", hex(h.address), "an ADS1115 answers at 0x48-0x4B (ADDR to GND, "
+                                                  "VDD, SDA, SCL)")
+        elif h.address in addrs:
+            bad("holder.address", hex(h.address),
+                f"already used by {addrs[h.address]} on I2C bus {cfg.i2c.bus}")
+        if abs(h.ratio_full - h.ratio_free) < 0.05:
+            bad("holder.ratio_full", h.ratio_full, f"within 0.05 of ratio_free = "
+                                                   f"{h.ratio_free:g}: calibrate the travel")
     return out
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from hardware.config import HardwareConfig, load_hardware_config
-from hardware.interfaces import HardwareError, HardwareSet, Imu
+from hardware.interfaces import HardwareError, HardwareSet, HolderTravel, Imu, Rangefinder
 from mission.airframe import Airframe, load_airframe
 
 __all__ = ["open_hardware", "pi_libraries_needed"]
@@ -35,6 +35,10 @@ def pi_libraries_needed(cfg: HardwareConfig, own_i2c: bool = True) -> list[str]:
         libs.append("pigpio")
     if cfg.imu.source == "bno055":
         libs.append("adafruit_bno055")
+    if cfg.rangefinder.source == "vl53l1x":
+        libs.append("adafruit_vl53l1x")
+    if cfg.holder.source == "ads1115":
+        libs.append("adafruit_ads1x15")
     if cfg.uses_i2c() and own_i2c:
         libs.append("Adafruit_PureIO")
     return libs
@@ -114,6 +118,8 @@ def _open_pi(cfg: HardwareConfig, af: Airframe, *, pin_factory, i2c, pigpio_pi,
         else:
             imu = AutopilotAttitudeImu(clock=clock)
         opened.append(imu)
+        rangefinder, holder = _issue17_sensors(cfg, af, bus, clock)
+        opened.extend(d for d in (rangefinder, holder) if d is not None)
     except BaseException:
         for dev in reversed(opened):
             try:
@@ -123,7 +129,44 @@ def _open_pi(cfg: HardwareConfig, af: Airframe, *, pin_factory, i2c, pigpio_pi,
         if own_bus is not None:
             own_bus.deinit()
         raise
-    return HardwareSet(servos=servos, slider=slider, imu=imu, brush=brush)  # type: ignore[arg-type]
+    return HardwareSet(servos=servos, slider=slider, imu=imu, brush=brush,  # type: ignore[arg-type]
+                       rangefinder=rangefinder, holder=holder)
+
+
+def _issue17_sensors(cfg: HardwareConfig, af: Airframe, bus, clock: Callable[[], float]
+                     ) -> tuple[Rangefinder | None, HolderTravel | None]:
+    """The arm's rangefinder and the brush holder's travel sensor the config names (the
+    holder's travel, spring and preload from the airframe's ``brush.mount_*``)."""
+    from hardware.pi.holder import Ads1115HolderTravel
+    from hardware.pi.rangefinder import AutopilotRangefinder, Vl53l1xRangefinder
+
+    rf_cfg, h_cfg = cfg.rangefinder, cfg.holder
+    rangefinder: Rangefinder | None = None
+    if rf_cfg.source == "vl53l1x":
+        rangefinder = Vl53l1xRangefinder(_acquire(bus), rf_cfg.address,
+                                         distance_mode=rf_cfg.distance_mode,
+                                         timing_budget_ms=rf_cfg.timing_budget_ms,
+                                         roi=rf_cfg.roi_spads, clock=clock)
+    elif rf_cfg.source == "autopilot":
+        rangefinder = AutopilotRangefinder(sensor_id=rf_cfg.sensor_id,
+                                           orientation=rf_cfg.orientation, clock=clock)
+    holder: HolderTravel | None = None
+    if h_cfg.source == "ads1115":
+        try:
+            b = af.brush
+            if not b.compliant:
+                raise HardwareError(f"holder.source = ads1115, but airframe {af.name!r} has no "
+                                    "spring-loaded brush holder (brush.mount_travel_m = 0)")
+            holder = Ads1115HolderTravel(_acquire(bus), h_cfg.address,
+                                         travel_m=b.mount_travel_m,
+                                         stiffness_n_m=b.mount_stiffness_n_m,
+                                         preload_n=b.mount_preload_n, ratio_free=h_cfg.ratio_free,
+                                         ratio_full=h_cfg.ratio_full, clock=clock)
+        except BaseException:
+            if rangefinder is not None:
+                rangefinder.close()
+            raise
+    return rangefinder, holder
 
 
 def _acquire(bus):

@@ -28,6 +28,7 @@ axes of :func:`mission.frames.panel_surface_axes_ned` (rows X_S, up-slope U, out
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -39,17 +40,20 @@ from mission.frames import body_to_ned, panel_surface_axes_ned, wrap_pi
 
 __all__ = [
     "AlignmentError",
+    "Beam",
     "EdgeHit",
     "FitLimits",
     "PanelEstimate",
     "PlaneFit",
     "PriorPose",
+    "bloom",
     "estimate_panel",
     "find_edges",
     "fit_plane",
     "panel_runs",
     "plane_errors",
     "refusal",
+    "scan_duration_s",
     "scan_pattern",
     "sensor_rays_ned",
 ]
@@ -116,6 +120,36 @@ class FitLimits:
 
 
 @dataclass(frozen=True)
+class Beam:
+    """What the fit needs to know of the rangefinder's beam: its cone's ``half_angle_rad`` and
+    the least share of the footprint a target needs to be reported (``min_signal_fraction``;
+    a ToF part reports the strongest return: over another surface in range the switch is at
+    half the footprint, over nothing at this share). A zero-width beam by default."""
+
+    half_angle_rad: float = 0.0
+    min_signal_fraction: float = 0.5
+
+    def radius(self, range_m: ArrayLike) -> np.ndarray:
+        """The footprint's radius at ``range_m``, m."""
+        return np.asarray(range_m, float) * math.tan(self.half_angle_rad)
+
+
+def bloom(min_signal_fraction: float) -> float:
+    """How far outside a straight edge (in footprint radii) a disc footprint's centre is when
+    the share ``min_signal_fraction`` of it still lies on the panel: x with
+    (acos x − x √(1 − x²)) / π = share (0 for a share of 1/2)."""
+    f = min(max(float(min_signal_fraction), 1e-6), 0.5)
+    lo, hi = 0.0, 1.0
+    for _ in range(50):
+        x = 0.5 * (lo + hi)
+        if (math.acos(x) - x * math.sqrt(1 - x * x)) / math.pi > f:
+            lo = x
+        else:
+            hi = x
+    return 0.5 * (lo + hi)
+
+
+@dataclass(frozen=True)
 class PlaneFit:
     """A plane in NED: outward unit ``normal`` (3,) (n_z < 0), a ``point`` on it (3,), m; the
     ``inliers`` mask over the samples given (N,), their ``rms_m`` distance from the plane."""
@@ -153,11 +187,15 @@ class EdgeHit:
     """One crossing of a panel edge by a sweep: ``point`` (3,) NED on the fitted plane (the
     midpoint between the last sample on the panel and the first off it), ``gap_m`` the distance
     between them (the crossing's resolution), ``step`` (3,) the unit direction of the sweep
-    there (from the panel outwards)."""
+    there (from the panel outwards); ``nothing_beyond``: the first sample off the panel had no
+    reading (no surface in range there: a wide beam's edge blooms outwards), ``range_m`` the
+    last sample's range on the panel."""
 
     point: np.ndarray
     gap_m: float
     step: np.ndarray
+    nothing_beyond: bool = False
+    range_m: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -246,6 +284,25 @@ def scan_pattern(prior: PriorPose, *, standoff_m: float | None = None, spacing_m
         sw.append(np.full(run_x.size, lines + j))
     P = np.concatenate(pts)
     return P + standoff_m * N, np.broadcast_to(-N, P.shape).copy(), np.concatenate(sw)
+
+
+def scan_duration_s(sweep: ArrayLike, origins: ArrayLike, *, rate_hz: float = 20.0,
+                    move_speed_m_s: float = 0.2, settle_s: float = 1.0) -> float:
+    """The time a scan takes, s: its samples at the rangefinder's ``rate_hz`` (the VL53L1X at
+    a 50 ms timing budget: 20 Hz), plus, between sweeps, the move from one sweep's end to the
+    next one's start at ``move_speed_m_s`` (the planner's lateral speed) and ``settle_s``."""
+    s = np.asarray(sweep).reshape(-1)
+    O = np.asarray(origins, float).reshape(-1, 3)
+    if not (rate_hz > 0 and move_speed_m_s > 0 and settle_s >= 0) or s.shape[0] != O.shape[0]:
+        raise AlignmentError("scan_duration_s: rate and speed > 0, settle >= 0, one origin "
+                             "per sample")
+    t = s.size / rate_hz
+    ids = list(dict.fromkeys(s.tolist()))
+    for a, b in itertools.pairwise(ids):
+        end = O[np.flatnonzero(s == a)[-1]]
+        start = O[np.flatnonzero(s == b)[0]]
+        t += float(np.linalg.norm(start - end)) / move_speed_m_s + settle_s
+    return t
 
 
 # ---- the plane ---------------------------------------------------------------------------------
@@ -380,7 +437,8 @@ def panel_runs(sweep: ArrayLike, inliers: ArrayLike, *, min_run: int = 2) -> np.
 
 
 def find_edges(origins: ArrayLike, dirs: ArrayLike, sweep: ArrayLike, plane: PlaneFit,
-               on_panel: ArrayLike | None = None, *, min_run: int = 2) -> list[EdgeHit]:
+               on_panel: ArrayLike | None = None, *, ranges: ArrayLike | None = None,
+               min_run: int = 2) -> list[EdgeHit]:
     """Edge crossings of every sweep (see the module docstring): the two ends of each sweep's
     run on the panel (``on_panel``, default :func:`panel_runs` of the fit's inliers), where
     the run does not reach the sweep's own end.
@@ -388,6 +446,7 @@ def find_edges(origins: ArrayLike, dirs: ArrayLike, sweep: ArrayLike, plane: Pla
     ``origins``/``dirs`` (N, 3) the samples' rays, ``sweep`` (N,) ints: which sweep a sample
     belongs to (samples of a sweep in the order taken). The edge point lies midway between the
     intersections with the plane of the run's last ray and the next one (off the panel).
+    ``ranges`` (N,) m, NaN for no reading: fills ``nothing_beyond`` and ``range_m``.
     """
     O = np.asarray(origins, float).reshape(-1, 3)
     D = np.asarray(dirs, float).reshape(-1, 3)
@@ -398,6 +457,7 @@ def find_edges(origins: ArrayLike, dirs: ArrayLike, sweep: ArrayLike, plane: Pla
     on = (panel_runs(s, plane.inliers, min_run=min_run) if on_panel is None
           else np.asarray(on_panel, bool).reshape(-1))
     hits = plane.intersect(O, D)
+    rr = None if ranges is None else np.asarray(ranges, float).reshape(-1)
     out: list[EdgeHit] = []
     for sw in np.unique(s):
         ii = np.flatnonzero(s == sw)
@@ -414,14 +474,17 @@ def find_edges(origins: ArrayLike, dirs: ArrayLike, sweep: ArrayLike, plane: Pla
             gap = float(np.linalg.norm(v))
             if gap < 1e-9:
                 continue
-            out.append(EdgeHit(point=0.5 * (a + b), gap_m=gap, step=v / gap))
+            nothing = rr is not None and not np.isfinite(rr[ii[j_off]])
+            out.append(EdgeHit(point=0.5 * (a + b), gap_m=gap, step=v / gap,
+                               nothing_beyond=bool(nothing),
+                               range_m=float(rr[ii[j_on]]) if rr is not None else math.nan))
     return out
 
 
 # ---- the pose ----------------------------------------------------------------------------------
 
 def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges: ArrayLike,
-                   sweep: ArrayLike, *, limits: FitLimits | None = None,
+                   sweep: ArrayLike, *, limits: FitLimits | None = None, beam: Beam | None = None,
                    seed: int = 0) -> PanelEstimate | None:
     """The panel's pose from one scan (see the module docstring); None when no plane the prior
     allows was found (:func:`refusal` then says so). ``ranges`` (N,) m, NaN for no reading.
@@ -430,8 +493,15 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
     plane by the mean of what the side edges say of x (left edge at x = 0, right at W_S) and
     the end edges say of u (bottom at u = 0, top at L_S); an edge not found leaves that
     coordinate at the prior's.
+
+    ``beam``: the rangefinder's footprint. The plane is refitted on the samples whose
+    footprint lies wholly on the panel (farther than its radius from the run's ends: a
+    footprint across the edge reports the mean depth of its part on the panel, off the
+    plane); an edge with nothing in range beyond it is moved inwards by
+    :func:`bloom` (min_signal_fraction) footprint radii.
     """
     lim = limits or FitLimits()
+    bm = beam or Beam()
     O = np.asarray(origins, float).reshape(-1, 3)
     D = np.asarray(dirs, float).reshape(-1, 3)
     r = np.asarray(ranges, float).reshape(-1)
@@ -445,10 +515,12 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
     on = panel_runs(sweep, plane.inliers)
     if on.sum() < 3:
         return None
-    normal, point = _svd_plane(P[on])
+    inner = _interior(on, np.asarray(sweep).reshape(-1), P, bm.radius(np.nan_to_num(r)))
+    normal, point = _svd_plane(P[inner if inner.sum() >= 3 else on])
     if not _allowed(prior)(normal[None], point[None])[0]:
         return None
-    h = (P[on] - point) @ normal
+    use = inner if inner.sum() >= 3 else on
+    h = (P[use] - point) @ normal
     plane = PlaneFit(normal=normal, point=point, inliers=on,
                      rms_m=float(np.sqrt(np.mean(h ** 2))))
     flat = plane.tilt_rad < FLAT_TILT_RAD
@@ -462,9 +534,15 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
         U = np.cross(plane.normal, X)
     c0 = np.asarray(prior.corner_ned, float)
     c0 = c0 - plane.height(c0) * plane.normal
-    edges, wide = _classify([(float((e.point - c0) @ X), float((e.point - c0) @ U),
-                        float(e.step @ X), float(e.step @ U))
-                       for e in find_edges(O, D, sweep, plane, on)],
+    shrink = bloom(bm.min_signal_fraction)
+    found = []
+    for e in find_edges(O, D, sweep, plane, on, ranges=r):
+        p = e.point
+        if e.nothing_beyond and bm.half_angle_rad > 0:
+            p = p - shrink * float(bm.radius(e.range_m)) * e.step
+        found.append((float((p - c0) @ X), float((p - c0) @ U), float(e.step @ X),
+                      float(e.step @ U)))
+    edges, wide = _classify(found,
                       prior.width_m, prior.length_m, 1.5 * prior.position_m + 0.05)
     # the sizes between opposite edges, before the edges are made to agree on one shift
     width = _size(wide["left"], wide["right"], lim.edge_agree_m, lim.min_edge_hits)
@@ -485,6 +563,21 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
                          tilt_rad=float(tilt), plane=plane, edges=edges, width_m=width,
                          length_m=length, points=int(plane.inliers.sum()), rms_m=plane.rms_m,
                          flat=flat)
+
+
+def _interior(on: np.ndarray, sweep: np.ndarray, P: np.ndarray,
+              radius: np.ndarray) -> np.ndarray:
+    """The samples of the panel runs (``on``) farther than their footprint's ``radius`` from
+    both ends of their sweep's run (points P (N, 3))."""
+    out = on.copy()
+    for sw in np.unique(sweep):
+        ii = np.flatnonzero((sweep == sw) & on)
+        if ii.size == 0:
+            continue
+        a, b = P[ii[0]], P[ii[-1]]
+        d = np.minimum(np.linalg.norm(P[ii] - a, axis=1), np.linalg.norm(P[ii] - b, axis=1))
+        out[ii] = d > radius[ii]
+    return out
 
 
 def _shift(low: list[float], high: list[float], size: float) -> float:

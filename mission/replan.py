@@ -24,14 +24,21 @@ from mission.planner import plan_mission
 __all__ = ["estimated_panel", "prior_pose", "replan_panel"]
 
 
-def prior_pose(panel: Panel) -> PriorPose:
+def prior_pose(panel: Panel, vehicle_accuracy_m: float = 0.0) -> PriorPose:
     """What the mission says of ``panel`` and how well (its ``pose_uncertainty``; none: exact),
-    as :class:`mission.alignment.PriorPose` (SI, mission-local NED)."""
+    as :class:`mission.alignment.PriorPose` (SI, mission-local NED).
+
+    ``vehicle_accuracy_m``: how far the vehicle's own position may be off (the autopilot's
+    stated accuracy, e.g. GPS_RAW_INT h_acc/v_acc): the scan looks for the panel where the
+    vehicle believes it is, so the search window is the pose's uncertainty and the vehicle's
+    added in quadrature (independent errors).
+    """
     pu = panel.pose_uncertainty
+    pos = pu.position_m if pu is not None else 0.0
     return PriorPose(corner_ned=np.asarray(panel.corner_ned_m, float).copy(),
                      azimuth_rad=float(panel.azimuth_rad), tilt_rad=float(panel.tilt_rad),
                      width_m=float(panel.width_m), length_m=float(panel.length_m),
-                     position_m=pu.position_m if pu is not None else 0.0,
+                     position_m=float(np.hypot(pos, vehicle_accuracy_m)),
                      tilt_unc_rad=pu.tilt_rad if pu is not None else 0.0,
                      azimuth_unc_rad=pu.azimuth_rad if pu is not None else 0.0)
 

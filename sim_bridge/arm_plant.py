@@ -309,7 +309,7 @@ class ArmPlant:
         # kinematic cache, and the next sample predicted at constant joint speed
         self._q_kin: tuple[float, float] | None = None
         self._pred: list[tuple[Any, ...]] = []
-        self._idx: dict[str, int] = {}
+        self._idx: tuple[int, int, int] = (0, 0, 0)  # rows of link2, link4, brush
         self.kin_evaluated = 0
         self.kin_predicted = 0
         self._comp: list[tuple[float, float]] = []
@@ -370,6 +370,12 @@ class ArmPlant:
              sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
              -sp, cp * sr, cp * cr)
         self.base_pose = (self.base_pose[0], R)
+
+    @property
+    def spring_force(self) -> tuple[float, float, float]:
+        """The panel's static (spring) force on the brush, NED, N: bristles and holder, without
+        the damping (what the holder's travel sensor reads, issue 17)."""
+        return self._spring_force
 
     def add_panel(self, panel: Any) -> None:
         """Add a panel surface the brush can touch."""
@@ -472,11 +478,18 @@ class ArmPlant:
         r = [(x - hx, z - hz) for x, z in comp]   # component CoGs in F_B (x, z)
         m = self._masses
         mT = self._m_T
-        cx = sum(mi * ri[0] for mi, ri in zip(m, r)) / mT
-        cz = sum(mi * ri[1] for mi, ri in zip(m, r)) / mT
-        Ixx = sum(mi * (ri[1] - cz) ** 2 for mi, ri in zip(m, r))
-        Izz = sum(mi * (ri[0] - cx) ** 2 for mi, ri in zip(m, r))
-        Ixz = -sum(mi * (ri[0] - cx) * (ri[1] - cz) for mi, ri in zip(m, r))
+        # (sums left to right from 0.0, as sum() adds floats)
+        sx = sz = 0.0
+        for mi, (x, z) in zip(m, r):
+            sx += mi * x
+            sz += mi * z
+        cx, cz = sx / mT, sz / mT
+        Ixx = Izz = sxz = 0.0
+        for mi, (x, z) in zip(m, r):
+            Ixx += mi * (z - cz) ** 2
+            Izz += mi * (x - cx) ** 2
+            sxz += mi * (x - cx) * (z - cz)
+        Ixz = -sxz
         self.cog_body = (cx, 0.0, cz)
         # brush point in F_B at this sample (between samples: + J_b (q − q_sample), in step)
         self.brush_body = (self.brush_M[0] - hx, 0.0, self.brush_M[1] - hz)
@@ -490,8 +503,11 @@ class ArmPlant:
                 h += mi * (ri[1] * vx - ri[0] * vz)
             M = mT + (self.vehicle.m_hex if self.vehicle is not None else 0.0)
             rcx, rcz = mT * cx / M, mT * cz / M
-            pcx = sum(mi * rp[0] for mi, rp in zip(m, self._r_prev)) / M
-            pcz = sum(mi * rp[1] for mi, rp in zip(m, self._r_prev)) / M
+            px = pz = 0.0
+            for mi, rp in zip(m, self._r_prev):
+                px += mi * rp[0]
+                pz += mi * rp[1]
+            pcx, pcz = px / M, pz / M
             h -= M * (rcz * (rcx - pcx) / dtk - rcx * (rcz - pcz) / dtk)
             # the pulley and motor rotor spinning about the body's y axis: the I_py/r_p term of
             # (22), with the sign (22) gives it next to −m_c (p_c)_z
@@ -524,20 +540,29 @@ class ArmPlant:
         masses, pos, names = component_cogs(self.af, np.array(batch), self.slider.d)
         self.kin_evaluated += 1
         idx = {n: i for i, n in enumerate(names)}
+        bidx = (idx["link2"], idx["link4"], idx["brush"])
+        # plain floats from here on (the same IEEE operations as numpy's on these values,
+        # without a numpy temporary per difference)
+        P = pos.tolist()
+        isfinite = math.isfinite
+        h2 = 2 * e
 
         def sample(k: int) -> tuple[Any, ...] | None:
             """CoGs, brush point, ψ_n, J_b and every CoG's Jacobian of batch entry k (None if
             it does not close)."""
-            rows = pos[5 * k:5 * k + 5]
-            if not bool(np.all(np.isfinite(rows))):
-                return None
-            comp = [(float(p[0]), float(p[1])) for p in rows[0]]
-            d1 = (rows[1] - rows[2]) / (2 * e)   # (K, 2): ∂(x, z)/∂q1 of every component
-            d2 = (rows[3] - rows[4]) / (2 * e)
-            Jc = [(float(a[0]), float(b[0]), float(a[1]), float(b[1])) for a, b in zip(d1, d2)]
-            br = [self._brush_from_cogs(idx, r) for r in rows]
-            J = ((br[1][0][0] - br[2][0][0]) / (2 * e), (br[3][0][0] - br[4][0][0]) / (2 * e),
-                 (br[1][0][1] - br[2][0][1]) / (2 * e), (br[3][0][1] - br[4][0][1]) / (2 * e))
+            rows = P[5 * k:5 * k + 5]
+            for r in rows:
+                for x, z in r:
+                    if not (isfinite(x) and isfinite(z)):
+                        return None
+            r0, r1, r2, r3, r4 = rows
+            comp = [(x, z) for x, z in r0]
+            # ∂(x, z)/∂q1 and ∂(x, z)/∂q2 of every component, as (∂x/∂q1, ∂x/∂q2, ∂z/∂q1, ∂z/∂q2)
+            Jc = [((a[0] - b[0]) / h2, (c[0] - d[0]) / h2, (a[1] - b[1]) / h2,
+                   (c[1] - d[1]) / h2) for a, b, c, d in zip(r1, r2, r3, r4)]
+            br = [self._brush_from_cogs(bidx, r) for r in rows]
+            J = ((br[1][0][0] - br[2][0][0]) / h2, (br[3][0][0] - br[4][0][0]) / h2,
+                 (br[1][0][1] - br[2][0][1]) / h2, (br[3][0][1] - br[4][0][1]) / h2)
             return comp, br[0][0], br[0][1], J, Jc
 
         now = sample(0)
@@ -546,7 +571,7 @@ class ArmPlant:
                 raise ValueError(f"initial arm configuration q_a = {q} rad does not assemble")
             self._masses = tuple(float(m) for m in masses)
             self._cw_index = idx["counterweight"]
-            self._idx = idx
+            self._idx = bidx
             self._comp, self.brush_M, self.psi_n, self._Jb, _ = now
             self._d_kin = self.slider.d
             self._q_kin = q
@@ -557,17 +582,16 @@ class ArmPlant:
             if smp is not None:
                 self._pred.append((ahead[k], smp[0], self.slider.d, smp[3], smp[4]))
 
-    def _brush_from_cogs(self, idx: dict[str, int], rows: Any
+    def _brush_from_cogs(self, idx: tuple[int, int, int], rows: Any
                          ) -> tuple[tuple[float, float], float]:
         """Brush point p_n and ψ_n from A's component CoGs (eq 1 as mission.cog defines them:
         p̄_2 = J2 + L2/2 e2, p̄_4 = elbow2 + L4/2 e4, p̄_n = tip + d_n/2 e_ψ), so one call of
-        ``component_cogs`` per sample gives both the CoGs and the brush (no second FK)."""
-        c = {n: (float(rows[i][0]), float(rows[i][1])) for n, i in idx.items()
-             if n in ("link2", "link4", "brush")}
+        ``component_cogs`` per sample gives both the CoGs and the brush (no second FK).
+        ``idx``: the rows of link2, link4 and the brush; ``rows``: (x, z) floats per component."""
+        l2, l4, bc = rows[idx[0]], rows[idx[1]], rows[idx[2]]
         j2 = self._j2
-        elbow2 = (2 * c["link2"][0] - j2[0], 2 * c["link2"][1] - j2[1])
-        tip = (2 * c["link4"][0] - elbow2[0], 2 * c["link4"][1] - elbow2[1])
-        bc = c["brush"]
+        elbow2 = (2 * l2[0] - j2[0], 2 * l2[1] - j2[1])
+        tip = (2 * l4[0] - elbow2[0], 2 * l4[1] - elbow2[1])
         brush = (2 * bc[0] - tip[0], 2 * bc[1] - tip[1])
         return brush, math.atan2(brush[1] - bc[1], brush[0] - bc[0])
 
@@ -577,10 +601,17 @@ class ArmPlant:
         F = [0.0, 0.0, 0.0]
         Fs = [0.0, 0.0, 0.0]
         hit: str | None = None
+        b0, b1, b2 = bw
         for pan in self.panels:
-            x, u, h = pan.local(bw)
+            # Panel.local inline, height first: most panels are far from the brush
+            c = pan.corner_ned
+            d0, d1, d2 = b0 - c[0], b1 - c[1], b2 - c[2]
+            X, U, N = pan._axes
+            h = d0 * N[0] + d1 * N[1] + d2 * N[2]
             if h >= 0.0 or h < -pan.max_depth_m:
                 continue
+            x = d0 * X[0] + d1 * X[1] + d2 * X[2]
+            u = d0 * U[0] + d1 * U[1] + d2 * U[2]
             if not (-self._half_w <= x <= pan.width_m + self._half_w and 0.0 <= u <= pan.length_m):
                 continue
             n = pan.normal_ned

@@ -4,7 +4,7 @@ Pure numpy, the same model for the arm's sensor (``hardware.pi.rangefinder``'s V
 autopilot's own (DISTANCE_SENSOR): what a real part does that matters to finding a panel.
 
 - **Beam width**: the sensor sees a cone of half-angle ``beam_half_angle_rad``, sampled by
-  :data:`SUB_RAYS` rays over its footprint (a centre ray and two rings, near-equal area each).
+  :data:`SUB_RAYS` rays over its footprint (a centre ray and three rings, equal areas each).
   Each sub-ray hits the nearest surface (a panel rectangle, the ground plane) or nothing.
 - **Which target is reported**: a ToF sensor reports the strongest peak of its return histogram;
   with surfaces of equal reflectivity that is the surface under the largest share of the
@@ -37,8 +37,9 @@ from sim_bridge.world import Panel
 __all__ = ["AUTOPILOT_RANGEFINDER", "SUB_RAYS", "VL53L1X_SHORT", "RangefinderModel",
            "centre_hits", "footprint_dirs"]
 
-SUB_RAYS = 19
-"""Rays sampling one beam: the centre, 6 at 0.5 and 12 at 0.9 of the cone's half-angle."""
+SUB_RAYS = 37
+"""Rays sampling one beam: the centre and rings of 6, 12 and 18 (equal areas of a uniform
+disc footprint, at 0.33, 0.59 and 0.87 of the cone's half-angle)."""
 
 
 @dataclass(frozen=True)
@@ -107,12 +108,19 @@ def footprint_dirs(dirs: np.ndarray, half_angle_rad: float) -> np.ndarray:
     e1 = np.cross(d, helper)
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
     e2 = np.cross(d, e1)
-    rings = [(0.0, 1), (0.5, 6), (0.9, 12)]
-    offs = []
-    for frac, m in rings:
+    # a uniform disc cut into equal areas: the centre and rings of 6, 12, 18 rays, each ring at
+    # the RMS radius of its annulus (so that the share of rays on a surface is its share of
+    # the footprint's area, whichever way an edge runs)
+    offs = [(0.0, 0.0)]
+    inner = 1
+    for k in (1, 2, 3):
+        m = 6 * k
+        r_in, r_out = math.sqrt(inner / SUB_RAYS), math.sqrt((inner + m) / SUB_RAYS)
+        rad = math.sqrt(0.5 * (r_in ** 2 + r_out ** 2))
         for j in range(m):
-            a = 2 * math.pi * j / m + (0.0 if m == 6 else math.pi / 12)
-            offs.append((frac * math.cos(a), frac * math.sin(a)))
+            a = 2 * math.pi * (j + 0.5 * (k % 2)) / m
+            offs.append((rad * math.cos(a), rad * math.sin(a)))
+        inner += m
     tan = math.tan(half_angle_rad)
     out = np.stack([d + tan * (cx * e1 + cy * e2) for cx, cy in offs], axis=1)
     return out / np.linalg.norm(out, axis=2, keepdims=True)

@@ -292,24 +292,25 @@ class SimRangefinder:
 class SimHolderTravel:
     """The brush holder's travel sensor (``hardware.interfaces.HolderTravel``) simulated.
 
-    Its compression is the plant's normal contact force less the ``preload_n`` (N) over the
-    holder's ``stiffness_n_m`` (N/m), within [0, ``travel_m``], read with Gaussian noise
-    ``noise_m`` (the ADC and the potentiometer). The plant's dynamics do not contain the
-    holder's own compliance (the bristles' stiffness is the contact's): the sensor is
-    consistent with the force the plant applies, which is what press control acts on.
+    The plant's holder is the airframe's (``brush.mount_travel_m``, ``mount_preload_n``,
+    ``mount_stiffness_n_m``; ``mission.compensation.brush_normal_force``: bristles in series
+    with the spring); its compression is read back from the plant's static contact force
+    F: 0 below the preload, (F − F_0)/k_m over the travel, the travel on its stop, with the
+    potentiometer's noise ``noise_m``. A rigid brush (no travel) reads 0.
     """
 
     def __init__(self, arm: ArmPlant, clock: Callable[[], float], sync: Callable[[], None], *,
-                 travel_m: float = 0.02, stiffness_n_m: float = 200.0, preload_n: float = 0.5,
-                 noise_m: float = 5e-5, seed: int = 0, name: str = "holder") -> None:
+                 noise_m: float = 2e-4, seed: int = 0, name: str = "holder") -> None:
         import numpy as np
 
         self.name = name
         self._arm = arm
         self._clock = clock
         self._sync = sync
-        self.travel_m = float(travel_m)
-        self._k, self._pre, self._noise = float(stiffness_n_m), float(preload_n), noise_m
+        b = arm.af.brush
+        self.travel_m = float(b.mount_travel_m)
+        self._k, self._pre = float(b.mount_stiffness_n_m), float(b.mount_preload_n)
+        self._noise = noise_m
         self._rng = np.random.default_rng(seed)
         self._closed = False
 
@@ -318,8 +319,15 @@ class SimHolderTravel:
         if self._closed:
             raise HardwareError(f"{self.name}: read after close()")
         self._sync()
-        f = float(self._arm.normal_force)
-        x = (f - self._pre) / self._k if f > self._pre else 0.0
+        if self.travel_m <= 0:
+            return HolderSample(self._clock(), 0.0, float(self._arm.normal_force))
+        f = math.sqrt(sum(v * v for v in self._arm.spring_force))
+        if f <= self._pre:
+            x = 0.0
+        elif self._k > 0:
+            x = (f - self._pre) / self._k
+        else:
+            x = self.travel_m
         x = min(max(x + float(self._rng.normal(0.0, self._noise)), 0.0), self.travel_m)
         return HolderSample(self._clock(), x, holder_force(x, self._k, self._pre))
 

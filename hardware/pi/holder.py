@@ -28,21 +28,22 @@ class Ads1115HolderTravel:
     """:class:`hardware.interfaces.HolderTravel` on an ADS1115.
 
     ``travel_m`` the holder's full travel (m), ``stiffness_n_m`` its spring (N/m),
-    ``preload_n`` its preload (N); ``ratio_free`` / ``ratio_full`` the wiper/supply ratio at
-    the free length and at full compression (calibrated once); a ratio more than
+    ``preload_n`` its preload (N): the airframe's ``brush.mount_*`` (defaults: the f550's);
+    ``ratio_free`` / ``ratio_full`` the wiper/supply ratio at the free length and at full
+    compression (calibrated once); a ratio more than
     ``tolerance`` (of the span) outside them is an invalid sample (a broken wire).
     """
 
-    def __init__(self, i2c, address: int = 0x48, *, travel_m: float = 0.02,
-                 stiffness_n_m: float = 200.0, preload_n: float = 0.5,
+    def __init__(self, i2c, address: int = 0x48, *, travel_m: float = 0.10,
+                 stiffness_n_m: float = 10.0, preload_n: float = 0.5,
                  ratio_free: float = 0.1, ratio_full: float = 0.9, tolerance: float = 0.05,
                  clock: Callable[[], float] = time.monotonic, name: str = "holder"):
         require("adafruit_ads1x15")
         from adafruit_ads1x15 import ADS1115, AnalogIn, ads1x15
 
-        if not (travel_m > 0 and stiffness_n_m > 0 and preload_n >= 0
+        if not (travel_m > 0 and stiffness_n_m >= 0 and preload_n >= 0
                 and abs(ratio_full - ratio_free) > 0.05):
-            raise HardwareError(f"{name}: needs travel_m > 0, stiffness_n_m > 0, preload_n >= "
+            raise HardwareError(f"{name}: needs travel_m > 0, stiffness_n_m >= 0, preload_n >= "
                                 "0 and ratio_free, ratio_full at least 0.05 apart")
         self.name = name
         self.travel_m = travel_m

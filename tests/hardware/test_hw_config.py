@@ -151,3 +151,33 @@ def test_file_errors(tmp_path):
     msg = str(ei.value)
     assert str(clash) in msg and "slider.end_switch_pin = 17" in msg
     assert "already used by slider.start_switch_pin" in msg
+
+
+# ---- issue 17: the rangefinder and the brush holder's travel sensor --------------------------
+
+def test_issue17_sensors_default_to_none_and_load_when_named():
+    cfg = load_hardware_config()
+    assert cfg.rangefinder.source == "none" and cfg.holder.source == "none"
+    cfg = parse_hardware_config(variant(rangefinder__source="vl53l1x", holder__source="ads1115"),
+                                "hw.toml")
+    assert cfg.rangefinder.address == 0x29 and cfg.rangefinder.roi_spads == (4, 4)
+    assert cfg.holder.ratio_free == 0.1 and cfg.uses_i2c()
+
+
+@pytest.mark.parametrize("changes,field,reason", [
+    ({"rangefinder__source": "vl53l1x", "imu__address": 0x29}, "rangefinder.address",
+     "already used by imu.address"),
+    ({"rangefinder__source": "vl53l1x", "rangefinder__distance_mode": 2,
+      "rangefinder__timing_budget_ms": 15}, "rangefinder.timing_budget_ms", "short distance"),
+    ({"holder__source": "ads1115", "holder__address": 0x50}, "holder.address", "0x48-0x4B"),
+    ({"holder__source": "ads1115", "holder__ratio_full": 0.12}, "holder.ratio_full",
+     "calibrate the travel"),
+    ({"holder__source": "ads1115", "holder__address": 0x40, "servos__pca9685_address": 0x40},
+     "holder.address", "0x48-0x4B"),
+    ({"rangefinder__roi_spads": [2, 4]}, "rangefinder.roi_spads", "greater than or equal to 4"),
+    ({"holder__ratio_free": 1.5}, "holder.ratio_free", "less than or equal to 1"),
+    ({"rangefinder__source": "tfmini"}, "rangefinder.source", "'vl53l1x'"),
+])
+def test_issue17_sensor_config_problems_name_field_and_reason(changes, field, reason):
+    got = [p for p in problems(variant(**changes)) if p.field.startswith(field)]
+    assert got and reason in got[0].reason, [str(p) for p in problems(variant(**changes))]

@@ -120,3 +120,51 @@ def test_linux_i2c_without_the_device_file_says_how_to_enable_it():
         LinuxI2C(29)
     assert any("/dev/i2c-29" in p for p in pi_hardware_problems(29, need_gpio=False))
     assert pi_hardware_problems(None, need_gpio=False) == []
+
+
+def test_issue17_sensors_are_built_from_the_config(monkeypatch):
+    import adafruit_vl53l1x
+
+    from hardware.factory import pi_libraries_needed
+    from hardware.interfaces import HolderTravel, Rangefinder
+    from helpers.hw_fakes import Ads1115Model, Vl53l1xModel
+
+    monkeypatch.setattr(adafruit_vl53l1x.time, "sleep", lambda s: None)
+    cfg = load_hardware_config()
+    cfg = cfg.model_copy(update={
+        "rangefinder": cfg.rangefinder.model_copy(update={"source": "vl53l1x"}),
+        "holder": cfg.holder.model_copy(update={"source": "ads1115"})})
+    assert {"adafruit_vl53l1x", "adafruit_ads1x15"} <= set(pi_libraries_needed(cfg))
+    vl, adc = Vl53l1xModel(), Ads1115Model()
+    hw = open_hardware(cfg, "f550", "pi", pin_factory=mock_factory(),
+                       i2c=FakeI2C(Pca9685Model(), Bno055Model(), vl, adc))
+    assert isinstance(hw.rangefinder, Rangefinder) and isinstance(hw.holder, HolderTravel)
+    vl.new_sample(321)
+    assert hw.rangefinder.read().range_m == pytest.approx(0.321)
+    adc.volts[:2] = [0.5 * 3.3, 3.3]              # mid travel of the f550's 100 mm holder
+    assert hw.holder.travel_m == 0.1
+    assert hw.holder.read().compression_m == pytest.approx(0.05, abs=1e-4)
+    hw.close()
+    assert not vl.ranging                          # closing the set stops the rangefinder
+
+
+def test_issue17_autopilot_rangefinder_needs_no_chip():
+    from hardware.pi.rangefinder import AutopilotRangefinder
+
+    cfg = load_hardware_config()
+    cfg = cfg.model_copy(update={
+        "rangefinder": cfg.rangefinder.model_copy(update={"source": "autopilot"})})
+    hw = open_hardware(cfg, "f550", "pi", pin_factory=mock_factory(),
+                       i2c=FakeI2C(Pca9685Model(), Bno055Model()))
+    assert isinstance(hw.rangefinder, AutopilotRangefinder) and hw.holder is None
+    hw.close()
+
+
+def test_issue17_holder_needs_an_airframe_with_a_holder():
+    cfg = load_hardware_config()
+    cfg = cfg.model_copy(update={"holder": cfg.holder.model_copy(update={"source": "ads1115"})})
+    from helpers.hw_fakes import Ads1115Model
+
+    with pytest.raises(HardwareError, match="no spring-loaded brush holder"):
+        open_hardware(cfg, "paper-bench", "pi", pin_factory=mock_factory(),
+                      i2c=FakeI2C(Pca9685Model(), Bno055Model(), Ads1115Model()))

@@ -13,9 +13,11 @@ from hypothesis import strategies as st
 
 from mission.alignment import (
     AlignmentError,
+    Beam,
     FitLimits,
     PlaneFit,
     PriorPose,
+    bloom,
     estimate_panel,
     find_edges,
     plane_errors,
@@ -29,6 +31,7 @@ from sim_bridge.world import Panel
 W, L = 0.65, 0.42
 PRIOR = PriorPose(np.array([2.0, 1.0, -0.3]), math.pi, math.radians(20), W, L, 0.3,
                   math.radians(3), math.radians(5))
+BEAM = Beam(VL53L1X_SHORT.beam_half_angle_rad, VL53L1X_SHORT.min_signal_fraction)
 IDEAL = RangefinderModel(noise_m=0.0, noise_per_m=0.0, resolution_m=1e-6,
                          beam_half_angle_rad=1e-4, dropout_p=0.0)
 
@@ -75,7 +78,7 @@ def test_perturbed_poses_are_found_within_the_issues_targets_or_refused(dx, dy, 
         v = np.array([1.0, 0, 0])
     truth = _truth(v / np.linalg.norm(v) * r, dtilt, daz)
     O, D, rr, sw = _scan(truth, seed=seed)
-    est = estimate_panel(PRIOR, O, D, rr, sw)
+    est = estimate_panel(PRIOR, O, D, rr, sw, beam=BEAM)
     why = refusal(est, PRIOR)
     if why is None:
         e = _errors(est, truth)
@@ -94,7 +97,7 @@ def test_most_perturbed_scans_are_accepted():
         truth = _truth(v / np.linalg.norm(v) * rng.uniform(0, 0.3), rng.uniform(-3, 3),
                        rng.uniform(-5, 5))
         O, D, r, sw = _scan(truth, seed=seed)
-        ok += refusal(estimate_panel(PRIOR, O, D, r, sw), PRIOR) is None
+        ok += refusal(estimate_panel(PRIOR, O, D, r, sw, beam=BEAM), PRIOR) is None
     assert ok >= 27, ok   # measured 196/200 with this pattern (the rest refused with reasons)
 
 
@@ -165,3 +168,35 @@ def test_inputs_of_different_lengths_are_refused():
     O, D, r, sw = _scan(_truth(), IDEAL)
     with pytest.raises(AlignmentError):
         estimate_panel(PRIOR, O, D, r[:-1], sw)
+
+
+def test_scan_duration_counts_samples_moves_and_settling():
+    from mission.alignment import scan_duration_s
+    O = np.array([[0, 0, 0], [0.01, 0, 0], [0.02, 0, 0], [0.02, 0.2, 0], [0.01, 0.2, 0.0]])
+    sw = np.array([0, 0, 0, 1, 1])
+    # 5 samples at 20 Hz, one move of 0.2 m at 0.2 m/s, one settle of 1 s
+    assert scan_duration_s(sw, O) == pytest.approx(0.25 + 1.0 + 1.0)
+    with pytest.raises(AlignmentError):
+        scan_duration_s(sw, O, rate_hz=0)
+
+
+def test_bloom_of_a_disc_footprint():
+    assert bloom(0.5) == pytest.approx(0.0, abs=1e-9)
+    # (acos x - x sqrt(1 - x^2)) / pi = 0.2 at x = 0.4919
+    assert bloom(0.2) == pytest.approx(0.4919, abs=1e-3)
+    assert bloom(1e-6) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_edges_over_nothing_in_range_are_corrected_for_the_beams_bloom():
+    # no ground at all: beyond the edges the beam sees nothing, the panel looks larger
+    O, D, sw = scan_pattern(PRIOR)
+    truth = _truth((0.05, 0.05, 0.0))
+    quiet = replace(VL53L1X_SHORT, noise_m=0.0, noise_per_m=0.0, dropout_p=0.0)
+    r = quiet.ranges(O, D, [truth], ground_down_m=None, rng=np.random.default_rng(0))
+    raw = estimate_panel(PRIOR, O, D, r, sw)
+    fixed = estimate_panel(PRIOR, O, D, r, sw, beam=BEAM)
+    rho = 0.6 * math.tan(BEAM.half_angle_rad)        # footprint radius at the standoff
+    assert raw.width_m - W > 0.5 * rho               # bloomed by about 2 x 0.53 rho
+    # within the scan's 1 cm spacing and the 19-ray footprint's steps (the model's, not a disc)
+    assert abs(fixed.width_m - W) < 0.02 and abs(fixed.length_m - L) < 0.02
+    assert _errors(fixed, truth)["corner_m"] < 0.02

@@ -60,6 +60,7 @@ def test_replanned_strokes_lie_on_the_true_panel_and_cover_it(dpos, dtilt, daz):
     panel = m.panels[0]
     prior = prior_pose(panel)
     assert prior.position_m == 0.3 and prior.tilt_unc_rad == pytest.approx(math.radians(3))
+    assert prior_pose(panel, 0.4).position_m == pytest.approx(0.5)   # 0.3 (+) 0.4
     truth = WorldPanel("A", tuple(panel.corner_ned_m + np.asarray(dpos)),
                        panel.azimuth_rad + math.radians(daz),
                        panel.tilt_rad + math.radians(dtilt), panel.width_m, panel.length_m)

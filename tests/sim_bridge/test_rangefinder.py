@@ -26,7 +26,7 @@ def test_footprint_rays_lie_inside_the_cone():
     d = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
     sub = footprint_dirs(d, math.radians(7.5))
     ang = np.degrees(np.arccos(np.clip(np.einsum("nkj,nj->nk", sub, d), -1, 1)))
-    assert sub.shape == (2, 19, 3)
+    assert sub.shape == (2, 37, 3)
     assert ang.max() <= 7.5 and ang[:, 0].max() < 1e-6
 
 
@@ -145,13 +145,21 @@ def test_sim_rangefinder_reads_the_panel_under_the_arm_at_its_rate():
         rf.read()
 
 
-def test_sim_holder_reads_the_contact_force_through_its_spring():
-    hw, sa, _clock = _standalone_over(below_brush_m=0.15)
+def test_sim_holder_reads_the_plants_holder_deflection():
+    from mission.compensation import brush_normal_force
+
+    hw, sa, clock = _standalone_over(below_brush_m=0.15)
     h = hw.holder
-    assert h.read().compression_m == pytest.approx(0.0, abs=3e-4)     # off the panel
-    sa.arm.normal_force = 2.5                   # the plant presses with 2.5 N
+    af = sa.arm.af
+    assert h.travel_m == af.brush.mount_travel_m == 0.1          # the f550's holder
+    assert h.read().compression_m == pytest.approx(0.0, abs=1e-3)     # off the panel
+    # the panel raised so that the brush point is 40 mm below its surface: the plant's
+    # static force, and the holder's deflection of brush_normal_force at that depth
+    p = sa.arm.panels[0]
+    sa.arm.panels[0] = Panel(p.id, (p.corner_ned[0], p.corner_ned[1], sa.arm.brush_ned[2] - 0.04),
+                             p.azimuth_rad, p.tilt_rad, p.width_m, p.length_m)
+    clock.t += 0.05
+    f, s_expect = brush_normal_force(af, 0.04)
     s = h.read()
-    assert s.compression_m == pytest.approx((2.5 - 0.5) / 200.0, abs=3e-4)
-    assert s.force_n == pytest.approx(2.5, abs=0.1)
-    sa.arm.normal_force = 100.0                 # beyond the travel: clipped
-    assert h.read().compression_m == h.travel_m
+    assert s.compression_m == pytest.approx(float(s_expect), abs=1e-3)
+    assert s.force_n == pytest.approx(float(f), abs=0.02)
