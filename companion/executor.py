@@ -107,6 +107,14 @@ class ExecutorConfig:
     # stroke starts only once the vehicle holds its line within this (half the planner's
     # 30 mm minimum overlap: no stripe between neighbouring strokes)
     cross_track_tolerance_m: float = 0.015
+    # a real autopilot can hold a steady offset of a few cm from a position set-point (the
+    # ArduCopter 4.7 SITL hexa held 25 mm for 25 s: its position loop is P only, over a
+    # velocity estimate biased by 2 cm/s), more than the cross-track tolerance: while it
+    # settles over a panel, slow and near, the companion trims the set-point it sends by the
+    # held error, integrated at this gain (1/s: slower than the autopilot's own 1/s position
+    # loop so the two do not fight), bounded; the trim is kept for the panel's strokes
+    hover_trim_gain_1_s: float = 0.3
+    max_hover_trim_m: float = 0.05
     # per panel id: how far to fly the hover point into the panel along its normal while
     # brushing (m), so the brush presses with its holder at mid travel (the plan puts the
     # brush point exactly on the surface). Along the normal, not straight down: a vertical
@@ -186,6 +194,8 @@ class MissionExecutor:
         #: the strokes brushed (journalled) by this executor, in order
         self.strokes_run: list[StrokeKey] = []
         self._st_target: np.ndarray | None = None
+        self._trim = np.zeros(3)   # the hover set-point trim of the current panel (m, local NED)
+        self._held_since: float | None = None   # since when the vehicle holds still off target
         # the operator's requests (companion.gcs, the service's signal handler)
         self.operator: asyncio.Queue[OperatorCommand] = operator or asyncio.Queue()
         self.operator_paused = False    # a pause only the operator's resume ends
@@ -328,14 +338,25 @@ class MissionExecutor:
         reference while brushing). ``cross_tol``: also the brush, ``lever_m`` ahead of the
         vehicle, within this of its line across the heading ``yaw`` (m): the position error
         across plus the heading error times the lever (a sideways step leaves the weak yaw
-        loop a few degrees off for seconds: 3° is 25 mm at the brush)."""
+        loop a few degrees off for seconds: 3° is 25 mm at the brush). Over a panel
+        (``station``) the set-point sent is the target plus the panel's hover trim, which a
+        settle (``cross_tol``) integrates while the vehicle holds still off the target
+        (ExecutorConfig.hover_trim_gain_1_s)."""
         self._station(target if station else None)
-        await self.v.goto(HoverSetpoint(np.asarray(target, dtype=float), float(yaw)))
+        target = np.asarray(target, dtype=float)
+        trimming = station and cross_tol is not None and self.cfg.hover_trim_gain_1_s > 0
+        sent = target + self._trim if station else target
+        await self.v.goto(HoverSetpoint(sent, float(yaw)))
         t_end = self._now() + timeout
         since: float | None = None
+        t_prev = self._now()
+        self._held_since = None
         while True:
             p, vel = self.v.position(), self.v.velocity()
             now = self._now()
+            if trimming and p is not None:
+                sent = await self._trim_toward(target, p, vel, sent, yaw, tol, now - t_prev)
+            t_prev = now
             ok = p is not None and float(np.linalg.norm(p - target)) <= tol
             if ok and cross_tol is not None:
                 att = self.v.attitude()
@@ -355,6 +376,33 @@ class MissionExecutor:
                 raise PanelAborted(f"did not reach the set-point ({err:.2f} m off after "
                                    f"{timeout:.0f} s)", status="aborted", retry=True)
             await asyncio.sleep(self.cfg.poll_s)
+
+    async def _trim_toward(self, target: np.ndarray, p: np.ndarray, vel: np.ndarray | None,
+                           sent: np.ndarray, yaw: float, tol: float, dt: float) -> np.ndarray:
+        """One step of the hover trim: integrate the held error (vehicle slow, within 2 tol of
+        the target, for 1 s already) into the panel's trim, bounded by max_hover_trim_m, and
+        re-send the set-point when the trim moved it by 1 mm or more. Returns the set-point
+        now sent."""
+        err = target - p
+        slow = vel is None or float(np.linalg.norm(vel)) <= self.cfg.speed_tolerance_m_s
+        if not slow or float(np.linalg.norm(err)) > 2 * tol:
+            self._held_since = None
+            return sent
+        now = self._now()
+        if self._held_since is None:
+            self._held_since = now
+        if now - self._held_since < 1.0:   # still arriving: an integral of that overshoots
+            return sent
+        trim = self._trim + self.cfg.hover_trim_gain_1_s * max(dt, 0.0) * err
+        n = float(np.linalg.norm(trim))
+        if n > self.cfg.max_hover_trim_m:
+            trim *= self.cfg.max_hover_trim_m / n
+        self._trim = trim
+        if float(np.linalg.norm(target + trim - sent)) < 1e-3:
+            return sent
+        sent = target + trim
+        await self.v.goto(HoverSetpoint(sent, float(yaw)))
+        return sent
 
     # ---- the mission -------------------------------------------------------------------------
     async def run(self) -> MissionResult:
@@ -518,6 +566,7 @@ class MissionExecutor:
         # TRANSIT at transit altitude (never lower than the approach point)
         transit[2] = min(transit[2], above[2])
         self.status.stroke = ""
+        self._trim = np.zeros(3)   # each panel, and each of its segments, trims afresh
         self._phase(Phase.TRANSIT, f"PS transit to {label}")
         self._ctx(Phase.TRANSIT, False)
         await self._step(self._reach(transit, yaw, self.cfg.transit_tolerance_m,

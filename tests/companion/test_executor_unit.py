@@ -11,13 +11,21 @@ import asyncio
 from collections.abc import Awaitable, Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from companion.contracts import Phase
 from companion.executor import ExecutorConfig, MissionExecutor, MissionResult
 from companion.journal import Journal, StrokeKey
+from companion.pose_correction import cross_track_error
 from companion.supervisor import Action, Fault, Reaction, Severity
-from helpers.port_fakes import RecordingArm, TeleportVehicle, strokes_of, tilted_mission
+from helpers.port_fakes import (
+    OffsetVehicle,
+    RecordingArm,
+    TeleportVehicle,
+    strokes_of,
+    tilted_mission,
+)
 from mission.planner import plan_mission
 from sim_bridge.clock import run_lockstep
 
@@ -32,9 +40,10 @@ def two_panels(tmp_path_factory: pytest.TempPathFactory):
 class Flight:
     """One executor run: its fakes, its events and what it reported."""
 
-    def __init__(self, mission, plan, tmp: Path, **cfg: object) -> None:
+    def __init__(self, mission, plan, tmp: Path, vehicle: TeleportVehicle | None = None,
+                 **cfg: object) -> None:
         self.mission, self.plan = mission, plan
-        self.vehicle = TeleportVehicle()
+        self.vehicle = vehicle or TeleportVehicle()
         self.arm = RecordingArm(mission.airframe, self.vehicle)
         self.journal = Journal.open(tmp / "journal.json", plan, mission.name, fresh=True)
         self.reactions: asyncio.Queue[Reaction] = asyncio.Queue()
@@ -204,3 +213,28 @@ def test_a_device_fault_aborts_the_panel_and_lands_when_it_stays(two_panels, tmp
     else:
         assert res.panel_status["T2"]["status"] == "cleaned"
         assert res.ended_by == "rtl" and f.vehicle.ended == ["rtl"]
+
+
+def test_a_steady_autopilot_offset_is_trimmed_out_of_the_hover_set_point(two_panels, tmp_path):
+    """The autopilot holds every set-point 18 mm north and 18 mm west of it (the ArduCopter
+    SITL's 25 mm, more than the 15 mm cross-track tolerance): the companion's hover trim
+    sends set-points that put the vehicle on the hover point, and every panel is cleaned; with
+    the trim off the same offset aborts every panel."""
+    mission, plan = two_panels
+    bias = np.array([0.018, -0.018, 0.0])
+    f = Flight(mission, plan, tmp_path, vehicle=OffsetVehicle(bias))
+    res = f.run()
+    assert {p: v["status"] for p, v in res.panel_status.items()} == {"T1": "cleaned",
+                                                                     "T2": "cleaned"}
+    # at each stroke the vehicle (set-point + bias) held its line across the heading within
+    # the tolerance, and the trim took out at least 40 % of the offset
+    for x in f.arm.follows:
+        err = x.sp + bias - x.station.target_ned
+        assert abs(cross_track_error(err, x.station.yaw)) <= f.cfg.cross_track_tolerance_m
+        assert np.linalg.norm(err) < 0.6 * np.linalg.norm(bias)
+    f0 = Flight(mission, plan, tmp_path / "off", vehicle=OffsetVehicle(bias),
+                hover_trim_gain_1_s=0.0)
+    res0 = f0.run()
+    assert {v["status"] for v in res0.panel_status.values()} == {"aborted"}
+    assert all(v["reason"].startswith("did not reach the set-point")
+               for v in res0.panel_status.values())

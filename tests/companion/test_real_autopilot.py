@@ -82,8 +82,15 @@ _WHY_NOT = _why_not()
 pytestmark = pytest.mark.skipif(_WHY_NOT is not None, reason=_WHY_NOT or "")
 
 
-def _fly(tmp_path: Path, coupled: bool) -> dict:
-    """SITL and the companion in one network namespace; returns the run's record."""
+RTK_GPS = {"SIM_GPS1_ACC": 0.02}
+"""SITL's simulated u-blox reports fix type 6 (RTK fixed) but h_acc 300 mm by default
+(SIM_GPS1_ACC 0.3, libraries/SITL/SIM_GPS.cpp); an RTK receiver's 2 cm is set for the flights
+that must clean."""
+
+
+def _fly(tmp_path: Path, coupled: bool, params: dict[str, float] | None = None) -> dict:
+    """SITL and the companion in one network namespace; returns the run's record. ``params``:
+    SITL parameters on top of the defaults (a parameter file after ArduPilot's own)."""
     from mission.loader import load_mission
 
     mission = tmp_path / "sitl.yaml"
@@ -91,7 +98,12 @@ def _fly(tmp_path: Path, coupled: bool) -> dict:
     lat, lon, alt = load_mission(mission).origin
     fd = tmp_path / "flight"
     fd.mkdir()
-    defaults = ",".join(_defaults() or [])
+    files = list(_defaults() or [])
+    if params:
+        extra = tmp_path / "extra.parm"
+        extra.write_text("".join(f"{k} {v}\n" for k, v in params.items()))
+        files.append(str(extra))
+    defaults = ",".join(files)
     model = "JSON" if coupled else "hexax"
     sitl = [SITL, "--model", model, "--home", f"{lat},{lon},{alt},0", "--defaults", defaults,
             "-w", "--speedup", "1", "-I0"]
@@ -185,14 +197,29 @@ def _check_flight(rec: dict) -> dict:
     return s
 
 
+def test_stock_sitl_gps_is_refused_by_its_h_acc_not_its_hdop(tmp_path: Path):
+    """Stock SITL GPS: fix type 6, HDOP 1.21 (eph 121), h_acc 300 mm. The companion reads the
+    accuracy from h_acc (0.30 m > the 0.10 m bound: the panel is skipped, the vehicle returns,
+    exit 4), never from eph (which the first wave read as 1.21 m)."""
+    rec = _fly(tmp_path, coupled=False)
+    obs = observations(rec["fd"] / "flight.tlog")
+    gps = obs["gps_last"]
+    assert gps["h_acc"] == 300 and gps["eph"] != 30, gps
+    assert rec["rc"] == 4, rec["err"][-2000:]
+    (p,) = rec["summary"]["panels"]
+    assert p["status"] == "skipped"
+    assert p["reason"] == "position accuracy 0.30 m (reported) > 0.10 m: refused to clean"
+    assert rec["summary"]["ended_by"] == "rtl"
+
+
 def test_example_flight_on_arducopter_sitl(tmp_path: Path):
-    s = _check_flight(_fly(tmp_path, coupled=False))
+    s = _check_flight(_fly(tmp_path, coupled=False, params=RTK_GPS))
     assert s["contact_source"] == "estimate"
     assert s["panels"][0]["cleaned_fraction"] > 0.95
 
 
 def test_example_flight_on_arducopter_sitl_flying_the_coupled_plant(tmp_path: Path):
-    rec = _fly(tmp_path, coupled=True)
+    rec = _fly(tmp_path, coupled=True, params=RTK_GPS)
     s = _check_flight(rec)
     assert "JSON received" in rec["sitl"]    # SIM_JSON read our replies
     assert s["contact_source"] == "sim"      # the plant's own brush contact record

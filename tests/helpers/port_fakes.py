@@ -148,6 +148,18 @@ class TeleportVehicle:
         return None
 
 
+class OffsetVehicle(TeleportVehicle):
+    """A TeleportVehicle that holds every set-point with a steady offset ``bias`` (m, local
+    NED), as the ArduCopter 4.7 SITL hexa held 25 mm off a GUIDED position set-point."""
+
+    def __init__(self, bias: np.ndarray, accuracy: float = 0.02) -> None:
+        super().__init__(accuracy)
+        self.bias = np.asarray(bias, dtype=float)
+
+    def position(self) -> np.ndarray:
+        return self.sp + self.bias
+
+
 @dataclass
 class Follow:
     """One :meth:`RecordingArm.follow` call: the stroke, the offset it started from, the
