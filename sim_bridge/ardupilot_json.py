@@ -54,6 +54,7 @@ __all__ = [
     "DEFAULT_PORT",
     "SERVO_MAGIC_16",
     "SERVO_MAGIC_32",
+    "SITL_RATE_HZ",
     "ArduPilotJsonPhysics",
     "CoupledPhysics",
     "JsonProtocolError",
@@ -347,14 +348,23 @@ class CoupledPhysics:
         self.transport.close()
 
 
+SITL_RATE_HZ = 1200.0
+"""The plant's step rate as SITL's physics: SITL's own SIM_RATE_HZ default. Every reply is one
+step, so this is the IMU rate ArduPilot sees; at the built-in simulator's 400 Hz ArduCopter
+refuses to arm ("Arm: Gyro 0 rate 400Hz < loop ratex1.8 720Hz": its 400 Hz loop wants the
+gyro at 1.8 times that, AP_InertialSensor's arming check)."""
+
+
 async def start_coupled_physics(mission: Any, host: str = "127.0.0.1",
                                 port: int = DEFAULT_PORT, **world_kwargs: Any) -> CoupledPhysics:
     """A world for ``mission`` (its origin is SITL's home: :func:`sitl_home`) served on
     ``host:port`` in this process, with the simulated machine's devices on its arm plant.
-    The devices' clock is the world's, which SITL's frames advance."""
+    The devices' clock is the world's, which SITL's frames advance; the plant steps at
+    :data:`SITL_RATE_HZ` unless ``physics_hz`` is given."""
     from sim_bridge.sim_hw import sim_hardware
     from sim_bridge.world import World
 
+    world_kwargs.setdefault("physics_hz", SITL_RATE_HZ)
     world = World.from_mission(mission, **world_kwargs)
     physics = ArduPilotJsonPhysics(world)
     transport, _ = await serve_json_physics(physics, host, port)

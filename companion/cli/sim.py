@@ -210,14 +210,19 @@ async def _serve_physics(args: argparse.Namespace, host: str, port: int, mission
 
     from mission.airframe import load_airframe
     from mission.errors import PanelsweepError
-    from sim_bridge.ardupilot_json import ArduPilotJsonPhysics, serve_json_physics, sitl_home
+    from sim_bridge.ardupilot_json import (
+        SITL_RATE_HZ,
+        ArduPilotJsonPhysics,
+        serve_json_physics,
+        sitl_home,
+    )
     from sim_bridge.world import World
 
     console = Console(stderr=True)
     if mission is not None:
-        world = World.from_mission(mission)
+        world = World.from_mission(mission, physics_hz=SITL_RATE_HZ)
     else:
-        world = World(load_airframe(args.airframe))
+        world = World(load_airframe(args.airframe), physics_hz=SITL_RATE_HZ)
     physics = ArduPilotJsonPhysics(world)
     try:
         transport, proto = await serve_json_physics(physics, host, port)

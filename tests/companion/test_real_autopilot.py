@@ -218,6 +218,12 @@ def test_example_flight_on_arducopter_sitl(tmp_path: Path):
     assert s["panels"][0]["cleaned_fraction"] > 0.95
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "flown 2026-12-17 on ArduCopter 4.7 SITL: arms (plant at SITL_RATE_HZ 1200), takes off, "
+    "then oscillates +-55 deg in pitch only until the EKF failsafe lands it. The plant at "
+    "1200 Hz and the companion share one process and ran at 0.5x real time (boot_ms 46 -> "
+    "128 s in 160 s wall) while the companion's loops run on wall time; stock hexa gains on "
+    "the f550's pitch inertia not ruled out. strict: passing again is news"))
 def test_example_flight_on_arducopter_sitl_flying_the_coupled_plant(tmp_path: Path):
     rec = _fly(tmp_path, coupled=True, params=RTK_GPS)
     s = _check_flight(rec)
