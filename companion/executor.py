@@ -111,7 +111,8 @@ class ExecutorConfig:
     # ArduCopter 4.7 SITL hexa held 25 mm for 25 s: its position loop is P only, over a
     # velocity estimate biased by 2 cm/s), more than the cross-track tolerance: while it
     # settles over a panel, slow and near, the companion trims the set-point it sends by the
-    # held error, integrated at this gain (1/s: slower than the autopilot's own 1/s position
+    # held error across the heading (the part the planar arm cannot correct), integrated at
+    # this gain (1/s: slower than the autopilot's own 1/s position
     # loop so the two do not fight), bounded; the trim is kept for the panel's strokes
     hover_trim_gain_1_s: float = 0.3
     max_hover_trim_m: float = 0.05
@@ -379,10 +380,10 @@ class MissionExecutor:
 
     async def _trim_toward(self, target: np.ndarray, p: np.ndarray, vel: np.ndarray | None,
                            sent: np.ndarray, yaw: float, tol: float, dt: float) -> np.ndarray:
-        """One step of the hover trim: integrate the held error (vehicle slow, within 2 tol of
-        the target, for 1 s already) into the panel's trim, bounded by max_hover_trim_m, and
-        re-send the set-point when the trim moved it by 1 mm or more. Returns the set-point
-        now sent."""
+        """One step of the hover trim: integrate the held error across the heading (vehicle
+        slow, within 2 tol of the target, for 1 s already) into the panel's trim, bounded by
+        max_hover_trim_m, and re-send the set-point when the trim moved it by 1 mm or more.
+        Returns the set-point now sent."""
         err = target - p
         slow = vel is None or float(np.linalg.norm(vel)) <= self.cfg.speed_tolerance_m_s
         if not slow or float(np.linalg.norm(err)) > 2 * tol:
@@ -393,7 +394,12 @@ class MissionExecutor:
             self._held_since = now
         if now - self._held_since < 1.0:   # still arriving: an integral of that overshoots
             return sent
-        trim = self._trim + self.cfg.hover_trim_gain_1_s * max(dt, 0.0) * err
+        # across the heading only: in the arm's plane the arm's station takes the error out,
+        # and a pressed hover point is inside the panel on purpose (the brush stops the
+        # vehicle short of it), which an integral along the normal would push ever deeper
+        across = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+        trim = self._trim + (self.cfg.hover_trim_gain_1_s * max(dt, 0.0)
+                             * cross_track_error(err, yaw)) * across
         n = float(np.linalg.norm(trim))
         if n > self.cfg.max_hover_trim_m:
             trim *= self.cfg.max_hover_trim_m / n

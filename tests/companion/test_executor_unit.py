@@ -227,11 +227,17 @@ def test_a_steady_autopilot_offset_is_trimmed_out_of_the_hover_set_point(two_pan
     assert {p: v["status"] for p, v in res.panel_status.items()} == {"T1": "cleaned",
                                                                      "T2": "cleaned"}
     # at each stroke the vehicle (set-point + bias) held its line across the heading within
-    # the tolerance, and the trim took out at least 40 % of the offset
+    # the tolerance, the trim took out at least 40 % of the offset across it (25 mm), and
+    # none along it (the arm's plane: the arm corrects it, the press must not be trimmed)
     for x in f.arm.follows:
         err = x.sp + bias - x.station.target_ned
-        assert abs(cross_track_error(err, x.station.yaw)) <= f.cfg.cross_track_tolerance_m
-        assert np.linalg.norm(err) < 0.6 * np.linalg.norm(bias)
+        across, across0 = (cross_track_error(e, x.station.yaw) for e in (err, bias))
+        assert abs(across0) > f.cfg.cross_track_tolerance_m
+        assert abs(across) <= f.cfg.cross_track_tolerance_m and abs(across) < 0.6 * abs(across0)
+        assert np.linalg.norm(err - across * np.array([-np.sin(x.station.yaw),
+                                                       np.cos(x.station.yaw), 0.0])) \
+            == pytest.approx(np.linalg.norm(bias - across0 * np.array(
+                [-np.sin(x.station.yaw), np.cos(x.station.yaw), 0.0])), abs=1e-9)
     f0 = Flight(mission, plan, tmp_path / "off", vehicle=OffsetVehicle(bias),
                 hover_trim_gain_1_s=0.0)
     res0 = f0.run()
