@@ -28,8 +28,9 @@ true panel is the mission's moved by errors drawn up to 0.3 m (position, uniform
 
 The ``exact_poses`` case: the true pose is the mission's (the uncertainty still stated, so the
 scan runs): cleaned fraction and time per panel (plan + scan) / plan. Prints the table and
-with ``--json`` writes the issue's keys; ``holder_mid_travel_fraction`` is null: the press
-control on the holder's compression is not built yet (the holder sensor is).
+with ``--json`` writes the issue's keys; ``holder_mid_travel_fraction`` is null: this bench
+flies nothing, and the press control (``companion.press``, tested on the arm plant in
+tests/companion/test_press.py) is not in the flight's loop yet.
 """
 
 from __future__ import annotations
@@ -227,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
             if r["refused"] is not None:
                 print(f"  refused {r['panel']} seed {r['seed']}: {r['refused']}")
     print(f"(cleaned = geometric footprint of the re-planned strokes on the true panel with the "
-          f"vehicle's drift; holder_mid_travel_fraction: press control not built; "
+          f"vehicle's drift; holder_mid_travel_fraction: needs a flight with press control; "
           f"{time.process_time() - t0:.0f} s CPU)")
     if args.json:
         args.json.write_text(json.dumps(result, indent=2) + "\n")

@@ -485,7 +485,7 @@ def find_edges(origins: ArrayLike, dirs: ArrayLike, sweep: ArrayLike, plane: Pla
 
 def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges: ArrayLike,
                    sweep: ArrayLike, *, limits: FitLimits | None = None, beam: Beam | None = None,
-                   seed: int = 0) -> PanelEstimate | None:
+                   sweep_offsets: bool = True, seed: int = 0) -> PanelEstimate | None:
     """The panel's pose from one scan (see the module docstring); None when no plane the prior
     allows was found (:func:`refusal` then says so). ``ranges`` (N,) m, NaN for no reading.
 
@@ -499,6 +499,12 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
     footprint across the edge reports the mean depth of its part on the panel, off the
     plane); an edge with nothing in range beyond it is moved inwards by
     :func:`bloom` (min_signal_fraction) footprint radii.
+
+    ``sweep_offsets``: each sweep gets its own offset along the normal in the final fit (the
+    vehicle's position wanders slowly between sweeps: centimetres over a scan with RTK), so
+    the slope comes from within each sweep and the crossings of the sweeps; the residual is
+    then what remains within the sweeps. Not used when the sweeps do not fix the plane (one
+    direction of sweep only).
     """
     lim = limits or FitLimits()
     bm = beam or Beam()
@@ -520,7 +526,12 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
     if not _allowed(prior)(normal[None], point[None])[0]:
         return None
     use = inner if inner.sum() >= 3 else on
+    sw_all = np.asarray(sweep).reshape(-1)
     h = (P[use] - point) @ normal
+    if sweep_offsets:
+        got = _with_sweep_offsets(P[use], sw_all[use], normal, point)
+        if got is not None and _allowed(prior)(got[0][None], got[1][None])[0]:
+            normal, point, h = got
     plane = PlaneFit(normal=normal, point=point, inliers=on,
                      rms_m=float(np.sqrt(np.mean(h ** 2))))
     flat = plane.tilt_rad < FLAT_TILT_RAD
@@ -563,6 +574,43 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
                          tilt_rad=float(tilt), plane=plane, edges=edges, width_m=width,
                          length_m=length, points=int(plane.inliers.sum()), rms_m=plane.rms_m,
                          flat=flat)
+
+
+def _with_sweep_offsets(P: np.ndarray, sw: np.ndarray, normal: np.ndarray, point: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The plane refitted with one offset along the normal per sweep (Gauss-Newton on the
+    normal's two small rotations and the offsets, the offsets' mean in the plane's own
+    offset): (normal, point, residuals), or None when the sweeps leave it undetermined."""
+    ids, k = np.unique(sw, return_inverse=True)
+    if ids.size < 2 or P.shape[0] < ids.size + 3:
+        return None
+    n = normal.copy()
+    c = point.copy()
+    for _ in range(3):
+        # two unit vectors in the plane, perpendicular to n
+        e1 = np.cross(n, [0.0, 0.0, 1.0])
+        if np.linalg.norm(e1) < 1e-6:
+            e1 = np.cross(n, [1.0, 0.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        d = P - c
+        A = np.zeros((P.shape[0], 2 + ids.size))
+        A[:, 0], A[:, 1] = d @ e1, d @ e2
+        A[np.arange(P.shape[0]), 2 + k] = -1.0
+        y = -(d @ n)
+        sol, _, rank, _ = np.linalg.lstsq(A, y, rcond=None)
+        if rank < A.shape[1]:
+            return None
+        a, b, off = sol[0], sol[1], sol[2:]
+        n = n + a * e1 + b * e2
+        n /= np.linalg.norm(n)
+        if n[2] > 0:
+            n = -n
+        c = c + float(off.mean()) * n
+    h = (P - c) @ n
+    # the residual within the sweeps: each sweep's mean removed
+    means = np.bincount(k, weights=h) / np.bincount(k)
+    return n, c, h - means[k]
 
 
 def _interior(on: np.ndarray, sweep: np.ndarray, P: np.ndarray,
