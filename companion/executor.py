@@ -49,6 +49,7 @@ from companion.contracts import (
     VehicleView,
 )
 from companion.gcs import OperatorCommand, Request
+from companion.hover_trim import HoverTrim
 from companion.journal import Journal, StrokeKey, route_panels
 from companion.pose_correction import brush_point_ned, cross_track_error, panel_inward_normal
 from companion.supervisor import Action, Fault, Reaction, Severity
@@ -107,13 +108,8 @@ class ExecutorConfig:
     # stroke starts only once the vehicle holds its line within this (half the planner's
     # 30 mm minimum overlap: no stripe between neighbouring strokes)
     cross_track_tolerance_m: float = 0.015
-    # a real autopilot can hold a steady offset of a few cm from a position set-point (the
-    # ArduCopter 4.7 SITL hexa held 25 mm for 25 s: its position loop is P only, over a
-    # velocity estimate biased by 2 cm/s), more than the cross-track tolerance: while it
-    # settles over a panel, slow and near, the companion trims the set-point it sends by the
-    # held error across the heading (the part the planar arm cannot correct), integrated at
-    # this gain (1/s: slower than the autopilot's own 1/s position
-    # loop so the two do not fight), bounded; the trim is kept for the panel's strokes
+    # the hover set-point trim against an autopilot's steady offset (companion/hover_trim.py):
+    # integral gain (1/s) and bound (m); kept for the panel's strokes
     hover_trim_gain_1_s: float = 0.3
     max_hover_trim_m: float = 0.05
     # per panel id: how far to fly the hover point into the panel along its normal while
@@ -195,8 +191,8 @@ class MissionExecutor:
         #: the strokes brushed (journalled) by this executor, in order
         self.strokes_run: list[StrokeKey] = []
         self._st_target: np.ndarray | None = None
-        self._trim = np.zeros(3)   # the hover set-point trim of the current panel (m, local NED)
-        self._held_since: float | None = None   # since when the vehicle holds still off target
+        self._trim = HoverTrim(cfg.hover_trim_gain_1_s, cfg.max_hover_trim_m,
+                               cfg.speed_tolerance_m_s)
         # the operator's requests (companion.gcs, the service's signal handler)
         self.operator: asyncio.Queue[OperatorCommand] = operator or asyncio.Queue()
         self.operator_paused = False    # a pause only the operator's resume ends
@@ -342,22 +338,23 @@ class MissionExecutor:
         loop a few degrees off for seconds: 3° is 25 mm at the brush). Over a panel
         (``station``) the set-point sent is the target plus the panel's hover trim, which a
         settle (``cross_tol``) integrates while the vehicle holds still off the target
-        (ExecutorConfig.hover_trim_gain_1_s)."""
+        (companion/hover_trim.py)."""
         self._station(target if station else None)
         target = np.asarray(target, dtype=float)
-        trimming = station and cross_tol is not None and self.cfg.hover_trim_gain_1_s > 0
-        sent = target + self._trim if station else target
+        trimming = station and cross_tol is not None and self._trim.enabled
+        sent = target + self._trim.trim if station else target
         await self.v.goto(HoverSetpoint(sent, float(yaw)))
         t_end = self._now() + timeout
         since: float | None = None
-        t_prev = self._now()
-        self._held_since = None
+        self._trim.restart()
         while True:
             p, vel = self.v.position(), self.v.velocity()
             now = self._now()
             if trimming and p is not None:
-                sent = await self._trim_toward(target, p, vel, sent, yaw, tol, now - t_prev)
-            t_prev = now
+                trimmed = target + self._trim.update(now, target, p, vel, yaw, 2 * tol)
+                if float(np.linalg.norm(trimmed - sent)) >= 1e-3:   # re-send per mm
+                    sent = trimmed
+                    await self.v.goto(HoverSetpoint(sent, float(yaw)))
             ok = p is not None and float(np.linalg.norm(p - target)) <= tol
             if ok and cross_tol is not None:
                 att = self.v.attitude()
@@ -377,38 +374,6 @@ class MissionExecutor:
                 raise PanelAborted(f"did not reach the set-point ({err:.2f} m off after "
                                    f"{timeout:.0f} s)", status="aborted", retry=True)
             await asyncio.sleep(self.cfg.poll_s)
-
-    async def _trim_toward(self, target: np.ndarray, p: np.ndarray, vel: np.ndarray | None,
-                           sent: np.ndarray, yaw: float, tol: float, dt: float) -> np.ndarray:
-        """One step of the hover trim: integrate the held error across the heading (vehicle
-        slow, within 2 tol of the target, for 1 s already) into the panel's trim, bounded by
-        max_hover_trim_m, and re-send the set-point when the trim moved it by 1 mm or more.
-        Returns the set-point now sent."""
-        err = target - p
-        slow = vel is None or float(np.linalg.norm(vel)) <= self.cfg.speed_tolerance_m_s
-        if not slow or float(np.linalg.norm(err)) > 2 * tol:
-            self._held_since = None
-            return sent
-        now = self._now()
-        if self._held_since is None:
-            self._held_since = now
-        if now - self._held_since < 1.0:   # still arriving: an integral of that overshoots
-            return sent
-        # across the heading only: in the arm's plane the arm's station takes the error out,
-        # and a pressed hover point is inside the panel on purpose (the brush stops the
-        # vehicle short of it), which an integral along the normal would push ever deeper
-        across = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-        trim = self._trim + (self.cfg.hover_trim_gain_1_s * max(dt, 0.0)
-                             * cross_track_error(err, yaw)) * across
-        n = float(np.linalg.norm(trim))
-        if n > self.cfg.max_hover_trim_m:
-            trim *= self.cfg.max_hover_trim_m / n
-        self._trim = trim
-        if float(np.linalg.norm(target + trim - sent)) < 1e-3:
-            return sent
-        sent = target + trim
-        await self.v.goto(HoverSetpoint(sent, float(yaw)))
-        return sent
 
     # ---- the mission -------------------------------------------------------------------------
     async def run(self) -> MissionResult:
@@ -572,7 +537,7 @@ class MissionExecutor:
         # TRANSIT at transit altitude (never lower than the approach point)
         transit[2] = min(transit[2], above[2])
         self.status.stroke = ""
-        self._trim = np.zeros(3)   # each panel, and each of its segments, trims afresh
+        self._trim.reset()   # each panel, and each of its segments, trims afresh
         self._phase(Phase.TRANSIT, f"PS transit to {label}")
         self._ctx(Phase.TRANSIT, False)
         await self._step(self._reach(transit, yaw, self.cfg.transit_tolerance_m,
