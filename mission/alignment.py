@@ -576,16 +576,43 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
                          flat=flat)
 
 
+SWEEP_OFFSET_TOL_M = 0.015
+"""Largest offset of one sweep from the others' median the fit accepts as the vehicle's wander
+(RTK: about a centimetre over a scan); a sweep farther off lies on another surface and is left
+out of the plane."""
+
+
 def _with_sweep_offsets(P: np.ndarray, sw: np.ndarray, normal: np.ndarray, point: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """The plane refitted with one offset along the normal per sweep (Gauss-Newton on the
-    normal's two small rotations and the offsets, the offsets' mean in the plane's own
-    offset): (normal, point, residuals), or None when the sweeps leave it undetermined."""
+    normal's two small rotations and the offsets; the plane through the offsets' median):
+    (normal, point, residuals within the sweeps), or None when the sweeps leave it
+    undetermined. Sweeps more than :data:`SWEEP_OFFSET_TOL_M` from the median are dropped
+    once and the fit repeated without them."""
+    keep = np.ones(P.shape[0], bool)
+    for attempt in range(2):
+        got = _sweep_fit(P[keep], sw[keep], normal, point)
+        if got is None:
+            return None
+        n, c, ids, off = got
+        far = ids[np.abs(off - np.median(off)) > SWEEP_OFFSET_TOL_M]
+        if far.size == 0 or attempt == 1:
+            break
+        keep &= ~np.isin(sw, far)
+    h = (P[keep] - c) @ n
+    k = np.unique(sw[keep], return_inverse=True)[1]
+    means = np.bincount(k, weights=h) / np.bincount(k)
+    return n, c, h - means[k]
+
+
+def _sweep_fit(P: np.ndarray, sw: np.ndarray, normal: np.ndarray, point: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     ids, k = np.unique(sw, return_inverse=True)
     if ids.size < 2 or P.shape[0] < ids.size + 3:
         return None
     n = normal.copy()
     c = point.copy()
+    off = np.zeros(ids.size)
     for _ in range(3):
         # two unit vectors in the plane, perpendicular to n
         e1 = np.cross(n, [0.0, 0.0, 1.0])
@@ -606,11 +633,8 @@ def _with_sweep_offsets(P: np.ndarray, sw: np.ndarray, normal: np.ndarray, point
         n /= np.linalg.norm(n)
         if n[2] > 0:
             n = -n
-        c = c + float(off.mean()) * n
-    h = (P - c) @ n
-    # the residual within the sweeps: each sweep's mean removed
-    means = np.bincount(k, weights=h) / np.bincount(k)
-    return n, c, h - means[k]
+        c = c + float(np.median(off)) * n
+    return n, c, ids, off - np.median(off)
 
 
 def _interior(on: np.ndarray, sweep: np.ndarray, P: np.ndarray,
