@@ -33,7 +33,7 @@ from companion.contracts import (  # noqa: E402
     HoverSetpoint,
     Phase,
 )
-from companion.laws import LawSettings, law_names, make_law  # noqa: E402
+from companion.laws import LawSettings, law_choices, make_law  # noqa: E402
 from companion.loops import ArmController  # noqa: E402
 from companion.summary import ControlLog  # noqa: E402
 
@@ -79,6 +79,9 @@ class _WorldVehicle:
         return None
 
     def motor_imbalance(self) -> float:
+        return float("nan")
+
+    def motor_eta(self) -> float:
         return float("nan")
 
 
@@ -138,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=100.0)
-    ap.add_argument("--law", choices=law_names(), default="dynamic")
+    ap.add_argument("--law", choices=law_choices(), default="dynamic")
     ap.add_argument("--quick", action="store_true", help="10 s instead of --seconds")
     a = ap.parse_args(argv)
     if a.quick:

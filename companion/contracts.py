@@ -207,7 +207,9 @@ class LawInputs:
     while a stroke is followed (the static law (2)+(4) along the very q_a(t)), else None;
     ``contact`` the nominal brush load while the brush is on a panel (CONTACT_PHASES), else None;
     ``over_panel`` the executor says the vehicle hovers over a panel; ``held`` the executor holds
-    the machine static (tilt / CoG bound); ``in_control`` the companion flies the vehicle.
+    the machine static (tilt / CoG bound); ``in_control`` the companion flies the vehicle;
+    ``eta`` the rotors' front-rear thrust differential η from the autopilot's motor outputs
+    (:meth:`VehicleState.motor_eta`; None when unknown or stale).
     """
 
     t: float
@@ -220,6 +222,7 @@ class LawInputs:
     over_panel: bool = False
     held: bool = False
     in_control: bool = True
+    eta: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -253,6 +256,11 @@ class SliderLaw(Protocol):
     def tune(self, name: str, value: float) -> bool:
         """Set the law's parameter ``name`` (the ground station's PS_* parameters); False when
         the law has no such parameter (it is then ignored)."""
+        ...
+
+    def learnt(self) -> dict[str, float]:
+        """What the law learnt about the machine (kept per airframe: ``companion.trim``);
+        empty for a law that learns nothing."""
         ...
 
 
@@ -308,6 +316,12 @@ class VehicleState(Protocol):
 
     def motor_imbalance(self) -> float:
         """(max − min) / mean of the rotor outputs above idle, NaN when unknown."""
+        ...
+
+    def motor_eta(self) -> float:
+        """η, the signed front-rear thrust differential of the rotors (Σ x_i f_i / (R Σ f_i),
+        + = front rotors harder: the CoG is forward) from the autopilot's motor outputs,
+        NaN without a fresh one (mission.motors)."""
         ...
 
 

@@ -7,6 +7,12 @@ built as ``LAWS[name](af, settings)``. The control loop (``companion.loops``) fi
 :mod:`companion.control`'s (static law (2)+(4) with the contact-moment reference (2c), dynamic
 law (25)), a law here decides which one applies when.
 
+The laws: ``off``; ``static`` (2)+(4) with the contact-moment feed-forward (2c); ``paper``, the
+dynamic law (25) fed the pitch error (``dynamic``, its old name, still accepted:
+:data:`LAW_ALIASES`); ``feedback``, the static law as feed-forward plus a slow integral trim that
+drives the rotors' front-rear thrust differential η (from the autopilot's motor outputs) to zero,
+learnt per airframe and kept between sorties (:class:`FeedbackSliderLaw`).
+
 Adding a law: one class (here or in its own module) and one line in :data:`LAWS`. The command
 line's ``--law`` choices (``panelsweep fly``, ``panelsweep rig``, ``bench/compensation.py``) are
 :func:`law_names` / :func:`bench_law_names`; the hook bench (``panelsweep rig``) runs the laws
@@ -16,7 +22,8 @@ whose ``on_bench`` is true.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar
 
 from companion.contracts import ContactLoad, LawInputs, LawSetpoint, SliderLaw
@@ -29,14 +36,18 @@ if TYPE_CHECKING:  # the registry is read by the CLI's parsers, which import no 
 
 __all__ = [
     "LAWS",
+    "LAW_ALIASES",
     "DynamicSliderLaw",
+    "FeedbackSliderLaw",
     "LawSettings",
     "OffSliderLaw",
     "RegisteredLaw",
     "StaticSliderLaw",
     "bench_law_names",
+    "law_choices",
     "law_names",
     "make_law",
+    "resolve_law",
 ]
 
 
@@ -48,7 +59,10 @@ class LawSettings:
     law's outer-loop pole (rad/s). ``hold``: (q_a0 rad, d_c0 m), the static reference held at the
     CoG of that pose (the hook bench's t = 0 reference of (2)); None: the hexacopter centre (the
     flight's). ``fixed_inertia`` (kg m²) / ``pivot`` ((x, z) m in F_B): the dynamic law's pitch
-    inertia of the parts (22) does not list and its pitch axis (None / (0, 0) in flight)."""
+    inertia of the parts (22) does not list and its pitch axis (None / (0, 0) in flight).
+    ``learnt``: what a learning law learnt on this airframe before (its
+    :meth:`RegisteredLaw.learnt`, kept by ``companion.trim``), used from the first period;
+    ``trim_omega``: the feedback law's integral bandwidth (rad/s)."""
 
     loop_rate_hz: float = 50.0
     law_rate_hz: float = 50.0
@@ -56,6 +70,8 @@ class LawSettings:
     hold: tuple[np.ndarray, float] | None = None
     fixed_inertia: float | None = None
     pivot: tuple[float, float] = (0.0, 0.0)
+    learnt: Mapping[str, float] = field(default_factory=dict)
+    trim_omega: float = 0.15
 
     @property
     def every(self) -> int:
@@ -86,6 +102,11 @@ class RegisteredLaw:
     def tune(self, name: str, value: float) -> bool:
         """No tunable parameter by default."""
         return False
+
+    def learnt(self) -> dict[str, float]:
+        """What the law learnt about this machine (kept per airframe between sorties and runs,
+        ``companion.trim``); nothing by default."""
+        return {}
 
 
 class OffSliderLaw(RegisteredLaw):
@@ -153,8 +174,9 @@ class DynamicSliderLaw(RegisteredLaw):
     that is the pitch itself. (25) restarts (integrator, filters) each time it takes over.
     """
 
-    name: ClassVar[str] = "dynamic"
-    help: ClassVar[str] = "dynamic law (25) over a panel, static (2)+(4) elsewhere"
+    name: ClassVar[str] = "paper"
+    help: ClassVar[str] = ("the paper's dynamic law (25) on the pitch error over a panel, static "
+                           "(2)+(4) elsewhere (old name: dynamic)")
     on_bench: ClassVar[bool] = True
 
     def __init__(self, af: Airframe, settings: LawSettings | None = None) -> None:
@@ -204,28 +226,131 @@ class DynamicSliderLaw(RegisteredLaw):
         return True
 
 
+class FeedbackSliderLaw(RegisteredLaw):
+    """The static law (2)+(4) with its contact-moment feed-forward (2c) as feed-forward, plus a
+    slow integral trim Δd that drives η, the rotors' front-rear thrust differential measured
+    from the autopilot's motor outputs (``LawInputs.eta``), to zero.
+
+    Why η and not the pitch: in flight the attitude loop holds the vehicle level, so a CoG
+    offset shows up as a steady rotor differential once the autopilot's rate integrator has
+    taken it up, not as pitch. η R T is the rotors' pitch torque (T the total thrust, R the arm
+    length); with T ≈ M g it is cancelled by moving the counterweight m_c by
+    Δd_c = M R η / m_c (d_c grows backwards: η > 0, the CoG forward, moves the weight back).
+    The trim integrates that correction at the bandwidth ω_i = ``trim_omega`` (0.15 rad/s
+    default):  d(Δd)/dt = ω_i M R η / m_c, i.e. a first-order loop of time constant
+    1/ω_i ≈ 7 s. That is below the autopilot's own integrator (ArduCopter's pitch-rate PID:
+    ATC_RAT_PIT_I / ATC_RAT_PIT_P = 0.135 / 0.135 → 1 rad/s), so the two do not share the error:
+    the autopilot's integrator takes the fast part, the slider the steady part. The trim's rate
+    is also kept under half the slider's top speed (13.4 mm/s, airframe ``slider``), so the
+    counterweight can follow it.
+
+    It learns only where the witness means the CoG: in control, not held, with a fresh η, and
+    the arm out at a panel (``over_panel`` or a contact load: settling, brushing, between
+    strokes). Anti-windup: no integration that would push the set-point further past a rail end
+    (eq 4's [L_c/2, L_s − L_c/2]); the trim itself is bounded by the rail's length. The trim is
+    kept through strokes (``reset`` keeps it: it is the machine's, not the stroke's), reported
+    by :meth:`learnt` and restored from ``LawSettings.learnt`` at the start of the next sortie.
+
+    What it cannot do: the slider's 13.4 mm/s moves the CoG moment by at most
+    m_c g v = 0.066 N·m/s on the f550 (0.5 kg counterweight); the brush's contact moment changes
+    by ~1 N × 0.45 m within a few tenths of a second when it lands on or leaves the panel
+    (≈ 1 N·m/s), fifteen times more. Those transients stay the autopilot's; the trim and the
+    (2c) feed-forward take the steady part. Feed-forward of the planned arm accelerations is
+    not added for the same reason: the five-bar's reaction torques (Q1, Q2 of (22)) last the
+    tenths of a second of an acceleration ramp, far beyond the slider's reach.
+    """
+
+    name: ClassVar[str] = "feedback"
+    help: ClassVar[str] = ("static (2)+(4)+(2c) feed-forward plus a slow integral trim driving "
+                           "the rotors' front-rear thrust differential (SERVO_OUTPUT_RAW) to 0")
+    on_bench: ClassVar[bool] = False   # the hook bench has no rotors: no witness
+
+    #: a gap in the control periods longer than this (s) is not integrated over
+    MAX_DT_S = 0.1
+
+    def __init__(self, af: Airframe, settings: LawSettings | None = None) -> None:
+        super().__init__(af, settings)
+        s = settings or LawSettings()
+        self._ff = StaticSliderLaw(af, s)
+        self.omega = float(s.trim_omega)
+        # Δd_c per unit η: M R / m_c (m)
+        self._gain_m = (af.total_flight_mass_kg * af.hexacopter.arm_length_m
+                        / af.slider.m_c_kg)
+        self._d_lo, self._d_hi = af.slider.d_c_min_m, af.slider.d_c_max_m
+        self._trim_max = self._d_hi - self._d_lo
+        self._rate_max = 0.5 * af.slider.max_speed_m_s
+        self.trim_m = float(s.learnt.get("trim_d_c_m", 0.0))
+        if not math.isfinite(self.trim_m):
+            self.trim_m = 0.0
+        self.trim_m = min(max(self.trim_m, -self._trim_max), self._trim_max)
+        self._t_prev: float | None = None
+
+    def setpoint(self, inputs: LawInputs) -> LawSetpoint:
+        """The static law's d_c (m) plus the learnt trim, within the rail (class docstring)."""
+        ff = self._ff.setpoint(inputs)
+        learning = (inputs.eta is not None and inputs.in_control and not inputs.held
+                    and (inputs.over_panel or inputs.contact is not None))
+        t_prev, self._t_prev = self._t_prev, inputs.t
+        if learning and t_prev is not None and 0.0 < inputs.t - t_prev <= self.MAX_DT_S:
+            rate = self.omega * self._gain_m * float(inputs.eta)  # type: ignore[arg-type]
+            rate = min(max(rate, -self._rate_max), self._rate_max)
+            d = ff.d_c_m + self.trim_m
+            # anti-windup: never integrate further past a rail end
+            if not ((d >= self._d_hi and rate > 0) or (d <= self._d_lo and rate < 0)):
+                self.trim_m += rate * (inputs.t - t_prev)
+                self.trim_m = min(max(self.trim_m, -self._trim_max), self._trim_max)
+        d = min(max(ff.d_c_m + self.trim_m, self._d_lo), self._d_hi)
+        return LawSetpoint(d, self.name if learning else ff.law, ff.cog_ref_m)
+
+    def tune(self, name: str, value: float) -> bool:
+        """``trim_omega``: the trim's integral bandwidth (rad/s)."""
+        if name != "trim_omega" or not (math.isfinite(value) and value >= 0):
+            return False
+        self.omega = float(value)
+        return True
+
+    def learnt(self) -> dict[str, float]:
+        """``trim_d_c_m``: the learnt counterweight trim (m, + = further back)."""
+        return {"trim_d_c_m": self.trim_m}
+
+
 #: the registry: ``--law`` name -> the law's class (built as ``LAWS[name](af, settings)``)
 LAWS: dict[str, type[RegisteredLaw]] = {
+    FeedbackSliderLaw.name: FeedbackSliderLaw,
     DynamicSliderLaw.name: DynamicSliderLaw,
     StaticSliderLaw.name: StaticSliderLaw,
     OffSliderLaw.name: OffSliderLaw,
 }
 
+#: old ``--law`` names still accepted: old name -> registered name
+LAW_ALIASES: dict[str, str] = {"dynamic": DynamicSliderLaw.name}
+
 
 def law_names() -> tuple[str, ...]:
-    """Every registered law's name (the ``--law`` choices of ``panelsweep fly``)."""
+    """Every registered law's name (what ``bench/compensation.py`` flies)."""
     return tuple(LAWS)
 
 
+def law_choices() -> tuple[str, ...]:
+    """What ``--law`` accepts: the registered names and the old ones (:data:`LAW_ALIASES`)."""
+    return law_names() + tuple(LAW_ALIASES)
+
+
+def resolve_law(name: str) -> str:
+    """The registered name of ``name`` (an old name resolved)."""
+    return LAW_ALIASES.get(name, name)
+
+
 def bench_law_names() -> tuple[str, ...]:
-    """The laws the hook bench runs (``panelsweep rig --law``)."""
-    return tuple(n for n, cls in LAWS.items() if cls.on_bench)
+    """The laws the hook bench runs (``panelsweep rig --law``), old names too."""
+    names = tuple(n for n, cls in LAWS.items() if cls.on_bench)
+    return names + tuple(a for a, n in LAW_ALIASES.items() if n in names)
 
 
 def make_law(name: str, af: Airframe, settings: LawSettings | None = None) -> SliderLaw:
     """The registered law ``name`` for ``af``; an unknown name is one clear error."""
     try:
-        cls = LAWS[name]
+        cls = LAWS[resolve_law(name)]
     except KeyError:
         raise PanelsweepError(f"--law = {name!r}: unknown slider law (choose from "
                               f"{', '.join(law_names())})") from None

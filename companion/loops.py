@@ -467,12 +467,14 @@ class ArmController:
         tgt = v.attitude_target()
         ctx = self._ctx
         phase = "" if ctx.phase is None else ctx.phase.value
+        eta = float(v.motor_eta())
         out = self.law.setpoint(LawInputs(
             t=now, q_a=q, pitch=pitch, pitch_rate=rate or 0.0,
             pitch_target=None if tgt is None else tgt.pitch, plan_d_c=self._plan_dc,
             contact=(self.contact_loads.get(ctx.panel) if ctx.phase in CONTACT_PHASES
                      else None),
-            over_panel=ctx.over_panel, held=self._force_static, in_control=in_control))
+            over_panel=ctx.over_panel, held=self._force_static, in_control=in_control,
+            eta=eta if math.isfinite(eta) else None))
         d_sp, name, cog_ref = out.d_c_m, out.law, out.cog_ref_m
         # slider PID on the encoder
         duty = 0.0
@@ -525,5 +527,5 @@ class ArmController:
                 "pos_err": pos_err,
                 "battery_v": math.nan if bat is None else bat.voltage_v,
                 "battery_a": math.nan if bat is None else bat.current_a,
-                "motor_imbalance": float(v.motor_imbalance()), "law": name,
+                "motor_imbalance": float(v.motor_imbalance()), "eta": eta, "law": name,
                 "ctl": int(in_control)})

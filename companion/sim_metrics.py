@@ -15,6 +15,14 @@ every law (``off``, ``static``, ``dynamic``):
   once the attitude loop's integrator has taken it up. (The old (max − min)/mean of the PWM mixed
   in roll and yaw and could not tell nose-up from nose-down.)
 
+* **composite moment shift** c = Σ x_i f_i / (m_T g) (m): the rotors' pitch moment about the
+  rotor centre, averaged over 1 s (the rotors also carry the attitude loop's transient moments,
+  which are no CoG), as the shift of the manipulator system's CoG that would need it. In steady
+  hover it balances the weight moment of everything *and* the brush's contact moment, so it is
+  the CoG shift that counts when the CoG is moved on purpose against the contact moment ((2c):
+  there the model CoG of eq 1 is off by design while this is ~0). Reported as its max over the
+  brushing and free windows in % of L_x* (``max_cog_shift_pct``).
+
 Windows (per physics sample, from the plant's contact force and the companion's phase log):
 *brushing* = the brush touches a panel (normal force > 0); *free* = near a panel (a panel in the
 control log, not in transit) with no contact for ``quiet_before_s`` before and ``quiet_after_s``
@@ -35,7 +43,8 @@ import numpy as np
 
 from companion.contracts import TRAVEL_PHASES, phase_values
 
-__all__ = ["TruthRecorder", "compensation_metrics", "motor_imbalance", "window_masks"]
+__all__ = ["TruthRecorder", "compensation_metrics", "composite_shift", "motor_imbalance",
+           "window_masks"]
 
 
 class TruthRecorder:
@@ -86,6 +95,21 @@ def motor_imbalance(thrust: np.ndarray, rotor_x: np.ndarray, arm_m: float) -> np
         return np.where(tot > 1e-6, (f @ x) / (arm * tot), np.nan)
 
 
+def composite_shift(t: np.ndarray, thrust: np.ndarray, rotor_x: np.ndarray, m_T: float,
+                    window_s: float = 1.0) -> np.ndarray:
+    """c = Σ x_i f_i / (m_T g) (m) of thrusts ``thrust`` (N, n) N at ``rotor_x`` (n,) m, as a
+    centred moving average over ``window_s`` s of the samples at times ``t`` (s) (module
+    docstring)."""
+    t = np.asarray(t, dtype=float)
+    c = np.asarray(thrust, dtype=float) @ np.asarray(rotor_x, dtype=float) / (m_T * 9.80665)
+    if t.size < 2:
+        return c
+    dt = float(np.median(np.diff(t)))
+    n = max(1, round(window_s / dt))
+    k = np.ones(n) / n
+    return np.convolve(c, k, mode="same")
+
+
 def window_masks(t: np.ndarray, force: np.ndarray, near_panel: np.ndarray,
                  quiet_before_s: float = 3.0, quiet_after_s: float = 0.5
                  ) -> tuple[np.ndarray, np.ndarray]:
@@ -108,10 +132,13 @@ def window_masks(t: np.ndarray, force: np.ndarray, near_panel: np.ndarray,
 
 def compensation_metrics(truth: dict[str, np.ndarray], rotor_x: np.ndarray, arm_m: float,
                          log_t: np.ndarray, log_panel: np.ndarray, log_phase: np.ndarray,
-                         quiet_before_s: float = 3.0, quiet_after_s: float = 0.5
+                         quiet_before_s: float = 3.0, quiet_after_s: float = 0.5,
+                         m_T: float | None = None, lx_star_m: float | None = None
                          ) -> dict[str, float]:
     """RMS pitch error e_θ = θ − θ_t (deg) and RMS motor imbalance η while brushing and free,
-    plus the mean η (signed) of each window and the sample counts. ``truth`` from
+    plus the mean η (signed) of each window and the sample counts; with ``m_T`` (kg) and
+    ``lx_star_m`` (m) also ``max_cog_shift_pct``, the composite moment shift's max over both
+    windows in % of L_x* (module docstring). ``truth`` from
     :meth:`TruthRecorder.arrays`; ``log_t``/``log_panel``/``log_phase`` the control log's time
     (s), panel and phase columns (same clock), which say when the vehicle is at a panel."""
     t = truth["t"]
@@ -130,6 +157,10 @@ def compensation_metrics(truth: dict[str, np.ndarray], rotor_x: np.ndarray, arm_
         out[f"motor_imbalance_{name}_rms"] = _rms(hh)
         out[f"motor_imbalance_{name}_mean"] = float(hh.mean()) if hh.size else 0.0
         out[f"samples_{name}"] = float(m.sum())
+    if m_T is not None and lx_star_m is not None:
+        c = composite_shift(t, truth["thrust"], rotor_x, m_T)[brush | free]
+        c = c[np.isfinite(c)]
+        out["max_cog_shift_pct"] = float(np.max(np.abs(c))) / lx_star_m * 100 if c.size else 0.0
     return out
 
 

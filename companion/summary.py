@@ -54,12 +54,13 @@ __all__ = [
 #: rad; slider set-point and measured d_c m; slider duty; pitch, roll rad; pitch rate rad/s;
 #: pitch error rad; horizontal CoG shift m (eq 1 with the commanded q_a and measured d_c); brush
 #: duty; estimated position NED m; distance from the position target m; battery V and A;
-#: motor imbalance (max - min)/mean of the rotor outputs; slider law active (off/static/dynamic);
+#: motor imbalance (max - min)/mean of the rotor outputs; eta, the signed front-rear thrust
+#: differential of the rotors (mission.motors, from SERVO_OUTPUT_RAW); slider law active;
 #: ctl 1 while the companion has control (GUIDED/OFFBOARD and link up), else 0.
 CONTROL_COLUMNS = (
     "t", "phase", "panel", "stroke", "q1", "q2", "d_c_sp", "d_c", "duty", "pitch", "roll",
     "pitch_rate", "pitch_err", "cog_x", "brush", "n", "e", "d", "pos_err", "battery_v",
-    "battery_a", "motor_imbalance", "law", "ctl",
+    "battery_a", "motor_imbalance", "eta", "law", "ctl",
 )
 _TEXT_COLUMNS = {"phase", "panel", "stroke", "law"}
 #: the unit of each numeric column, written into control.csv's header (``pitch_rad``,
@@ -301,13 +302,17 @@ def panel_metrics(log: Mapping[str, np.ndarray], panel_id: str, lx_star_m: float
 
     Pitch error in degrees (max |e_θ| and RMS), CoG shift in % of L_x* (max |.| and mean |.|),
     ``duration_s`` the span of the panel's ticks, ``energy_j`` = ∫ V·I dt over them, motor
-    imbalance RMS. All NaN-safe; a panel without ticks gives zeros.
+    imbalance RMS, and ``rms_motor_imbalance_brushing`` / ``_free``: the RMS of η (the signed
+    front-rear thrust differential from the motor outputs, control.csv's ``eta``) while
+    brushing (phase clean) and free (FREE_AT_PANEL_PHASES). All NaN-safe; a panel without
+    ticks gives zeros.
     """
     sel = log["panel"] == panel_id
     if not np.any(sel):
         return {"max_pitch_err_deg": 0.0, "rms_pitch_err_deg": 0.0, "max_cog_shift_pct": 0.0,
                 "mean_cog_shift_pct": 0.0, "duration_s": 0.0, "energy_j": 0.0,
-                "motor_imbalance_rms": 0.0}
+                "motor_imbalance_rms": 0.0, "rms_motor_imbalance_brushing": 0.0,
+                "rms_motor_imbalance_free": 0.0}
     t = log["t"][sel]
     use = _metric_ticks(log, panel_id)
     e = np.degrees(np.abs(log["pitch_err"][use]))
@@ -322,7 +327,17 @@ def panel_metrics(log: Mapping[str, np.ndarray], panel_id: str, lx_star_m: float
         "duration_s": float(t[-1] - t[0]) if t.size > 1 else 0.0,
         "energy_j": _trapz_nan(power, t),
         "motor_imbalance_rms": _nanrms(mi),
+        "rms_motor_imbalance_brushing": _nanrms(_eta(log, sel & (log["phase"]
+                                                               == Phase.CLEAN.value))),
+        "rms_motor_imbalance_free": _nanrms(_eta(log, sel & np.isin(
+            log["phase"], phase_values(FREE_AT_PANEL_PHASES)))),
     }
+
+
+def _eta(log: Mapping[str, np.ndarray], sel: np.ndarray) -> np.ndarray:
+    """η at the ticks ``sel`` (empty for a log from before the column existed)."""
+    eta = log.get("eta")
+    return eta[sel] if eta is not None and np.any(sel) else np.zeros(0)
 
 
 def _metric_ticks(log: Mapping[str, np.ndarray], panel_id: str) -> np.ndarray:
@@ -401,6 +416,9 @@ def build_summary(*, mission: str, panels: Sequence[PanelInfo],
         "motor_imbalance_rms": round(_nanrms(mi_all), 5),
         "motor_imbalance_free_rms": round(_nanrms(mi_free), 5),
         "motor_imbalance_brushing_rms": round(_nanrms(mi_brush), 5),
+        # η from the motor outputs (the feedback law's witness), RMS over every panel
+        "rms_motor_imbalance_brushing": round(_nanrms(_eta(log, clean & at_panel)), 5),
+        "rms_motor_imbalance_free": round(_nanrms(_eta(log, free)), 5),
         "rms_pitch_err_free_deg": round(_nanrms(e_free), 4),
         "max_cog_shift_pct": round(max((p["max_cog_shift_pct"] for p in out_panels),
                                        default=0.0), 4),

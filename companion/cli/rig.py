@@ -27,7 +27,7 @@ import argparse
 from typing import TYPE_CHECKING, Any
 
 from companion.contracts import LawInputs, SliderLaw
-from companion.laws import LAWS, LawSettings, bench_law_names, make_law
+from companion.laws import LAWS, LawSettings, bench_law_names, make_law, resolve_law
 
 if TYPE_CHECKING:
     import numpy as np
@@ -62,7 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "(default during: what its numbers support)")
     p.add_argument("--law", choices=bench_law_names(), default="static",
                    help="slider set-point law (default static, as in the paper's experiment): "
-                        + "; ".join(f"{n}: {LAWS[n].help}" for n in bench_law_names()))
+                        + "; ".join(f"{n}: {LAWS[resolve_law(n)].help}"
+                                    for n in bench_law_names() if n in LAWS))
     p.add_argument("--airframe", default="paper-bench",
                    help="airframe preset or TOML file (default paper-bench: Table 2)")
     p.add_argument("--omega", type=float, default=1.0,

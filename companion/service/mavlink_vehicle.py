@@ -15,6 +15,14 @@ from companion.link import LinkError, Subscription, mavlink2
 from companion.telemetry import GroundStation
 from companion.vehicle import Autopilot, NotInControlError, VehicleError
 from mission.geodesy import mission_ned_to_autopilot_ned
+from mission.motors import (
+    ARDUCOPTER_DEFAULT,
+    LINEAR,
+    MotorCurveError,
+    ThrustCurve,
+    front_rear_differential,
+    rotor_x,
+)
 
 __all__ = ["AutopilotVehicle"]
 
@@ -24,12 +32,16 @@ class AutopilotVehicle:
 
     Adds what the service needs beyond the facade: the mission-to-autopilot frame mapping
     (through the autopilot's GPS_GLOBAL_ORIGIN, else HOME_POSITION), the motor outputs from
-    SERVO_OUTPUT_RAW for the motor-imbalance metric, and STATUSTEXT / NAMED_VALUE_FLOAT out
-    (through the ground-station sender when there is one, else straight on the link).
+    SERVO_OUTPUT_RAW for the motor metrics — the front-rear thrust differential η
+    (:meth:`motor_eta`, the feedback law's witness) through the airframe's motor layout and the
+    autopilot's thrust curve (ArduCopter's MOT_THST_EXPO, MOT_SPIN_MIN/MAX, MOT_PWM_MIN/MAX read
+    at start; ``mission.motors``) — and STATUSTEXT / NAMED_VALUE_FLOAT out (through the
+    ground-station sender when there is one, else straight on the link).
     """
 
     def __init__(self, ap: Autopilot, mission_origin: tuple[float, float, float], *,
-                 rotors: int = 6, ground: GroundStation | None = None):
+                 rotors: int = 6, ground: GroundStation | None = None,
+                 arm_length_m: float = 0.275):
         self.ap = ap
         self.link = ap.link
         self.mission_origin = (float(mission_origin[0]), float(mission_origin[1]),
@@ -37,6 +49,13 @@ class AutopilotVehicle:
         self.rotors = int(rotors)
         self.ground = ground
         self._motors: np.ndarray | None = None
+        self._thrust: np.ndarray | None = None
+        self._motors_t = -math.inf
+        self.arm_length_m = float(arm_length_m)
+        self._rotor_x = rotor_x(self.arm_length_m)[:self.rotors]
+        #: the PWM -> thrust map in use and where it came from ("autopilot" / "defaults")
+        self.thrust_curve: ThrustCurve = ARDUCOPTER_DEFAULT
+        self.thrust_curve_source = "defaults"
         self._origin: tuple[float, float, float] | None = None
         self._task: asyncio.Task[None] | None = None
         self._sub: Subscription | None = None
@@ -45,8 +64,16 @@ class AutopilotVehicle:
         # set by the service: a set-point the altitude floor refused (companion.altitude)
         self.on_floor_violation: Callable[[str], None] | None = None
 
+    #: the thrust-curve parameters of ArduCopter, in ThrustCurve's field order
+    CURVE_PARAMS = ("MOT_THST_EXPO", "MOT_SPIN_MIN", "MOT_SPIN_MAX", "MOT_PWM_MIN",
+                    "MOT_PWM_MAX")
+    #: a SERVO_OUTPUT_RAW older than this (s) is no witness (10 Hz asked for)
+    MOTOR_STALE_S = 0.5
+
     async def start(self) -> None:
-        """Subscribe to SERVO_OUTPUT_RAW and ask for it at 10 Hz (best effort)."""
+        """Subscribe to SERVO_OUTPUT_RAW and ask for it at 10 Hz (best effort); read the
+        thrust curve's parameters (ArduCopter; PX4's default THR_MDL_FAC = 0 is linear)."""
+        await self.read_thrust_curve()
         sub = self.link.subscribe("SERVO_OUTPUT_RAW", maxsize=64)
         self._sub = sub
         self._task = asyncio.create_task(self._motor_reader(sub), name="motor-outputs")
@@ -67,11 +94,32 @@ class AutopilotVehicle:
         if self._sub is not None:
             self._sub.close()
 
+    async def read_thrust_curve(self, timeout: float = 1.0) -> ThrustCurve:
+        """The autopilot's thrust curve (ArduCopter's MOT_* parameters, each read with a
+        ``timeout``); PX4: linear over 1000-2000 µs; any parameter unanswered or out of range:
+        ArduCopter's defaults (``thrust_curve_source`` says which)."""
+        from companion.vehicle.modes import Flavor
+
+        if self.ap.flavor is Flavor.PX4:
+            self.thrust_curve, self.thrust_curve_source = LINEAR, "px4-linear"
+            return self.thrust_curve
+        try:
+            vals = [await self.ap.get_param(n, timeout=timeout, retries=1)
+                    for n in self.CURVE_PARAMS]
+            self.thrust_curve = ThrustCurve(*vals)
+            self.thrust_curve_source = "autopilot"
+        except (TimeoutError, VehicleError, LinkError, MotorCurveError):
+            self.thrust_curve, self.thrust_curve_source = ARDUCOPTER_DEFAULT, "defaults"
+        return self.thrust_curve
+
     async def _motor_reader(self, sub: Subscription) -> None:
+        loop = asyncio.get_running_loop()
         while True:
             fields = (await sub.get()).to_dict()
             self._motors = np.asarray([fields.get(f"servo{i + 1}_raw", 0)
                                        for i in range(self.rotors)], dtype=float)
+            self._thrust = self.thrust_curve.thrust(self._motors)
+            self._motors_t = loop.time()
 
     # ---- state ---------------------------------------------------------------------------
     @property
@@ -131,13 +179,26 @@ class AutopilotVehicle:
         return None if b is None or b.remaining is None else float(b.remaining)
 
     def motor_imbalance(self) -> float:
-        """(max - min) / mean of the rotor PWM above idle (1000 us), NaN if unknown."""
-        m = self._motors
-        if m is None or m.size == 0:
+        """(max - min) / mean of the rotor thrusts (from their PWM through the thrust curve),
+        NaN if unknown or the rotors are idle."""
+        f = self._thrust
+        if f is None or f.size == 0:
             return math.nan
-        x = m - 1000.0
-        mean = float(np.mean(x))
-        return float((np.max(x) - np.min(x)) / mean) if mean > 1.0 else math.nan
+        mean = float(np.mean(f))
+        return float((np.max(f) - np.min(f)) / mean) if mean > 1e-3 else math.nan
+
+    def motor_eta(self) -> float:
+        """η = Σ x_i f_i / (R Σ f_i), the signed front-rear thrust differential of the latest
+        SERVO_OUTPUT_RAW (+ = front rotors harder: a nose-up torque, the CoG is forward);
+        NaN without a fresh one or with the rotors idle."""
+        f = self._thrust
+        if f is None or f.size != self._rotor_x.size:
+            return math.nan
+        if asyncio.get_running_loop().time() - self._motors_t > self.MOTOR_STALE_S:
+            return math.nan
+        if float(np.sum(f)) < 1e-3:
+            return math.nan
+        return float(front_rear_differential(f, self._rotor_x, self.arm_length_m))
 
     def to_local(self, mission_ned: np.ndarray) -> np.ndarray:
         """Mission-local NED (m) into the autopilot's local NED (mission.geodesy)."""

@@ -57,7 +57,10 @@ def write_report(svc: Service, outcome: SortieOutcome, *,
                   result=outcome.result, strokes_this_run=outcome.strokes_run,
                   sorties=outcome.sorties, faults=dict(sup.counts), reactions=this_run,
                   t_start=svc.t_start, contact_writer=contact_writer,
-                  contact_source=contact_source, meta=meta)
+                  contact_source=contact_source,
+                  # the law's learnt trim: what this run started with and what it ends with
+                  meta={**(meta or {}), "learnt_at_start": dict(svc.trim_loaded),
+                        "learnt": svc.law.learnt()})
 
 
 def report(plan: Plan, mission: Mission, journal: Journal, flight_dir: Path, *, law: str,

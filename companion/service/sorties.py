@@ -73,6 +73,9 @@ async def fly_sorties(svc: Service, tasks: list[asyncio.Task[None]],
     plan, journal, events = svc.plan, svc.journal, svc.events
     events.write(loop.time(), "start", law=svc.cfg.law, journal=str(journal.path),
                  run=journal.runs, remaining=len(journal.remaining(plan)))
+    if svc.trim_loaded or svc.trim_note != "none yet":
+        events.write(loop.time(), "trim_loaded", file=str(svc.trim_file), note=svc.trim_note,
+                     **svc.trim_loaded)
     strokes_run: list[str] = []
     sorties = 0
     while True:
@@ -94,6 +97,7 @@ async def fly_sorties(svc: Service, tasks: list[asyncio.Task[None]],
         out = SortieOutcome(result, strokes_run, sorties)
         # let the vehicle come home while the loop keeps logging (RTL / land)
         await wait_landed(svc.vehicle, timeout=svc.cfg.executor.goto_timeout_s * 2)
+        svc.save_learnt()   # the next sortie (this run's or the next run's) starts with it
         if (result.completed or between_sorties is None or sorties >= max_sorties
                 or result.ended_by != "rtl" or not journal.remaining(plan)
                 or not ex.strokes_run):
@@ -117,6 +121,10 @@ async def shut_down(svc: Service, tasks: list[asyncio.Task[None]]) -> None:
     loop = asyncio.get_running_loop()
     for t in tasks:
         t.cancel()
+    try:
+        svc.save_learnt()
+    except Exception as exc:  # never raises: the report still gets written
+        svc.events.write(loop.time(), "trim_save_error", error=str(exc))
     for t in tasks:
         try:
             await t

@@ -19,13 +19,14 @@ from companion.contracts import ContactLoad, SliderLaw, VehicleView
 from companion.executor import ExecutorConfig, MissionExecutor
 from companion.gcs import MissionState, OperatorChannel
 from companion.journal import Journal
-from companion.laws import LawSettings, make_law
+from companion.laws import LawSettings, make_law, resolve_law
 from companion.loops import ArmController
 from companion.params import ParamStore
 from companion.service.mavlink_vehicle import AutopilotVehicle
 from companion.service.tasks import SupervisorOutput
 from companion.summary import ControlLog, EventLog, continued_time
 from companion.supervisor import Fault, Limits, Reaction, Severity, Supervisor
+from companion.trim import load_learnt, save_learnt, trim_path
 from hardware.interfaces import HardwareSet
 from mission.compensation import brush_normal_force
 from mission.loader import Mission
@@ -75,6 +76,23 @@ class Service:
     t_start: float = 0.0
     #: added to this run's clock in the logs (0 on a flight's first run)
     t_offset: float = 0.0
+    #: the law's learnt trim file (companion.trim), what was loaded from it and why not
+    trim_file: Path | None = None
+    trim_loaded: dict[str, float] = field(default_factory=dict)
+    trim_note: str = ""
+
+    def save_learnt(self) -> None:
+        """Keep what the law learnt (companion.trim); logged, never raises."""
+        if self.trim_file is None:
+            return
+        learnt = self.law.learnt()
+        try:
+            if save_learnt(self.trim_file, self.mission.airframe, self.law.name, learnt):
+                self.events.write(asyncio.get_running_loop().time(), "trim_saved",
+                                  file=str(self.trim_file), **learnt)
+        except OSError as exc:
+            self.events.write(asyncio.get_running_loop().time(), "trim_save_error",
+                              file=str(self.trim_file), error=str(exc))
 
     def report(self, fault: Fault, detail: str) -> None:
         """A fault the executor found itself (the pre-clean accuracy check): counted, logged
@@ -144,7 +162,10 @@ def wire(*, plan: Plan, mission: Mission, vehicle: VehicleView, hw: HardwareSet,
     journal.before_save.append(log.flush)
     limits = cfg.limits or Limits.for_airframe(af, max_position_accuracy_m=(
         cfg.executor.max_position_accuracy_m))
-    law = make_law(cfg.law, af, LawSettings(loop_rate_hz=cfg.rate_hz))
+    # what the law learnt on this airframe in earlier sorties / runs, next to the journal
+    trim_file = trim_path(journal.path.parent, af)
+    learnt, trim_note = load_learnt(trim_file, af, resolve_law(cfg.law))
+    law = make_law(cfg.law, af, LawSettings(loop_rate_hz=cfg.rate_hz, learnt=learnt))
     arm = ArmController(af, hw, vehicle, law=law, rate_hz=cfg.rate_hz, log=log,
                         pitch_source=cfg.pitch_source)
     # the nominal load the press gives along the panel normal (airframe brush model), for a
@@ -158,7 +179,8 @@ def wire(*, plan: Plan, mission: Mission, vehicle: VehicleView, hw: HardwareSet,
                   flight_dir=flight_dir, cfg=cfg, log=log, events=events,
                   supervisor=Supervisor(limits), reactions=asyncio.Queue(), law=law, arm=arm,
                   published=SupervisorOutput(), resume_event=resume_event, operator=operator,
-                  t_start=now + t_offset, t_offset=t_offset)
+                  t_start=now + t_offset, t_offset=t_offset,
+                  trim_file=trim_file, trim_loaded=learnt, trim_note=trim_note)
     svc.current.append(svc.new_executor())
     if isinstance(vehicle, AutopilotVehicle):  # the altitude floor's refusals reach the executor
         vehicle.on_floor_violation = svc.floor_violation

@@ -9,6 +9,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from mission.motors import ThrustCurve
 from sim_bridge.autopilot.flavour import Flavour
 from sim_bridge.autopilot.protocol import Cmd, M, finite
 from sim_bridge.contracts import PositionTarget, VehicleState
@@ -307,6 +308,13 @@ class ArduCopter(Flavour):
     def pwm_range(self) -> tuple[int, int]:
         return int(self.ap._param("MOT_PWM_MIN", 1000.0)), int(self.ap._param("MOT_PWM_MAX",
                                                                                 2000.0))
+
+    def thrust_curve(self) -> ThrustCurve:
+        # AP_MotorsMulticopter: thrust -> MOT_THST_EXPO curve -> MOT_SPIN_MIN..MAX -> PWM
+        p = self.ap._param
+        lo, hi = self.pwm_range()
+        return ThrustCurve(expo=p("MOT_THST_EXPO", 0.65), spin_min=p("MOT_SPIN_MIN", 0.15),
+                           spin_max=p("MOT_SPIN_MAX", 0.95), pwm_min=lo, pwm_max=hi)
 
     def version(self) -> tuple[int, int]:
         caps = (M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from mission.motors import ThrustCurve
 from sim_bridge.autopilot.protocol import Cmd, M
 from sim_bridge.contracts import VehicleState
 from sim_bridge.params import ParamStore
@@ -211,6 +212,12 @@ class Flavour(ABC):
     @abstractmethod
     def pwm_range(self) -> tuple[int, int]:
         """Motor PWM (min, max) in µs for SERVO_OUTPUT_RAW."""
+
+    def thrust_curve(self) -> ThrustCurve:
+        """How a rotor's thrust fraction becomes its PWM (mission.motors): linear over
+        :meth:`pwm_range` unless the firmware linearises (ArduCopter's MOT_THST_EXPO)."""
+        lo, hi = self.pwm_range()
+        return ThrustCurve(expo=0.0, spin_min=0.0, spin_max=1.0, pwm_min=lo, pwm_max=hi)
 
     @abstractmethod
     def version(self) -> tuple[int, int]:

@@ -243,11 +243,15 @@ class Telemetry:
 
     def _msg_servo_output_raw(self) -> Any:
         st = self._truth()
-        lo, hi = self.fw.pwm_range()
+        curve = self.fw.thrust_curve()
+        lo = round(curve.pwm_min)
         pwm = [lo] * 8
-        for i, m in enumerate(list(st.motors)[:8]):
-            pwm[i] = round(lo + (hi - lo) * min(max(float(m), 0.0), 1.0)) if self.armed \
-                else lo
+        # the motors' PWM through the firmware's thrust curve (ArduCopter: MOT_THST_EXPO,
+        # MOT_SPIN_MIN/MAX), disarmed at MOT_PWM_MIN
+        motors = np.asarray(st.motors, dtype=float)[:8]
+        out = curve.pwm(motors) if self.armed else np.full(motors.shape, float(lo))
+        for i, v in enumerate(out):
+            pwm[i] = round(float(v))
         return M.MAVLink_servo_output_raw_message(
             int(self.time_boot_s * 1e6) & 0xFFFFFFFF, 0, *pwm)
 

@@ -209,11 +209,13 @@ def test_dynamic_law_holds_on_a_missing_attitude():
 
 
 def test_the_law_registry_names_builds_and_refuses():
-    assert law_names() == ("dynamic", "static", "off")
-    assert bench_law_names() == ("dynamic", "static")
+    assert law_names() == ("feedback", "paper", "static", "off")
+    # the paper's law (25) keeps its old name as an alias; the bench has no rotors: no feedback
+    assert bench_law_names() == ("paper", "static", "dynamic")
     assert isinstance(make_law("off", AF), OffSliderLaw)
     assert isinstance(make_law("static", AF), StaticSliderLaw)
     assert isinstance(make_law("dynamic", AF, LawSettings(omega=2.0)), DynamicSliderLaw)
+    assert isinstance(make_law("paper", AF, LawSettings(omega=2.0)), DynamicSliderLaw)
     assert all(LAWS[n].name == n for n in law_names())
     got = make_law("off", AF).setpoint(LawInputs(t=5.0, q_a=Q0, pitch=0.3, pitch_rate=0.1))
     assert got == LawSetpoint(AF.slider.d_c_initial_m, "off")
@@ -278,7 +280,7 @@ def test_dynamic_law_runs_over_a_panel_only_and_restarts_when_it_takes_over():
         over = law.setpoint(LawInputs(t=0.02 * k, q_a=q, pitch=0.02, pitch_rate=0.0,
                                       pitch_target=0.01, over_panel=True))
         want = eq.setpoint(q, 0.01, 0.0, 0.02 * k)   # pitch − the autopilot's target
-        assert over == LawSetpoint(pytest.approx(want), "dynamic")
+        assert over == LawSetpoint(pytest.approx(want), "paper")
     # held, or no pitch: static; back over the panel, (25) starts over like a fresh one
     assert law.setpoint(LawInputs(t=0.2, q_a=q, pitch=0.02, pitch_rate=0.0, over_panel=True,
                                   held=True)).law == "static"
@@ -406,6 +408,9 @@ class _LeaningVehicle:
     def motor_imbalance(self) -> float:
         return float("nan")
 
+    def motor_eta(self) -> float:
+        return float("nan")
+
 
 class _RecordingEquation(DynamicLaw):
     """(25) that records the pitch it is fed."""
@@ -439,7 +444,7 @@ def test_dynamic_law_and_pitch_error_use_pitch_minus_the_autopilots_target(targe
     arm.set_context(ArmContext(Phase.CLEAN, "P", "1/1", True))
     arm.tick(0.0)
     assert rec.pitch == [pytest.approx(law_in)]
-    assert arm.snap.law == "dynamic"
+    assert arm.snap.law == "paper"
     if err is None:
         assert _m.isnan(arm.snap.pitch_err)
     else:

@@ -112,6 +112,9 @@ class TeleportVehicle:
     def motor_imbalance(self) -> float:
         return math.nan
 
+    def motor_eta(self) -> float:
+        return math.nan
+
     # ---- frame, actions, ground station
     def to_local(self, mission_ned: np.ndarray) -> np.ndarray:
         return np.array(mission_ned, dtype=float)   # the autopilot's origin is the mission's

@@ -8,7 +8,7 @@ from companion.cli._args import add_airframe_path_flag, add_signing_key_option, 
 from companion.cli.fly.config import FlyConfig, exit_code
 from companion.cli.fly.printing import print_summary
 from companion.cli.fly.run import fly_mission
-from companion.laws import LAWS, law_names
+from companion.laws import LAWS, law_choices
 
 __all__ = ["register"]
 
@@ -23,7 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--sim", action="store_true",
                    help="run against the built-in simulated autopilot and machine (lockstep)")
     p.add_argument("--flavor", choices=("arducopter", "px4"), default="arducopter")
-    p.add_argument("--law", choices=law_names(), default="dynamic",
+    p.add_argument("--law", choices=law_choices(), default="dynamic",
                    help="slider set-point law: " + "; ".join(f"{n}: {c.help}"
                                                               for n, c in LAWS.items()))
     p.add_argument("--connect", metavar="URL", default=None,

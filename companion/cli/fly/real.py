@@ -103,7 +103,8 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
     finally:
         waiting.cancel()
     vehicle = AutopilotVehicle(ap, tuple(mission.origin),
-                               rotors=mission.airframe.hexacopter.rotors, ground=ground)
+                               rotors=mission.airframe.hexacopter.rotors, ground=ground,
+                               arm_length_m=mission.airframe.hexacopter.arm_length_m)
     await vehicle.start()
     channel = _operator(cfg, mission, flight_dir)
     gc = _ground_control(cfg, link, ground, channel)

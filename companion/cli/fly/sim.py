@@ -71,7 +71,8 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
         gc = _ground_control(cfg, link, ground, channel)
         stop.install()
         vehicle = AutopilotVehicle(ap, tuple(mission.origin),
-                                   rotors=mission.airframe.hexacopter.rotors, ground=ground)
+                                   rotors=mission.airframe.hexacopter.rotors, ground=ground,
+                               arm_length_m=mission.airframe.hexacopter.arm_length_m)
         await vehicle.start()
         hw = sim_hardware(world)
 
