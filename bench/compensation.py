@@ -216,16 +216,16 @@ def main(argv: list[str] | None = None) -> int:
     # each law against the baselines flown: off, then static
     pairs = [(n, base) for base in ("off", "static") if base in laws
              for n in laws if n not in ("off", base)]
-    head = f"{'metric':40s}" + "".join(f"{law:>12s}" for law in laws) + \
-        "".join(f"{n[:4] + '/' + b:>14s}" for n, b in pairs)
+    head = f"{'metric':40s}" + "".join(f"{law:>14s}" for law in laws) + \
+        "".join(f"{n[:8] + '/' + b[:4]:>15s}" for n, b in pairs)
     print(head)
     print("-" * len(head))
 
     def ratio(a_: float, b_: float) -> str:
         return f"{a_ / b_:.3f}" if b_ else "n/a"
     for key, label in METRICS:
-        print(f"{label:40s}" + "".join(f"{res[law][key]:12.4g}" for law in laws)
-              + "".join(f"{ratio(res[n][key], res[b][key]):>14s}" for n, b in pairs))
+        print(f"{label:40s}" + "".join(f"{res[law][key]:14.4g}" for law in laws)
+              + "".join(f"{ratio(res[n][key], res[b][key]):>15s}" for n, b in pairs))
     if a.json:
         Path(a.json).write_text(json.dumps({"laws": res, "mission": name,
                                             "machine_error": list(err), "seed": a.seed,

@@ -1,0 +1,92 @@
+"""The feedback law earns its place in flight (issue 11), on the simulator's truth: on a machine
+that is not its own model (``brush+60g``) the feedback law, flying with the trim it learnt on
+the first flight, halves the static law's motor imbalance η while brushing without a worse
+pitch error; the companion's η (SERVO_OUTPUT_RAW) agrees with the simulator's; the learnt trim
+is kept and used by the next flight. The one-panel test mission narrowed to two strokes (as
+``bench/compensation.py --quick``); three flights, about two CPU minutes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+from sim_reference import MISSION
+
+from companion.cli.fly import FlyConfig, fly_mission
+from companion.sim_metrics import TruthRecorder, compensation_metrics
+from companion.summary import read_control_csv, read_events
+from mission.loader import load_mission
+
+ERROR = ("brush+60g",)
+
+
+def _fly(mission: Path, flight: Path, law: str) -> tuple[dict[str, Any], dict[str, float]]:
+    rec = TruthRecorder()
+    cfg = FlyConfig(mission=str(mission), sim=True, law=law, takeoff_alt=3.0, quiet=True,
+                    flight_dir=str(flight), fresh=True, machine_error=ERROR)
+    s = fly_mission(cfg, progress=False, world_hook=rec)
+    log = read_control_csv(flight / "control.csv")
+    af = load_mission(mission).airframe
+    m = compensation_metrics(rec.arrays(), rec.rotor_x, rec.arm_m, log["t"], log["panel"],
+                             log["phase"], m_T=af.m_T, lx_star_m=float(s["lx_star_m"]))
+    return s, m
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    d = tmp_path_factory.mktemp("comp")
+    mission = d / "tiny-2-strokes.yaml"
+    mission.write_text(MISSION.replace("width_m: 0.3", "width_m: 0.1"))
+    out: dict[str, Any] = {"static": _fly(mission, d / "static", "static")}
+    out["feedback-1st"] = _fly(mission, d / "feedback", "feedback")
+    out["feedback"] = _fly(mission, d / "feedback", "feedback")   # the same dir: its trim
+    out["dir"] = d / "feedback"
+    return out
+
+
+@pytest.mark.slow
+def test_the_learnt_trim_is_kept_and_used_by_the_next_flight(flights):
+    first, second = flights["feedback-1st"][0], flights["feedback"][0]
+    assert first["machine_error"] == list(ERROR)
+    assert first["learnt_at_start"] == {}
+    trim = first["learnt"]["trim_d_c_m"]
+    assert trim > 0.01           # the brush is heavier than modelled: counterweight further back
+    assert second["learnt_at_start"]["trim_d_c_m"] == pytest.approx(trim)
+    loaded = [e for e in read_events(flights["dir"] / "events.jsonl")
+              if e["kind"] == "trim_loaded"]
+    assert loaded and loaded[0]["trim_d_c_m"] == pytest.approx(trim)
+    files = list(flights["dir"].glob("trim-*.json"))
+    assert len(files) == 1
+    assert json.loads(files[0].read_text())["learnt"]["trim_d_c_m"] == pytest.approx(
+        second["learnt"]["trim_d_c_m"])
+
+
+@pytest.mark.slow
+def test_the_companions_eta_agrees_with_the_simulators(flights):
+    """The summary's η (from SERVO_OUTPUT_RAW through ArduCopter's thrust curve, at the
+    control loop's ticks) against the truth's (the plant's rotor thrusts, every 20 ms), RMS
+    while brushing: within 10 % (or 0.003) for every law flown."""
+    for law in ("static", "feedback-1st", "feedback"):
+        s, m = flights[law]
+        est, truth = s["rms_motor_imbalance_brushing"], m["motor_imbalance_brushing_rms"]
+        assert truth > 0.005, law
+        assert est == pytest.approx(truth, rel=0.10, abs=0.003), law
+
+
+@pytest.mark.slow
+def test_feedback_beats_static_on_a_machine_that_is_not_its_model(flights):
+    """Measured (seed 0): η brushing 0.0144 against static's 0.0353 (0.41x), free 0.62x; the
+    composite CoG shift 3.7 % against 5.1 % of L_x*. The pitch error while brushing is the
+    contact force's fast changes, which the 13 mm/s slider cannot follow whatever the law:
+    0.428 against 0.396 deg (1.08x), so it is held to no worse than 1.15x, not to a win."""
+    st, fb = flights["static"][1], flights["feedback"][1]
+    assert st["motor_imbalance_brushing_rms"] > 0.02        # the static law is really off
+    assert fb["motor_imbalance_brushing_rms"] <= 0.5 * st["motor_imbalance_brushing_rms"]
+    assert fb["motor_imbalance_free_rms"] <= 0.8 * st["motor_imbalance_free_rms"]
+    assert fb["rms_pitch_err_brushing_deg"] <= 1.15 * st["rms_pitch_err_brushing_deg"]
+    assert fb["max_cog_shift_pct"] < st["max_cog_shift_pct"]
+    # and cleans as well
+    assert flights["feedback"][0]["panels"][0]["cleaned_fraction"] >= \
+        flights["static"][0]["panels"][0]["cleaned_fraction"] - 0.02
