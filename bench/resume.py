@@ -232,6 +232,10 @@ def main(argv: list[str] | None = None) -> int:
         r = trial(base / f"trial-{n + 1:03d}", a.panels, a.kills, wall_ref, rng, ref,
                   a.tolerance)
         ok = not r["problems"]
+        if ok and not r["kills"]:
+            # never killed: one whole flight at today's load; later kill times scale to it
+            # (under a falling load a fixed scale lets the flights finish before any kill)
+            wall_ref = float(r["wall_s"])
         passed += ok
         print(f"trial {n + 1:3d}: {'pass' if ok else 'FAIL'}  killed at {r['kills']} s, "
               f"{r['runs']} runs, {r['wall_s']:.0f} s wall, cleaned {r['cover']}"
