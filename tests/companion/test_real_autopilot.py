@@ -120,7 +120,8 @@ ip link set lo up
 cd {shlex.quote(str(tmp_path))}
 {q(sitl)} > sitl.log 2>&1 &
 SITL_PID=$!
-trap 'kill $SITL_PID 2>/dev/null; wait $SITL_PID 2>/dev/null' EXIT
+# SIGKILL: SITL waiting for JSON physics outlives a SIGTERM (two did, 2026-12-17)
+trap 'kill -KILL $SITL_PID 2>/dev/null; wait $SITL_PID 2>/dev/null' EXIT TERM INT
 for i in $(seq 300); do ss -ltn | grep -q ':5760 ' && break; sleep 0.1; done
 {q(fly)} > fly.out 2> fly.err
 echo $? > fly.rc
