@@ -56,6 +56,7 @@ from companion.supervisor import Action, Fault, Reaction, Severity
 from mission.plan_io import PanelPlan, Plan, Segment, Stroke
 
 __all__ = [
+    "HOVER_TRIM_GAIN_1_S",
     "EventSink",
     "ExecutorConfig",
     "MissionExecutor",
@@ -109,14 +110,21 @@ class ExecutorConfig:
     # 30 mm minimum overlap: no stripe between neighbouring strokes)
     cross_track_tolerance_m: float = 0.015
     # the hover set-point trim against an autopilot's steady offset (companion/hover_trim.py):
-    # integral gain (1/s) and bound (m); kept for the panel's strokes
-    hover_trim_gain_1_s: float = 0.3
+    # integral gain (1/s; 0 = off, the default: `fly --hover-trim` sets HOVER_TRIM_GAIN_1_S)
+    # and bound (m); kept for the panel's strokes
+    hover_trim_gain_1_s: float = 0.0
     max_hover_trim_m: float = 0.05
     # per panel id: how far to fly the hover point into the panel along its normal while
     # brushing (m), so the brush presses with its holder at mid travel (the plan puts the
     # brush point exactly on the surface). Along the normal, not straight down: a vertical
     # offset would also move the contact point down the slope by press·sin(tilt).
     press_m: dict[str, float] = field(default_factory=dict)
+
+
+HOVER_TRIM_GAIN_1_S = 0.3
+"""The hover trim's gain with ``fly --hover-trim`` (1/s: below the autopilot's 1/s position
+loop). Off by default: flown against ArduCopter SITL it made the settle possible, but in the
+built-in simulator it widened strokes' spread across their lines (46-55 mm against < 45 mm)."""
 
 
 @dataclass

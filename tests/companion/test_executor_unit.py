@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from companion.contracts import Phase
-from companion.executor import ExecutorConfig, MissionExecutor, MissionResult
+from companion.executor import HOVER_TRIM_GAIN_1_S, ExecutorConfig, MissionExecutor, MissionResult
 from companion.journal import Journal, StrokeKey
 from companion.pose_correction import cross_track_error
 from companion.supervisor import Action, Fault, Reaction, Severity
@@ -222,7 +222,8 @@ def test_a_steady_autopilot_offset_is_trimmed_out_of_the_hover_set_point(two_pan
     the trim off the same offset aborts every panel."""
     mission, plan = two_panels
     bias = np.array([0.018, -0.018, 0.0])
-    f = Flight(mission, plan, tmp_path, vehicle=OffsetVehicle(bias))
+    f = Flight(mission, plan, tmp_path, vehicle=OffsetVehicle(bias),
+               hover_trim_gain_1_s=HOVER_TRIM_GAIN_1_S)
     res = f.run()
     assert {p: v["status"] for p, v in res.panel_status.items()} == {"T1": "cleaned",
                                                                      "T2": "cleaned"}

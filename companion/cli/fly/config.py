@@ -62,6 +62,7 @@ class FlyConfig:
     physics_for_ardupilot: str | None = None
     takeoff_alt: float | None = None
     auto_resume: bool = False
+    hover_trim: bool = False
     end: str = "rtl"
     on_device_fault: str = "rtl"
     rate: float = 50.0
@@ -96,7 +97,8 @@ class FlyConfig:
                    hardware=a.hardware, hardware_config=a.hardware_config,
                    physics_for_ardupilot=a.physics_for_ardupilot,
                    takeoff_alt=a.takeoff_alt, auto_resume=a.auto_resume, end=a.end,
-                   on_device_fault=a.on_device_fault, rate=a.rate, flight_dir=a.flight_dir,
+                   hover_trim=a.hover_trim, on_device_fault=a.on_device_fault, rate=a.rate,
+                   flight_dir=a.flight_dir,
                    journal=a.journal, fresh=a.fresh, gps_error_m=a.gps_error_m,
                    faults=list(a.fault), seed=a.seed, quiet=a.quiet, sorties=a.sorties,
                    max_tilt_deg=a.max_tilt_deg, max_position_error_m=a.max_position_error,
@@ -157,7 +159,7 @@ def refuse_nothing_to_clean(mission: Any, plan: Any) -> None:
 def _service_config(cfg: FlyConfig, af: Any = None) -> Any:
     import math
 
-    from companion.executor import ExecutorConfig
+    from companion.executor import HOVER_TRIM_GAIN_1_S, ExecutorConfig
     from companion.service import ServiceConfig
     from companion.supervisor import Limits
     from mission.airframe import load_airframe
@@ -167,7 +169,8 @@ def _service_config(cfg: FlyConfig, af: Any = None) -> Any:
                                  max_position_error_m=cfg.max_position_error_m)
     return ServiceConfig(law=cfg.law, rate_hz=cfg.rate, limits=limits, executor=ExecutorConfig(
         takeoff_alt_m=cfg.takeoff_alt, auto_resume=cfg.auto_resume, end_action=cfg.end,
-        on_device_fault=cfg.on_device_fault))
+        on_device_fault=cfg.on_device_fault,
+        hover_trim_gain_1_s=HOVER_TRIM_GAIN_1_S if cfg.hover_trim else 0.0))
 
 
 def _link_options(cfg: FlyConfig) -> dict[str, Any]:
