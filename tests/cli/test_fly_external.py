@@ -67,7 +67,7 @@ def test_fly_against_an_external_simulator_process(tmp_path: Path):
                    str(fd), "--journal", str(fd / "journal.json"), "--summary", str(out),
                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
-            f_out, f_err = fly.communicate(timeout=150)
+            f_out, f_err = fly.communicate(timeout=900)   # a hang guard, not a bound
         finally:
             if fly.poll() is None:
                 fly.kill()
@@ -126,13 +126,16 @@ def test_hardware_pi_without_a_pi_is_one_line_naming_what_is_missing(tmp_path: P
     mission = tmp_path / "external.yaml"
     mission.write_text(MISSION)
     t0 = time.monotonic()
-    # nothing listens on the URL: the machine is checked before the link is waited for
+    # nothing listens on the URL: the machine is checked before the link is waited for, so the
+    # run ends well inside the link's wait (60 s here: long enough that loading and planning
+    # on a loaded machine never come near it, and a run that waited would take all of it)
     rc = main(["fly", str(mission), "--connect", "udpout://127.0.0.1:9", "--hardware", "pi",
-               "--quiet", "--flight-dir", str(tmp_path / "f"), "--journal",
-               str(tmp_path / "j.json")])
+               "--connect-timeout", "60", "--quiet", "--flight-dir", str(tmp_path / "f"),
+               "--journal", str(tmp_path / "j.json")])
     err = capsys.readouterr().err
     assert rc == 2
-    assert time.monotonic() - t0 < 10
+    assert time.monotonic() - t0 < 60
+    assert "waiting for the autopilot" not in err
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
     assert lines[0].startswith("panelsweep: error: --hardware pi: ")

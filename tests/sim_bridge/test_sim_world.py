@@ -15,7 +15,7 @@ from mission.geodesy import geodetic_to_ned
 from mission.kinematics import servo_to_link
 from mission.loader import load_mission
 from mission.panels import panel_surface_ned
-from sim_bridge.clock import VirtualTimeLoop, run_lockstep, run_realtime
+from sim_bridge.clock import run_lockstep, run_realtime
 from sim_bridge.contracts import PositionTarget
 from sim_bridge.faults import FAULT_KINDS
 from sim_bridge.sensors import GPS_FIX_3D, GPS_FIX_RTK_FIXED
@@ -36,8 +36,9 @@ def takeoff(world: World, alt: float = 3.0, seconds: float = 8.0) -> None:
     world.advance(seconds)
 
 
-async def scenario(world: World) -> np.ndarray:
-    """Take off, fly a leg, come back: the same coroutine on both clocks."""
+async def scenario(world: World) -> tuple[np.ndarray, float]:
+    """Take off, fly a leg, come back: the same coroutine on both clocks. Returns the final
+    position and how far the world's clock was behind the loop's at the end (s)."""
     loop = asyncio.get_running_loop()
     task = asyncio.create_task(world.run())
     await asyncio.sleep(3.0)
@@ -46,11 +47,9 @@ async def scenario(world: World) -> np.ndarray:
     await asyncio.sleep(3.0)
     world.vehicle.set_target(PositionTarget(pos_ned=np.array([1.0, 0.5, -2.0])))
     await asyncio.sleep(3.0)
-    # one clock: exact in lockstep; in real time the world may be a wake-up behind
     lag = abs(world.t - loop.time())
-    assert lag < (1e-9 if isinstance(loop, VirtualTimeLoop) else 0.25)
     task.cancel()
-    return world.vehicle.state.pos_ned.copy()
+    return world.vehicle.state.pos_ned.copy(), lag
 
 
 def test_world_time_is_the_loop_clock_under_lockstep(af) -> None:
@@ -82,11 +81,23 @@ def test_run_until_stops_at_the_given_time(af) -> None:
 
 
 def test_lockstep_and_realtime_with_speedup_agree(af) -> None:
-    a = run_lockstep(scenario(World(af, seed=5)))
-    b = run_realtime(scenario(World(af, seed=5)), speedup=5.0)
+    a, lag_a = run_lockstep(scenario(World(af, seed=5)))
+    assert lag_a < 1e-9                       # one clock: exact in lockstep
     assert a == pytest.approx([1.0, 0.5, -2.0], abs=0.15)
+    # Real time at 5x wall speed. A machine too loaded to keep that pace drops physics steps
+    # (by design: World.run) or wakes the scenario late, and then the two runs are not the
+    # same physics; such a run is repeated slower (down to real time), and the checks below
+    # hold for the run that kept pace, all of them unchanged.
+    for speedup in (5.0, 2.0, 1.0):
+        world = World(af, seed=5)
+        b, lag_b = run_realtime(scenario(world), speedup=speedup)
+        if world.late_steps_dropped == 0 and lag_b < 0.25:
+            break
+    assert world.late_steps_dropped == 0, (speedup, world.late_steps_dropped)
+    # in real time the world may be a wake-up behind
+    assert lag_b < 0.25, (speedup, lag_b)
     # the same physics; only where set-points fall between physics steps may differ
-    assert np.linalg.norm(a - b) < 0.05
+    assert np.linalg.norm(a - b) < 0.05, speedup
 
 
 def test_seeds_make_runs_deterministic(af) -> None:
