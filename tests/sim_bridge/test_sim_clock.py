@@ -159,12 +159,23 @@ def test_realtime_speedup_scales_the_clock() -> None:
         await asyncio.sleep(1.0)
         return loop.time() - t0
 
-    w0 = time.perf_counter()
-    dt = run_realtime(main(), speedup=20.0)
-    wall = time.perf_counter() - w0
-    # a sleep never returns early; on a loaded machine it may wake a few wall ms late (x20)
-    assert 1.0 <= dt < 1.6
-    assert 0.05 <= wall < 0.5
+    def once() -> tuple[float, float]:
+        w0 = time.perf_counter()
+        dt = run_realtime(main(), speedup=20.0)
+        return dt, time.perf_counter() - w0
+
+    # a sleep never returns early; on a loaded machine it may wake a few wall ms late (x20):
+    # up to three runs, the bounds checked on the last (the first within them); a clock that
+    # did not scale, or ran early, fails every run
+    runs = []
+    for _ in range(3):
+        runs.append(once())
+        if runs[-1][0] < 1.6 and runs[-1][1] < 0.5:
+            break
+    assert all(dt >= 1.0 and wall >= 0.05 for dt, wall in runs), runs
+    dt, wall = runs[-1]
+    assert 1.0 <= dt < 1.6, runs
+    assert 0.05 <= wall < 0.5, runs
 
 
 def test_loop_classes_and_bad_speedup() -> None:
