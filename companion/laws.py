@@ -236,20 +236,32 @@ class FeedbackSliderLaw(RegisteredLaw):
     taken it up, not as pitch. η R T is the rotors' pitch torque (T the total thrust, R the arm
     length); with T ≈ M g it is cancelled by moving the counterweight m_c by
     Δd_c = M R η / m_c (d_c grows backwards: η > 0, the CoG forward, moves the weight back).
-    The trim integrates that correction at the bandwidth ω_i = ``trim_omega`` (0.15 rad/s
-    default):  d(Δd)/dt = ω_i M R η / m_c, i.e. a first-order loop of time constant
-    1/ω_i ≈ 7 s. That is below the autopilot's own integrator (ArduCopter's pitch-rate PID:
-    ATC_RAT_PIT_I / ATC_RAT_PIT_P = 0.135 / 0.135 → 1 rad/s), so the two do not share the error:
-    the autopilot's integrator takes the fast part, the slider the steady part. The trim's rate
-    is also kept under half the slider's top speed (13.4 mm/s, airframe ``slider``), so the
-    counterweight can follow it.
 
-    It learns only where the witness means the CoG: in control, not held, with a fresh η, and
-    the arm out at a panel (``over_panel`` or a contact load: settling, brushing, between
-    strokes). Anti-windup: no integration that would push the set-point further past a rail end
-    (eq 4's [L_c/2, L_s − L_c/2]); the trim itself is bounded by the rail's length. The trim is
-    kept through strokes (``reset`` keeps it: it is the machine's, not the stroke's), reported
-    by :meth:`learnt` and restored from ``LawSettings.learnt`` at the start of the next sortie.
+    What it learns from: the mean of η over the brushing of a panel (the executor's CLEAN
+    phase: ``over_panel`` with a contact load), after the first ``SETTLE_S`` of each stroke
+    (the touch-down transient), in control, not held, with a fresh η. Not from a single
+    instant: along a stroke η carries a part that changes sign with the stroke's direction
+    (the counterweight lagging the plan's d_c(t) by up to 9 mm at 13 mm/s, the brush's drag on
+    the panel: ±0.02 on the nominal f550, measured), and a trim that followed it within the
+    stroke (the first version: a continuous integrator at 7 s) learnt −2.6 cm on a machine
+    that needs none. The up and down strokes of a panel cancel that part; the CoG error stays.
+    Nor from settling, between strokes or retracting: there (2c) holds the counterweight for a
+    contact the brush does not (yet, any more) make, or the plan moves it faster than it goes.
+
+    The integral action: when the brush leaves the panel (no contact load any more) after at
+    least ``MIN_WINDOW_S`` of such brushing, the trim takes the step the integrator
+    d(Δd)/dt = ω_i M R η / m_c would take over the window's T seconds against that window's
+    mean η̄ with its loop closed:  Δd += (1 − e^(−ω_i T)) M R η̄ / m_c  (ω_i = ``trim_omega``,
+    0.15 rad/s: 1/ω_i ≈ 7 s, so one panel's 30 s of brushing takes ~99 % of the step). Its
+    bandwidth is thus far below the autopilot's own integrator (ArduCopter's pitch-rate PID:
+    ATC_RAT_PIT_I / ATC_RAT_PIT_P = 0.135 / 0.135 → 1 rad/s), so the two do not share the
+    error: the autopilot takes the fast part, the slider the steady part. The counterweight
+    moves to a new trim at no more than half the slider's top speed (13.4 mm/s, airframe
+    ``slider``), and holds it along the strokes. Anti-windup: a sample whose set-point is at a
+    rail end (eq 4's [L_c/2, L_s − L_c/2]) with η asking further is not counted; the trim
+    itself is bounded by the rail's length. The trim is kept through strokes and panels
+    (``reset`` keeps it: it is the machine's, not the stroke's), reported by :meth:`learnt` and
+    restored from ``LawSettings.learnt`` at the start of the next sortie.
 
     What it cannot do: the slider's 13.4 mm/s moves the CoG moment by at most
     m_c g v = 0.066 N·m/s on the f550 (0.5 kg counterweight); the brush's contact moment changes
@@ -267,6 +279,10 @@ class FeedbackSliderLaw(RegisteredLaw):
 
     #: a gap in the control periods longer than this (s) is not integrated over
     MAX_DT_S = 0.1
+    #: the first seconds of each stroke are not learnt from (the brush landing)
+    SETTLE_S = 1.0
+    #: a panel brushed for less than this (s) teaches nothing (too few strokes to cancel)
+    MIN_WINDOW_S = 5.0
 
     def __init__(self, af: Airframe, settings: LawSettings | None = None) -> None:
         super().__init__(af, settings)
@@ -279,28 +295,53 @@ class FeedbackSliderLaw(RegisteredLaw):
         self._d_lo, self._d_hi = af.slider.d_c_min_m, af.slider.d_c_max_m
         self._trim_max = self._d_hi - self._d_lo
         self._rate_max = 0.5 * af.slider.max_speed_m_s
-        self.trim_m = float(s.learnt.get("trim_d_c_m", 0.0))
-        if not math.isfinite(self.trim_m):
-            self.trim_m = 0.0
-        self.trim_m = min(max(self.trim_m, -self._trim_max), self._trim_max)
+        trim = float(s.learnt.get("trim_d_c_m", 0.0))
+        #: the learnt trim (m, + = further back); ``_applied`` follows it at the rate bound
+        self.trim_m = min(max(trim if math.isfinite(trim) else 0.0, -self._trim_max),
+                          self._trim_max)
+        self._applied = self.trim_m
         self._t_prev: float | None = None
+        self._stroke_t0: float | None = None     # when the current brushing stretch began
+        self._sum = 0.0                          # ∫ η dt over this panel's learnt samples
+        self._dur = 0.0                          # and their duration (s)
 
     def setpoint(self, inputs: LawInputs) -> LawSetpoint:
-        """The static law's d_c (m) plus the learnt trim, within the rail (class docstring)."""
+        """The static law's d_c (m) plus the trim, within the rail (class docstring)."""
         ff = self._ff.setpoint(inputs)
-        learning = (inputs.eta is not None and inputs.in_control and not inputs.held
-                    and (inputs.over_panel or inputs.contact is not None))
         t_prev, self._t_prev = self._t_prev, inputs.t
-        if learning and t_prev is not None and 0.0 < inputs.t - t_prev <= self.MAX_DT_S:
-            rate = self.omega * self._gain_m * float(inputs.eta)  # type: ignore[arg-type]
-            rate = min(max(rate, -self._rate_max), self._rate_max)
-            d = ff.d_c_m + self.trim_m
-            # anti-windup: never integrate further past a rail end
-            if not ((d >= self._d_hi and rate > 0) or (d <= self._d_lo and rate < 0)):
-                self.trim_m += rate * (inputs.t - t_prev)
-                self.trim_m = min(max(self.trim_m, -self._trim_max), self._trim_max)
-        d = min(max(ff.d_c_m + self.trim_m, self._d_lo), self._d_hi)
-        return LawSetpoint(d, self.name if learning else ff.law, ff.cog_ref_m)
+        dt = inputs.t - t_prev if t_prev is not None else 0.0
+        dt = dt if 0.0 < dt <= self.MAX_DT_S else 0.0
+        brushing = (inputs.in_control and not inputs.held and inputs.over_panel
+                    and inputs.contact is not None)
+        if not brushing:
+            self._stroke_t0 = None
+        elif self._stroke_t0 is None:
+            self._stroke_t0 = inputs.t
+        if inputs.contact is None:
+            self._commit()
+        # the counterweight goes to a new trim at the rate bound
+        step = self._rate_max * dt
+        self._applied += min(max(self.trim_m - self._applied, -step), step)
+        d = ff.d_c_m + self._applied
+        learning = (brushing and inputs.eta is not None
+                    and inputs.t - self._stroke_t0 >= self.SETTLE_S)  # type: ignore[operator]
+        if learning and dt > 0.0:
+            eta = float(inputs.eta)  # type: ignore[arg-type]
+            # anti-windup: a sample asking past a rail end is not counted
+            if not ((d >= self._d_hi and eta > 0) or (d <= self._d_lo and eta < 0)):
+                self._sum += eta * dt
+                self._dur += dt
+        d = min(max(d, self._d_lo), self._d_hi)
+        named = learning or self._applied != 0.0
+        return LawSetpoint(d, self.name if named else ff.law, ff.cog_ref_m)
+
+    def _commit(self) -> None:
+        """The brush left the panel: the integrator's step against the panel's mean η."""
+        if self._dur >= self.MIN_WINDOW_S:
+            mean = self._sum / self._dur
+            self.trim_m += (1.0 - math.exp(-self.omega * self._dur)) * self._gain_m * mean
+            self.trim_m = min(max(self.trim_m, -self._trim_max), self._trim_max)
+        self._sum = self._dur = 0.0
 
     def tune(self, name: str, value: float) -> bool:
         """``trim_omega``: the trim's integral bandwidth (rad/s)."""

@@ -77,16 +77,19 @@ def test_the_companions_eta_agrees_with_the_simulators(flights):
 
 @pytest.mark.slow
 def test_feedback_beats_static_on_a_machine_that_is_not_its_model(flights):
-    """Measured (seed 0): η brushing 0.0144 against static's 0.0353 (0.41x), free 0.62x; the
-    composite CoG shift 3.7 % against 5.1 % of L_x*. The pitch error while brushing is the
-    contact force's fast changes, which the 13 mm/s slider cannot follow whatever the law:
-    0.428 against 0.396 deg (1.08x), so it is held to no worse than 1.15x, not to a win."""
+    """Measured (seed 0, bench/compensation.py --quick --machine-error brush+60g): η brushing
+    0.0126 against static's 0.0353 (0.36x), free 0.39x; the composite CoG shift 2.9 % against
+    5.1 % of L_x*; learnt trim 5.1 cm. The pitch error while brushing is the contact force's
+    fast changes, which the 13 mm/s slider cannot follow whatever the law: 0.409 against
+    0.396 deg (1.03x; the nominal machine's static law: 0.417), so it is held to no worse than
+    1.05x, not to a win."""
     st, fb = flights["static"][1], flights["feedback"][1]
     assert st["motor_imbalance_brushing_rms"] > 0.02        # the static law is really off
     assert fb["motor_imbalance_brushing_rms"] <= 0.5 * st["motor_imbalance_brushing_rms"]
-    assert fb["motor_imbalance_free_rms"] <= 0.8 * st["motor_imbalance_free_rms"]
-    assert fb["rms_pitch_err_brushing_deg"] <= 1.15 * st["rms_pitch_err_brushing_deg"]
-    assert fb["max_cog_shift_pct"] < st["max_cog_shift_pct"]
+    assert fb["motor_imbalance_free_rms"] <= 0.5 * st["motor_imbalance_free_rms"]
+    assert fb["rms_pitch_err_brushing_deg"] <= 1.05 * st["rms_pitch_err_brushing_deg"]
+    assert fb["rms_pitch_err_free_deg"] <= st["rms_pitch_err_free_deg"]
+    assert fb["max_cog_shift_pct"] < 0.7 * st["max_cog_shift_pct"]
     # and cleans as well
     assert flights["feedback"][0]["panels"][0]["cleaned_fraction"] >= \
         flights["static"][0]["panels"][0]["cleaned_fraction"] - 0.02

@@ -36,79 +36,124 @@ def test_without_error_it_is_the_static_law():
     assert fb.learnt() == {"trim_d_c_m": 0.0}
 
 
-def test_a_forward_cog_moves_the_counterweight_back_at_the_stated_rate():
+LOAD = ContactLoad(1.0, math.radians(20))
+
+
+def _brush(fb: FeedbackSliderLaw, t0: float, seconds: float, eta, strokes: int = 1, **kw):
+    """``strokes`` strokes of ``seconds`` of brushing each (CLEAN: over the panel, a contact
+    load) at 50 Hz from ``t0``, one period of lifting between them (REPOSITION: a contact load,
+    not over the panel), η = ``eta(t)`` (or a constant); then one period off the panel (the
+    brush lifted: the panel's mean is learnt). Returns (the last brushing set-point, the time
+    after)."""
+    kw.setdefault("contact", LOAD)
+    f = eta if callable(eta) else (lambda _t, e=eta: e)
+    n = round(seconds * 50)
+    out = None
+    t = t0
+    for _ in range(strokes):
+        for _k in range(n):
+            out = fb.setpoint(_in(t, f(t), plan_d_c=0.2, **kw))
+            t += 0.02
+        fb.setpoint(_in(t, f(t), plan_d_c=0.2, **{**kw, "over_panel": False}))
+        t += 0.02
+    fb.setpoint(_in(t, f(t), plan_d_c=0.2, over_panel=False))
+    return out, t + 0.02
+
+
+def test_a_forward_cog_moves_the_counterweight_back_by_the_integrators_step():
     fb = FeedbackSliderLaw(AF, LawSettings(trim_omega=0.15))
     eta = 0.01                                      # front rotors harder: CoG forward
-    d0 = fb.setpoint(_in(0.0, eta, plan_d_c=0.2)).d_c_m
-    for k in range(1, 501):                         # 10 s at 50 Hz
-        out = fb.setpoint(_in(0.02 * k, eta, plan_d_c=0.2))
+    d0 = fb.setpoint(_in(0.0, eta, plan_d_c=0.2, contact=LOAD)).d_c_m
+    out, t = _brush(fb, 0.02, 20.0, eta)
     assert out.law == "feedback"
-    # d(trim)/dt = ω M R η / m_c (below the rate bound, half the slider's 13.4 mm/s)
-    assert 0.15 * GAIN * eta < 0.5 * AF.slider.max_speed_m_s
-    assert fb.trim_m == pytest.approx(0.15 * GAIN * eta * 10.0, rel=1e-6)
-    assert out.d_c_m - d0 == pytest.approx(fb.trim_m, rel=1e-6)     # d_c grows = backwards
-    big = FeedbackSliderLaw(AF)
-    for k in range(501):
-        big.setpoint(_in(0.02 * k, 0.5, plan_d_c=0.2))
-    assert big.trim_m == pytest.approx(0.5 * AF.slider.max_speed_m_s * 10.0, rel=1e-6)
+    assert out.d_c_m == pytest.approx(d0)           # held along the strokes: nothing yet
+    # the step of d(Δd)/dt = ω M R η / m_c closed over T = 20 s − the 1 s of settling
+    T = 20.0 - FeedbackSliderLaw.SETTLE_S
+    assert fb.trim_m == pytest.approx((1 - math.exp(-0.15 * T)) * GAIN * eta, rel=2e-3)
+    # the counterweight goes there at half the slider's top speed, then stays
+    v = 0.5 * AF.slider.max_speed_m_s
+    sp = [fb.setpoint(_in(t + 0.02 * k, None, plan_d_c=0.2)).d_c_m for k in range(1, 301)]
+    assert sp[0] - 0.2 < 4 * v * 0.02
+    assert np.all(np.diff(sp) <= v * 0.02 + 1e-12)
+    assert sp[-1] - 0.2 == pytest.approx(fb.trim_m, rel=1e-9)     # d_c grows = backwards
+
+
+def test_a_part_that_changes_sign_with_the_stroke_is_not_learnt():
+    """Up and down strokes of a panel: ±0.02 of η (the slider's lag, the brush's drag) on a
+    machine with no CoG error. The first version's continuous trim followed it (−2.6 cm on the
+    nominal f550); the panel's mean does not."""
+    fb = FeedbackSliderLaw(AF)
+    _brush(fb, 0.0, 10.0, lambda t: 0.02 if (t % 20.04) < 10.0 else -0.02, strokes=4)
+    assert abs(fb.trim_m) < 1e-4
 
 
 @pytest.mark.parametrize("kw", [{"over_panel": False}, {"held": True},
-                                {"in_control": False}, {"eta_none": True}])
-def test_it_learns_only_at_a_panel_in_control(kw):
+                                {"in_control": False}, {"eta_none": True},
+                                {"contact": None}])
+def test_it_learns_only_while_brushing_in_control(kw):
     fb = FeedbackSliderLaw(AF)
     eta = None if kw.pop("eta_none", False) else 0.02
-    for k in range(200):
-        out = fb.setpoint(_in(0.02 * k, eta, plan_d_c=0.2, **kw))
+    out, _ = _brush(fb, 0.0, 20.0, eta, **kw)
     assert fb.trim_m == 0.0
     assert out.law == "static"
 
 
-def test_a_gap_in_the_periods_is_not_integrated():
+def test_too_short_a_brushing_or_a_gap_teaches_nothing():
     fb = FeedbackSliderLaw(AF)
-    fb.setpoint(_in(0.0, 0.02))
-    fb.setpoint(_in(5.0, 0.02))                     # 5 s without a period (paused)
+    _brush(fb, 0.0, FeedbackSliderLaw.MIN_WINDOW_S, 0.02)    # less the 1 s of settling
+    assert fb.trim_m == 0.0
+    fb.setpoint(_in(100.0, 0.02, contact=LOAD))
+    for k in range(10):                             # 10 periods 5 s apart (paused)
+        fb.setpoint(_in(105.0 + 5 * k, 0.02, contact=LOAD))
+    fb.setpoint(_in(200.0, 0.02, over_panel=False))
     assert fb.trim_m == 0.0
 
 
 def test_anti_windup_at_the_rail_end():
     fb = FeedbackSliderLaw(AF)
     hi = AF.slider.d_c_max_m
-    for k in range(3000):                           # 60 s pushing backwards at the end
-        out = fb.setpoint(_in(0.02 * k, 0.05, plan_d_c=hi - 0.01))
+    ff = StaticSliderLaw(AF).setpoint(_in(0.0, 0.0, contact=LOAD)).d_c_m
+    fb.trim_m = fb._applied = hi - ff              # at the end: η asking further back
+    out, _ = _brush(fb, 0.0, 20.0, 0.05)
     assert out.d_c_m == pytest.approx(hi)
-    assert fb.trim_m <= 0.01 + 0.5 * AF.slider.max_speed_m_s * 0.02 + 1e-12
-    # and it unwinds at once when η changes sign
-    t = 60.0
-    before = fb.trim_m
-    for _ in range(50):
-        t += 0.02
-        out = fb.setpoint(_in(t, -0.05, plan_d_c=hi - 0.01))
-    assert fb.trim_m < before and out.d_c_m < hi
+    assert fb.trim_m == pytest.approx(hi - ff)      # not counted
+    _brush(fb, 30.0, 20.0, -0.05)                   # η the other way is learnt at once
+    assert fb.trim_m < hi - ff
 
 
 def test_closed_loop_learns_the_machines_error():
     """A machine whose CoG needs the counterweight 3 cm further back than the model says:
-    η = (d* − d) / (M R / m_c) with the slider following at its speed. The trim converges to
-    3 cm within 1 %, in about five time constants (1/ω = 6.7 s), and η to zero."""
+    η = (d* − d) / (M R / m_c) with the slider following at its speed, plus ±0.02 that
+    changes sign with each 10 s stroke. Over three panels of four strokes the trim converges
+    to 3 cm within 1 %."""
     fb = FeedbackSliderLaw(AF, LawSettings(trim_omega=0.15))
     st = StaticSliderLaw(AF)
-    d_static = st.setpoint(_in(0.0, 0.0, plan_d_c=0.2)).d_c_m
+    d_static = st.setpoint(_in(0.0, 0.0, contact=LOAD)).d_c_m
     d_true = d_static + 0.03
-    d = d_static
     vmax = AF.slider.max_speed_m_s
-    for k in range(2500):                           # 50 s
-        eta = (d_true - d) / GAIN
-        sp = fb.setpoint(_in(0.02 * k, eta, plan_d_c=0.2)).d_c_m
-        d += max(-vmax * 0.02, min(vmax * 0.02, sp - d))
+    d = d_static
+    t = 0.0
+    for _panel in range(3):
+        for stroke in range(4):                     # 4 strokes of 10 s, lifting between
+            sign = 0.02 if stroke % 2 == 0 else -0.02
+            for _k in range(500):
+                eta = (d_true - d) / GAIN + sign
+                sp = fb.setpoint(_in(t, eta, plan_d_c=0.2, contact=LOAD)).d_c_m
+                d += max(-vmax * 0.02, min(vmax * 0.02, sp - d))
+                t += 0.02
+            fb.setpoint(_in(t, 0.0, plan_d_c=0.2, contact=LOAD, over_panel=False))
+            t += 0.02
+        for _k in range(500):                       # 10 s retract and transit
+            sp = fb.setpoint(_in(t, 0.0, plan_d_c=0.2, over_panel=False)).d_c_m
+            d += max(-vmax * 0.02, min(vmax * 0.02, sp + d_static - 0.2 - d))
+            t += 0.02
     assert fb.trim_m == pytest.approx(0.03, rel=0.01)
-    assert abs((d_true - d) / GAIN) < 2e-4
 
 
 def test_the_learnt_trim_is_used_from_the_first_period(tmp_path):
     fb = FeedbackSliderLaw(AF)
-    for k in range(500):
-        fb.setpoint(_in(0.02 * k, 0.01, plan_d_c=0.2))
+    _brush(fb, 0.0, 20.0, 0.01)
+    assert fb.trim_m > 0.005
     path = trim_path(tmp_path, AF)
     assert path.name.startswith("trim-f550") and path.suffix == ".json"
     assert save_learnt(path, AF, "feedback", fb.learnt())
