@@ -23,6 +23,7 @@ half an hour simulated per law) is ``bench/compensation.py examples/rooftop-3.ya
 
     /work/venv/bin/python bench/compensation.py [MISSION.yaml] [--panels IDS] [--quick]
                                                 [--machine-error NAME]... [--jobs N]
+                                                [--airframe TOML]
                                                 [--wind N E D] [--json OUT]
 
 A law that learns (``feedback``: its trim) flies twice in one flight dir, as two sorties of one
@@ -145,12 +146,18 @@ def _learns(law: str) -> bool:
     return bool(make_law(law, load_airframe()).learnt())
 
 
-def _default_mission(d: Path, quick: bool) -> str:
-    """The tests' one-panel reference mission (0.1 m wide, two strokes, with ``quick``)."""
+def _default_mission(d: Path, quick: bool, airframe: str | None = None) -> str:
+    """The tests' one-panel reference mission (0.1 m wide, two strokes, with ``quick``), flown
+    by ``airframe`` (a TOML file, copied beside the mission) instead of the f550 when given."""
     sys.path.insert(0, str(ROOT / "tests"))
     from sim_reference import MISSION
 
     text = MISSION.replace("width_m: 0.3", "width_m: 0.1") if quick else MISSION
+    if airframe:
+        src = Path(airframe)
+        (d / src.name).write_text(src.read_text())
+        assert "airframe: f550\n" in text
+        text = text.replace("airframe: f550\n", f"airframe: {src.name}\n")
     p = d / ("tiny-2-strokes.yaml" if quick else "tiny.yaml")
     p.write_text(text)
     return str(p)
@@ -176,6 +183,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--machine-error", action="append", default=[], metavar="NAME",
                     help="the simulated machine's error (sim_bridge/machine_error.py; "
                          "repeatable)")
+    ap.add_argument("--airframe", default=None, metavar="TOML",
+                    help="fly the default mission with this airframe file instead of the f550 "
+                         "(the what-if bench/airframes/f550-fast-slider.toml: a 10x faster "
+                         "slider), the companion's model and the simulated machine alike")
     ap.add_argument("--law", action="append", choices=LAWS, default=None,
                     help="fly only this law (repeatable; default: every registered law)")
     a = ap.parse_args(argv)
@@ -186,10 +197,20 @@ def main(argv: list[str] | None = None) -> int:
     from sim_bridge.machine_error import machine_error
 
     machine_error(err)   # a bad spec is refused before anything flies
+    if a.airframe:
+        if a.mission:
+            ap.error("--airframe: only with the default mission (a mission file names its own)")
+        from mission.airframe import AirframeError, load_airframe
+
+        try:
+            load_airframe(a.airframe)
+        except AirframeError as exc:
+            print(exc, file=sys.stderr)
+            return 2
     res = {}
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:
-        mission = a.mission or _default_mission(Path(d), a.quick)
+        mission = a.mission or _default_mission(Path(d), a.quick, a.airframe)
         with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
             futs = {law: pool.submit(run_learning if _learns(law) and not a.no_relearn else run,
                                      mission, law, wind, a.seed, err, panels)
@@ -210,6 +231,8 @@ def main(argv: list[str] | None = None) -> int:
     laws = tuple(res)
     name = Path(a.mission).name if a.mission else ("one-panel test mission, two strokes"
                                                    if a.quick else "one-panel test mission")
+    if a.airframe:
+        name += f", airframe {Path(a.airframe).name}"
     print(f"\ncompensation benchmark: {name}, machine error {', '.join(err) or 'none'}, "
           f"seed {a.seed}, wind {wind or 'calm'}; "
           f"{time.perf_counter() - t0:.0f} s wall for the {len(laws)} flights ({a.jobs} at once)")
@@ -229,6 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         Path(a.json).write_text(json.dumps({"laws": res, "mission": name,
                                             "machine_error": list(err), "seed": a.seed,
+                                            "airframe": a.airframe or "f550",
                                             "wind": wind}, indent=1) + "\n")
     return 0
 
