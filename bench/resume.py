@@ -1,6 +1,7 @@
 """Kill -9 at random moments: `panelsweep fly --sim` resumed until the mission is done.
 
-Each trial flies a small mission (one or more 0.30 × 0.25 m panels, the tests' tiny mission)
+Each trial flies a small mission (one or more 0.30 × 0.25 m panels, the tests' tiny mission;
+``--quick``: one trial with one kill, the panels 0.10 m wide, two strokes each)
 with the same command line every time, in its own working and state directory: the process is
 sent SIGKILL at a random wall-clock moment, started again with the same command (which resumes
 the mission: companion/flightdir.py), killed again, and so on up to ``--kills`` times, then left
@@ -17,7 +18,7 @@ to finish. Checked in every trial:
 * one flight directory for all runs.
 
     nice -n 10 /work/venv/bin/python bench/resume.py --trials 100 [--panels 1] [--kills 3]
-        [--budget-s S] [--keep DIR]
+        [--budget-s S] [--keep DIR] [--quick]
 
 One trial costs one to two flights of the mission (about 1.5 CPU minutes per flight of one
 panel here): 100 trials are hours of CPU on a 2-core machine shared with others.
@@ -64,9 +65,12 @@ PANEL = """\
 """
 
 
-def write_mission(d: Path, panels: int) -> Path:
+def write_mission(d: Path, panels: int, narrow: bool = False) -> Path:
+    """The tiny mission; ``narrow``: every panel 0.10 m wide (two strokes: one before a kill,
+    one after it, is all a resume needs)."""
     text = MISSION.format(panels="".join(
-        PANEL.format(i=i + 1, east=1.0 + 0.6 * i, w=0.30 if i == 0 else 0.20)
+        PANEL.format(i=i + 1, east=1.0 + 0.6 * i,
+                     w=0.10 if narrow else (0.30 if i == 0 else 0.20))
         for i in range(panels)))
     d.mkdir(parents=True, exist_ok=True)
     p = d / "mission.yaml"
@@ -85,9 +89,9 @@ def env_for(d: Path) -> dict[str, str]:
             "PYTHONPATH": str(ROOT)}
 
 
-def reference(d: Path, panels: int) -> tuple[dict[str, float], float]:
+def reference(d: Path, panels: int, narrow: bool = False) -> tuple[dict[str, float], float]:
     """One uninterrupted flight: cleaned fraction per panel, wall seconds."""
-    m = write_mission(d, panels)
+    m = write_mission(d, panels, narrow)
     t0 = time.monotonic()
     r = subprocess.run(command(m), cwd=d, env=env_for(d), capture_output=True, text=True,
                        timeout=1800)
@@ -99,8 +103,8 @@ def reference(d: Path, panels: int) -> tuple[dict[str, float], float]:
 
 
 def trial(d: Path, panels: int, kills: int, wall_ref: float, rng: random.Random,
-          ref: dict[str, float], tol: float) -> dict[str, object]:
-    m = write_mission(d, panels)
+          ref: dict[str, float], tol: float, narrow: bool = False) -> dict[str, object]:
+    m = write_mission(d, panels, narrow)
     cmd, env = command(m), env_for(d)
     killed_at: list[float] = []
     resumed_said: list[bool] = []
@@ -206,21 +210,28 @@ def check(d: Path, mission: Path, ref: dict[str, float], tol: float, *, kills: i
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=3)
+    ap.add_argument("--trials", type=int, default=None, help="default 3 (--quick: 1)")
     ap.add_argument("--panels", type=int, default=1)
-    ap.add_argument("--kills", type=int, default=3, help="kills per trial (then it finishes)")
+    ap.add_argument("--kills", type=int, default=None,
+                    help="kills per trial (then it finishes); default 3 (--quick: 1)")
     ap.add_argument("--tolerance", type=float, default=0.02,
                     help="cleaned fraction below the reference that still passes")
     ap.add_argument("--seed", type=int, default=13)
     ap.add_argument("--keep", metavar="DIR", default=None, help="keep the trials' files here")
     ap.add_argument("--budget-s", type=float, default=None, metavar="S",
                     help="start no trial after S wall seconds (the count run is printed)")
+    ap.add_argument("--quick", action="store_true",
+                    help="two-stroke panels, one trial, one kill (unless given)")
     a = ap.parse_args(argv)
+    if a.trials is None:
+        a.trials = 1 if a.quick else 3
+    if a.kills is None:
+        a.kills = 1 if a.quick else 3
     rng = random.Random(a.seed)
     base = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="resume-bench-"))
     base.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
-    ref, wall_ref = reference(base / "reference", a.panels)
+    ref, wall_ref = reference(base / "reference", a.panels, a.quick)
     print(f"reference (uninterrupted): cleaned {ref}, {wall_ref:.0f} s wall")
     passed = 0
     run = 0
@@ -230,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
             break
         run += 1
         r = trial(base / f"trial-{n + 1:03d}", a.panels, a.kills, wall_ref, rng, ref,
-                  a.tolerance)
+                  a.tolerance, a.quick)
         ok = not r["problems"]
         if ok and not r["kills"]:
             # never killed: one whole flight at today's load; later kill times scale to it

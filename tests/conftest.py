@@ -1,4 +1,6 @@
+import json
 import os
+from pathlib import Path
 
 import pytest
 
@@ -9,15 +11,52 @@ os.environ.setdefault("MAVLINK20", "1")
 # (`-n auto`, `--dist loadgroup` from pyproject's addopts) the tests sharing one of them go to one
 # worker, so it is computed once; every other test is spread over the workers one by one.
 _SHARED_FIXTURES = {"rooftop": "rooftop", "by_law": "by_law", "flown": "flown",
-                    "table": "table", "metrics": "table", "row": "row", "fig8": "fig8"}
+                    "table": "table", "metrics": "table", "row": "row", "fig8": "fig8",
+                    "flights": "flights", "two_panels": "two_panels", "one_panel": "one_panel",
+                    "exhausting": "exhausting"}
+
+
+#: seconds each test took in a whole-suite run (`bench/suite.py --durations-json`, from pytest's
+#: JUnit XML); only the order of the run depends on it, never what a test checks
+_DURATIONS = Path(__file__).parent / "data" / "durations.json"
+_SHORT_S = 5.0
+#: a test marked slow that the file does not list yet (a new flight): about one tiny mission
+_SLOW_GUESS_S = 60.0
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    groups: dict[str, str] = {}
     for item in items:
         names = sorted({_SHARED_FIXTURES[n] for n in getattr(item, "fixturenames", ())
                         if n in _SHARED_FIXTURES})
         if names:
-            item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}:{names[0]}"))
+            groups[item.nodeid] = f"{item.module.__name__}:{names[0]}"
+            item.add_marker(pytest.mark.xdist_group(groups[item.nodeid]))
+    _longest_first(items, groups)
+
+
+def _longest_first(items: list[pytest.Item], groups: dict[str, str]) -> None:
+    """Order the run longest first (a group of tests sharing a fixture by its total), so that
+    under xdist (`--dist loadgroup --no-loadscope-reorder`) the long flights start at once and
+    the short tests fill in around them, instead of one long flight starting last and running
+    alone at the end. A test the durations file does not list counts as a tiny mission's flight
+    if marked slow, else it keeps its place among the short ones."""
+    try:
+        durations: dict[str, float] = json.loads(_DURATIONS.read_text())
+    except (OSError, ValueError):
+        durations = {}
+    cost: dict[str, float] = {}
+    first: dict[str, int] = {}
+    for i, item in enumerate(items):
+        key = groups.get(item.nodeid, item.nodeid)
+        closest = getattr(item, "get_closest_marker", lambda _name: None)
+        guess = _SLOW_GUESS_S if closest("slow") is not None else 0.0
+        cost[key] = cost.get(key, 0.0) + float(durations.get(item.nodeid, guess))
+        first.setdefault(key, i)
+    # a group's tests stay together (its module fixture is computed once), in their order;
+    # the short ones keep the collection's order (module by module)
+    items.sort(key=lambda it: (-max(cost[k := groups.get(it.nodeid, it.nodeid)], _SHORT_S),
+                               first[k]))
 
 
 @pytest.fixture(autouse=True)
