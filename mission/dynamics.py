@@ -36,7 +36,16 @@ import numpy as np
 from mission.airframe import Airframe
 from mission.cog import component_cogs, hexacopter_centre
 from mission.errors import KinematicsError
-from mission.kinematics import PAPER_BRANCH, forward_kinematics, wrap_angle
+from mission.kinematics import (
+    BRANCHES,
+    PAPER_BRANCH,
+    fk_floats,
+    forward_kinematics,
+    joint_xz,
+    wrap_angle,
+)
+
+_TWO_PI = 2.0 * math.pi
 
 __all__ = [
     "GRAVITY",
@@ -180,20 +189,67 @@ def arm_terms(af: Airframe, q_a: np.ndarray, q_a_dot: np.ndarray | None = None,
     return ArmTerms(Mx=Mx, Mz=Mz, S2=S2, Q1=Q1, Q2=Q2)
 
 
+_POINT_CONSTS: dict[int, tuple[Airframe, tuple]] = {}
+
+
+def _point_consts(af: Airframe) -> tuple:
+    """Per-airframe constants of :func:`_arm_terms_point` as floats, kept per (frozen) airframe
+    object: (names of K* in component order, their masses kg, rod inertias kg·m² (link1..4,
+    brush), hexacopter centre x, z m, rail CoG x, z m)."""
+    hit = _POINT_CONSTS.get(id(af))
+    if hit is not None and hit[0] is af:
+        return hit[1]
+    if len(_POINT_CONSTS) >= 64:
+        _POINT_CONSTS.clear()
+    m, _p, names = component_cogs(af, np.zeros(2), 0.0, PAPER_BRANCH, True)
+    keep = [(n, mk) for n, mk in zip(names, m.tolist()) if n != "counterweight"]
+    hc = hexacopter_centre(af)
+    rail = af.slider.rail_cog_m
+    c = (tuple(n for n, _ in keep), tuple(mk for _, mk in keep), tuple(rod_inertias(af).tolist()),
+         float(hc[0]), float(hc[1]), float(rail[0]), float(rail[1]))
+    _POINT_CONSTS[id(af)] = (af, c)
+    return c
+
+
+def _pose_cogs(af: Airframe, q1: float, q2: float, branch: int, names: tuple[str, ...],
+               rail: tuple[float, float]) -> tuple[list[tuple[float, float]], tuple[float, ...]]:
+    """CoGs of K* (F_M, m; in ``names`` order) and the link angles (q1, q2, q3, q4) rad of one
+    pose: :func:`mission.cog.component_cogs`'s single-pose terms, the same float operations."""
+    q3, q4, e1x, e1z, e2x, e2z, tx, tz, psi, _ok = fk_floats(af, q1, q2, branch)
+    a = af.arm
+    j1x, j1z, j2x, j2z = joint_xz(af)
+    d_n = af.brush.d_n_m
+    pos = {
+        "base": (0.0, 0.0), "servo1": (j1x, j1z), "servo2": (j2x, j2z), "rail": rail,
+        "link1": (j1x + 0.5 * a.L1_m * math.cos(q1), j1z + 0.5 * a.L1_m * math.sin(q1)),
+        "link2": (j2x + 0.5 * a.L2_m * math.cos(q2), j2z + 0.5 * a.L2_m * math.sin(q2)),
+        "link3": (e1x + 0.5 * a.L3_m * math.cos(q3), e1z + 0.5 * a.L3_m * math.sin(q3)),
+        "link4": (e2x + 0.5 * a.L4_m * math.cos(q4), e2z + 0.5 * a.L4_m * math.sin(q4)),
+        "brush": (tx + 0.5 * d_n * math.cos(psi), tz + 0.5 * d_n * math.sin(psi)),
+    }
+    return [pos[n] for n in names], (q1, q2, q3, q4)
+
+
 def _arm_terms_point(af: Airframe, path: np.ndarray, pivot: tuple[float, float], branch: int,
                      h: float) -> ArmTerms:
     """:func:`arm_terms` of one pose (the dynamic law asks at every control tick): the same sums
-    over K* with plain floats (tests/mission/test_dynamics.py holds it to the batch path)."""
-    m, p, names = component_cogs(af, path, 0.0, branch, True)   # (3, K, 2), pose by pose
-    if not np.all(np.isfinite(p)):
+    over K* with plain floats, one FK per pose of the path (tests/mission/test_dynamics.py holds
+    it to the batch path)."""
+    if branch not in BRANCHES:
+        raise KinematicsError(f"branch must be +1 (paper) or -1, got {branch!r}")
+    (a1, a2), (b1, b2), (c1, c2) = path.tolist()
+    if not all(map(math.isfinite, (a1, a2, b1, b2, c1, c2))):
+        raise KinematicsError("q_a must be finite")
+    names, masses, inertias, hcx, hcz, r0, r1 = _point_consts(af)
+    rail = (r0, r1)
+    pm, qm = _pose_cogs(af, a1, a2, branch, names, rail)
+    p0, q0 = _pose_cogs(af, b1, b2, branch, names, rail)
+    pp, qp = _pose_cogs(af, c1, c2, branch, names, rail)
+    if not all(math.isfinite(v) for pts in (pm, p0, pp) for xz in pts for v in xz):
         raise KinematicsError("arm_terms: the five-bar does not assemble at these q_a")
-    hc = hexacopter_centre(af)
-    ox, oz = float(hc[0]) + float(pivot[0]), float(hc[1]) + float(pivot[1])
-    pm, p0, pp = p.tolist()
+    ox, oz = hcx + float(pivot[0]), hcz + float(pivot[1])
     Mx = Mz = S2 = Q1 = Q2 = 0.0
-    for k, (mk, n) in enumerate(zip(m.tolist(), names)):
-        if n == "counterweight":
-            continue
+    for k, mk in enumerate(masses):
         x, z = p0[k][0] - ox, p0[k][1] - oz
         xm, zm = pm[k][0] - ox, pm[k][1] - oz
         xp, zp = pp[k][0] - ox, pp[k][1] - oz
@@ -204,14 +260,12 @@ def _arm_terms_point(af: Airframe, path: np.ndarray, pivot: tuple[float, float],
         S2 += mk * (x * x + z * z)
         Q1 += mk * (z * ax - x * az)
         Q2 += mk * (x * vx + z * vz)
-    inertias = rod_inertias(af).tolist()
     S2 += sum(inertias)
-    qa = forward_kinematics(af, path, branch).q.tolist()
     for i, Ik in enumerate(inertias):   # link angles q1..q4; the brush turns with q4
         j = min(i, 3)
-        dm = wrap_angle(qa[1][j] - qa[0][j])
-        dp = wrap_angle(qa[2][j] - qa[1][j])
-        Q1 -= Ik * float(dp - dm) / (h * h)
+        dm = math.pi - (math.pi - (q0[j] - qm[j])) % _TWO_PI   # wrap_angle
+        dp = math.pi - (math.pi - (qp[j] - q0[j])) % _TWO_PI
+        Q1 -= Ik * (dp - dm) / (h * h)
     f = np.float64
     return ArmTerms(Mx=f(Mx), Mz=f(Mz), S2=f(S2), Q1=f(Q1), Q2=f(2.0 * Q2))
 

@@ -38,6 +38,7 @@ __all__ = [
     "PoseIK",
     "brush_effective_link",
     "brush_position",
+    "fk_floats",
     "forward_kinematics",
     "inverse_kinematics",
     "inverse_kinematics_pose",
@@ -194,6 +195,21 @@ def _fk_point(af: Airframe, q1: float, q2: float, branch: int) -> FK:
     :func:`_passive` (5-8) without a dozen tiny numpy temporaries (the companion's control loop
     and the simulator ask for single poses at 50 Hz). Agrees with the batch path to rounding
     (tests/mission/test_kinematics.py)."""
+    q3, q4, e1x, e1z, e2x, e2z, tx, tz, psi, ok = fk_floats(af, q1, q2, branch)
+    cp, sp = math.cos(psi), math.sin(psi)
+    d_n = af.brush.d_n_m
+    return FK(q=np.array([q1, q2, q3, q4]), elbows=np.array([[e1x, e1z], [e2x, e2z]]),
+              tip=np.array([tx, tz]), brush=np.array([tx + d_n * cp, tz + d_n * sp]),
+              brush_cog=np.array([tx + 0.5 * d_n * cp, tz + 0.5 * d_n * sp]),
+              psi_n=np.float64(psi), ok=np.bool_(ok), branch=branch)
+
+
+def fk_floats(af: Airframe, q1: float, q2: float, branch: int = PAPER_BRANCH
+              ) -> tuple[float, float, float, float, float, float, float, float, float, bool]:
+    """The single-pose FK (eqs 5-8) as plain floats, for hot paths that need only some of
+    :class:`FK`'s fields: ``(q3, q4, e1x, e1z, e2x, e2z, tip_x, tip_z, psi_n, ok)`` (rad, m in
+    F_M; q3 wrapped to (−π, π]). ``q1``, ``q2`` rad must be finite (no check here); NaN where the
+    five-bar does not assemble. :func:`forward_kinematics` of one pose is built from it."""
     L1, L2, L3, L4 = af.arm.L1_m, af.arm.L2_m, af.arm.L3_m, af.arm.L4_m
     j1x, j1z, j2x, j2z = joint_xz(af)
     e1x, e1z = j1x + L1 * math.cos(q1), j1z + L1 * math.sin(q1)
@@ -206,13 +222,7 @@ def _fk_point(af: Airframe, q1: float, q2: float, branch: int) -> FK:
     tx, tz = e1x + L3 * math.cos(q3), e1z + L3 * math.sin(q3)
     q4 = math.atan2(tz - e2z, tx - e2x)
     q3 = math.pi - (math.pi - q3) % _TWO_PI   # wrap_angle
-    psi = q4 + af.alpha_n
-    cp, sp = math.cos(psi), math.sin(psi)
-    d_n = af.brush.d_n_m
-    return FK(q=np.array([q1, q2, q3, q4]), elbows=np.array([[e1x, e1z], [e2x, e2z]]),
-              tip=np.array([tx, tz]), brush=np.array([tx + d_n * cp, tz + d_n * sp]),
-              brush_cog=np.array([tx + 0.5 * d_n * cp, tz + 0.5 * d_n * sp]),
-              psi_n=np.float64(psi), ok=np.bool_(ok), branch=branch)
+    return q3, q4, e1x, e1z, e2x, e2z, tx, tz, q4 + af.alpha_n, ok
 
 
 def brush_position(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BRANCH) -> np.ndarray:

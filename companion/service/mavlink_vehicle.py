@@ -51,6 +51,9 @@ class AutopilotVehicle:
         self._motors: np.ndarray | None = None
         self._thrust: np.ndarray | None = None
         self._motors_t = -math.inf
+        # (thrust array, value) of motor_imbalance / motor_eta for the latest thrust array
+        self._imbalance_of: tuple[np.ndarray, float] | None = None
+        self._eta_of: tuple[np.ndarray, float] | None = None
         self.arm_length_m = float(arm_length_m)
         self._rotor_x = rotor_x(self.arm_length_m)[:self.rotors]
         #: the PWM -> thrust map in use and where it came from ("autopilot" / "defaults")
@@ -184,8 +187,15 @@ class AutopilotVehicle:
         f = self._thrust
         if f is None or f.size == 0:
             return math.nan
+        # the control loop asks at 50 Hz for a value that changes at 10 Hz: kept per array
+        # (every SERVO_OUTPUT_RAW makes a new one)
+        c = self._imbalance_of
+        if c is not None and c[0] is f:
+            return c[1]
         mean = float(np.mean(f))
-        return float((np.max(f) - np.min(f)) / mean) if mean > 1e-3 else math.nan
+        v = float((np.max(f) - np.min(f)) / mean) if mean > 1e-3 else math.nan
+        self._imbalance_of = (f, v)
+        return v
 
     def motor_eta(self) -> float:
         """η = Σ x_i f_i / (R Σ f_i), the signed front-rear thrust differential of the latest
@@ -196,9 +206,13 @@ class AutopilotVehicle:
             return math.nan
         if asyncio.get_running_loop().time() - self._motors_t > self.MOTOR_STALE_S:
             return math.nan
-        if float(np.sum(f)) < 1e-3:
-            return math.nan
-        return float(front_rear_differential(f, self._rotor_x, self.arm_length_m))
+        c = self._eta_of
+        if c is not None and c[0] is f:
+            return c[1]
+        v = (math.nan if float(np.sum(f)) < 1e-3
+             else float(front_rear_differential(f, self._rotor_x, self.arm_length_m)))
+        self._eta_of = (f, v)
+        return v
 
     def to_local(self, mission_ned: np.ndarray) -> np.ndarray:
         """Mission-local NED (m) into the autopilot's local NED (mission.geodesy)."""

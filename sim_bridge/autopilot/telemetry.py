@@ -138,11 +138,15 @@ class Telemetry:
         target = self._applied_target
         pos = getattr(target, "pos_ned", None) if target != "unset" else None
         wp_bearing, wp_dist, alt_err = 0, 0, 0.0
-        if pos is not None and np.all(np.isfinite(np.asarray(pos, float))):
-            d = np.asarray(pos, float) - est.pos_ned
-            wp_dist = u16(math.hypot(d[0], d[1]))
-            wp_bearing = round(math.degrees(math.atan2(d[1], d[0]))) % 360
-            alt_err = -float(d[2])
+        if pos is not None:
+            # plain floats: the same subtraction as numpy's, without its per-call cost (50 Hz)
+            tn, te, td = (float(v) for v in pos)
+            if math.isfinite(tn) and math.isfinite(te) and math.isfinite(td):
+                en, ee, ed = (float(v) for v in est.pos_ned)
+                dn, de = tn - en, te - ee
+                wp_dist = u16(math.hypot(dn, de))
+                wp_bearing = round(math.degrees(math.atan2(de, dn))) % 360
+                alt_err = -(td - ed)
         return M.MAVLink_nav_controller_output_message(
             r, p, round(y) % 360, wp_bearing, wp_dist, alt_err, 0.0, 0.0)
 
