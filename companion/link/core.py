@@ -315,6 +315,11 @@ class MavLink:
             if msg is None:  # the parser needs more bytes
                 return
             self._on_message(msg)
+            if self.mav.buf_len() == 0:
+                # nothing left: what parse_char(b"") would do (return None after clearing the
+                # prefix-error latch) without a call per datagram
+                self.mav.have_prefix_error = False
+                return
 
     def _on_datagram(self, data: bytes) -> None:
         # MAVLink frames never span UDP datagrams: bytes left over at the end of one are a

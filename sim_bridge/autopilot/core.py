@@ -77,6 +77,61 @@ log = logging.getLogger("sim_bridge.autopilot")
 FLAVOURS: dict[str, type[Flavour]] = {"arducopter": ArduCopter, "px4": PX4}
 
 
+
+def _noop() -> None:
+    pass
+
+
+def _wake(fut: asyncio.Future[bool], value: bool) -> None:
+    if not fut.done():
+        fut.set_result(value)
+
+
+class _Wakeup:
+    """What the telemetry loop waits on: an :class:`asyncio.Event` (``set`` / ``clear`` /
+    ``is_set``, set when a message interval changes) whose wait has a deadline.
+
+    ``await asyncio.wait_for(event.wait(), timeout)`` costs a Task and its cancellation per wait
+    (26k per flight); this costs one future and a timer. It resumes the waiter on the same
+    event-loop iteration as wait_for does (after the timer: 4 iterations, after ``set``: 3) and
+    keeps a callback where wait_for's inner Task would start, so that a lockstep run interleaves
+    the other tasks with the telemetry exactly as before (tests/sim_bridge/test_sim_reference.py
+    pins the flight bit for bit at its rounding)."""
+
+    def __init__(self) -> None:
+        self._value = False
+        self._fut: asyncio.Future[bool] | None = None
+
+    def set(self) -> None:
+        self._value = True
+        if self._fut is not None:
+            _wake(self._fut, True)
+
+    def clear(self) -> None:
+        self._value = False
+
+    def is_set(self) -> bool:
+        return self._value
+
+    async def wait_for(self, loop: asyncio.AbstractEventLoop, timeout: float) -> bool:
+        """Wait until :meth:`set` or ``timeout`` (s, loop time) passes; True if set."""
+        loop.call_soon(_noop)
+        if timeout <= 0 or self._value:
+            for _ in range(3):
+                await asyncio.sleep(0)
+            return self._value
+        fut: asyncio.Future[bool] = loop.create_future()
+        self._fut = fut
+        timer = loop.call_later(timeout, _wake, fut, False)
+        try:
+            woke = await fut
+        finally:
+            timer.cancel()
+            self._fut = None
+        for _ in range(2 if woke else 3):
+            await asyncio.sleep(0)
+        return woke
+
 class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
     """ArduCopter 4.x (``flavor="arducopter"``) or PX4 (``"px4"``) emulation over MAVLink 2.
 
@@ -168,7 +223,7 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
         self._ekf_ready_at = -math.inf    # reboot: the EKF has no position before then
         self._tasks: list[asyncio.Task[Any]] = []
         self._bg: set[asyncio.Task[Any]] = set()
-        self._interval_changed = asyncio.Event()
+        self._interval_changed = _Wakeup()
         self._handler_table = self._handlers()
         self._cmd_table = self._command_table()
 
@@ -372,7 +427,7 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
         loop = asyncio.get_running_loop()
         self._t0 = loop.time()
         self._now = self._t0
-        self._interval_changed = asyncio.Event()
+        self._interval_changed = _Wakeup()
         tasks = [asyncio.create_task(self._heartbeat_loop(), name="ap-heartbeat"),
                  asyncio.create_task(self._telemetry_loop(), name="ap-telemetry"),
                  asyncio.create_task(self._control_loop(), name="ap-control")]
@@ -440,11 +495,7 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
                         ch.next_due[msgid] = due
                     soonest = min(soonest, due)
             self._interval_changed.clear()
-            try:
-                await asyncio.wait_for(self._interval_changed.wait(),
-                                       timeout=max(soonest - loop.time(), 0.0))
-            except TimeoutError:
-                pass
+            await self._interval_changed.wait_for(loop, max(soonest - loop.time(), 0.0))
 
     # ------------------------------------------------------------------ mode logic
 
