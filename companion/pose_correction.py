@@ -18,14 +18,16 @@ Pure numpy functions; no state (the caller filters and rate-limits).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from mission.cog import hexacopter_centre
+from mission.errors import KinematicsError
 from mission.frames import body_to_ned as body_rotation
 from mission.frames import cross_track, panel_inward_normal
-from mission.kinematics import PAPER_BRANCH, forward_kinematics, inverse_kinematics
+from mission.kinematics import BRANCHES, PAPER_BRANCH, fk_floats, inverse_kinematics
 
 __all__ = [
     "PoseCorrection",
@@ -51,14 +53,59 @@ class PoseCorrection:
     reason: str = ""
 
 
+def _check_branch(branch: int) -> None:
+    if branch not in BRANCHES:
+        raise KinematicsError(f"branch must be +1 (paper) or -1, got {branch!r}")
+
+
+def _rotation(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
+    """R_B^E = Rz(yaw) Ry(pitch) Rx(roll) row by row (9 floats): ``mission.frames.body_to_ned``
+    of one attitude in plain floats (the control loop asks twice per tick)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+            -sp, cp * sr, cp * cr)
+
+
+def _brush_m(af, q1: float, q2: float, branch: int) -> tuple[float, float]:
+    """The brush point p_n (x, z) in F_M, m (FK, eqs 5-8) of one pose, NaN where the five-bar
+    does not assemble."""
+    _q3, _q4, _e1x, _e1z, _e2x, _e2z, tx, tz, psi, _ok = fk_floats(af, q1, q2, branch)
+    d_n = af.brush.d_n_m
+    return tx + d_n * math.cos(psi), tz + d_n * math.sin(psi)
+
+
+def _qa_floats(q_a: np.ndarray) -> tuple[float, float]:
+    q = np.asarray(q_a, float)
+    if q.shape != (2,) or not (math.isfinite(q[0]) and math.isfinite(q[1])):
+        raise KinematicsError(f"q_a must be 2 finite link angles (rad), got {q!r}")
+    return float(q[0]), float(q[1])
+
+
+def _centre(af) -> tuple[float, float]:
+    hc = hexacopter_centre(af)
+    return float(hc[0]), float(hc[1])
+
+
+def _wrap(a: float) -> float:
+    """Angle wrapped to (−π, π] as atan2(sin, cos) (numpy's angle(exp(ja)))."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
 def brush_point_ned(af, q_a: np.ndarray, pos_ned: np.ndarray, rpy: tuple[float, float, float],
                     branch: int = PAPER_BRANCH) -> np.ndarray:
     """Where the brush point p_n (FK, eqs 5-8) is in NED (3,), m, for link angles ``q_a`` (2,)
     rad and the vehicle at ``pos_ned`` (3,) m with attitude ``rpy`` (roll, pitch, yaw) rad."""
-    p_M = np.asarray(forward_kinematics(af, np.asarray(q_a, float), branch).brush, float)
-    hc = hexacopter_centre(af)
-    b_B = np.array([p_M[0] - hc[0], 0.0, p_M[1] - hc[1]])
-    return np.asarray(pos_ned, float) + body_rotation(*rpy) @ b_B
+    _check_branch(branch)
+    px, pz = _brush_m(af, *_qa_floats(q_a), branch)
+    hx, hz = _centre(af)
+    bx, bz = px - hx, pz - hz
+    r = _rotation(*(float(v) for v in rpy))
+    n, e, d = (float(v) for v in np.asarray(pos_ned, float))
+    return np.array([n + (r[0] * bx + r[2] * bz), e + (r[3] * bx + r[5] * bz),
+                     d + (r[6] * bx + r[8] * bz)])
 
 
 def corrected_qa(af, p_target_ned: np.ndarray, pos_ned: np.ndarray,
@@ -71,30 +118,45 @@ def corrected_qa(af, p_target_ned: np.ndarray, pos_ned: np.ndarray,
     the IK configuration on ``branch`` nearest to it is taken (continuity along the stroke), and
     it is the fallback when the point is unreachable or the in-plane correction exceeds
     ``max_shift_m`` (an implausible pose error: a bad estimate must not swing the arm).
+
+    One pose per control tick: plain floats (the rotation, its transpose applied to the error,
+    FK and IK of one point) rather than numpy on 2- and 3-vectors.
     """
-    q_ref = np.asarray(q_ref, float)
-    hc = hexacopter_centre(af)
-    R = body_rotation(*rpy)
-    b_B = R.T @ (np.asarray(p_target_ned, float) - np.asarray(pos_ned, float))
-    p_M = np.array([b_B[0] + hc[0], b_B[2] + hc[1]])
-    p_ref = np.asarray(forward_kinematics(af, q_ref, branch).brush, float)
-    shift = p_M - p_ref
-    lateral = float(b_B[1])
-    if not np.all(np.isfinite(shift)):
+    _check_branch(branch)
+    r1, r2 = _qa_floats(q_ref)
+    q_ref = np.array([r1, r2])
+    hx, hz = _centre(af)
+    r = _rotation(*(float(v) for v in rpy))
+    tn, te, td = (float(v) for v in np.asarray(p_target_ned, float))
+    n, e, d = (float(v) for v in np.asarray(pos_ned, float))
+    dn, de, dd = tn - n, te - e, td - d
+    # b_B = R^T (p_target − pos)
+    b0 = r[0] * dn + r[3] * de + r[6] * dd
+    b1 = r[1] * dn + r[4] * de + r[7] * dd
+    b2 = r[2] * dn + r[5] * de + r[8] * dd
+    pmx, pmz = b0 + hx, b2 + hz
+    fx, fz = _brush_m(af, r1, r2, branch)
+    sx, sz = pmx - fx, pmz - fz
+    shift = np.array([sx, sz])
+    lateral = b1
+    if not (math.isfinite(sx) and math.isfinite(sz)):
         return PoseCorrection(q_ref.copy(), False, np.zeros(2), lateral, "no pose / no FK")
-    n = float(np.hypot(*shift))
-    if n > max_shift_m:
+    dist = math.hypot(sx, sz)
+    if dist > max_shift_m:
         return PoseCorrection(q_ref.copy(), False, shift, lateral,
-                              f"correction {n * 100:.1f} cm > {max_shift_m * 100:.1f} cm")
-    ik = inverse_kinematics(af, p_M)
-    cand = [k for k in range(4) if ik.ok[k] and ik.branch[k] == branch]
-    if not cand:
+                              f"correction {dist * 100:.1f} cm > {max_shift_m * 100:.1f} cm")
+    ik = inverse_kinematics(af, np.array([pmx, pmz]))
+    best: tuple[float, float, float] | None = None
+    for k in range(4):
+        if ik.ok[k] and ik.branch[k] == branch:
+            w1, w2 = _wrap(float(ik.q[k, 0]) - r1), _wrap(float(ik.q[k, 1]) - r2)
+            far = max(abs(w1), abs(w2))
+            if best is None or far < best[0]:   # the first of equals, as argmin
+                best = (far, w1, w2)
+    if best is None:
         return PoseCorrection(q_ref.copy(), False, shift, lateral, "unreachable")
-    qs = np.array([ik.q[k, :2] for k in cand])
-    d = np.abs(np.angle(np.exp(1j * (qs - q_ref)))).max(axis=1)
-    k = int(np.argmin(d))
-    q = q_ref + np.angle(np.exp(1j * (qs[k] - q_ref)))  # same winding as the plan
-    return PoseCorrection(q, True, shift, lateral)
+    # same winding as the plan
+    return PoseCorrection(np.array([r1 + best[1], r2 + best[2]]), True, shift, lateral)
 
 
 def penetration_force(depth_m: float, stiffness_n_m: float) -> float:

@@ -10,7 +10,9 @@ import pytest
 
 from companion.pose_correction import brush_point_ned, corrected_qa
 from mission.airframe import load_airframe
-from mission.kinematics import servo_to_link
+from mission.cog import hexacopter_centre
+from mission.frames import body_to_ned
+from mission.kinematics import forward_kinematics, inverse_kinematics, servo_to_link
 
 
 @pytest.fixture(scope="module")
@@ -89,3 +91,42 @@ def test_cross_track_error_is_the_body_y_component():
     along = np.array([math.cos(yaw), math.sin(yaw), 0.0])
     across = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
     assert cross_track_error(0.1 * along + 0.01 * across, yaw) == pytest.approx(0.01)
+
+
+def _numpy_reference(af, p_target, pos, rpy, q_ref, max_shift_m=0.08):
+    """corrected_qa written with mission's numpy functions (the rotation matrix, batch FK, IK and
+    angle(exp(j·))): what the plain-float version must compute."""
+    hc = hexacopter_centre(af)
+    b_B = body_to_ned(*rpy).T @ (p_target - pos)
+    p_M = np.array([b_B[0] + hc[0], b_B[2] + hc[1]])
+    shift = p_M - forward_kinematics(af, q_ref[None, :]).brush[0]
+    if np.hypot(*shift) > max_shift_m:
+        return None, shift, b_B[1]
+    ik = inverse_kinematics(af, p_M[None, :])
+    cand = [k for k in range(4) if ik.ok[0, k] and ik.branch[0, k] == 1]
+    if not cand:
+        return None, shift, b_B[1]
+    qs = np.array([ik.q[0, k, :2] for k in cand])
+    w = np.angle(np.exp(1j * (qs - q_ref)))
+    return q_ref + w[int(np.argmin(np.abs(w).max(axis=1)))], shift, b_B[1]
+
+
+def test_plain_float_correction_matches_the_numpy_formulas(af):
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        q = np.asarray(servo_to_link(np.radians(rng.uniform(40.0, 130.0, 2))), float)
+        hover, yaw = rng.normal(0.0, 2.0, 3), rng.uniform(-math.pi, math.pi)
+        target = brush_point_ned(af, q, hover, (0.0, 0.0, yaw))
+        pos = hover + rng.normal(0.0, 0.03, 3)
+        rpy = (rng.normal(0.0, 0.05), rng.normal(0.0, 0.05), yaw + rng.normal(0.0, 0.05))
+        want_q, want_shift, want_lat = _numpy_reference(af, target, pos, rpy, q)
+        pc = corrected_qa(af, target, pos, rpy, q)
+        assert pc.ok == (want_q is not None)
+        if want_q is not None:
+            np.testing.assert_allclose(pc.q_a, want_q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(pc.shift_m, want_shift, rtol=0, atol=1e-12)
+        assert pc.lateral_m == pytest.approx(want_lat, abs=1e-12)
+        # the planned point from FK's batch path and the numpy rotation
+        p = forward_kinematics(af, q[None, :]).brush[0] - hexacopter_centre(af)
+        want = hover + body_to_ned(0.0, 0.0, yaw) @ np.array([p[0], 0.0, p[1]])
+        np.testing.assert_allclose(target, want, rtol=0, atol=1e-12)
