@@ -51,6 +51,14 @@ GPS_FIX_RTK_FLOAT = 5
 GPS_FIX_RTK_FIXED = 6
 
 
+_TWOPI = 2.0 * math.pi   # random.TWOPI
+
+
+def _floats(v: object) -> list[float]:
+    """A 3-vector as Python floats (ndarray.tolist, else float() of each item)."""
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]  # type: ignore[attr-defined]
+
+
 def fix_type_for_error(gps_error_m: float) -> int:
     """MAVLink GPS_FIX_TYPE a receiver with this horizontal RMS error (m) reports."""
     if gps_error_m <= 0.05:
@@ -203,21 +211,50 @@ class Sensors:
     def estimated_state(self) -> VehicleState:
         """The EKF's estimate: truth plus the position error, attitude and rates with IMU noise."""
         st: VehicleState = self.vehicle.state  # type: ignore[attr-defined]
-        e = self.position_error_ned()
+        b, n, g = self._bias, self._ekf_noise, self._ekf_glitch
         nz = self._imu_sample()
+        p0, p1, p2 = _floats(st.pos_ned)
+        r0, r1, r2 = _floats(st.rpy)
+        w0, w1, w2 = _floats(st.omega_body)
         # the fields spelled out (dataclasses.replace introspects the class on every call, and
-        # the autopilot asks for an estimate per message built)
-        return VehicleState(t=st.t, pos_ned=st.pos_ned + np.array(e), vel_ned=st.vel_ned.copy(),
-                            acc_ned=st.acc_ned, rpy=st.rpy + np.array(nz[:3]),
-                            omega_body=st.omega_body + np.array(nz[3:]), motors=st.motors,
-                            battery_v=st.battery_v, battery_a=st.battery_a,
+        # the autopilot asks for an estimate per message built); the sums as plain floats, the
+        # same additions numpy's would do (position_error_ned's, then the truth's)
+        return VehicleState(t=st.t, pos_ned=np.array([p0 + (b[0] + n[0] + g[0]),
+                                                      p1 + (b[1] + n[1] + g[1]),
+                                                      p2 + (b[2] + n[2] + g[2])]),
+                            vel_ned=st.vel_ned.copy(), acc_ned=st.acc_ned,
+                            rpy=np.array([r0 + nz[0], r1 + nz[1], r2 + nz[2]]),
+                            omega_body=np.array([w0 + nz[3], w1 + nz[4], w2 + nz[5]]),
+                            motors=st.motors, battery_v=st.battery_v, battery_a=st.battery_a,
                             battery_remaining=st.battery_remaining, energy_j=st.energy_j,
                             armed=st.armed, landed=st.landed)
 
     def _imu_sample(self) -> tuple[float, ...]:
-        g = self._rng_imu.gauss
+        """Six N(0, σ) draws (attitude σ = att_noise ×3, rates σ = gyro_noise ×3): what six calls
+        of ``random.Random.gauss`` return, its Box-Muller pairs inlined (and its spare value
+        kept in ``gauss_next``, as gauss keeps it)."""
+        rng = self._rng_imu
         a, w = self.att_noise, self.gyro_noise
-        return (g(0.0, a), g(0.0, a), g(0.0, a), g(0.0, w), g(0.0, w), g(0.0, w))
+        sig = (a, a, a, w, w, w)
+        out = [0.0] * 6
+        i = 0
+        z = rng.gauss_next
+        rng.gauss_next = None
+        if z is not None:
+            out[0] = 0.0 + z * a
+            i = 1
+        rnd = rng.random
+        while i < 6:
+            x2pi = rnd() * _TWOPI
+            g2rad = math.sqrt(-2.0 * math.log(1.0 - rnd()))
+            out[i] = 0.0 + (math.cos(x2pi) * g2rad) * sig[i]
+            z2 = math.sin(x2pi) * g2rad
+            if i + 1 < 6:
+                out[i + 1] = 0.0 + z2 * sig[i + 1]
+            else:
+                rng.gauss_next = z2
+            i += 2
+        return tuple(out)
 
     def imu(self) -> tuple[float, float, float, float, float, float]:
         """Noisy (roll, pitch, yaw, p, q, r): rad and rad/s, FRD."""

@@ -470,15 +470,29 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
             now = loop.time()
             self._now = now
             soonest = now + 0.5
+            group_of = self._group_of
             for ch in list(self.channels):
+                # Channel.period inlined (15 messages x 60 wake-ups a second)
+                disabled, intervals, group_rates = ch.disabled, ch.intervals, ch.group_rates
+                next_due = ch.next_due
                 for msgid, builder in self._builders.items():
                     if msgid == M.MAVLINK_MSG_ID_HEARTBEAT:
                         continue
-                    period = ch.period(msgid, self._group_of)
+                    if msgid in disabled:
+                        period = None
+                    elif msgid in intervals:
+                        period = intervals[msgid]
+                    else:
+                        period = None
+                        g = group_of.get(msgid)
+                        if g is not None:
+                            hz = group_rates.get(g, 0.0)
+                            if hz > 0:
+                                period = 1.0 / hz
                     if period is None:
-                        ch.next_due.pop(msgid, None)
+                        next_due.pop(msgid, None)
                         continue
-                    due = ch.next_due.get(msgid)
+                    due = next_due.get(msgid)
                     if due is None:
                         due = now
                     if due <= now + 1e-9:
@@ -490,9 +504,9 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
                             msg = None
                         self._send(ch, msg)
                         due = due + period if due + period > now else now + period
-                        ch.next_due[msgid] = due
+                        next_due[msgid] = due
                     else:
-                        ch.next_due[msgid] = due
+                        next_due[msgid] = due
                     soonest = min(soonest, due)
             self._interval_changed.clear()
             await self._interval_changed.wait_for(loop, max(soonest - loop.time(), 0.0))

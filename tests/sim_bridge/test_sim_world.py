@@ -160,6 +160,33 @@ def test_estimate_is_the_truth_but_for_position_attitude_and_rates(af) -> None:
     assert est.pos_ned is not truth.pos_ned and est.vel_ned is not truth.vel_ned
 
 
+def test_estimate_noise_is_random_gauss_and_the_error_adds_as_numpy(af) -> None:
+    """Sensors spells out random.Random.gauss's Box-Muller pairs and the estimate's sums in
+    plain floats (the autopilot asks per message): the same draws as six gauss calls, in
+    either phase of gauss's spare value, and the same sums as numpy's."""
+    import random
+
+    w = World(af, seed=5)
+    takeoff(w, 2.0, 3.0)
+    s = w.sensors
+    a, g = s.att_noise, s.gyro_noise
+    for odd in (False, True, False):
+        ref = random.Random()
+        ref.setstate(s._rng_imu.getstate())
+        truth = w.vehicle.state
+        e = np.array(s.position_error_ned())
+        est = s.estimated_state()
+        want = [ref.gauss(0.0, v) for v in (a, a, a, g, g, g)]
+        assert list(est.rpy - truth.rpy) == pytest.approx(want[:3], abs=1e-12)
+        assert np.array_equal(est.rpy, truth.rpy + np.array(want[:3]))
+        assert np.array_equal(est.omega_body, truth.omega_body + np.array(want[3:]))
+        assert np.array_equal(est.pos_ned, truth.pos_ned + e)
+        assert s._rng_imu.getstate() == ref.getstate()
+        if odd:   # leave gauss's spare value pending: the next sample starts with it
+            s._rng_imu.gauss(0.0, 1.0)
+        w.advance(0.05)
+
+
 def test_panels_from_a_mission(af) -> None:
     m = load_mission(EXAMPLES / "rooftop-3.yaml")
     w = World.from_mission(m)
