@@ -32,7 +32,8 @@ def _ap_modes(tmp: Path) -> list[tuple[float, str]]:
 def test_px4_pilot_takeover_stops_arm_in_one_period_and_auto_resumes(tmp_path: Path):
     hook = OnBrush("pilot_mode_change", "POSCTL", delay=2.0,
                    then=("pilot_mode_change", ("OFFBOARD",)), then_after=10.0)
-    s = fly(tmp_path, hook=hook, auto_resume=True, flavor="px4", max_sim_s=400.0)
+    # two strokes: the takeover comes during the first, the resume must finish both
+    s = fly(tmp_path, hook=hook, auto_resume=True, flavor="px4", max_sim_s=400.0, narrow=True)
     assert hook.t is not None and hook.t_then is not None
     r = [x for x in reactions(tmp_path) if x["fault"] == "pilot_takeover"]
     assert r and r[0]["action"] == "stow_wait"
