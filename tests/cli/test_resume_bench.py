@@ -27,7 +27,9 @@ def _bench():
 def test_a_few_kill_9_trials_all_pass_and_the_checker_catches_a_lost_or_twice_done_stroke(
         tmp_path):
     keep = tmp_path / "trials"
-    r = subprocess.run([sys.executable, str(BENCH), "--trials", "2", "--kills", "2",
+    # --quick: two-stroke panels (a kill falls before, during or after either stroke; the
+    # resume logic is per stroke, so two of them show it), the trials and kills as given
+    r = subprocess.run([sys.executable, str(BENCH), "--quick", "--trials", "2", "--kills", "2",
                         "--keep", str(keep)], capture_output=True, text=True, timeout=3600)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "trials run 2, passed 2, failed 0" in r.stdout, r.stdout
