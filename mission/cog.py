@@ -28,7 +28,15 @@ import numpy as np
 
 from mission.airframe import Airframe
 from mission.errors import KinematicsError
-from mission.kinematics import FK, PAPER_BRANCH, forward_kinematics, joint_xz, servo_to_link
+from mission.kinematics import (
+    BRANCHES,
+    FK,
+    PAPER_BRANCH,
+    fk_floats,
+    forward_kinematics,
+    joint_xz,
+    servo_to_link,
+)
 
 __all__ = [
     "COMPONENTS",
@@ -114,11 +122,16 @@ def _component_cogs_point(af: Airframe, q_a: np.ndarray, d_c: float, branch: int
                           compensator: bool) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     """:func:`component_cogs` of one configuration with plain floats (the supervisor and the
     static law ask at every tick); the same terms in the same order as the batch path."""
-    fk = forward_kinematics(af, q_a, branch)
-    q1, q2, q3, q4 = fk.q.tolist()
+    q1, q2 = np.asarray(q_a, dtype=float).tolist()
+    if not (math.isfinite(q1) and math.isfinite(q2)):
+        raise KinematicsError("q_a must be finite")
+    if branch not in BRANCHES:
+        raise KinematicsError(f"branch must be +1 (paper) or -1, got {branch!r}")
+    # FK (eqs 5-8) as floats: forward_kinematics' single-pose numbers without its arrays
+    q3, q4, e1x, e1z, e2x, e2z, tx, tz, psi, _ok = fk_floats(af, q1, q2, branch)
+    d_n = af.brush.d_n_m
     a = af.arm
     j1x, j1z, j2x, j2z = joint_xz(af)
-    (e1x, e1z), (e2x, e2z) = fk.elbows.tolist()
     rail = af.slider.rail_cog_m
     pos = {
         "base": (0.0, 0.0), "servo1": (j1x, j1z), "servo2": (j2x, j2z),
@@ -127,7 +140,7 @@ def _component_cogs_point(af: Airframe, q_a: np.ndarray, d_c: float, branch: int
         "link2": (j2x + 0.5 * a.L2_m * math.cos(q2), j2z + 0.5 * a.L2_m * math.sin(q2)),
         "link3": (e1x + 0.5 * a.L3_m * math.cos(q3), e1z + 0.5 * a.L3_m * math.sin(q3)),
         "link4": (e2x + 0.5 * a.L4_m * math.cos(q4), e2z + 0.5 * a.L4_m * math.sin(q4)),
-        "brush": tuple(fk.brush_cog.tolist()),
+        "brush": (tx + 0.5 * d_n * math.cos(psi), tz + 0.5 * d_n * math.sin(psi)),
         "counterweight": (j1x - af.slider.d_x_m - d_c, j1z + af.slider.h_c_m),
     }
     masses, names = component_masses(af, compensator)
@@ -235,12 +248,38 @@ def static_slider_setpoint(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BR
     (section III-A: "p̄_d is the CoG of the unperturbed system at t = 0").
     """
     ref = cog_reference(af) if reference_x is None else float(reference_x)
+    if np.shape(q_a) == (2,):
+        # one pose (the static law at every control tick): the same arrays into the same
+        # numpy operations, the per-airframe ones kept
+        m_o, m_T, m_c, others, x0 = _static_consts(af)
+        _m, p, _names = _component_cogs_point(af, q_a, 0.0, branch, True)
+        moment = np.einsum("k,...k->...", m_o, p[others, 0])
+        return x0 - (-(moment - m_T * ref) / m_c)
     m, p, names = component_cogs(af, q_a, 0.0, branch, True)
     k_c = names.index("counterweight")
     others = np.arange(len(names)) != k_c
     moment = np.einsum("k,...k->...", m[others], p[..., others, 0])
     p_cd_x = -(moment - m.sum() * ref) / m[k_c]
     return af.joint_positions[0, 0] - af.slider.d_x_m - p_cd_x
+
+
+_STATIC: dict[int, tuple[Airframe, tuple]] = {}
+
+
+def _static_consts(af: Airframe) -> tuple:
+    """(m of K*, m_T, m_c, K* mask, J1_x − d_x) of :func:`static_slider_setpoint`, numpy
+    values as it computes them, kept per (frozen) airframe object."""
+    hit = _STATIC.get(id(af))
+    if hit is not None and hit[0] is af:
+        return hit[1]
+    if len(_STATIC) >= 64:
+        _STATIC.clear()
+    m, names = component_masses(af, True)
+    k_c = names.index("counterweight")
+    others = np.arange(len(names)) != k_c
+    c = (m[others], m.sum(), m[k_c], others, af.joint_positions[0, 0] - af.slider.d_x_m)
+    _STATIC[id(af)] = (af, c)
+    return c
 
 
 def slider_limits(af: Airframe) -> tuple[float, float]:

@@ -20,6 +20,7 @@ from mission.cog import (
     system_cog,
     total_mass,
 )
+from mission.errors import KinematicsError
 from mission.kinematics import forward_kinematics, servo_to_link
 
 AF = load_airframe("paper-bench")
@@ -116,6 +117,24 @@ def test_fast_grid_path_matches_component_sum():
         d_none, bare = setpoint_and_shift(af, fk, compensator=False)
         assert np.all(np.isnan(d_none))
         assert bare == pytest.approx(cog_shift_x(af, q, 0.0, compensator=False), abs=1e-14)
+
+
+def test_static_setpoint_of_one_pose_is_the_batch_path():
+    """static_slider_setpoint of one pose (the static law's per-tick call, per-airframe arrays
+    kept) equals the batch path to rounding, for references other than x_M and airframes
+    changed between calls; a pose that does not assemble gives NaN, a non-finite one raises."""
+    rng = np.random.default_rng(11)
+    q = rng.uniform(-math.pi, math.pi, size=(60, 2))
+    heavy = AF.model_copy(update={"slider": AF.slider.model_copy(update={"m_c_kg": 0.4})})
+    for af in (AF, heavy, AF):
+        for ref in (None, 0.01):
+            batch = static_slider_setpoint(af, q, reference_x=ref)
+            for i in range(len(q)):
+                one = static_slider_setpoint(af, q[i], reference_x=ref)
+                assert np.ndim(one) == 0
+                assert np.allclose(one, batch[i], rtol=0, atol=1e-14, equal_nan=True)
+    with pytest.raises(KinematicsError):
+        static_slider_setpoint(AF, np.array([math.nan, 0.3]))
 
 
 def test_single_pose_path_is_the_batch_path():
