@@ -93,3 +93,34 @@ def test_feedback_beats_static_on_a_machine_that_is_not_its_model(flights):
     # and cleans as well
     assert flights["feedback"][0]["panels"][0]["cleaned_fraction"] >= \
         flights["static"][0]["panels"][0]["cleaned_fraction"] - 0.02
+
+
+def test_the_faster_slider_what_if_is_the_f550_but_its_slider_motor(tmp_path):
+    """bench/airframes/f550-fast-slider.toml (issue 11's what-if, ``bench/compensation.py
+    --airframe``): ten times the slider speed at the same stall torque, every other number the
+    f550's; the bench's default mission flown by it loads with it, model and machine alike."""
+    import importlib.util
+    import math
+
+    from mission.airframe import load_airframe
+
+    root = Path(__file__).resolve().parents[2]
+    toml = root / "bench" / "airframes" / "f550-fast-slider.toml"
+    fast, base = load_airframe(toml), load_airframe("f550")
+    assert fast.slider.max_speed_m_s == pytest.approx(10 * base.slider.max_speed_m_s)
+    assert fast.slider.stall_torque_nm == base.slider.stall_torque_nm
+    differ = {k for k, v in fast.slider.model_dump().items() if v != getattr(base.slider, k)}
+    # (the body's share of the pulley inertia, 15 × 1e-6 + 1e-7, happens to equal the f550's)
+    assert differ == {"no_load_speed_rpm", "R_m_ohm", "I_p_kgm2", "encoder_counts_per_rev"}
+    for sec in ("base", "arm", "brush", "servo", "cog", "hexacopter", "battery"):
+        assert getattr(fast, sec) == getattr(base, sec), sec
+    # K_t ≈ η_gear K_e: a physical motor, not just a faster number
+    assert fast.slider.K_t == pytest.approx(fast.slider.gear_efficiency * fast.slider.K_e,
+                                            rel=0.05)
+    spec = importlib.util.spec_from_file_location("bench_compensation",
+                                                  root / "bench" / "compensation.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    m = load_mission(bench._default_mission(tmp_path, True, str(toml)))
+    assert m.airframe.name == "f550-fast-slider"
+    assert math.isclose(m.airframe.slider.max_speed_m_s, fast.slider.max_speed_m_s)
