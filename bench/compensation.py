@@ -23,7 +23,7 @@ half an hour simulated per law) is ``bench/compensation.py examples/rooftop-3.ya
 
     /work/venv/bin/python bench/compensation.py [MISSION.yaml] [--panels IDS] [--quick]
                                                 [--machine-error NAME]... [--jobs N]
-                                                [--airframe TOML]
+                                                [--airframe TOML] [--stroke-speed M_S]
                                                 [--wind N E D] [--json OUT]
 
 A law that learns (``feedback``: its trim) flies twice in one flight dir, as two sorties of one
@@ -146,9 +146,11 @@ def _learns(law: str) -> bool:
     return bool(make_law(law, load_airframe()).learnt())
 
 
-def _default_mission(d: Path, quick: bool, airframe: str | None = None) -> str:
+def _default_mission(d: Path, quick: bool, airframe: str | None = None,
+                     stroke_speed: float | None = None) -> str:
     """The tests' one-panel reference mission (0.1 m wide, two strokes, with ``quick``), flown
-    by ``airframe`` (a TOML file, copied beside the mission) instead of the f550 when given."""
+    by ``airframe`` (a TOML file, copied beside the mission) instead of the f550 when given,
+    its strokes at ``stroke_speed`` (m/s) instead of the fastest the slider follows."""
     sys.path.insert(0, str(ROOT / "tests"))
     from sim_reference import MISSION
 
@@ -158,6 +160,9 @@ def _default_mission(d: Path, quick: bool, airframe: str | None = None) -> str:
         (d / src.name).write_text(src.read_text())
         assert "airframe: f550\n" in text
         text = text.replace("airframe: f550\n", f"airframe: {src.name}\n")
+    if stroke_speed is not None:
+        assert "stroke_speed_m_s: max\n" in text
+        text = text.replace("stroke_speed_m_s: max\n", f"stroke_speed_m_s: {stroke_speed}\n")
     p = d / ("tiny-2-strokes.yaml" if quick else "tiny.yaml")
     p.write_text(text)
     return str(p)
@@ -187,6 +192,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="fly the default mission with this airframe file instead of the f550 "
                          "(the what-if bench/airframes/f550-fast-slider.toml: a 10x faster "
                          "slider), the companion's model and the simulated machine alike")
+    ap.add_argument("--stroke-speed", type=float, default=None, metavar="M_S",
+                    help="the default mission's strokes at this speed (default: the fastest "
+                         "the slider follows; a faster slider's strokes are faster too)")
     ap.add_argument("--law", action="append", choices=LAWS, default=None,
                     help="fly only this law (repeatable; default: every registered law)")
     a = ap.parse_args(argv)
@@ -197,6 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     from sim_bridge.machine_error import machine_error
 
     machine_error(err)   # a bad spec is refused before anything flies
+    if a.mission and a.stroke_speed is not None:
+        ap.error("--stroke-speed: only with the default mission (a mission file names its own)")
     if a.airframe:
         if a.mission:
             ap.error("--airframe: only with the default mission (a mission file names its own)")
@@ -210,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     res = {}
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:
-        mission = a.mission or _default_mission(Path(d), a.quick, a.airframe)
+        mission = a.mission or _default_mission(Path(d), a.quick, a.airframe, a.stroke_speed)
         with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
             futs = {law: pool.submit(run_learning if _learns(law) and not a.no_relearn else run,
                                      mission, law, wind, a.seed, err, panels)
@@ -233,6 +243,8 @@ def main(argv: list[str] | None = None) -> int:
                                                    if a.quick else "one-panel test mission")
     if a.airframe:
         name += f", airframe {Path(a.airframe).name}"
+    if a.stroke_speed is not None:
+        name += f", strokes at {a.stroke_speed} m/s"
     print(f"\ncompensation benchmark: {name}, machine error {', '.join(err) or 'none'}, "
           f"seed {a.seed}, wind {wind or 'calm'}; "
           f"{time.perf_counter() - t0:.0f} s wall for the {len(laws)} flights ({a.jobs} at once)")
@@ -253,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         Path(a.json).write_text(json.dumps({"laws": res, "mission": name,
                                             "machine_error": list(err), "seed": a.seed,
                                             "airframe": a.airframe or "f550",
+                                            "stroke_speed_m_s": a.stroke_speed,
                                             "wind": wind}, indent=1) + "\n")
     return 0
 
