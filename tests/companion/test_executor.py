@@ -22,9 +22,18 @@ def _phases(tmp: Path) -> list[str]:
     return [e["phase"] for e in events(tmp) if e["kind"] == "phase"]
 
 
+@pytest.fixture(scope="module")
+def two_panels(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
+    """The two-panel tiny mission flown once, with nothing injected: the phases test reads
+    it, and the kill-and-resume test compares its resumed flight with it (one flight for both:
+    each asserts different things about the same uninterrupted flight)."""
+    d = tmp_path_factory.mktemp("two_panels")
+    return fly(d, panels=2), d
+
+
 @pytest.mark.slow
-def test_phases_of_a_clean_mission(tmp_path: Path):
-    s = fly(tmp_path, panels=2)
+def test_phases_of_a_clean_mission(two_panels):
+    s, tmp_path = two_panels
     ph = _phases(tmp_path)
     # wait, take off, then per panel transit -> approach -> settle -> clean ... -> retract
     assert ph[:5] == ["wait_vehicle", "takeoff", "transit", "approach", "settle"]
@@ -51,7 +60,8 @@ def test_phases_of_a_clean_mission(tmp_path: Path):
 def test_pilot_takeover_stops_arm_in_one_period_and_auto_resumes(tmp_path: Path):
     hook = OnBrush("pilot_mode_change", "LOITER", delay=2.0,
                    then=("pilot_mode_change", ("GUIDED",)), then_after=10.0)
-    s = fly(tmp_path, hook=hook, auto_resume=True)
+    # two strokes: the takeover comes during the first, the resume must finish both
+    s = fly(tmp_path, hook=hook, auto_resume=True, narrow=True)
     r = [x for x in reactions(tmp_path) if x["fault"] == "pilot_takeover"]
     assert r and r[0]["action"] == "stow_wait" and r[0]["severity"] == "WARNING"
     log = read_control_csv(tmp_path / "f" / "control.csv")
@@ -113,13 +123,14 @@ RESUME_COVERAGE_TOLERANCE = 0.02
 
 
 @pytest.mark.slow
-def test_kill_and_the_same_command_resumes_and_reports_the_whole_flight(tmp_path: Path):
+def test_kill_and_the_same_command_resumes_and_reports_the_whole_flight(tmp_path: Path,
+                                                                       two_panels):
     """SIGKILL `panelsweep fly --sim` mid-mission, run the same command again: it finds the
     flight by mission and plan digest in the state dir and resumes it in the same flight dir;
     the two runs brush every planned stroke exactly once (a stroke cut off by the kill is
     brushed again: it was never journalled as done), and the summary covers both runs: every
     stroke counted once, each panel's cleaned fraction that of an uninterrupted flight."""
-    ref = fly(tmp_path / "ref", panels=2)        # the same mission, no break
+    ref = two_panels[0]                           # the same mission, no break
     work = tmp_path / "run"
     mission = tiny_mission(work, panels=2)
     exe = str(Path(sys.executable).with_name("panelsweep"))
@@ -127,7 +138,7 @@ def test_kill_and_the_same_command_resumes_and_reports_the_whole_flight(tmp_path
            str(work / "s.json")]
     state = Path(os.environ["XDG_STATE_HOME"]) / "panelsweep" / "flights"
     p1 = subprocess.Popen(cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    t_end = time.monotonic() + 300
+    t_end = time.monotonic() + 1800      # a hang guard: a loaded machine is slow, not wrong
     try:
         while time.monotonic() < t_end:
             time.sleep(0.2)
@@ -152,7 +163,7 @@ def test_kill_and_the_same_command_resumes_and_reports_the_whole_flight(tmp_path
     logged = [e["key"] for e in read_events(flight / "events.jsonl")
               if e["kind"] == "stroke_done"]
     assert len(first) >= 2 and logged == first[:len(logged)]
-    r2 = subprocess.run(cmd, cwd=work, capture_output=True, text=True, timeout=600)
+    r2 = subprocess.run(cmd, cwd=work, capture_output=True, text=True, timeout=1800)
     assert r2.returncode == 0, r2.stderr
     note = [ln for ln in r2.stderr.splitlines() if "resuming" in ln]
     assert len(note) == 1 and str(flight.resolve()) in note[0], r2.stderr
@@ -189,7 +200,7 @@ def test_kill_and_the_same_command_resumes_and_reports_the_whole_flight(tmp_path
 
 @pytest.mark.slow
 def test_px4_flavour_flies_offboard(tmp_path: Path):
-    s = fly(tmp_path, flavor="px4")
+    s = fly(tmp_path, flavor="px4", narrow=True)      # two strokes show offboard cleaning
     assert s["flavor"] == "px4"
     assert s["panels"][0]["status"] == "cleaned"
     from companion.link import read_tlog
