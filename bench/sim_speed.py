@@ -16,9 +16,12 @@ before issue 12's second round of speed-ups) with this same script, each in a fr
 alternating ``--rounds`` times (default 2) so both see the same mix of load, and prints both
 with the ratios; each side keeps its least-CPU round (contention only adds CPU time). On a
 machine shared with other work the wall ratio swings with the load while the CPU ratio much
-less: ``rtf_cpu`` is the figure to compare. Target (issue 12): ``rtf_cpu`` >= 40 for the plant.
+less: ``rtf_cpu`` is the figure to compare; when the load swings within minutes (several
+benches of others starting and stopping), ``--paired`` starts both sides at the same moment
+in every round so that they share it. Target (issue 12): ``rtf_cpu`` >= 40 for the plant.
 
-    python bench/sim_speed.py [--seconds 30] [--quick] [--json OUT] [--baseline REV [--rounds N]]
+    python bench/sim_speed.py [--seconds 30] [--quick] [--json OUT]
+                              [--baseline REV [--rounds N] [--paired]]
 """
 
 from __future__ import annotations
@@ -143,13 +146,24 @@ def measure(seconds: float, physics_hz: float, flight: bool) -> dict[str, Any]:
     return out
 
 
+def _start_tree(tree: Path, argv: list[str], out: Path) -> subprocess.Popen[bytes]:
+    """This script started with ``tree``'s sim_bridge, companion and mission in a fresh
+    process, writing its --json output to ``out``."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    return subprocess.Popen([sys.executable, __file__, *argv, "--json", str(out)], cwd=tree,
+                            env=env, stdout=subprocess.DEVNULL)
+
+
+def _finish(proc: subprocess.Popen[bytes], out: Path) -> dict[str, Any]:
+    if proc.wait() != 0:
+        raise subprocess.CalledProcessError(proc.returncode, proc.args)
+    return json.loads(out.read_text())
+
+
 def _run_tree(tree: Path, argv: list[str], out: Path) -> dict[str, Any]:
     """This script run with ``tree``'s sim_bridge, companion and mission in a fresh process;
     returns its --json output."""
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    subprocess.run([sys.executable, __file__, *argv, "--json", str(out)], cwd=tree, env=env,
-                   check=True, stdout=subprocess.DEVNULL)
-    return json.loads(out.read_text())
+    return _finish(_start_tree(tree, argv, out), out)
 
 
 def _best(rounds: list[dict[str, Any]]) -> dict[str, Any]:
@@ -166,10 +180,13 @@ def _best(rounds: list[dict[str, Any]]) -> dict[str, Any]:
     return best
 
 
-def _side_by_side(rev: str, argv: list[str], rounds: int) -> tuple[dict[str, Any], dict[str, Any]]:
+def _side_by_side(rev: str, argv: list[str], rounds: int, paired: bool = False
+                  ) -> tuple[dict[str, Any], dict[str, Any]]:
     """This checkout and a detached git worktree of ``rev``, each measured in fresh processes,
     alternating (this, rev, this, rev, ...) ``rounds`` times so that both sides see the same
-    mix of load; returns (this, rev), each the best of its rounds (:func:`_best`)."""
+    mix of load, or with ``paired`` both started at the same moment in every round (on a
+    machine whose load swings within minutes, the only way both see the same load); returns
+    (this, rev), each the best of its rounds (:func:`_best`)."""
     with tempfile.TemporaryDirectory() as d:
         wt = Path(d) / "baseline"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt), rev],
@@ -177,8 +194,14 @@ def _side_by_side(rev: str, argv: list[str], rounds: int) -> tuple[dict[str, Any
         try:
             now, base = [], []
             for i in range(rounds):
-                now.append(_run_tree(ROOT, argv, Path(d) / f"now{i}.json"))
-                base.append(_run_tree(wt, argv, Path(d) / f"base{i}.json"))
+                o_now, o_base = Path(d) / f"now{i}.json", Path(d) / f"base{i}.json"
+                if paired:
+                    p_now, p_base = _start_tree(ROOT, argv, o_now), _start_tree(wt, argv, o_base)
+                    now.append(_finish(p_now, o_now))
+                    base.append(_finish(p_base, o_base))
+                else:
+                    now.append(_run_tree(ROOT, argv, o_now))
+                    base.append(_run_tree(wt, argv, o_base))
             return _best(now), _best(base)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(wt)],
@@ -198,7 +221,8 @@ def _print(now: dict[str, Any], base: dict[str, Any] | None, label: str) -> None
                      f"{r['rtf_cpu'] / b['rtf_cpu']:9.2f}x{r['rtf_wall'] / b['rtf_wall']:6.2f}x")
         print(line)
     if base:
-        print(f"each side the least-CPU of {now.get('rounds', 1)} alternating rounds in fresh "
+        how = "paired (both started together)" if now.get("paired") else "alternating"
+        print(f"each side the least-CPU of {now.get('rounds', 1)} {how} rounds in fresh "
               f"processes (rtf_cpu per round: now "
               + ", ".join(f"{k} {r.get('rtf_cpu_rounds')}" for k, r in now["runs"].items())
               + f"; {label} "
@@ -226,6 +250,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--rounds", type=int, default=2,
                     help="with --baseline: alternate this checkout and REV this many times, "
                          "each in a fresh process, and keep each side's least-CPU round")
+    ap.add_argument("--paired", action="store_true",
+                    help="with --baseline: start both sides at the same moment in every round "
+                         "instead of one after the other (a machine whose load swings)")
     args = ap.parse_args(argv)
     seconds = 5.0 if args.quick else args.seconds
 
@@ -236,7 +263,8 @@ def main(argv: list[str] | None = None) -> None:
         fwd = ["--seconds", str(seconds), "--physics-hz", str(args.physics_hz)]
         if args.quick:
             fwd.append("--quick")
-        res, base = _side_by_side(args.baseline, fwd, max(1, args.rounds))
+        res, base = _side_by_side(args.baseline, fwd, max(1, args.rounds), args.paired)
+        res["paired"] = args.paired
         res["baseline"] = {"rev": args.baseline, **base}
     else:
         res = {"machine": machine, "physics_hz": args.physics_hz,
