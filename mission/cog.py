@@ -48,6 +48,7 @@ __all__ = [
     "cog_split",
     "component_cogs",
     "component_masses",
+    "composite_inertia",
     "hexacopter_centre",
     "moment_without_counterweight",
     "saturate_slider",
@@ -152,6 +153,26 @@ def system_cog(af: Airframe, q_a: np.ndarray, d_c: np.ndarray | float,
     """p̄ = Σ_K m_k p̄_k / m_T, the manipulator-system CoG (..., 2) in F_M, m (eq 1)."""
     m, p, _ = component_cogs(af, q_a, d_c, branch, compensator)
     return np.einsum("k,...kd->...d", m, p) / m.sum()
+
+
+def composite_inertia(af: Airframe, q_a: np.ndarray, d_c: float,
+                      branch: int = PAPER_BRANCH) -> np.ndarray:
+    """Principal moments (Ixx, Iyy, Izz) of the whole flying machine about its composite CoG,
+    kg·m², axes of F_B (x forward, y right, z down): the hexacopter's own inertia
+    (``hexacopter.I*_kgm2``, about its centre, mass ``hexacopter.mass_kg`` there) plus every
+    component of K as a point mass at its CoG of (1) (pose ``q_a`` (2,) rad, counterweight
+    ``d_c`` m), moved to the composite CoG by the parallel-axis theorem. The arm lies in the
+    x-z plane, so it adds to Iyy (and Izz) far more than to Ixx: the ratio Iyy/Ixx is what an
+    autopilot tuned on the bare frame gets wrong in pitch (companion.tuning)."""
+    m, p, _ = _component_cogs_point(af, np.asarray(q_a, dtype=float), float(d_c), branch, True)
+    hx = af.hexacopter
+    pts = np.vstack([p - hexacopter_centre(af), np.zeros((1, 2))])   # F_B x, z; hexa at 0
+    mass = np.append(m, hx.mass_kg)
+    c = mass @ pts / mass.sum()
+    dx, dz = (pts - c).T
+    return np.array([hx.Ixx_kgm2 + float(mass @ dz ** 2),
+                     hx.Iyy_kgm2 + float(mass @ (dx ** 2 + dz ** 2)),
+                     hx.Izz_kgm2 + float(mass @ dx ** 2)])
 
 
 def hexacopter_centre(af: Airframe) -> np.ndarray:

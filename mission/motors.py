@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mission.airframe import Airframe
 from mission.errors import PanelsweepError
 
 __all__ = [
@@ -34,6 +35,8 @@ __all__ = [
     "MotorCurveError",
     "ThrustCurve",
     "front_rear_differential",
+    "pitch_roll_gain_ratio",
+    "roll_pitch_authority",
     "rotor_x",
 ]
 
@@ -47,6 +50,33 @@ def rotor_x(arm_length_m: float, layout: tuple[tuple[float, int], ...] = HEXA_X_
             ) -> np.ndarray:
     """Rotor x positions (m, F_B forward) of ``layout`` at arm length ``arm_length_m``."""
     return np.array([arm_length_m * math.cos(math.radians(a)) for a, _ in layout])
+
+
+def roll_pitch_authority(layout: tuple[tuple[float, int], ...] = HEXA_X_MOTORS
+                         ) -> tuple[float, float]:
+    """Roll and pitch torque for a unit rate-controller output, per unit thrust·arm length:
+    ArduCopter's AP_MotorsMatrix gives motor i at angle a_i the roll factor cos(a_i + 90°) and
+    the pitch factor cos(a_i) (``add_motor``), each scaled so that its largest magnitude is 0.5
+    (``normalise_rpy_factors``); the torque is Σ |factor_i| · lever_i with levers |sin a_i| and
+    |cos a_i|. Hexa-X: (1.5, 1.732): pitch has 1.155x the roll authority. The ratio is what
+    matters: the same ATC_RAT_*_P moves the two axes in proportion to authority / inertia."""
+    a = np.radians([ang for ang, _ in layout])
+    r, p = np.abs(np.sin(a)), np.abs(np.cos(a))
+    return (float(0.5 * np.sum(r * r) / r.max()), float(0.5 * np.sum(p * p) / p.max()))
+
+
+def pitch_roll_gain_ratio(af: Airframe, q_a: np.ndarray, d_c: float,
+                          layout: tuple[tuple[float, int], ...] = HEXA_X_MOTORS) -> float:
+    """Pitch/roll rate-loop P ratio (ATC_RAT_PIT_P / ATC_RAT_RLL_P) that gives pitch the loop
+    gain roll has, for the machine in pose ``q_a`` (2,) rad with the counterweight at ``d_c`` m:
+    (Iyy / Ixx) · (A_roll / A_pitch), inertias about the composite CoG
+    (:func:`mission.cog.composite_inertia`), authorities of :func:`roll_pitch_authority`.
+    f550, arm stowed, counterweight at the static law's set-point (0.32 m): 4.05 / 1.155 = 3.50."""
+    from mission.cog import composite_inertia
+
+    ixx, iyy, _ = composite_inertia(af, q_a, d_c)
+    a_roll, a_pitch = roll_pitch_authority(layout)
+    return float(iyy / ixx * a_roll / a_pitch)
 
 
 class MotorCurveError(PanelsweepError, ValueError):

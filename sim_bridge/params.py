@@ -143,12 +143,17 @@ def _stream_rates() -> list[Param]:
 
 
 def arducopter_params(*, battery_cells: int = 4, capacity_mah: float = 5000.0,
-                      sysid: int = 1) -> list[Param]:
+                      sysid: int = 1, pitch_roll_ratio: float = 1.0) -> list[Param]:
     """ArduCopter 4.x parameter subset with its defaults, for a hexa-X frame.
 
-    Units are the firmware's (cm, cm/s, cdeg, s, V, mAh), as a ground station shows them.
+    Units are the firmware's (cm, cm/s, cdeg, s, V, mAh), as a ground station shows them. The
+    rate gains are ArduCopter's defaults for roll (ATC_RAT_RLL_P/I 0.135, D 0.0036) and those
+    times ``pitch_roll_ratio`` for pitch: the simulated controller is tuned on the machine's
+    own inertia in both axes (``Hexacopter._J_ctrl``), which on ArduCopter means pitch gains
+    scaled as AUTOTUNE would (companion.tuning).
     """
     cells = float(battery_cells)
+    k = float(pitch_roll_ratio)
     return [
         Param("FORMAT_VERSION", 120, I16),
         Param("SYSID_THISMAV", sysid, I16),
@@ -223,6 +228,12 @@ def arducopter_params(*, battery_cells: int = 4, capacity_mah: float = 5000.0,
         Param("ATC_ANG_RLL_P", 4.5, F),
         Param("ATC_ANG_PIT_P", 4.5, F),
         Param("ATC_ANG_YAW_P", 4.5, F),
+        Param("ATC_RAT_RLL_P", 0.135, F),
+        Param("ATC_RAT_RLL_I", 0.135, F),
+        Param("ATC_RAT_RLL_D", 0.0036, F),
+        Param("ATC_RAT_PIT_P", round(0.135 * k, 5), F),
+        Param("ATC_RAT_PIT_I", round(0.135 * k, 5), F),
+        Param("ATC_RAT_PIT_D", round(0.0036 * k, 6), F),
         Param("ATC_RATE_Y_MAX", 0, F),
         Param("ATC_SLEW_YAW", 6000, F),
         Param("SERIAL2_PROTOCOL", 2, I8),     # MAVLink2 on TELEM2 (companion port)
@@ -233,8 +244,10 @@ def arducopter_params(*, battery_cells: int = 4, capacity_mah: float = 5000.0,
 
 
 def px4_params(*, battery_cells: int = 4, capacity_mah: float = 5000.0,
-               sysid: int = 1) -> list[Param]:
-    """PX4 (v1.14 class) parameter subset with its defaults. Units: m, m/s, s, V, mAh."""
+               sysid: int = 1, pitch_roll_ratio: float = 1.0) -> list[Param]:
+    """PX4 (v1.14 class) parameter subset with its defaults. Units: m, m/s, s, V, mAh. The
+    pitch rate P is the roll one (MC_ROLLRATE_P 0.15) times ``pitch_roll_ratio``, as in
+    :func:`arducopter_params`."""
     return [
         Param("MAV_SYS_ID", sysid, I32),
         Param("MAV_COMP_ID", 1, I32),
@@ -274,6 +287,8 @@ def px4_params(*, battery_cells: int = 4, capacity_mah: float = 5000.0,
         Param("GF_ACTION", 2, I32),
         Param("MC_ROLL_P", 6.5, F),
         Param("MC_PITCH_P", 6.5, F),
+        Param("MC_ROLLRATE_P", 0.15, F),
+        Param("MC_PITCHRATE_P", round(0.15 * pitch_roll_ratio, 5), F),
         Param("MC_YAW_P", 2.8, F),
         Param("MPC_XY_P", 0.95, F),
         Param("MPC_Z_P", 1.0, F),

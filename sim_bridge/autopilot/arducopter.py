@@ -49,9 +49,11 @@ class ArduCopter(Flavour):
     pilot_aliases: ClassVar[Mapping[str, str]] = {"HOLD": "LOITER", "RETURN": "RTL",
                                                   "POSITION": "LOITER"}
 
-    def params(self, *, battery_cells: int, capacity_mah: float, sysid: int) -> ParamStore:
+    def params(self, *, battery_cells: int, capacity_mah: float, sysid: int,
+               pitch_roll_ratio: float = 1.0) -> ParamStore:
         return ParamStore(arducopter_params(battery_cells=battery_cells,
-                                            capacity_mah=capacity_mah, sysid=sysid), bytewise=False)
+                                            capacity_mah=capacity_mah, sysid=sysid,
+                                            pitch_roll_ratio=pitch_roll_ratio), bytewise=False)
 
     def extra_builders(self) -> dict:
         # NAV_CONTROLLER_OUTPUT: nav_roll / nav_pitch are the attitude controller's target

@@ -143,6 +143,18 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
 
     CONTROL_HZ = 50.0
 
+    @staticmethod
+    def _pitch_roll_ratio(world: Any) -> float:
+        """The pitch/roll rate-gain ratio an ArduCopter would need to fly as our controller
+        does: it is tuned on the vehicle's nominal inertia in both axes (``_J_ctrl``)."""
+        from mission.motors import roll_pitch_authority
+
+        J = getattr(getattr(world, "vehicle", None), "_J_ctrl", None)
+        if J is None:
+            return 1.0
+        a_roll, a_pitch = roll_pitch_authority()
+        return float(J[1] / J[0] * a_roll / a_pitch)
+
     def __init__(self, world: Any, flavor: str = "arducopter", *, sysid: int = 1,
                  params: dict[str, float] | None = None,
                  signing_key: bytes | None = None) -> None:
@@ -159,7 +171,8 @@ class SimAutopilot(ModeLogic, Commands, Setpoints, Microservices, Telemetry):
         cap = float(getattr(getattr(af, "battery", None), "capacity_mah", 5000.0) or 5000.0)
         self._batt_r = cells * float(getattr(getattr(af, "battery", None),
                                              "internal_resistance_ohm", 0.0) or 0.0)
-        self.params = self.fw.params(battery_cells=cells, capacity_mah=cap, sysid=self.sysid)
+        self.params = self.fw.params(battery_cells=cells, capacity_mah=cap, sysid=self.sysid,
+                                     pitch_roll_ratio=self._pitch_roll_ratio(world))
         for k, v in (params or {}).items():
             if not self.params.set(k, float(v)):
                 raise ValueError(f"unknown parameter {k!r} for flavor {flavor}")

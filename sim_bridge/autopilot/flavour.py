@@ -62,8 +62,10 @@ class Flavour(ABC):
 
     # ---- tables
     @abstractmethod
-    def params(self, *, battery_cells: int, capacity_mah: float, sysid: int) -> ParamStore:
-        """The flavour's parameter table with its defaults."""
+    def params(self, *, battery_cells: int, capacity_mah: float, sysid: int,
+               pitch_roll_ratio: float = 1.0) -> ParamStore:
+        """The flavour's parameter table with its defaults (pitch rate gains: the roll ones
+        times ``pitch_roll_ratio``)."""
 
     def extra_builders(self) -> dict[int, Callable[[], Any]]:
         """Streamable messages only this flavour sends: msgid -> builder."""

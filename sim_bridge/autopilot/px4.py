@@ -67,9 +67,11 @@ class PX4(Flavour):
         self.ap.statustext(M.MAV_SEVERITY_CRITICAL,
                            f"SET_POSITION_TARGET_LOCAL_NED coordinate frame {frame} unsupported")
 
-    def params(self, *, battery_cells: int, capacity_mah: float, sysid: int) -> ParamStore:
+    def params(self, *, battery_cells: int, capacity_mah: float, sysid: int,
+               pitch_roll_ratio: float = 1.0) -> ParamStore:
         return ParamStore(px4_params(battery_cells=battery_cells, capacity_mah=capacity_mah,
-                                     sysid=sysid), bytewise=True)
+                                     sysid=sysid,
+                                     pitch_roll_ratio=pitch_roll_ratio), bytewise=True)
 
     def custom_mode(self, mode: str) -> int:
         main, sub = PX4_MODES[mode][0]

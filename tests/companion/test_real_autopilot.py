@@ -88,6 +88,24 @@ RTK_GPS = {"SIM_GPS1_ACC": 0.02}
 that must clean."""
 
 
+def _pitch_tuned() -> dict[str, float]:
+    """ArduCopter's stock hexa rate gains in roll and, in pitch, those times the ratio the
+    coupled machine needs (companion.tuning: its pitch inertia is 4x its roll inertia with the
+    arm and counterweight on). With the stock pitch gains ArduPilot oscillated ±55° in pitch
+    from the first transit until its EKF failsafe landed it (2026-12-17); an operator would run
+    AUTOTUNE, whose result this stands in for."""
+    from companion.loops import stow_pose
+    from companion.tuning import scaled_pitch_gains
+    from mission.airframe import load_airframe
+    from mission.cog import static_slider_setpoint
+    from mission.motors import pitch_roll_gain_ratio
+
+    af = load_airframe("f550")
+    q = stow_pose(af)
+    k = pitch_roll_gain_ratio(af, q, float(static_slider_setpoint(af, q)))
+    return scaled_pitch_gains({"P": 0.135, "I": 0.135, "D": 0.0036}, k)
+
+
 def _fly(tmp_path: Path, coupled: bool, params: dict[str, float] | None = None) -> dict:
     """SITL and the companion in one network namespace; returns the run's record. ``params``:
     SITL parameters on top of the defaults (a parameter file after ArduPilot's own)."""
@@ -109,7 +127,7 @@ def _fly(tmp_path: Path, coupled: bool, params: dict[str, float] | None = None) 
             "-w", "--speedup", "1", "-I0"]
     fly = [sys.executable, "-m", "companion", "fly", str(mission), "--connect",
            "tcp://127.0.0.1:5760", "--hardware", "sim", "--takeoff-alt", "2", "--quiet",
-           "--hover-trim",
+           "--hover-trim", "--auto-resume",
            "--flight-dir", str(fd), "--journal", str(fd / "journal.json"), "--summary",
            str(tmp_path / "summary.json")]
     if coupled:
@@ -214,21 +232,34 @@ def test_stock_sitl_gps_is_refused_by_its_h_acc_not_its_hdop(tmp_path: Path):
     assert rec["summary"]["ended_by"] == "rtl"
 
 
+def _companion_said(rec: dict) -> list[str]:
+    from companion.link import read_tlog
+
+    return [m.text for m in read_tlog(rec["fd"] / "flight.tlog")
+            if m.get_type() == "STATUSTEXT" and m.get_srcComponent() == 191]
+
+
 def test_example_flight_on_arducopter_sitl(tmp_path: Path):
-    s = _check_flight(_fly(tmp_path, coupled=False, params=RTK_GPS))
+    """SITL's own hexa-X physics (no arm on it) with stock gains: the flight cleans; the
+    companion, which flies an f550 with its arm, reads ATC_RAT_RLL_P / ATC_RAT_PIT_P (0.135
+    both) and warns that pitch is too soft for that machine (companion.tuning)."""
+    rec = _fly(tmp_path, coupled=False, params=RTK_GPS)
+    s = _check_flight(rec)
     assert s["contact_source"] == "estimate"
     assert s["panels"][0]["cleaned_fraction"] > 0.95
+    assert any(t.startswith("PS tune pitch: PIT/RLL 1.00 want 3.50") for t in _companion_said(rec))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "flown 2026-12-17 on ArduCopter 4.7 SITL: arms (plant at SITL_RATE_HZ 1200), takes off, "
-    "then oscillates +-55 deg in pitch only until the EKF failsafe lands it. The plant at "
-    "1200 Hz and the companion share one process and ran at 0.5x real time (boot_ms 46 -> "
-    "128 s in 160 s wall) while the companion's loops run on wall time; stock hexa gains on "
-    "the f550's pitch inertia not ruled out. strict: passing again is news"))
 def test_example_flight_on_arducopter_sitl_flying_the_coupled_plant(tmp_path: Path):
-    rec = _fly(tmp_path, coupled=True, params=RTK_GPS)
+    """ArduPilot's EKF and controllers fly our coupled plant (arm, slider, brush contact), with
+    its pitch rate gains scaled for the machine's pitch inertia (:func:`_pitch_tuned`; with
+    the stock ones it oscillated ±55° in pitch until the EKF failsafe landed it). Flown
+    2026-12-17 at load ~20: cleaned 98.7 %, pitch -2.5° to +1.4° while brushing. Plant and
+    companion share one process here and ran at ~0.6x real time, so the companion saw the
+    heartbeat stop for ~1 s twice (link_lost, cleared; ``--auto-resume`` goes on)."""
+    rec = _fly(tmp_path, coupled=True, params={**RTK_GPS, **_pitch_tuned()})
     s = _check_flight(rec)
+    assert not any(t.startswith("PS tune pitch") for t in _companion_said(rec))
     assert "JSON received" in rec["sitl"]    # SIM_JSON read our replies
     assert s["contact_source"] == "sim"      # the plant's own brush contact record
     assert s["panels"][0]["cleaned_fraction"] > 0.9

@@ -70,16 +70,22 @@ def _ground_control(cfg: FlyConfig, link: Any, ground: Any, channel: Any) -> Any
 
 def _altitude_check(cfg: FlyConfig, ap: Any, vehicle: Any, mission: Any) -> None:
     """Before arming: the mission's altitudes against the autopilot's home, and the run-time
-    set-point floor (companion.altitude), run by the vehicle once it is ready (the executor's
-    wait, before any take-off); AltitudeRefused ends the run with exit 2, the service leaving
-    the machine safe on its way out."""
-    import functools
-
+    set-point floor (companion.altitude), then the pitch-tuning warning (companion.tuning),
+    run by the vehicle once it is ready (the executor's wait, before any take-off);
+    AltitudeRefused ends the run with exit 2, the service leaving the machine safe on its way
+    out."""
     from companion.altitude import preflight_altitudes
+    from companion.loops import stow_pose
+    from companion.tuning import preflight_tuning
 
-    vehicle.before_arming = functools.partial(
-        preflight_altitudes, ap, vehicle, mission, max_below_home_m=cfg.max_below_home_m,
-        max_above_home_m=cfg.max_above_home_m)
+    async def before_arming() -> None:
+        await preflight_altitudes(ap, vehicle, mission, max_below_home_m=cfg.max_below_home_m,
+                                  max_above_home_m=cfg.max_above_home_m)
+        # a warning only (companion.tuning): the altitude check's refusal comes first
+        await preflight_tuning(ap, mission, stow_pose(mission.airframe),
+                               notify=vehicle.statustext)
+
+    vehicle.before_arming = before_arming
 
 
 class _Stop:
