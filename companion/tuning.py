@@ -1,15 +1,15 @@
 """Is the autopilot's pitch tuned for the machine it flies? A preflight warning.
 
-The arm, the brush and the counterweight lie in the x-z plane: they add to the pitch inertia
-and hardly to the roll inertia (f550, arm stowed, counterweight where the static law puts it:
-Iyy 0.169, Ixx 0.042 kg·m², 4.0x; ``mission.cog.composite_inertia``). An autopilot's rate loops output a normalised torque, so the
-same P gain gives an axis a loop gain in proportion to its torque authority over its inertia
-(``mission.motors.roll_pitch_authority``). Gains tuned on the bare frame, where pitch and roll
-are alike, leave pitch with a third of roll's loop gain: against a real ArduCopter 4.7 SITL
-flying our coupled plant (``--model JSON``) with stock hexa gains (ATC_RAT_PIT_P = ATC_RAT_RLL_P
-= 0.135) the vehicle oscillated ±55° in pitch only, from the first transit until the EKF
-failsafe landed it; with ATC_RAT_PIT_P/I/D scaled by the inertia ratio it flew and cleaned
-(tests/companion/test_real_autopilot.py).
+The arm, the brush and the counterweight lie in the x-z plane: they add to the pitch inertia and
+hardly to the roll inertia (f550, arm stowed, counterweight where the static law puts it: Iyy
+0.169, Ixx 0.042 kg·m², 4.0x; ``mission.cog.composite_inertia``). An autopilot's rate loops
+output a normalised torque, so the same P gain gives an axis a loop gain in proportion to its
+torque authority over its inertia (``mission.motors.roll_pitch_authority``). Gains tuned on the
+bare frame, where pitch and roll are alike, leave pitch with a third of roll's loop gain:
+against a real ArduCopter 4.7 SITL flying our coupled plant (``--model JSON``) with stock hexa
+gains (ATC_RAT_PIT_P = ATC_RAT_RLL_P = 0.135) the vehicle oscillated ±55° in pitch only, from
+the first transit until the EKF failsafe landed it; with ATC_RAT_PIT_P/I/D scaled by the ratio
+below (x3.50) it flew and cleaned 98.7 % (tests/companion/test_real_autopilot.py).
 
 The check compares the autopilot's pitch/roll rate-P ratio with the ratio that gives both axes
 the same loop gain, (Iyy / Ixx) · (A_roll / A_pitch) (``mission.motors.pitch_roll_gain_ratio``),
