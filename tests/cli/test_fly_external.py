@@ -22,6 +22,7 @@ from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from companion.link import read_tlog
@@ -51,6 +52,7 @@ def _bound_port(err_path: Path, proc: subprocess.Popen, timeout_s: float = 30.0)
     raise AssertionError(f"simulator did not report its port: {err_path.read_text()}")
 
 
+@pytest.mark.slow
 def test_fly_against_an_external_simulator_process(tmp_path: Path):
     mission = tmp_path / "external.yaml"
     mission.write_text(MISSION)

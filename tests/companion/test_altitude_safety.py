@@ -164,6 +164,7 @@ def test_fly_sim_with_home_at_584_m_refuses_rooftop_3_before_arming(tmp_path, ca
     assert not (tmp_path / "f" / "summary.json").exists()
 
 
+@pytest.mark.slow
 def test_a_home_relative_mission_flies_from_a_home_at_584_m(tmp_path):
     # tiny (test_fly_sim) gives its heights above the take-off point: a home anywhere is right
     s = fly(tmp_path, sim_home_alt_m=584.0, narrow=True)    # two strokes: it cleans

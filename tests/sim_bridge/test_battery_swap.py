@@ -159,6 +159,7 @@ def test_px4_reboot_refused_when_armed_is_denied():
 
 
 # ---- the companion's swap between sorties (panelsweep fly --sim) ------------------------------
+@pytest.mark.slow
 def test_second_sortie_after_swap_resumes_from_the_journal(tmp_path):
     # low battery on the 2nd stroke: finish it, RTL, land; the pack is swapped, the autopilot
     # rebooted through MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN; the second sortie must arm (it could
