@@ -1,6 +1,7 @@
 """Panels whose poses are only roughly known (issue 17): scan, fit, re-plan, over seeds.
 
     /work/venv/bin/python bench/alignment.py [--seeds N] [--json OUT] [--missions A.yaml ...]
+                                             [--quick]   (rooftop-3, one seed)
 
 For every panel of the example missions (rooftop-3, row-12 by default) and every seed, the
 true panel is the mission's moved by errors drawn up to 0.3 m (position, uniform in a ball),
@@ -29,8 +30,8 @@ true panel is the mission's moved by errors drawn up to 0.3 m (position, uniform
 The ``exact_poses`` case: the true pose is the mission's (the uncertainty still stated, so the
 scan runs): cleaned fraction and time per panel (plan + scan) / plan. Prints the table and
 with ``--json`` writes the issue's keys; ``holder_mid_travel_fraction`` is null: this bench
-flies nothing, and the press control (``companion.press``, tested on the arm plant in
-tests/companion/test_press.py) is not in the flight's loop yet.
+flies nothing (the press control runs in the flight's loop, ``companion.press.PressLoop``, and
+is measured per stroke by the flights of tests/companion/test_align.py, ``holder`` events).
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from companion.align import AlignConfig  # noqa: E402
 from mission.alignment import (  # noqa: E402
     Beam,
     estimate_panel,
@@ -70,9 +72,14 @@ __all__ = ["main", "run_case"]
 UNCERTAINTY = PoseUncertainty(0.3, math.radians(3), math.radians(5))
 # (horizontal RMS m, vertical RMS m, correlation time s) of the vehicle's position error
 GNSS = {"rtk": (0.010, 0.015, 300.0), "plain_gps": (0.8, 1.0, 120.0)}
-SPACING_M = 0.02
-LINES = 2
-RATE_HZ = 30.0          # the VL53L1X at a 33 ms timing budget
+# the scan as the flight's scan step flies it (companion.align.AlignConfig): sweeps at
+# speed_m_s with a reading every 1/rate_hz, so samples speed/rate apart
+_AC = AlignConfig()
+RATE_HZ = _AC.rate_hz
+SPACING_M = min(_AC.speed_m_s, _AC.spacing_m * _AC.rate_hz) / RATE_HZ
+LINES = _AC.lines
+CROSS_LINES = _AC.lines
+OFFSET_PRIOR = True     # the per-sweep offsets tied by the vehicle's expected wander
 
 
 def _gauss_markov(rng, t: np.ndarray, case: str) -> np.ndarray:
@@ -136,8 +143,10 @@ def run_case(mission, case: str, seeds: int, exact: bool = False) -> dict:
             truth = TruePanel(str(panel.id), tuple(panel.corner_ned_m + dp),
                               (panel.azimuth_rad + da) % (2 * math.pi), panel.tilt_rad + dt,
                               panel.width_m, panel.length_m)
-            O, D, sw = scan_pattern(prior, spacing_m=SPACING_M, lines=LINES)
-            t_scan = scan_duration_s(sw, O, rate_hz=RATE_HZ)
+            O, D, sw = scan_pattern(prior, spacing_m=SPACING_M, lines=LINES,
+                                    cross_lines=CROSS_LINES, serpentine=True)
+            # the budget the scan step plans with (moves at 0.5 m/s, 3 s to settle per sweep)
+            t_scan = scan_duration_s(sw, O, rate_hz=RATE_HZ, move_speed_m_s=0.5, settle_s=3.0)
             plan_s = plan0[panel.id].duration_s
             # the vehicle's position error over the scan (samples spread over its duration)
             # and over the cleaning after it, one process
@@ -147,7 +156,10 @@ def run_case(mission, case: str, seeds: int, exact: bool = False) -> dict:
             walk = pos_err[:len(O)]
             ground = float(max(truth.corner_ned[2], panel.corner_ned_m[2])) + 0.3
             r = VL53L1X_SHORT.ranges(O - walk, D, [truth], ground, rng)   # true origins
-            est = estimate_panel(prior, O, D, r, sw, beam=BEAM)
+            # the offsets' prior: the vehicle's vertical wander over the scan's duration
+            sv, tau = GNSS[gnss][1], GNSS[gnss][2]
+            wander = sv * math.sqrt(2 * (1 - math.exp(-t_scan / tau))) if OFFSET_PRIOR else None
+            est = estimate_panel(prior, O, D, r, sw, beam=BEAM, sweep_offset_sigma_m=wander)
             why = refusal(est, prior)
             row = {"panel": panel.id, "seed": seed, "refused": why, "scan_s": t_scan,
                    "plan_s": plan0[panel.id].duration_s}
@@ -193,10 +205,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--quick", action="store_true", help="rooftop-3 only, one seed")
     ap.add_argument("--missions", nargs="*", type=Path,
                     default=[ROOT / "examples" / "rooftop-3.yaml",
                              ROOT / "examples" / "row-12.yaml"])
     args = ap.parse_args(argv)
+    if args.quick:
+        args.seeds, args.missions = 1, [ROOT / "examples" / "rooftop-3.yaml"]
     t0 = time.process_time()
     missions = [load_mission(p) for p in args.missions]
     result: dict[str, dict] = {}

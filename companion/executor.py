@@ -34,7 +34,7 @@ import asyncio
 import math
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
-from typing import Protocol, TypeVar
+from typing import TYPE_CHECKING, Protocol, TypeVar
 
 import numpy as np
 
@@ -54,6 +54,9 @@ from companion.journal import Journal, StrokeKey, route_panels
 from companion.pose_correction import brush_point_ned, cross_track_error, panel_inward_normal
 from companion.supervisor import Action, Fault, Reaction, Severity
 from mission.plan_io import PanelPlan, Plan, Segment, Stroke
+
+if TYPE_CHECKING:
+    from companion.align import PanelAligner
 
 __all__ = [
     "HOVER_TRIM_GAIN_1_S",
@@ -181,8 +184,10 @@ class MissionExecutor:
                  resume_event: asyncio.Event | None = None,
                  supervisor_active: Callable[[Fault], bool] | None = None,
                  report: Callable[[Fault, str], None] | None = None,
-                 operator: asyncio.Queue[OperatorCommand] | None = None):
+                 operator: asyncio.Queue[OperatorCommand] | None = None,
+                 align: PanelAligner | None = None):
         self.plan = plan
+        self.align = align   # the scan step of roughly known panels (companion/align.py)
         self.v = vehicle
         self.arm = arm
         self.journal = journal
@@ -332,6 +337,11 @@ class MissionExecutor:
         sp = self.v.setpoint()
         return None if sp is None else sp.ned
 
+    def accuracy_now(self) -> float | None:
+        """The accuracy the supervisor holds near a panel (m): panel-relative on a scanned one."""
+        acc = self.v.position_accuracy()
+        return acc if self.align is None else self.align.supervised(self.status.panel, acc)
+
     def _station(self, target: np.ndarray | None) -> None:
         self._st_target = None if target is None else np.asarray(target, float).copy()
 
@@ -469,6 +479,8 @@ class MissionExecutor:
         attempts = 0
         while True:
             try:
+                if self.align is not None:   # found, fitted and re-planned, or skipped
+                    pp = await self._step(self.align.before_panel(self, pp))
                 for si, seg in enumerate(pp.segments):
                     keys = [StrokeKey(str(pp.id), si, k) for k in range(len(seg.strokes))]
                     todo = [k for k in keys if not self.journal.is_done(k)]
@@ -615,8 +627,9 @@ class MissionExecutor:
         the bound, the brush would scrub the air or ram the panel: refuse this panel."""
         from companion.accuracy import accuracy_refusal
 
-        acc = self.v.position_accuracy()
-        why = accuracy_refusal(acc, self.cfg.max_position_accuracy_m)  # unknown is refused
+        acc, bound = self.v.position_accuracy(), self.cfg.max_position_accuracy_m
+        why = (accuracy_refusal(acc, bound) if self.align is None  # unknown is refused
+               else self.align.accuracy_refusal(self.status.panel, acc, bound))
         if why is not None:
             self._report(Fault.GPS_ACCURACY, why[0])
             raise PanelAborted(why[1], status="skipped", retry=False)

@@ -53,6 +53,7 @@ from companion.contracts import (
     VehicleState,
 )
 from companion.control import SliderPID, StaticLaw
+from companion.press import PressLoop
 from companion.summary import ControlLog
 from hardware.interfaces import DeviceFault, HardwareSet
 from mission.airframe import Airframe
@@ -178,6 +179,8 @@ class ArmController:
         self.along_track_tau_s = 2.0   # its own low-pass: the push is slow, estimate noise not
         self._along_f = 0.0
         self._station: Station | None = None
+        #: press control on the holder's compression on scanned panels (companion/press.py)
+        self.press: PressLoop | None = None
         self._dq_corr = np.zeros(2)
         self.corr_ok = 0
         self.corr_fallback = 0
@@ -265,11 +268,13 @@ class ArmController:
         self._station = station
         if station is None:
             self._dq_corr = np.zeros(2)
+            if self.press is not None:
+                self.press.end_stroke()
 
     def _pose_corrected(self, q_plan: np.ndarray, in_control: bool) -> np.ndarray:
         """q_a to command for the planned ``q_plan`` (2,) rad: the pose-corrected IK solution
         (companion.pose_correction.corrected_qa), low-passed and rate-limited, or q_plan."""
-        from companion.pose_correction import brush_point_ned, corrected_qa
+        from companion.pose_correction import brush_point_ned, corrected_qa, panel_inward_normal
 
         st = self._station
         v = self.vehicle
@@ -281,6 +286,9 @@ class ArmController:
             return q_plan
         target_hover, yaw_plan = st.target_ned, st.yaw
         p_target = brush_point_ned(self.af, q_plan, target_hover, (0.0, 0.0, yaw_plan))
+        if self.press is not None:   # the holder at mid travel: the brush point on the normal
+            p_target = p_target + panel_inward_normal(yaw_plan, st.tilt_rad) * self.press.step(
+                self.snap.t, self._ctx.panel, self._ctx.stroke, self.dt)
         if not self.correct_position:
             if self.correct_along_track:
                 fwd = heading_vector(yaw_plan)

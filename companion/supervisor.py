@@ -23,7 +23,9 @@ limit_switch       a limit switch far from where the slider     ABORT_PANEL
                    should be
 position_error     near a panel, position off the hover point   BACK_OFF
 gps_accuracy       near a panel, reported accuracy too coarse   BACK_OFF (refuse to clean)
-                   or unknown (companion.accuracy)
+                   or unknown (companion.accuracy); on a
+                   scanned panel the panel-relative accuracy
+                   (companion.align, issue 17)
 setpoint_floor     a position set-point below the altitude      ABORT_PANEL (the facade
                    floor (companion.altitude), never sent       holds; stow, next or land)
 =================  ===========================================  ==========================

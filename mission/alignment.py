@@ -52,6 +52,7 @@ __all__ = [
     "fit_plane",
     "panel_runs",
     "plane_errors",
+    "pose_errors",
     "refusal",
     "scan_duration_s",
     "scan_pattern",
@@ -251,8 +252,8 @@ def sensor_rays_ned(vehicle_ned: ArrayLike, roll: ArrayLike, pitch: ArrayLike, y
 
 
 def scan_pattern(prior: PriorPose, *, standoff_m: float | None = None, spacing_m: float = 0.01,
-                 lines: int = 3, margin_m: float = 0.08) -> tuple[np.ndarray, np.ndarray,
-                                                                   np.ndarray]:
+                 lines: int = 3, margin_m: float = 0.08, cross_lines: int | None = None,
+                 serpentine: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The rays a scan should take over a panel: origins (N, 3), unit directions (N, 3), NED,
     and the sweep of each (N,).
 
@@ -262,7 +263,10 @@ def scan_pattern(prior: PriorPose, *, standoff_m: float | None = None, spacing_m
     with room to spare). ``lines`` sweeps up the slope (the arm's sweep in
     its plane) at x spread over the width, and ``lines`` sweeps across it (the vehicle's
     sideways steps) at u spread over the length; each runs past the prior's edges by its
-    position uncertainty plus ``margin_m``, with samples ``spacing_m`` apart on the plane.
+    position uncertainty plus ``margin_m``, with samples ``spacing_m`` apart on the plane
+    (``cross_lines``: another number of sweeps across; the slope comes from the sweeps up it;
+    ``serpentine``: every other sweep of each direction run backwards, so the vehicle does not
+    fly back along a sweep to start the next).
     """
     if standoff_m is None:
         standoff_m = 1.5 * prior.position_m + 0.15
@@ -271,16 +275,21 @@ def scan_pattern(prior: PriorPose, *, standoff_m: float | None = None, spacing_m
     X, U, N = prior.axes()
     c = np.asarray(prior.corner_ned, float)
     ext = prior.position_m + margin_m
+    n_cross = lines if cross_lines is None else int(cross_lines)
+    if n_cross < 1:
+        raise AlignmentError("scan_pattern: cross_lines must be >= 1")
     xs = prior.width_m * (np.arange(lines) + 0.5) / lines
-    us = prior.length_m * (np.arange(lines) + 0.5) / lines
+    us = prior.length_m * (np.arange(n_cross) + 0.5) / n_cross
     run_u = np.arange(-ext, prior.length_m + ext + 1e-9, spacing_m)
     run_x = np.arange(-ext, prior.width_m + ext + 1e-9, spacing_m)
     pts, sw = [], []
     for i, x in enumerate(xs):
-        pts.append(c + x * X + run_u[:, None] * U)
+        ru = run_u[::-1] if serpentine and i % 2 else run_u
+        pts.append(c + x * X + ru[:, None] * U)
         sw.append(np.full(run_u.size, i))
     for j, u in enumerate(us):
-        pts.append(c + run_x[:, None] * X + u * U)
+        rx = run_x[::-1] if serpentine and j % 2 == (lines % 2) else run_x
+        pts.append(c + rx[:, None] * X + u * U)
         sw.append(np.full(run_x.size, lines + j))
     P = np.concatenate(pts)
     return P + standoff_m * N, np.broadcast_to(-N, P.shape).copy(), np.concatenate(sw)
@@ -339,15 +348,20 @@ def _allowed(prior: PriorPose):
 
 
 def fit_plane(points: ArrayLike, prior: PriorPose, *, inlier_tol_m: float = 0.012,
-              iterations: int = 300, top_k: int = 12, seed: int = 0) -> PlaneFit | None:
+              iterations: int = 300, top_k: int = 12, seed: int = 0,
+              local_m: float = 0.15, sweep: ArrayLike | None = None) -> PlaneFit | None:
     """The panel's plane from points (N, 3) NED (NaN rows: no reading), or None if no plane
     the ``prior`` allows has three points.
 
-    RANSAC (``iterations`` triples, ``seed``: deterministic) scores a candidate by its points
+    RANSAC (``iterations`` uniform triples and as many of points within ``local_m`` of a
+    random anchor, spanning a triangle of at least (local_m/4)² × 2 area; ``seed``:
+    deterministic) scores a candidate by its points
     within ``inlier_tol_m``; candidates whose tilt, azimuth (not for flat panels) or offset at
     the prior's centre lie outside the prior's stated uncertainty (× 1.5, plus 2° and 2 cm for
     a prior that says "exact") are not considered. The ``top_k`` best are refined by SVD on
-    their inliers, trimmed at max(3σ, 2 mm) twice; of the refined planes still allowed, the
+    their inliers, trimmed at max(3σ, 2 mm) twice (with ``sweep`` (N,) given, each sweep on
+    its own offset along the normal: the vehicle's wander between sweeps, as in
+    :func:`estimate_panel`); of the refined planes still allowed, the
     one with the most inliers wins.
     """
     P = np.asarray(points, float).reshape(-1, 3)
@@ -356,12 +370,27 @@ def fit_plane(points: ArrayLike, prior: PriorPose, *, inlier_tol_m: float = 0.01
     if idx.size < 3:
         return None
     Q = P[idx]
+    S = None
+    if sweep is not None:
+        S = np.unique(np.asarray(sweep).reshape(-1)[idx], return_inverse=True)[1]
     rng = np.random.default_rng(seed)
     tri = np.stack([rng.choice(Q.shape[0], 3, replace=False) for _ in range(iterations)])
+    # as many triples again from the neighbourhood of a random anchor: on a small panel
+    # scanned with a wide search window most samples lie on the ground, and three uniform
+    # draws all on the panel become rare (a tenth of the samples: 1 triple in 1000)
+    anchors = rng.choice(Q.shape[0], iterations)
+    near = np.linalg.norm(Q[anchors][:, None, :] - Q[None, :, :], axis=2) <= local_m
+    for i, row in zip(anchors, near):
+        cand = np.flatnonzero(row)
+        cand = cand[cand != i]
+        if cand.size >= 2:
+            j, k = rng.choice(cand, 2, replace=False)
+            tri = np.vstack([tri, [[i, j, k]]])
     a, b, c = Q[tri[:, 0]], Q[tri[:, 1]], Q[tri[:, 2]]
     n = np.cross(b - a, c - a)
     norm = np.linalg.norm(n, axis=1)
-    good = norm > 1e-9
+    # a nearly collinear triple (three samples of one sweep) gives a plane the noise turns
+    good = norm > (0.25 * local_m) ** 2
     n = n[good] / norm[good, None]
     a = a[good]
     n = np.where(n[:, 2:3] < 0, n, -n)
@@ -384,8 +413,16 @@ def fit_plane(points: ArrayLike, prior: PriorPose, *, inlier_tol_m: float = 0.01
         for tol in (inlier_tol_m, None, None):
             if inl.sum() < 3:
                 break
-            normal, point = _svd_plane(Q[inl])
-            h = np.abs((Q - point) @ normal)
+            got = None if S is None else _sweep_fit(Q[inl], S[inl], normal, point)
+            if got is None:
+                normal, point = _svd_plane(Q[inl])
+                h = np.abs((Q - point) @ normal)
+            else:
+                # each sweep on its own offset (the vehicle's wander between sweeps)
+                normal, point, ids, off = got
+                per = np.zeros(S.max() + 1)
+                per[ids] = off
+                h = np.abs((Q - point) @ normal - per[S])
             sigma = float(np.sqrt(np.mean(h[inl] ** 2)))
             inl = h < (tol if tol is not None else max(3 * sigma, 0.002))
         if inl.sum() >= 3 and allowed_fn(normal[None], point[None])[0] and \
@@ -485,7 +522,8 @@ def find_edges(origins: ArrayLike, dirs: ArrayLike, sweep: ArrayLike, plane: Pla
 
 def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges: ArrayLike,
                    sweep: ArrayLike, *, limits: FitLimits | None = None, beam: Beam | None = None,
-                   sweep_offsets: bool = True, seed: int = 0) -> PanelEstimate | None:
+                   sweep_offsets: bool = True, seed: int = 0,
+                   sweep_offset_sigma_m: float | None = None) -> PanelEstimate | None:
     """The panel's pose from one scan (see the module docstring); None when no plane the prior
     allows was found (:func:`refusal` then says so). ``ranges`` (N,) m, NaN for no reading.
 
@@ -504,7 +542,10 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
     vehicle's position wanders slowly between sweeps: centimetres over a scan with RTK), so
     the slope comes from within each sweep and the crossings of the sweeps; the residual is
     then what remains within the sweeps. Not used when the sweeps do not fix the plane (one
-    direction of sweep only).
+    direction of sweep only). ``sweep_offset_sigma_m``: how far the offsets may be expected to
+    wander (m, e.g. the vehicle's vertical accuracy over the scan's duration): a prior on
+    them against the range noise (:data:`SWEEP_NOISE_M`), so that the cross sweeps, whose
+    offsets then tie to the others', add to the slope; None: free offsets.
     """
     lim = limits or FitLimits()
     bm = beam or Beam()
@@ -515,23 +556,25 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
         raise AlignmentError("estimate_panel: origins, dirs and ranges differ in length")
     D = D / np.linalg.norm(D, axis=1, keepdims=True)
     P = O + r[:, None] * D
-    plane = fit_plane(P, prior, inlier_tol_m=lim.inlier_tol_m, seed=seed)
+    plane = fit_plane(P, prior, inlier_tol_m=lim.inlier_tol_m, seed=seed,
+                      sweep=sweep if sweep_offsets else None)
     if plane is None:
         return None
     on = panel_runs(sweep, plane.inliers)
     if on.sum() < 3:
         return None
     inner = _interior(on, np.asarray(sweep).reshape(-1), P, bm.radius(np.nan_to_num(r)))
-    normal, point = _svd_plane(P[inner if inner.sum() >= 3 else on])
-    if not _allowed(prior)(normal[None], point[None])[0]:
-        return None
     use = inner if inner.sum() >= 3 else on
     sw_all = np.asarray(sweep).reshape(-1)
-    h = (P[use] - point) @ normal
-    if sweep_offsets:
-        got = _with_sweep_offsets(P[use], sw_all[use], normal, point)
-        if got is not None and _allowed(prior)(got[0][None], got[1][None])[0]:
-            normal, point, h = got
+    got = (_with_sweep_offsets(P[use], sw_all[use], plane.normal, plane.point,
+                               sweep_offset_sigma_m) if sweep_offsets else None)
+    if got is not None:
+        normal, point, h = got
+    else:
+        normal, point = _svd_plane(P[use])
+        h = (P[use] - point) @ normal
+    if not _allowed(prior)(normal[None], point[None])[0]:
+        return None
     plane = PlaneFit(normal=normal, point=point, inliers=on,
                      rms_m=float(np.sqrt(np.mean(h ** 2))))
     flat = plane.tilt_rad < FLAT_TILT_RAD
@@ -576,13 +619,17 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
                          flat=flat)
 
 
+SWEEP_NOISE_M = 0.003
+"""The range noise the per-sweep offsets' prior is weighed against (the VL53L1X at ~0.6 m)."""
+
 SWEEP_OFFSET_TOL_M = 0.015
 """Largest offset of one sweep from the others' median the fit accepts as the vehicle's wander
 (RTK: about a centimetre over a scan); a sweep farther off lies on another surface and is left
 out of the plane."""
 
 
-def _with_sweep_offsets(P: np.ndarray, sw: np.ndarray, normal: np.ndarray, point: np.ndarray
+def _with_sweep_offsets(P: np.ndarray, sw: np.ndarray, normal: np.ndarray, point: np.ndarray,
+                        offset_sigma_m: float | None = None
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """The plane refitted with one offset along the normal per sweep (Gauss-Newton on the
     normal's two small rotations and the offsets; the plane through the offsets' median):
@@ -591,7 +638,7 @@ def _with_sweep_offsets(P: np.ndarray, sw: np.ndarray, normal: np.ndarray, point
     once and the fit repeated without them."""
     keep = np.ones(P.shape[0], bool)
     for attempt in range(2):
-        got = _sweep_fit(P[keep], sw[keep], normal, point)
+        got = _sweep_fit(P[keep], sw[keep], normal, point, offset_sigma_m)
         if got is None:
             return None
         n, c, ids, off = got
@@ -605,11 +652,16 @@ def _with_sweep_offsets(P: np.ndarray, sw: np.ndarray, normal: np.ndarray, point
     return n, c, h - means[k]
 
 
-def _sweep_fit(P: np.ndarray, sw: np.ndarray, normal: np.ndarray, point: np.ndarray
+def _sweep_fit(P: np.ndarray, sw: np.ndarray, normal: np.ndarray, point: np.ndarray,
+               offset_sigma_m: float | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     ids, k = np.unique(sw, return_inverse=True)
     if ids.size < 2 or P.shape[0] < ids.size + 3:
         return None
+    # offsets drawn from N(0, offset_sigma²) (the vehicle's wander over the scan) against the
+    # range noise: one pseudo-observation per sweep; None: free offsets
+    reg = (0.0 if offset_sigma_m is None or not offset_sigma_m > 0
+           else SWEEP_NOISE_M / float(offset_sigma_m))
     n = normal.copy()
     c = point.copy()
     off = np.zeros(ids.size)
@@ -621,10 +673,12 @@ def _sweep_fit(P: np.ndarray, sw: np.ndarray, normal: np.ndarray, point: np.ndar
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(n, e1)
         d = P - c
-        A = np.zeros((P.shape[0], 2 + ids.size))
-        A[:, 0], A[:, 1] = d @ e1, d @ e2
+        A = np.zeros((P.shape[0] + (ids.size if reg else 0), 2 + ids.size))
+        A[:P.shape[0], 0], A[:P.shape[0], 1] = d @ e1, d @ e2
         A[np.arange(P.shape[0]), 2 + k] = -1.0
-        y = -(d @ n)
+        y = np.concatenate([-(d @ n), np.zeros(ids.size if reg else 0)])
+        if reg:
+            A[P.shape[0] + np.arange(ids.size), 2 + np.arange(ids.size)] = reg
         sol, _, rank, _ = np.linalg.lstsq(A, y, rcond=None)
         if rank < A.shape[1]:
             return None
@@ -771,3 +825,16 @@ def plane_errors(est: PanelEstimate, corner_ned: ArrayLike, azimuth_rad: float,
             "azimuth_deg": math.degrees(abs(float(wrap_pi(est.azimuth_rad - azimuth_rad)))),
             "corner_m": float(np.linalg.norm(dc)),
             "along_m": float(dc @ U), "across_m": float(dc @ X)}
+
+
+def pose_errors(corner_ned: ArrayLike, azimuth_rad: float, tilt_rad: float,
+                true_corner_ned: ArrayLike, true_azimuth_rad: float, true_tilt_rad: float,
+                width_m: float, length_m: float) -> dict[str, float]:
+    """:func:`plane_errors` of an estimated *pose* (corner NED m, azimuth and tilt rad: the
+    plane through the corner with that pose's normal) against the true one (same keys)."""
+    c = np.asarray(corner_ned, float).reshape(3)
+    n = panel_surface_axes_ned(float(azimuth_rad), float(tilt_rad))[2]
+    est = PanelEstimate(corner_ned=c, azimuth_rad=float(azimuth_rad), tilt_rad=float(tilt_rad),
+                        plane=PlaneFit(normal=n, point=c, inliers=np.ones(1, bool), rms_m=0.0))
+    return plane_errors(est, true_corner_ned, true_azimuth_rad, true_tilt_rad, width_m,
+                        length_m)

@@ -55,7 +55,8 @@ async def start_tasks(svc: Service, tasks: list[asyncio.Task[None]],
                   svc.reactions, svc.events, 1.0 / cfg.supervisor_hz,
                   check_cog=svc.law.holds_cog,
                   executor_phase=lambda: svc.current[0].status.phase,
-                  target=lambda: svc.current[0].intended_target(), published=svc.published),
+                  target=lambda: svc.current[0].intended_target(), published=svc.published,
+                  accuracy=lambda: svc.current[0].accuracy_now()),
         name="supervisor"))
     tasks.append(asyncio.create_task(
         telemetry(lambda: arm.snap, svc.published, svc.vehicle, 1.0 / cfg.telemetry_hz),

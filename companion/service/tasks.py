@@ -47,12 +47,16 @@ async def supervise(sup: Supervisor, af: Airframe, snapshot: Callable[[], Snapsh
                     events: EventLog | None, period_s: float, check_cog: bool,
                     executor_phase: Callable[[], Phase],
                     target: Callable[[], np.ndarray | None],
-                    published: SupervisorOutput | None = None) -> None:
+                    published: SupervisorOutput | None = None,
+                    accuracy: Callable[[], float | None] | None = None) -> None:
     """The supervisor task: observe, run the rules, act and report (module docstring).
 
     ``snapshot()``: the control loop's latest :class:`~companion.loops.Snapshot` (read only);
     ``safety``: the commands that cannot wait for the executor's turn; ``target()``: where the
-    executor wants the vehicle; ``published``: where the CoG estimate goes."""
+    executor wants the vehicle; ``published``: where the CoG estimate goes; ``accuracy()``: the
+    position accuracy the rules hold near a panel (default the vehicle's reported one; the
+    executor's ``accuracy_now``: panel-relative on a scanned panel, issue 17)."""
+    accuracy = accuracy or vehicle.position_accuracy
     lo, hi = af.slider.L_c_m / 2, af.slider.L_s_m - af.slider.L_c_m / 2
     while True:
         s = snapshot()
@@ -86,7 +90,7 @@ async def supervise(sup: Supervisor, af: Airframe, snapshot: Callable[[], Snapsh
             slider_pos_m=s.d_c if math.isfinite(s.d_c) else None, slider_setpoint_m=s.d_sp,
             slider_duty=s.duty, at_start=s.at_start, at_end=s.at_end, slider_min_m=lo,
             slider_max_m=hi, device_fault=s.device_fault, pos_error_m=pos_err,
-            pos_accuracy_m=vehicle.position_accuracy(), near_panel=phase in NEAR_PANEL_PHASES,
+            pos_accuracy_m=accuracy(), near_panel=phase in NEAR_PANEL_PHASES,
             arm_moving=s.mode == "follow", check_cog=check_cog)
         for r in sup.check(obs):
             if not r.cleared:

@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from companion.align import PanelAligner
 from companion.contracts import ContactLoad, SliderLaw, VehicleView
 from companion.executor import ExecutorConfig, MissionExecutor
 from companion.gcs import MissionState, OperatorChannel
@@ -22,6 +23,7 @@ from companion.journal import Journal
 from companion.laws import LawSettings, make_law, resolve_law
 from companion.loops import ArmController
 from companion.params import ParamStore
+from companion.press import PressLoop
 from companion.service.mavlink_vehicle import AutopilotVehicle
 from companion.service.tasks import SupervisorOutput
 from companion.summary import ControlLog, EventLog, continued_time
@@ -80,6 +82,8 @@ class Service:
     trim_file: Path | None = None
     trim_loaded: dict[str, float] = field(default_factory=dict)
     trim_note: str = ""
+    #: the scan step of the panels with a pose_uncertainty (companion/align.py), None: none
+    aligner: PanelAligner | None = None
 
     def save_learnt(self) -> None:
         """Keep what the law learnt (companion.trim); logged, never raises."""
@@ -122,7 +126,8 @@ class Service:
                                self.cfg.executor, notify=self.notify, event=self.events.write,
                                resume_event=self.resume_event,
                                supervisor_active=self.supervisor.is_active, report=self.report,
-                               operator=None if self.operator is None else self.operator.queue)
+                               operator=None if self.operator is None else self.operator.queue,
+                               align=self.aligner)
 
     def mission_state(self) -> MissionState:
         """What the ground-station commands are decided on (companion.gcs)."""
@@ -175,12 +180,19 @@ def wire(*, plan: Plan, mission: Mission, vehicle: VehicleView, hw: HardwareSet,
             float(brush_normal_force(af, cfg.executor.press_m.get(str(p.id), 0.0))[0]),
             float(p.pose.tilt_rad))
         for p in plan.panels}
+    scanned = {str(p.id) for p in mission.panels if p.pose_uncertainty is not None}
+    if scanned and hw.holder is not None:
+        # the holder at mid travel on the panels found by the scan (companion/press.py)
+        arm.press = PressLoop(hw.holder, lambda pid: cfg.executor.press_m.get(pid, 0.0),
+                              scanned, event=events.write)
     svc = Service(plan=plan, mission=mission, vehicle=vehicle, hw=hw, journal=journal,
                   flight_dir=flight_dir, cfg=cfg, log=log, events=events,
                   supervisor=Supervisor(limits), reactions=asyncio.Queue(), law=law, arm=arm,
                   published=SupervisorOutput(), resume_event=resume_event, operator=operator,
                   t_start=now + t_offset, t_offset=t_offset,
-                  trim_file=trim_file, trim_loaded=learnt, trim_note=trim_note)
+                  trim_file=trim_file, trim_loaded=learnt, trim_note=trim_note,
+                  aligner=(PanelAligner(mission, hw.rangefinder, out_dir=flight_dir)
+                           if scanned else None))
     svc.current.append(svc.new_executor())
     if isinstance(vehicle, AutopilotVehicle):  # the altitude floor's refusals reach the executor
         vehicle.on_floor_violation = svc.floor_violation

@@ -102,6 +102,8 @@ class Autopilot:
         self.floor: Any = None
         self._tasks: list[asyncio.Task[Any]] = []
         self._sub: Subscription | None = None
+        #: called with every DISTANCE_SENSOR (the autopilot's rangefinder, issue 17)
+        self.distance_listeners: list[Callable[[Any], object]] = []
         self._first_hb = asyncio.Event()
         self._started = False
         self._closed = False

@@ -54,7 +54,7 @@ TELEMETRY_TYPES = ("HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITI
                     "HOME_POSITION", "GPS_GLOBAL_ORIGIN", "SYS_STATUS", "BATTERY_STATUS",
                     "GPS_RAW_INT", "EKF_STATUS_REPORT", "EXTENDED_SYS_STATE", "STATUSTEXT",
                     "SERVO_OUTPUT_RAW", "NAV_CONTROLLER_OUTPUT", "ATTITUDE_TARGET",
-                    "ESTIMATOR_STATUS")
+                    "ESTIMATOR_STATUS", "DISTANCE_SENSOR")
 # ATTITUDE_TARGET.type_mask bit 7: the quaternion is not valid (rate/thrust-only target)
 ATT_TARGET_ATTITUDE_IGNORE = 128
 
@@ -137,6 +137,11 @@ class TelemetryPlugin(Plugin):
             self._on_statustext(m, t)
         elif mtype in RECORD_FIELD:
             setattr(tm, RECORD_FIELD[mtype], mavlink_to_si(m, t))
+        elif mtype == "DISTANCE_SENSOR":
+            # the autopilot's own rangefinder (issue 17): handed as it comes to whoever reads
+            # it (hardware.pi.rangefinder.AutopilotRangefinder.update picks its sensor)
+            for listener in self.ap.distance_listeners:
+                listener(m)
         elif mtype == "SYS_STATUS":
             tm.sensors_health = int(m.onboard_control_sensors_health)
             if tm.battery is None or tm.battery.source != "BATTERY_STATUS":

@@ -149,3 +149,22 @@ def test_holder_bad_calibration_and_absent_chip_are_refused():
         Ads1115HolderTravel(FakeI2C(Ads1115Model()), ratio_free=0.5, ratio_full=0.52)
     with pytest.raises(HardwareError, match="unusable"):
         Ads1115HolderTravel(FakeI2C())
+
+
+async def test_the_link_feeds_distance_sensor_to_the_autopilot_rangefinder():
+    """companion.vehicle's telemetry hands each DISTANCE_SENSOR (packed and parsed by
+    pymavlink) to its listeners: ``fly --connect`` adds the autopilot rangefinder's update."""
+    from types import SimpleNamespace
+
+    from companion.vehicle.telemetry import TELEMETRY_TYPES, TelemetryPlugin
+
+    assert "DISTANCE_SENSOR" in TELEMETRY_TYPES
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    rf = AutopilotRangefinder(clock=Clock())
+    ap = SimpleNamespace(telemetry=SimpleNamespace(), distance_listeners=[rf.update])
+    plugin = TelemetryPlugin(ap)
+    for cm, sid in ((87, 0), (300, 1)):        # the second is another sensor's: not taken
+        plugin._update(mav.decode(bytearray(_distance_sensor(cm, sid=sid).pack(mav))))
+    got = rf.read()
+    assert got is not None and got.range_m == pytest.approx(0.87)
+    assert rf.read() is None

@@ -105,6 +105,9 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
     vehicle = AutopilotVehicle(ap, tuple(mission.origin),
                                rotors=mission.airframe.hexacopter.rotors, ground=ground,
                                arm_length_m=mission.airframe.hexacopter.arm_length_m)
+    from hardware.pi.rangefinder import AutopilotRangefinder
+    if isinstance(hw.rangefinder, AutopilotRangefinder):   # [rangefinder] source = autopilot
+        ap.distance_listeners.append(hw.rangefinder.update)
     await vehicle.start()
     channel = _operator(cfg, mission, flight_dir)
     gc = _ground_control(cfg, link, ground, channel)

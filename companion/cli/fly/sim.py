@@ -107,10 +107,36 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
             await ground.close()
             await link.close()
         s = res.summary
+        if any(p.pose_uncertainty is not None for p in mission.panels):
+            s["alignment"] = _alignment_vs_truth(mission, world, flight_dir)
         s["sim_energy_j"] = round(float(world.vehicle.state.energy_j), 1)
         s["sim_time_s"] = round(float(world.t), 2)
         stop.mark(s)
         return s
+
+
+def _alignment_vs_truth(mission: Any, world: Any, flight_dir: Any) -> list[dict[str, Any]]:
+    """Issue 17's per-panel report: each scan's estimate vs the mission's pose and, the world
+    knowing where the panels really are, vs the truth (in the mission's frame: the world's
+    panel moved back by the offset the world put the mission's panel at)."""
+    import numpy as np
+
+    from companion.align import truth_report
+    from companion.summary import read_events
+    from mission.geodesy import origin_amsl
+    from sim_bridge.world import panels_from_mission
+
+    m_origin = origin_amsl(tuple(mission.origin), mission.altitude_ref, world.origin[2])
+    placed = {p.id: p for p in panels_from_mission(mission, world.origin, m_origin)}
+    truth = {}
+    for mp in mission.panels:
+        wp = next((p for p in world.panels if p.id == str(mp.id)), None)
+        if wp is None or str(mp.id) not in placed:
+            continue
+        shift = np.asarray(placed[str(mp.id)].corner_ned) - np.asarray(mp.corner_ned_m)
+        truth[str(mp.id)] = (np.asarray(wp.corner_ned) - shift, wp.azimuth_rad, wp.tilt_rad,
+                             wp.width_m, wp.length_m)
+    return truth_report(read_events(flight_dir / "events.jsonl"), truth)
 
 
 def _inject(world: Any, spec: Any) -> None:

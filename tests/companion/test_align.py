@@ -1,0 +1,164 @@
+"""The scan step at a panel's approach and press control in the loop (issue 17).
+
+Unit tests of the refusal rule (companion/align.py) and of the press loop on the simulator's
+arm plant (companion/press.py ``PressLoop``); the flights (marked slow) fly the tiny mission
+with its panel moved away from where the file says, the file stating its uncertainty."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.align import PanelAligner
+from companion.cli.fly import FlyConfig, fly_mission
+from companion.press import PressLoop
+from companion.summary import read_events
+from mission.alignment import pose_errors
+from mission.loader import load_mission
+from sim_bridge.sim_hw import standalone_sim_hardware
+from sim_bridge.world import Panel
+from tests.helpers.flights import PANEL, TINY
+
+UNC = "pose_uncertainty: {position_m: 0.3, tilt_deg: 3, azimuth_deg: 5}\n"
+
+
+def _mission(d: Path, uncertain: bool = True) -> Path:
+    text = TINY.replace("panels:\n", (UNC if uncertain else "") + "panels:\n")
+    text += PANEL.format(pid="T1", east=1.0, w=0.30, length=0.25)
+    d.mkdir(parents=True, exist_ok=True)
+    p = d / "tiny.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_only_panels_with_an_uncertain_pose_are_scanned_and_get_the_relative_rule(tmp_path):
+    m = load_mission(_mission(tmp_path))
+    al = PanelAligner(m, None)
+    assert al.wants("T1") and not al.wants("nope")
+    # not scanned yet: the absolute rule (2 m plain GPS refused, 2 cm RTK allowed)
+    assert al.accuracy_refusal("T1", 2.0, 0.10) is not None
+    assert al.accuracy_refusal("T1", 0.02, 0.10) is None
+    assert al.supervised("T1", 2.0) == 2.0
+    al.scanning = "T1"       # while its scan runs, the supervisor does not judge the accuracy
+    assert al.supervised("T1", 2.0) is None
+    al.scanning = None
+    # scanned: fit sigma 5 mm, 100 s from the scan to the last stroke, tau 60 s
+    al._relative["T1"] = (0.005, 100.0)
+    want = math.hypot(0.005, 0.02 * math.sqrt(2 * (1 - math.exp(-100 / 60))))
+    assert al.relative_accuracy("T1", 0.02) == pytest.approx(want)
+    assert al.supervised("T1", 0.02) == pytest.approx(want)
+    assert al.accuracy_refusal("T1", 0.02, 0.10) is None
+    # a plain GPS vehicle drifts ~1 m over the panel: refused on the panel-relative figure
+    why = al.accuracy_refusal("T1", 0.8, 0.10)
+    assert why is not None and "panel-relative" in why[1]
+    assert al.accuracy_refusal("T1", None, 0.10) is not None
+    al.forget("T1")
+    assert al.supervised("T1", 0.02) == 0.02
+    # a mission without pose_uncertainty: nothing is scanned, the rule is the old one
+    plain = PanelAligner(load_mission(_mission(tmp_path / "b", uncertain=False)), None)
+    assert not plain.wants("T1")
+
+
+class _Clock:
+    t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_press_loop_brings_the_holder_back_to_mid_travel_on_a_panel_3cm_high():
+    """The loop's shift along the normal moves the brush (here: the plant's base, as the
+    arm's pose correction does), the holder read back through the simulated sensor."""
+    clock = _Clock()
+    hw = standalone_sim_hardware(clock=clock)
+    sa = hw.holder.standalone
+    level = (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)
+    sa.arm.base_pose = ((0.0, 0.0, -1.0), level)
+    sa.sync()
+    clock.t = 0.5
+    sa.sync()
+    b = sa.arm.brush_ned
+    af = sa.arm.af
+    p0 = af.brush.nominal_press_m
+    # the panel 3 cm higher than where the brush point is planned (a fit's offset error)
+    sa.arm.add_panel(Panel("P", (b[0] - 1.0, b[1] - 1.0, b[2] - 0.03), math.pi, 0.0, 2.0, 2.0))
+    events = []
+    loop = PressLoop(hw.holder, lambda pid: p0, {"P"},
+                     event=lambda t, kind, **f: events.append((kind, f)))
+    fixed = PressLoop(hw.holder, lambda pid: p0, {"P"})
+    fixed.enabled = False
+    for ctl, stroke in ((fixed, "1/1"), (loop, "1/1")):
+        sa.arm.base_pose = ((0.0, 0.0, -1.0 + p0), level)
+        for _k in range(1000):                        # 20 s at 50 Hz
+            clock.t += 0.02
+            shift = ctl.step(clock.t, "P", stroke, 0.02)
+            sa.arm.base_pose = ((0.0, 0.0, -1.0 + p0 + shift), level)
+        ctl.end_stroke()
+    assert loop.step(clock.t, "other", "1/1", 0.02) == 0.0   # not a scanned panel
+    f_fixed = fixed.strokes[0]["mid_travel_fraction"]
+    f_loop = loop.strokes[0]["mid_travel_fraction"]
+    assert f_fixed < 0.5 < 0.9 <= f_loop, (f_fixed, f_loop)
+    assert events and events[0][0] == "holder" and events[0][1]["panel"] == "P"
+
+
+def _fly_perturbed(tmp: Path, gps_error_m: float, move=(0.1, -0.05, -0.05), dtilt=2.0,
+                   daz=3.0):
+    truth: dict[str, Panel] = {}
+
+    def hook(world):
+        p = world.panels[0]
+        q = Panel(p.id, (p.corner_ned[0] + move[0], p.corner_ned[1] + move[1],
+                         p.corner_ned[2] + move[2]), p.azimuth_rad + math.radians(daz),
+                  p.tilt_rad + math.radians(dtilt), p.width_m, p.length_m)
+        world.panels[0] = q
+        if world.arm.panels is not world.panels:
+            world.arm.panels[0] = q
+        truth["world"] = q
+        truth["offset"] = np.asarray(q.corner_ned) - np.asarray(p.corner_ned)
+
+    cfg = FlyConfig(mission=str(_mission(tmp)), sim=True, quiet=True, takeoff_alt=2.0,
+                    flight_dir=str(tmp / "f"), gps_error_m=gps_error_m)
+    s = fly_mission(cfg, progress=False, world_hook=hook)
+    return s, read_events(tmp / "f" / "events.jsonl"), truth
+
+
+@pytest.mark.slow
+def test_a_moved_panel_is_found_replanned_and_cleaned_with_rtk(tmp_path):
+    s, ev, truth = _fly_perturbed(tmp_path, 0.02)
+    p = s["panels"][0]
+    assert p["status"] == "cleaned", p
+    assert p["cleaned_fraction"] >= 0.95, p          # measured 0.999 (seed 0)
+    al = [e for e in ev if e["kind"] == "alignment"]
+    assert len(al) == 1 and al[0]["refused"] is None
+    # the summary's per-panel report: estimate vs mission and vs the truth (the sim knows it)
+    rep = s["alignment"]
+    assert [r["panel"] for r in rep] == ["T1"] and rep[0]["estimated"] is not None
+    err = rep[0]["error_vs_truth"]
+    # measured at seed 0: offset 15 mm, tilt 1.6 deg, corner 32 mm (a 0.30 x 0.25 m panel:
+    # the vehicle's RTK wander within and between sweeps is most of it, see the note)
+    assert abs(err["offset_m"]) < 0.03 and err["tilt_deg"] < 3.0 and err["corner_m"] < 0.06, err
+    # the same error computed here from the world's panel, independently of the report
+    m = load_mission(tmp_path / "tiny.yaml").panels[0]
+    w = truth["world"]
+    est = rep[0]["estimated"]
+    mine = pose_errors(np.asarray(est["corner_ned_m"]), math.radians(est["azimuth_deg"]),
+                       math.radians(est["tilt_deg"]), np.asarray(m.corner_ned_m) + truth["offset"],
+                       w.azimuth_rad, w.tilt_rad, w.width_m, w.length_m)
+    assert mine["corner_m"] == pytest.approx(err["corner_m"], abs=1e-4)
+    holder = [e for e in ev if e["kind"] == "holder"]
+    assert len(holder) == p["strokes_done"] == p["strokes_planned"]
+    assert all(0.0 <= e["mid_travel_fraction"] <= 1.0 for e in holder)
+    assert list((tmp_path / "f").glob("scan-*.npz")) and list((tmp_path / "f").glob("scan-*.png"))
+    json.dumps(rep)
+
+
+@pytest.mark.slow
+def test_plain_gps_is_refused_by_the_panel_relative_rule_with_its_reason(tmp_path):
+    s, _ev, _ = _fly_perturbed(tmp_path, 2.0)
+    p = s["panels"][0]
+    assert p["status"] == "skipped" and "search window" in p["reason"], p
+    assert p["strokes_done"] == 0
