@@ -78,7 +78,7 @@ _AC = AlignConfig()
 RATE_HZ = _AC.rate_hz
 SPACING_M = min(_AC.speed_m_s, _AC.spacing_m * _AC.rate_hz) / RATE_HZ
 LINES = _AC.lines
-CROSS_LINES = _AC.lines
+CROSS_LINES = _AC.cross_lines
 OFFSET_PRIOR = True     # the per-sweep offsets tied by the vehicle's expected wander
 
 
@@ -179,6 +179,11 @@ def run_case(mission, case: str, seeds: int, exact: bool = False) -> dict:
 
                     row["cleaned"] = _cleaned(mission, pp, truth, drift_at)
                     row["plan_s"] = pp.duration_s
+                    if exact:   # today: the mission's own plan, no scan, the same drift
+                        row["cleaned_today"] = _cleaned(
+                            mission, plan0[panel.id], truth,
+                            lambda t, tc=tc, ec=ec: ec[min(int(np.searchsorted(tc, t)),
+                                                           len(tc) - 1)])
                 else:
                     row["cleaned"] = 0.0
                     row["refused"] = pp.reason
@@ -245,6 +250,25 @@ def main(argv: list[str] | None = None) -> int:
     print(f"(cleaned = geometric footprint of the re-planned strokes on the true panel with the "
           f"vehicle's drift; holder_mid_travel_fraction: needs a flight with press control; "
           f"{time.process_time() - t0:.0f} s CPU)")
+    # the targets, each with what this run reached
+    rtk, ex = result["rtk"], result["exact_poses"]
+    checks = [
+        ("rtk: >= 98 % cleaned on every panel", rtk["min_cleaned_fraction"], 0.98, ">="),
+        ("rtk: plane offset within 1 cm", rtk["max_plane_offset_err_m"], 0.01, "<="),
+        ("rtk: tilt within 1 deg", rtk["max_tilt_err_deg"], 1.0, "<="),
+        ("rtk: holder mid half >= 95 % of every stroke", rtk["holder_mid_travel_fraction"],
+         0.95, ">="),
+        ("exact poses: coverage >= today's (min)", ex["min_cleaned_fraction"],
+         min(r.get("cleaned_today", 1.0) for r in detail["exact_poses"]), ">="),
+        ("exact poses: time per panel within 15 %", ex["time_per_panel_ratio"], 1.15, "<="),
+    ]
+    for what, got, want, op in checks:
+        if got is None:
+            verdict = "not measured here"
+        else:
+            ok = got >= want if op == ">=" else got <= want
+            verdict = f"{'met' if ok else 'NOT met'} ({got:.4g} {op} {want:.4g})"
+        print(f"target {what:46} {verdict}")
     if args.json:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
     return 0

@@ -90,14 +90,18 @@ class SensorMount:
 @dataclass
 class AlignConfig:
     """Scan settings. ``spacing_m``: between samples on the plane (sets the line speed with
-    the rangefinder's rate); ``lines``: sweeps each way; ``speed_m_s``: the vehicle along a
-    sweep (at most); ``max_scan_s``: the scan's time budget; ``drift_tau_s``: the correlation
-    time of the vehicle's position error (s); ``fit``: the fit's limits; ``beam``: the
-    rangefinder's; ``rate_hz``: its reading rate; ``range_margin``: the share of the
-    rangefinder's maximum range the planned standoff may use."""
+    the rangefinder's rate); ``lines``: sweeps up the slope (``cross_lines`` across it);
+    ``speed_m_s``: the vehicle along a sweep (at most); ``max_scan_s``: the scan's time
+    budget; ``drift_tau_s``: the correlation time of the vehicle's position error (s);
+    ``fit``: the fit's limits; ``beam``: the rangefinder's; ``rate_hz``: its reading rate;
+    ``range_margin``: the share of the rangefinder's maximum range the planned standoff may
+    use."""
 
     spacing_m: float = 0.01
     lines: int = 2
+    # the sweeps across the slope are what fixes the azimuth (the sweeps' offsets are free
+    # up to the vehicle's wander): three, so two or more cross a panel shifted up or down
+    cross_lines: int = 3
     speed_m_s: float = 0.15
     rate_hz: float = 20.0
     max_scan_s: float = 150.0
@@ -251,7 +255,8 @@ class PanelAligner:
                        f"{panel.pose_uncertainty.position_m:g} m, vehicle {acc:.2f} m) needs a "
                        f"{standoff:.2f} m standoff, beyond the rangefinder's {reach:.2f} m")
         O, D, sw = scan_pattern(prior, standoff_m=standoff, spacing_m=self.cfg.spacing_m,
-                                lines=self.cfg.lines, serpentine=True)
+                                lines=self.cfg.lines, cross_lines=self.cfg.cross_lines,
+                                serpentine=True)
         speed = min(self.cfg.speed_m_s, self.cfg.spacing_m * self.cfg.rate_hz)
         budget = scan_duration_s(sw, O, rate_hz=speed / self.cfg.spacing_m,
                                  move_speed_m_s=0.5, settle_s=3.0)
