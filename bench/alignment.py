@@ -79,6 +79,7 @@ RATE_HZ = _AC.rate_hz
 SPACING_M = min(_AC.speed_m_s, _AC.spacing_m * _AC.rate_hz) / RATE_HZ
 LINES = _AC.lines
 CROSS_LINES = _AC.cross_lines
+SERPENTINE = _AC.serpentine
 OFFSET_PRIOR = True     # the per-sweep offsets tied by the vehicle's expected wander
 
 
@@ -144,7 +145,7 @@ def run_case(mission, case: str, seeds: int, exact: bool = False) -> dict:
                               (panel.azimuth_rad + da) % (2 * math.pi), panel.tilt_rad + dt,
                               panel.width_m, panel.length_m)
             O, D, sw = scan_pattern(prior, spacing_m=SPACING_M, lines=LINES,
-                                    cross_lines=CROSS_LINES, serpentine=True)
+                                    cross_lines=CROSS_LINES, serpentine=SERPENTINE)
             # the budget the scan step plans with (moves at 0.5 m/s, 3 s to settle per sweep)
             t_scan = scan_duration_s(sw, O, rate_hz=RATE_HZ, move_speed_m_s=0.5, settle_s=3.0)
             plan_s = plan0[panel.id].duration_s

@@ -100,8 +100,12 @@ class AlignConfig:
     spacing_m: float = 0.01
     lines: int = 2
     # the sweeps across the slope are what fixes the azimuth (the sweeps' offsets are free
-    # up to the vehicle's wander): three, so two or more cross a panel shifted up or down
-    cross_lines: int = 3
+    # up to the vehicle's wander). Three across and serpentine sweeps do better on the
+    # examples' panels (bench/alignment.py: 0/30 refused against 1/30) but the tiny mission's
+    # 0.30 x 0.25 m panel, flown so, was refused (its azimuth 11 deg off: outside the prior's
+    # gate); two and one way are what the flights tested (tests/companion/test_align.py)
+    cross_lines: int = 2
+    serpentine: bool = False
     speed_m_s: float = 0.15
     rate_hz: float = 20.0
     max_scan_s: float = 150.0
@@ -256,7 +260,7 @@ class PanelAligner:
                        f"{standoff:.2f} m standoff, beyond the rangefinder's {reach:.2f} m")
         O, D, sw = scan_pattern(prior, standoff_m=standoff, spacing_m=self.cfg.spacing_m,
                                 lines=self.cfg.lines, cross_lines=self.cfg.cross_lines,
-                                serpentine=True)
+                                serpentine=self.cfg.serpentine)
         speed = min(self.cfg.speed_m_s, self.cfg.spacing_m * self.cfg.rate_hz)
         budget = scan_duration_s(sw, O, rate_hz=speed / self.cfg.spacing_m,
                                  move_speed_m_s=0.5, settle_s=3.0)
