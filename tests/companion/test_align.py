@@ -138,8 +138,9 @@ def test_a_moved_panel_is_found_replanned_and_cleaned_with_rtk(tmp_path):
     rep = s["alignment"]
     assert [r["panel"] for r in rep] == ["T1"] and rep[0]["estimated"] is not None
     err = rep[0]["error_vs_truth"]
-    # measured at seed 0: offset 15 mm, tilt 1.6 deg, corner 32 mm (a 0.30 x 0.25 m panel:
-    # the vehicle's RTK wander within and between sweeps is most of it, see the note)
+    # measured at seed 0: offset 16 mm, tilt 2.4 deg, azimuth 11 deg, corner 30 mm (a 0.30 x
+    # 0.25 m panel: the simulator's RTK estimate noise within and between sweeps is most of
+    # it; the examples' panels reach 1 cm / 1 deg in bench/alignment.py)
     assert abs(err["offset_m"]) < 0.03 and err["tilt_deg"] < 3.0 and err["corner_m"] < 0.06, err
     # the same error computed here from the world's panel, independently of the report
     m = load_mission(tmp_path / "tiny.yaml").panels[0]

@@ -109,6 +109,8 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
         s = res.summary
         if any(p.pose_uncertainty is not None for p in mission.panels):
             s["alignment"] = _alignment_vs_truth(mission, world, flight_dir)
+            import json
+            (flight_dir / "alignment.json").write_text(json.dumps(s["alignment"], indent=1))
         s["sim_energy_j"] = round(float(world.vehicle.state.energy_j), 1)
         s["sim_time_s"] = round(float(world.t), 2)
         stop.mark(s)
