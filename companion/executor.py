@@ -60,6 +60,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "HOVER_TRIM_GAIN_1_S",
+    "HOVER_TRIM_HOLD_S",
     "EventSink",
     "ExecutorConfig",
     "MissionExecutor",
@@ -113,10 +114,12 @@ class ExecutorConfig:
     # 30 mm minimum overlap: no stripe between neighbouring strokes)
     cross_track_tolerance_m: float = 0.015
     # the hover set-point trim against an autopilot's steady offset (companion/hover_trim.py):
-    # integral gain (1/s; 0 = off, the default: `fly --hover-trim` sets HOVER_TRIM_GAIN_1_S)
-    # and bound (m); kept for the panel's strokes
+    # integral gain (1/s; 0 = off), bound (m), and how long the vehicle must hold still near
+    # but not on the set-point before the trim integrates (s; `fly --hover-trim` auto: 5 s,
+    # on: 1 s); kept for the panel's strokes
     hover_trim_gain_1_s: float = 0.0
     max_hover_trim_m: float = 0.05
+    hover_trim_hold_s: float = 1.0
     # per panel id: how far to fly the hover point into the panel along its normal while
     # brushing (m), so the brush presses with its holder at mid travel (the plan puts the
     # brush point exactly on the surface). Along the normal, not straight down: a vertical
@@ -125,9 +128,15 @@ class ExecutorConfig:
 
 
 HOVER_TRIM_GAIN_1_S = 0.3
-"""The hover trim's gain with ``fly --hover-trim`` (1/s: below the autopilot's 1/s position
-loop). Off by default: flown against ArduCopter SITL it made the settle possible, but in the
-built-in simulator it widened strokes' spread across their lines (46-55 mm against < 45 mm)."""
+"""The hover trim's gain (1/s: below the autopilot's 1/s position loop)."""
+
+HOVER_TRIM_HOLD_S = {"auto": 5.0, "on": 1.0}
+"""How long the vehicle holds still near but off a hover set-point before the trim integrates,
+per ``fly --hover-trim`` mode (s). ``auto`` (the default) trims only a settle that has not
+converged for 5 s, which is what ArduCopter 4.7 SITL does (17 mm N / 18 mm W off for as long
+as it is given) and what the built-in simulator's settles never do, so its flights are those
+without a trim; ``on`` (from 1 s) widened strokes' spread across their lines in the built-in
+simulator to 46-55 mm (the rooftop test holds < 45 mm); ``off`` never trims."""
 
 
 @dataclass
@@ -205,7 +214,7 @@ class MissionExecutor:
         self.strokes_run: list[StrokeKey] = []
         self._st_target: np.ndarray | None = None
         self._trim = HoverTrim(cfg.hover_trim_gain_1_s, cfg.max_hover_trim_m,
-                               cfg.speed_tolerance_m_s)
+                               cfg.speed_tolerance_m_s, cfg.hover_trim_hold_s)
         # the operator's requests (companion.gcs, the service's signal handler)
         self.operator: asyncio.Queue[OperatorCommand] = operator or asyncio.Queue()
         self.operator_paused = False    # a pause only the operator's resume ends

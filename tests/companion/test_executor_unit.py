@@ -15,7 +15,13 @@ import numpy as np
 import pytest
 
 from companion.contracts import Phase
-from companion.executor import HOVER_TRIM_GAIN_1_S, ExecutorConfig, MissionExecutor, MissionResult
+from companion.executor import (
+    HOVER_TRIM_GAIN_1_S,
+    HOVER_TRIM_HOLD_S,
+    ExecutorConfig,
+    MissionExecutor,
+    MissionResult,
+)
 from companion.journal import Journal, StrokeKey
 from companion.pose_correction import cross_track_error
 from companion.supervisor import Action, Fault, Reaction, Severity
@@ -215,15 +221,19 @@ def test_a_device_fault_aborts_the_panel_and_lands_when_it_stays(two_panels, tmp
         assert res.ended_by == "rtl" and f.vehicle.ended == ["rtl"]
 
 
-def test_a_steady_autopilot_offset_is_trimmed_out_of_the_hover_set_point(two_panels, tmp_path):
+@pytest.mark.parametrize("mode", ["auto", "on"])
+def test_a_steady_autopilot_offset_is_trimmed_out_of_the_hover_set_point(two_panels, tmp_path,
+                                                                          mode):
     """The autopilot holds every set-point 18 mm north and 18 mm west of it (the ArduCopter
     SITL's 25 mm, more than the 15 mm cross-track tolerance): the companion's hover trim
+    (``fly --hover-trim`` auto, the default: after 5 s held off the point; on: after 1 s)
     sends set-points that put the vehicle on the hover point, and every panel is cleaned; with
     the trim off the same offset aborts every panel."""
     mission, plan = two_panels
     bias = np.array([0.018, -0.018, 0.0])
     f = Flight(mission, plan, tmp_path, vehicle=OffsetVehicle(bias),
-               hover_trim_gain_1_s=HOVER_TRIM_GAIN_1_S)
+               hover_trim_gain_1_s=HOVER_TRIM_GAIN_1_S,
+               hover_trim_hold_s=HOVER_TRIM_HOLD_S[mode])
     res = f.run()
     assert {p: v["status"] for p, v in res.panel_status.items()} == {"T1": "cleaned",
                                                                      "T2": "cleaned"}

@@ -62,7 +62,7 @@ class FlyConfig:
     physics_for_ardupilot: str | None = None
     takeoff_alt: float | None = None
     auto_resume: bool = False
-    hover_trim: bool = False
+    hover_trim: str = "auto"
     end: str = "rtl"
     on_device_fault: str = "rtl"
     rate: float = 50.0
@@ -159,7 +159,7 @@ def refuse_nothing_to_clean(mission: Any, plan: Any) -> None:
 def _service_config(cfg: FlyConfig, af: Any = None) -> Any:
     import math
 
-    from companion.executor import HOVER_TRIM_GAIN_1_S, ExecutorConfig
+    from companion.executor import HOVER_TRIM_GAIN_1_S, HOVER_TRIM_HOLD_S, ExecutorConfig
     from companion.service import ServiceConfig
     from companion.supervisor import Limits
     from mission.airframe import load_airframe
@@ -170,7 +170,8 @@ def _service_config(cfg: FlyConfig, af: Any = None) -> Any:
     return ServiceConfig(law=cfg.law, rate_hz=cfg.rate, limits=limits, executor=ExecutorConfig(
         takeoff_alt_m=cfg.takeoff_alt, auto_resume=cfg.auto_resume, end_action=cfg.end,
         on_device_fault=cfg.on_device_fault,
-        hover_trim_gain_1_s=HOVER_TRIM_GAIN_1_S if cfg.hover_trim else 0.0))
+        hover_trim_gain_1_s=0.0 if cfg.hover_trim == "off" else HOVER_TRIM_GAIN_1_S,
+        hover_trim_hold_s=HOVER_TRIM_HOLD_S.get(cfg.hover_trim, 1.0)))
 
 
 def _link_options(cfg: FlyConfig) -> dict[str, Any]:

@@ -44,11 +44,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="arm and take off to M metres first (sim and test flights)")
     p.add_argument("--auto-resume", action="store_true",
                    help="resume by itself when the pilot hands control back")
-    p.add_argument("--hover-trim", action="store_true",
+    p.add_argument("--hover-trim", choices=("auto", "on", "off"), nargs="?", const="on",
+                   default="auto",
                    help="trim the hover set-point across the heading against an autopilot's "
                         "steady offset (companion/hover_trim.py; ArduCopter 4.7 SITL holds "
-                        "GUIDED set-points ~25 mm off); off by default: in the built-in "
-                        "simulator it widened strokes' spread across their lines to 46-55 mm")
+                        "GUIDED set-points ~25 mm off): auto (default) once a settle has held "
+                        "still off the point for 5 s, on (the bare flag) after 1 s, off never")
     p.add_argument("--end", choices=("rtl", "land"), default="rtl",
                    help="what to do after the last panel (default rtl)")
     p.add_argument("--on-device-fault", choices=("rtl", "land", "continue"), default="rtl",
