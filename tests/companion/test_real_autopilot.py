@@ -127,7 +127,7 @@ def _fly(tmp_path: Path, coupled: bool, params: dict[str, float] | None = None) 
             "-w", "--speedup", "1", "-I0"]
     fly = [sys.executable, "-m", "companion", "fly", str(mission), "--connect",
            "tcp://127.0.0.1:5760", "--hardware", "sim", "--takeoff-alt", "2", "--quiet",
-           "--hover-trim", "--auto-resume",
+           "--auto-resume",
            "--flight-dir", str(fd), "--journal", str(fd / "journal.json"), "--summary",
            str(tmp_path / "summary.json")]
     if coupled:
