@@ -49,7 +49,7 @@ from companion.contracts import (
     VehicleView,
 )
 from companion.gcs import OperatorCommand, Request
-from companion.hover_trim import HoverTrim
+from companion.hover_trim import HOVER_TRIM_GAIN_1_S, HOVER_TRIM_HOLD_S, HoverTrim
 from companion.journal import Journal, StrokeKey, route_panels
 from companion.pose_correction import brush_point_ned, cross_track_error, panel_inward_normal
 from companion.supervisor import Action, Fault, Reaction, Severity
@@ -125,18 +125,6 @@ class ExecutorConfig:
     # brush point exactly on the surface). Along the normal, not straight down: a vertical
     # offset would also move the contact point down the slope by press·sin(tilt).
     press_m: dict[str, float] = field(default_factory=dict)
-
-
-HOVER_TRIM_GAIN_1_S = 0.3
-"""The hover trim's gain (1/s: below the autopilot's 1/s position loop)."""
-
-HOVER_TRIM_HOLD_S = {"auto": 5.0, "on": 1.0}
-"""How long the vehicle holds still near but off a hover set-point before the trim integrates,
-per ``fly --hover-trim`` mode (s). ``auto`` (the default) trims only a settle that has not
-converged for 5 s, which is what ArduCopter 4.7 SITL does (17 mm N / 18 mm W off for as long
-as it is given) and what the built-in simulator's settles never do, so its flights are those
-without a trim; ``on`` (from 1 s) widened strokes' spread across their lines in the built-in
-simulator to 46-55 mm (the rooftop test holds < 45 mm); ``off`` never trims."""
 
 
 @dataclass

@@ -19,7 +19,19 @@ import numpy as np
 
 from companion.pose_correction import cross_track_error
 
-__all__ = ["HoverTrim"]
+__all__ = ["HOVER_TRIM_GAIN_1_S", "HOVER_TRIM_HOLD_S", "HoverTrim"]
+
+HOVER_TRIM_GAIN_1_S = 0.3
+"""The hover trim's gain (1/s: below the autopilot's 1/s position loop)."""
+
+HOVER_TRIM_HOLD_S = {"auto": 5.0, "on": 1.0}
+"""How long the vehicle holds still near but off a hover set-point before the trim integrates,
+per ``fly --hover-trim`` mode (s). ``auto`` (the default) trims only a settle that has not
+converged for 5 s, which is what ArduCopter 4.7 SITL does (17 mm N / 18 mm W off for as long
+as it is given) and the built-in simulator's settles seldom do (in the reference flight it
+did engage: 204.44 -> 208.44 s, max pitch error 3.92 -> 2.52°); ``on`` (from 1 s) widened
+strokes' spread across their lines in the built-in simulator to 46-55 mm (the rooftop test
+holds < 45 mm); ``off`` never trims."""
 
 
 class HoverTrim:
