@@ -54,7 +54,7 @@ class FlyConfig:
 
     mission: str
     sim: bool = False
-    flavor: str = "arducopter"
+    flavor: str | None = "arducopter"   # None: the HEARTBEAT's (fly --connect)
     law: str = "dynamic"
     connect: str | None = None
     hardware: str | None = None
@@ -93,7 +93,9 @@ class FlyConfig:
 
     @classmethod
     def from_args(cls, a: argparse.Namespace) -> FlyConfig:
-        return cls(mission=a.mission, sim=a.sim, flavor=a.flavor, law=a.law, connect=a.connect,
+        return cls(mission=a.mission, sim=a.sim,
+                   flavor=a.flavor or ("arducopter" if a.sim else None), law=a.law,
+                   connect=a.connect,
                    hardware=a.hardware, hardware_config=a.hardware_config,
                    physics_for_ardupilot=a.physics_for_ardupilot,
                    takeoff_alt=a.takeoff_alt, auto_resume=a.auto_resume, end=a.end,

@@ -22,7 +22,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("mission", metavar="MISSION.yaml")
     p.add_argument("--sim", action="store_true",
                    help="run against the built-in simulated autopilot and machine (lockstep)")
-    p.add_argument("--flavor", choices=("arducopter", "px4"), default="arducopter")
+    p.add_argument("--flavor", choices=("arducopter", "px4"), default=None,
+                   help="autopilot firmware; default: --sim arducopter, --connect the one the "
+                        "autopilot's HEARTBEAT names (a PX4 taken for ArduCopter never gets "
+                        "ready: found against PX4 SITL)")
     p.add_argument("--law", choices=law_choices(), default="dynamic",
                    help="slider set-point law: " + "; ".join(f"{n}: {c.help}"
                                                               for n, c in LAWS.items()))

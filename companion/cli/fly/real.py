@@ -120,7 +120,7 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
                                 cfg=_service_config(cfg, mission.airframe),
                                 contact_writer=None if contact is None else contact.flush,
                                 contact_source="estimate" if physics is None else "sim",
-                                meta={"flavor": cfg.flavor, "sim": False,
+                                meta={"flavor": str(ap.flavor), "sim": False,
                                       "physics": "ardupilot-json" if physics else None},
                                 progress=_progress_task(plan) if show else None,
                                 resume_event=resume, operator=channel, t_offset=t_offset)
