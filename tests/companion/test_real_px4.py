@@ -100,13 +100,13 @@ echo $? > fly.rc
 
 
 def test_stock_sih_gps_is_refused_by_its_h_acc_not_its_hdop(tmp_path: Path):
-    """SIH's GPS (sensor_gps_sim.cpp) reports eph 0.9 m, HDOP 0.7; PX4's GPS_RAW_INT stream
-    sends eph = HDOP x 100 = 70 and h_acc = eph x 1000 = 900 mm. The companion takes off in
-    OFFBOARD, flies to the panel, reads 0.90 m from h_acc (never 0.70 m from eph), refuses to
-    clean (0.10 m bound), and returns: exit 4. Flown 2026-12-17 on the PX4 fork
-    UM-iRaL/PX4-Autopilot-2026 (main, SIH hexa-X): passed, 73 s. Before, `fly --connect`
-    took every autopilot for ArduCopter unless told, and against PX4 it never got ready
-    ("vehicle not ready after 120 s: ekf_position", exit 2)."""
+    """SIH's GPS (sensor_gps_sim.cpp) reports eph 0.9 m, HDOP 0.7; PX4's GPS_RAW_INT stream sends
+    eph = HDOP x 100 = 70 and h_acc = eph x 1000 = 900 mm. The companion takes off
+    (AUTO.TAKEOFF), flies to the panel in OFFBOARD, reads 0.90 m from h_acc (never 0.70 m
+    from eph), refuses to clean (0.10 m bound), and returns (AUTO.RTL): exit 4. Flown
+    2026-12-17 on the PX4 fork UM-iRaL/PX4-Autopilot-2026 (main, SIH hexa-X): passed, 73 s.
+    Before, `fly --connect` took every autopilot for ArduCopter unless told, and against PX4
+    it never got ready ("vehicle not ready after 120 s: ekf_position", exit 2)."""
     from companion.link import read_tlog
 
     rec = _fly(tmp_path)
