@@ -24,7 +24,6 @@ import json
 import os
 import shlex
 import shutil
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -32,8 +31,8 @@ from pathlib import Path
 import pytest
 
 from helpers.flights import PANEL, TINY
+from helpers.netns import read_or_empty, run_in_netns
 
-ROOT = Path(__file__).resolve().parents[2]
 SITL = os.environ.get("PANELSWEEP_ARDUPILOT_SITL", "")
 FLIGHT_TIMEOUT_S = float(os.environ.get("PANELSWEEP_ARDUPILOT_TIMEOUT_S", "600"))
 MISSION = (TINY.replace("name: tiny", "name: sitl")
@@ -145,25 +144,10 @@ for i in $(seq 300); do ss -ltn | grep -q ':5760 ' && break; sleep 0.1; done
 {q(fly)} > fly.out 2> fly.err
 echo $? > fly.rc
 """
-    env = dict(os.environ, PYTHONPATH=str(ROOT), MAVLINK20="1")
-    proc = subprocess.Popen(["unshare", "-n", "bash", "-c", script], cwd=tmp_path, env=env,
-                            start_new_session=True)
-    try:
-        proc.wait(timeout=FLIGHT_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        pass
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGTERM)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+    run_in_netns(script, tmp_path, FLIGHT_TIMEOUT_S)
 
     def read(name: str) -> str:
-        p = tmp_path / name
-        return p.read_text(errors="replace") if p.exists() else ""
+        return read_or_empty(tmp_path / name)
 
     rc = read("fly.rc").strip()
     rec = {"rc": int(rc) if rc else None, "out": read("fly.out"), "err": read("fly.err"),

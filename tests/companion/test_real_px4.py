@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import os
 import shlex
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -25,8 +24,8 @@ from pathlib import Path
 import pytest
 
 from helpers.flights import PANEL, TINY
+from helpers.netns import read_or_empty, run_in_netns
 
-ROOT = Path(__file__).resolve().parents[2]
 PX4 = os.environ.get("PANELSWEEP_PX4_SITL", "")
 FLIGHT_TIMEOUT_S = float(os.environ.get("PANELSWEEP_PX4_TIMEOUT_S", "600"))
 SIH_HOME = (47.397742, 8.545594)      # SIH_LOC_LAT0 / SIH_LOC_LON0 defaults (sih_params.c)
@@ -77,21 +76,10 @@ cd ..
 {q(fly)} > fly.out 2> fly.err
 echo $? > fly.rc
 """
-    env = dict(os.environ, PYTHONPATH=str(ROOT), MAVLINK20="1")
-    proc = subprocess.Popen(["unshare", "-n", "bash", "-c", script], cwd=tmp_path, env=env,
-                            start_new_session=True)
-    try:
-        proc.wait(timeout=FLIGHT_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        pass
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    run_in_netns(script, tmp_path, FLIGHT_TIMEOUT_S)
 
     def read(name: str) -> str:
-        p = tmp_path / name
-        return p.read_text(errors="replace") if p.exists() else ""
+        return read_or_empty(tmp_path / name)
 
     rc = read("fly.rc").strip()
     summary = tmp_path / "summary.json"
