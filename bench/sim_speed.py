@@ -109,12 +109,30 @@ def _row(sim: float, wall: float, cpu: float, **extra: Any) -> dict[str, Any]:
             "rtf_wall": round(sim / wall, 2), "rtf_cpu": round(sim / cpu, 2), **extra}
 
 
+def _kernel_load() -> dict[str, Any] | None:
+    """The vehicle kernel's fixed cost in this process (importing numba, loading its cached
+    machine code or compiling it): the plant rows then run the compiled kernel from their first
+    step; the flight row switches to it after ``COMPILE_AFTER_S`` as every flight does, paying
+    this cost inside its own time. None on a tree without the kernel (a baseline)."""
+    try:
+        from sim_bridge import vehicle_kernel as vk
+    except ImportError:
+        return None
+    wall, cpu = _timed(vk.compiled_core)
+    compiled = vk.compiled_core() is not None
+    vk.COMPILE_AFTER_S = 0.0
+    return {"compiled": compiled, "load_wall_s": round(wall, 3), "load_cpu_s": round(cpu, 3)}
+
+
 def measure(seconds: float, physics_hz: float, flight: bool) -> dict[str, Any]:
     """Run the measurements; returns {"plant": row, "advance": row, ["flight": row]}."""
     from sim_bridge.clock import run_lockstep
     from sim_bridge.sim_hw import sim_hardware
 
     out: dict[str, Any] = {}
+    kernel = _kernel_load()
+    if kernel is not None:
+        out["kernel"] = kernel
     w1 = _world(physics_hz)
     s0 = w1.t
     wall, cpu = _timed(lambda: run_lockstep(_lockstep(w1, seconds)))
@@ -134,6 +152,12 @@ def measure(seconds: float, physics_hz: float, flight: bool) -> dict[str, Any]:
 
         from companion.cli.fly import FlyConfig, fly_mission
 
+        try:
+            from sim_bridge import vehicle_kernel as vk
+
+            vk.COMPILE_AFTER_S = 30.0   # the flight as flown (this process has the kernel
+        except ImportError:             # loaded already: its load is in the kernel row)
+            pass
         with tempfile.TemporaryDirectory() as d:
             m = Path(d) / "reference.yaml"
             m.write_text(MISSION)
@@ -173,6 +197,9 @@ def _best(rounds: list[dict[str, Any]]) -> dict[str, Any]:
     runs: dict[str, Any] = {}
     for k in rounds[0]["runs"]:
         rows = [r["runs"][k] for r in rounds]
+        if k == "kernel":
+            runs[k] = min(rows, key=lambda r: r["load_cpu_s"])
+            continue
         runs[k] = {**min(rows, key=lambda r: r["cpu_s"]),
                    "rtf_cpu_rounds": [r["rtf_cpu"] for r in rows]}
     best["runs"] = runs
@@ -213,6 +240,8 @@ def _print(now: dict[str, Any], base: dict[str, Any] | None, label: str) -> None
           + (f"  | {label:>9}{'rtf_wall':>10}{'rtf_cpu':>9} | {'ratio cpu':>10}{'wall':>7}"
              if base else ""))
     for k, r in now["runs"].items():
+        if k == "kernel":
+            continue
         line = (f"{k:<10}{r['sim_s']:8.1f}{r['wall_s']:9.2f}{r['cpu_s']:8.2f}"
                 f"{r['rtf_wall']:9.1f}x{r['rtf_cpu']:8.1f}x")
         if base and k in base["runs"]:
@@ -224,10 +253,16 @@ def _print(now: dict[str, Any], base: dict[str, Any] | None, label: str) -> None
         how = "paired (both started together)" if now.get("paired") else "alternating"
         print(f"each side the least-CPU of {now.get('rounds', 1)} {how} rounds in fresh "
               f"processes (rtf_cpu per round: now "
-              + ", ".join(f"{k} {r.get('rtf_cpu_rounds')}" for k, r in now["runs"].items())
+              + ", ".join(f"{k} {r.get('rtf_cpu_rounds')}" for k, r in now["runs"].items()
+                          if k != "kernel")
               + f"; {label} "
               + ", ".join(f"{k} {r.get('rtf_cpu_rounds')}" for k, r in base["runs"].items())
               + ")")
+    kr = now["runs"].get("kernel")
+    if kr:
+        print(f"vehicle kernel: {'numba-compiled' if kr['compiled'] else 'plain Python'}; "
+              f"its fixed cost (import numba, load or compile the machine code) "
+              f"{kr['load_cpu_s']:.2f} s CPU in this process, not in the plant rows")
     p = now["runs"]["plant"]
     print(f"per physics step: {p['us_cpu_per_step']:.1f} µs CPU (plant, lockstep), "
           f"{now['runs']['advance']['us_cpu_per_step']:.1f} µs (advance); brush in contact: "

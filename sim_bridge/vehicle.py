@@ -17,8 +17,11 @@ AP_MotorsMatrix hexa-X with its motor order and yaw factors) in physical units: 
 estimated position from the navigation source (the EKF of ``sim_bridge.sensors``), so GPS error
 moves the true vehicle, and the true attitude and rates (the IMU is good enough for that).
 
-Everything in the step is scalar Python math on floats (no numpy in the inner loop);
-``bench/sim_speed.py`` prints what a physics step costs. The battery and the wind are in
+The per-step part (attitude and rate loops, mixer, rotor lag, rigid body) is
+``sim_bridge.vehicle_kernel``: one function over flat float arrays, compiled by numba when it is
+installed and plain Python on floats otherwise (the same bits either way); the 100 Hz position
+and velocity loops, the wind and the battery are scalar Python here. ``bench/sim_speed.py``
+prints what a physics step costs. The battery and the wind are in
 ``sim_bridge.battery`` and ``sim_bridge.wind``, the gains, sqrt controller and motor layout in
 ``sim_bridge.copter_control`` (all importable from here too).
 """
@@ -31,6 +34,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from mission.airframe import Airframe
+from sim_bridge import vehicle_kernel as _vk
 from sim_bridge.battery import Battery, lipo_ocv
 from sim_bridge.contracts import PositionTarget, VehicleState
 from sim_bridge.copter_control import (
@@ -39,7 +43,7 @@ from sim_bridge.copter_control import (
     mixer_matrix,
     sqrt_controller,
 )
-from sim_bridge.rigid import inv_sym3, orthonormalise
+from sim_bridge.rigid import inv_sym3
 from sim_bridge.wind import Wind
 
 __all__ = [
@@ -121,18 +125,31 @@ class Hexacopter:
         self._ext_tau_b = (0.0, 0.0, 0.0)
         self._ext_point_b = (0.0, 0.0, 0.0)
         self._hex_cog = (0.0, 0.0, 0.0)   # the carrier's own CoG in F_B (machine error)
+        # the kernel's arrays (layouts in sim_bridge.vehicle_kernel): lists for the plain
+        # kernel, numpy arrays once switched to the compiled one; ``_xl`` is the state as a
+        # list for the Python readers (the same list on the plain path, a copy after each
+        # compiled step)
+        self._compiled = False
+        self._core = _vk.plain_core
+        self._switch_at = _vk.COMPILE_AFTER_S if _vk.ENABLED else math.inf
+        self._x, self._p, self._u = [0.0] * _vk.X_LEN, [0.0] * _vk.P_LEN, [0.0] * _vk.U_LEN
+        g = self.gains
+        self._p[0:11] = [g.ang_rp_p, g.ang_y_p, g.rate_max_y, g.rate_max_rp,
+                         1.0 if g.rate_integrators else 0.0, g.rate_imax, g.rate_rp_i,
+                         g.rate_y_i, g.rate_rp_p, g.rate_rp_d, g.rate_y_p]
+        self._p[14], self._p[15] = self._tau_max_rp, self._tau_max_y
+        self._p[17:29] = self._mix_rp_flat
+        self._p[29:35] = self._mix_y
+        self._p[35] = self.drag
+        self._p[36:42], self._p[42:48], self._p[48:54] = self._rx, self._ry, self._kyaw
         self._update_mass_props()
-        # rigid-body state about the composite CoG
-        r = self._r_cg
-        self._pc = [r[0], r[1], r[2]]  # body level, yaw 0, origin at (0,0,0) on the ground
-        self._vc = [0.0, 0.0, 0.0]
-        self._R = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-        self._w = [0.0, 0.0, 0.0]
-        self._acc = (0.0, 0.0, 0.0)
-        self._f = [0.0] * 6
-        self._f_cmd = [0.0] * 6
-        self._on_ground = True
-        self._renorm = 0
+        # rigid-body state about the composite CoG: body level, yaw 0, origin at (0,0,0) on
+        # the ground
+        x = self._x
+        x[12:15] = self._r_cg
+        x[0] = x[4] = x[8] = 1.0
+        x[39] = 1.0
+        self._sync()
         self._reset_integrators()
         # controller outputs kept for inspection (rad): desired roll, pitch, yaw
         self.att_target = (0.0, 0.0, 0.0)
@@ -151,30 +168,35 @@ class Hexacopter:
         self._update_mass_props()
         if self._on_ground:
             # on the ground the skids hold the body: the composite CoG moves instead
-            R, r = self._R, self._r_cg
+            R, r, x = self._xl, self._r_cg, self._x
             dx, dy, dz = r[0] - old[0], r[1] - old[1], r[2] - old[2]
-            self._pc[0] += R[0] * dx + R[1] * dy + R[2] * dz
-            self._pc[1] += R[3] * dx + R[4] * dy + R[5] * dz
-            self._pc[2] += R[6] * dx + R[7] * dy + R[8] * dz
+            x[12] = R[12] + (R[0] * dx + R[1] * dy + R[2] * dz)
+            x[13] = R[13] + (R[3] * dx + R[4] * dy + R[5] * dz)
+            x[14] = R[14] + (R[6] * dx + R[7] * dy + R[8] * dz)
+            self._sync()
 
     def set_payload_reaction(self, torque_body: Sequence[float]) -> None:
         """Reaction torque (N·m, FRD, about the composite CoG) of the payload's internal motion:
         −d/dt of its angular momentum relative to the body (the Q1, Q2 terms of (22))."""
         self._reaction = (float(torque_body[0]), float(torque_body[1]), float(torque_body[2]))
+        self._u[18], self._u[19], self._u[20] = self._reaction
 
     def set_external_force(self, force_ned: Sequence[float], point_body: Sequence[float]) -> None:
         """An external force (N, NED) on the airframe at ``point_body`` (m, FRD from F_B's
         origin), e.g. the panel's contact and friction force on the brush."""
         self._ext_f = (float(force_ned[0]), float(force_ned[1]), float(force_ned[2]))
         self._ext_point_b = (float(point_body[0]), float(point_body[1]), float(point_body[2]))
+        u = self._u
+        u[12], u[13], u[14] = self._ext_f
+        u[15], u[16], u[17] = self._ext_point_b
 
     def set_body_cog(self, cog_body: Sequence[float]) -> None:
         """The hexacopter's own CoG (m, FRD) off its rotor centre F_B (a machine error:
         ``sim_bridge.machine_error``); set before flight."""
         self._hex_cog = (float(cog_body[0]), float(cog_body[1]), float(cog_body[2]))
         self._update_mass_props()
-        r = self._r_cg
-        self._pc = [r[0], r[1], r[2]]
+        self._x[12:15] = self._r_cg
+        self._sync()
 
     def set_payload_mass(self, m_pay: float) -> None:
         """The manipulator system's mass m_T (kg) changed in flight (water in the brush)."""
@@ -214,12 +236,45 @@ class Hexacopter:
         if not hasattr(self, "_J_ctrl"):
             # the controller's fixed nominal inertia (what the tuning was done with)
             self._J_ctrl = (Ixx, Iyy, Izz)
+        P = self._p
+        P[11:14] = self._J_ctrl
+        P[16] = m
+        P[54:57] = r
+        P[57:66] = self._J
+        P[66:75] = self._Ji
+
+    def _sync(self) -> None:
+        """The state list the Python side reads, after the kernel or a Python write."""
+        self._xl = self._x.tolist() if self._compiled else self._x
+
+    def _use_compiled(self) -> None:
+        """Switch to the compiled kernel (if numba is there): the same state as arrays."""
+        self._switch_at = math.inf
+        core = _vk.compiled_core()
+        if core is None:
+            return
+        self._x, self._p, self._u = (np.array(self._x, dtype=float),
+                                     np.array(self._p, dtype=float),
+                                     np.array(self._u, dtype=float))
+        self._core = core
+        self._compiled = True
+        self._sync()
+
+    @property
+    def _on_ground(self) -> bool:
+        return self._xl[39] != 0.0
+
+    @_on_ground.setter
+    def _on_ground(self, value: bool) -> None:
+        self._x[39] = 1.0 if value else 0.0
+        self._sync()
 
     def retune(self) -> None:
         """Take the current inertia as the controller's nominal one: the autopilot is tuned for
         the vehicle as it flies (arm in its initial pose), not for the bare frame."""
         J = self._J
         self._J_ctrl = (J[0], J[4], J[8])
+        self._p[11:14] = self._J_ctrl
 
     # ---- VehicleModel ----------------------------------------------------------------------
     @property
@@ -245,6 +300,7 @@ class Hexacopter:
             self._hold = self._nav_pos()
             self._yaw_hold = self._yaw()
         self._armed = armed
+        self._u[6] = 1.0 if armed else 0.0
         self._publish()
 
     def set_rotor_commands(self, thrust_n: Sequence[float] | None) -> None:
@@ -295,41 +351,47 @@ class Hexacopter:
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt!r}")
         self._t += dt
+        if self._t >= self._switch_at:
+            self._use_compiled()
         wind = self.wind.step(self._t, dt)
         # what the pack can spin the props up to now (the battery steps after the rotors, so
         # the mixer's and the rotors' ceiling are the same number: computed once)
         ceil = self.f_max * min((self.battery.voltage_v / self._v_thrust_ref) ** 2, 1.0)
         ext = self._ext_cmd
-        fc = self._f_cmd
+        u = self._u
         if ext is not None:
-            fc[:] = ext
+            self._x[24:30] = ext
+            u[5] = 2.0
         elif self._armed:
             if self._t + 1e-12 >= self._next_outer:
                 h = self._t - self._t_outer if self._t_outer is not None else dt
                 self._t_outer = self._t
                 self._next_outer = self._t + 1.0 / self.OUTER_HZ
                 self._outer(max(h, dt))
-            self._inner(dt, ceil)
+                # the inner loop's inputs change only here (inputs set elsewhere: the armed
+                # flag, the external force and the reaction torque by their setters)
+                u[0], u[1], u[2] = self.att_target
+                u[3] = self._az_up
+                u[4] = 1.0 if self._climb else 0.0
+            u[5] = 1.0
         else:
-            fc[0] = fc[1] = fc[2] = fc[3] = fc[4] = fc[5] = 0.0
+            u[5] = 0.0
         # rotor lag (first order, exact for a constant command over the step)
         if dt != self._lag_dt:
             self._lag_dt, self._lag_a = dt, 1.0 - math.exp(-dt / self.tau_motor)
-        a = self._lag_a
-        f = self._f
-        p_rot = 0.0
-        for i in range(6):
-            fi = f[i]
-            fi = fi + (fc[i] - fi) * a
-            if fi > ceil:
-                fi = ceil
-            f[i] = fi
-        self._integrate(dt, wind)
+            u[8], u[21] = dt, self._lag_a
+        u[7] = ceil
+        u[9], u[10], u[11] = wind
+        self._core(self._x, self._p, u)
+        self._xl = x = self._x.tolist() if self._compiled else self._x
+        if x[42] != 0.0:
+            # the land detector (in the kernel) relaxes the velocity loop too
+            iv = self._i_vel
+            iv[0] = iv[1] = 0.0
+            if iv[2] > 0.0:
+                iv[2] = 0.0
         # battery: rotors by momentum theory, plus avionics and the payload's loads
-        for fi in f:
-            if fi > 0:
-                p_rot += fi * math.sqrt(fi)
-        p_rot *= self._pw_c
+        p_rot = x[41] * self._pw_c
         self.battery.step(p_rot + self.avionics_power_w + self.aux_power_w, dt)
         self._dirty = True
 
@@ -342,8 +404,8 @@ class Hexacopter:
         self._vd_prev: tuple[float, float, float] | None = None
         self._i_vel = [0.0, 0.0, 0.0]
         self._acc_limit: tuple[float, float] | None = None  # saturated xy accel direction
-        self._i_rate = [0.0, 0.0, 0.0]
-        self._rate_err_prev = [0.0, 0.0, 0.0]
+        self._x[30:36] = [0.0] * 6   # rate integrators, previous rate errors
+        self._sync()
 
     def _nav_pos(self) -> tuple[float, float, float]:
         p = self._body_pos()
@@ -353,7 +415,7 @@ class Hexacopter:
         return (p[0] + e[0], p[1] + e[1], p[2] + e[2])
 
     def _yaw(self) -> float:
-        R = self._R
+        R = self._xl
         return math.atan2(R[3], R[0])
 
     OUTER_HZ = 100.0
@@ -446,234 +508,36 @@ class Hexacopter:
         self._az_up = az_up
         self._climb = vd[2] <= -0.1
 
-    def _inner(self, dt: float, fmax: float) -> None:
-        """Attitude P -> rate PID -> mixer, every physics step, into the rotor commands
-        (unrolled scalar code on locals: this and the rigid body are most of the plant's
-        cost). ``fmax``: the rotors' thrust ceiling now (N).
-
-        The mixer is AP_MotorsMatrix-style allocation: roll/pitch first (scaled down as a whole
-        if its span exceeds ``fmax``), then throttle within what is left, then yaw."""
-        g = self.gains
-        roll_t, pitch_t, yaw_t = self.att_target
-        R = self._R
-        r8 = R[6]
-        roll = math.atan2(R[7], R[8])
-        pitch = -math.asin(-1.0 if r8 < -1.0 else (1.0 if r8 > 1.0 else r8))
-        yaw = math.atan2(R[3], R[0])
-        sphi, cphi = math.sin(roll), math.cos(roll)
-        sth, cth = math.sin(pitch), math.cos(pitch)
-        tilt_c = cphi * cth
-        if tilt_c < 0.5:
-            tilt_c = 0.5
-        on_ground = self._on_ground
-        if on_ground and not self._climb:
-            # not asked to climb: motors at spin-arm idle, the vehicle stays on its skids
-            thrust = 0.1 * self.mass * G
-        else:
-            thrust = self.mass * self._az_up / tilt_c
-        # ---- attitude -> body rates (Euler-rate to body-rate map) ----
-        kap = g.ang_rp_p
-        dphi = kap * (roll_t - roll)
-        dth = kap * (pitch_t - pitch)
-        ey = (yaw_t - yaw + math.pi) % (2 * math.pi) - math.pi
-        rmy = g.rate_max_y
-        dpsi = g.ang_y_p * ey
-        dpsi = -rmy if dpsi < -rmy else (rmy if dpsi > rmy else dpsi)
-        rmax = g.rate_max_rp
-        wt0 = dphi - sth * dpsi
-        wt0 = -rmax if wt0 < -rmax else (rmax if wt0 > rmax else wt0)
-        wt1 = cphi * dth + sphi * cth * dpsi
-        wt1 = -rmax if wt1 < -rmax else (rmax if wt1 > rmax else wt1)
-        wt2 = -sphi * dth + cphi * cth * dpsi
-        # ---- rate PID -> torques (nominal inertia) ----
-        w = self._w
-        ir = self._i_rate
-        prev = self._rate_err_prev
-        Jc = self._J_ctrl
-        e0, e1, e2 = wt0 - w[0], wt1 - w[1], wt2 - w[2]
-        if g.rate_integrators and not on_ground:
-            l0 = g.rate_imax * self._tau_max_rp / Jc[0]
-            l1 = g.rate_imax * self._tau_max_rp / Jc[1]
-            l2 = g.rate_imax * self._tau_max_y / Jc[2]
-            a = ir[0] + g.rate_rp_i * e0 * dt
-            ir[0] = -l0 if a < -l0 else (l0 if a > l0 else a)
-            a = ir[1] + g.rate_rp_i * e1 * dt
-            ir[1] = -l1 if a < -l1 else (l1 if a > l1 else a)
-            a = ir[2] + g.rate_y_i * e2 * dt
-            ir[2] = -l2 if a < -l2 else (l2 if a > l2 else a)
-        kp, kd = g.rate_rp_p, g.rate_rp_d / dt
-        tx = Jc[0] * (kp * e0 + ir[0] + kd * (e0 - prev[0]))
-        ty = Jc[1] * (kp * e1 + ir[1] + kd * (e1 - prev[1]))
-        tz = Jc[2] * (g.rate_y_p * e2 + ir[2])
-        prev[0], prev[1], prev[2] = e0, e1, e2
-        if on_ground:
-            # ArduCopter's land detector relaxes the loops on the ground
-            ir[0] = ir[1] = ir[2] = 0.0
-            if thrust < self.mass * G:
-                iv = self._i_vel
-                iv[0] = iv[1] = 0.0
-                if iv[2] > 0.0:
-                    iv[2] = 0.0
-        # ---- mixer ----
-        a0, b0, a1, b1, a2, b2, a3, b3, a4, b4, a5, b5 = self._mix_rp_flat
-        rp = [a0 * tx + b0 * ty, a1 * tx + b1 * ty, a2 * tx + b2 * ty, a3 * tx + b3 * ty,
-              a4 * tx + b4 * ty, a5 * tx + b5 * ty]
-        y0, y1, y2, y3, y4, y5 = self._mix_y
-        yw = [y0 * tz, y1 * tz, y2 * tz, y3 * tz, y4 * tz, y5 * tz]
-        lo, hi = min(rp), max(rp)
-        span = hi - lo
-        if span > fmax:
-            s = fmax / span
-            rp = [v * s for v in rp]
-            lo, hi = lo * s, hi * s
-        base = thrust / 6.0
-        if base < -lo:
-            base = -lo
-        if base > fmax - hi:
-            base = fmax - hi
-        sy = 1.0
-        for i in range(6):
-            y = yw[i]
-            if y > 1e-12:
-                room = fmax - base - rp[i]
-                if room < y:
-                    sy = min(sy, room / y if room > 0 else 0.0)
-            elif y < -1e-12:
-                room = base + rp[i]
-                if room < -y:
-                    sy = min(sy, room / -y if room > 0 else 0.0)
-        fc = self._f_cmd
-        for i in range(6):
-            v = base + rp[i] + sy * yw[i]
-            fc[i] = 0.0 if v < 0.0 else (fmax if v > fmax else v)
-
     # ---- rigid body ------------------------------------------------------------------------
     def _body_pos(self) -> tuple[float, float, float]:
-        R, r, p = self._R, self._r_cg, self._pc
-        return (p[0] - (R[0] * r[0] + R[1] * r[1] + R[2] * r[2]),
-                p[1] - (R[3] * r[0] + R[4] * r[1] + R[5] * r[2]),
-                p[2] - (R[6] * r[0] + R[7] * r[1] + R[8] * r[2]))
+        R, r = self._xl, self._r_cg   # R 0-8, the composite CoG 12-14
+        return (R[12] - (R[0] * r[0] + R[1] * r[1] + R[2] * r[2]),
+                R[13] - (R[3] * r[0] + R[4] * r[1] + R[5] * r[2]),
+                R[14] - (R[6] * r[0] + R[7] * r[1] + R[8] * r[2]))
 
     def _body_vel(self) -> tuple[float, float, float]:
         # v_origin = v_c + R (ω × (−r))
-        R, r, w, v = self._R, self._r_cg, self._w, self._vc
-        cx = -(w[1] * r[2] - w[2] * r[1])
-        cy = -(w[2] * r[0] - w[0] * r[2])
-        cz = -(w[0] * r[1] - w[1] * r[0])
-        return (v[0] + R[0] * cx + R[1] * cy + R[2] * cz,
-                v[1] + R[3] * cx + R[4] * cy + R[5] * cz,
-                v[2] + R[6] * cx + R[7] * cy + R[8] * cz)
-
-    def _integrate(self, dt: float, wind: tuple[float, float, float]) -> None:
-        R, w, r = self._R, self._w, self._r_cg
-        f = self._f
-        T = f[0] + f[1] + f[2] + f[3] + f[4] + f[5]
-        # forces (NED): thrust along −z_B, gravity, linear drag on the airspeed, external
-        v = self._vc
-        c = self.drag
-        ef = self._ext_f
-        Fx = -R[2] * T - c * (v[0] - wind[0]) + ef[0]
-        Fy = -R[5] * T - c * (v[1] - wind[1]) + ef[1]
-        Fz = -R[8] * T + self.mass * G - c * (v[2] - wind[2]) + ef[2]
-        # torques about the composite CoG (FRD): rotors at (x_i, y_i, 0) − r
-        rx, ry, ky = self._rx, self._ry, self._kyaw
-        f0, f1, f2, f3, f4, f5 = f
-        rc = self._reaction
-        tx = r[1] * T - (ry[0] * f0 + ry[1] * f1 + ry[2] * f2 + ry[3] * f3 + ry[4] * f4
-                         + ry[5] * f5) + rc[0]
-        ty = (rx[0] * f0 + rx[1] * f1 + rx[2] * f2 + rx[3] * f3 + rx[4] * f4
-              + rx[5] * f5) - r[0] * T + rc[1]
-        tz = (ky[0] * f0 + ky[1] * f1 + ky[2] * f2 + ky[3] * f3 + ky[4] * f4 + ky[5] * f5
-              + rc[2])
-        if ef[0] or ef[1] or ef[2]:
-            # external force at a body point: (p − r) × R^T F
-            fbx = R[0] * ef[0] + R[3] * ef[1] + R[6] * ef[2]
-            fby = R[1] * ef[0] + R[4] * ef[1] + R[7] * ef[2]
-            fbz = R[2] * ef[0] + R[5] * ef[1] + R[8] * ef[2]
-            pp = self._ext_point_b
-            dx, dy, dz = pp[0] - r[0], pp[1] - r[1], pp[2] - r[2]
-            tx += dy * fbz - dz * fby
-            ty += dz * fbx - dx * fbz
-            tz += dx * fby - dy * fbx
-        m = self.mass
-        if self._on_ground:
-            # resting on the skids until the thrust lifts the weight
-            if -Fz > 0.0 and self._armed:
-                self._on_ground = False
-            else:
-                self._vc[0] = self._vc[1] = self._vc[2] = 0.0
-                w[0] = w[1] = w[2] = 0.0
-                self._acc = (0.0, 0.0, 0.0)
-                return
-        ax, ay, az = Fx / m, Fy / m, Fz / m
-        self._acc = (ax, ay, az)
-        v[0] += ax * dt
-        v[1] += ay * dt
-        v[2] += az * dt
-        p = self._pc
-        p[0] += v[0] * dt
-        p[1] += v[1] * dt
-        p[2] += v[2] * dt
-        # Euler's equation: J ω̇ = τ − ω × J ω
-        J = self._J
-        hx = J[0] * w[0] + J[1] * w[1] + J[2] * w[2]
-        hy = J[3] * w[0] + J[4] * w[1] + J[5] * w[2]
-        hz = J[6] * w[0] + J[7] * w[1] + J[8] * w[2]
-        bx = tx - (w[1] * hz - w[2] * hy)
-        by = ty - (w[2] * hx - w[0] * hz)
-        bz = tz - (w[0] * hy - w[1] * hx)
-        Ji = self._Ji
-        w[0] += (Ji[0] * bx + Ji[1] * by + Ji[2] * bz) * dt
-        w[1] += (Ji[3] * bx + Ji[4] * by + Ji[5] * bz) * dt
-        w[2] += (Ji[6] * bx + Ji[7] * by + Ji[8] * bz) * dt
-        # attitude: R ← R · exp([ω dt]×) (Rodrigues), re-orthonormalised now and then
-        ox, oy, oz = w[0] * dt, w[1] * dt, w[2] * dt
-        th2 = ox * ox + oy * oy + oz * oz
-        if th2 > 0:
-            th = math.sqrt(th2)
-            s = math.sin(th) / th
-            c1 = (1 - math.cos(th)) / th2
-            E = (1 - c1 * (oy * oy + oz * oz), -s * oz + c1 * ox * oy, s * oy + c1 * ox * oz,
-                 s * oz + c1 * ox * oy, 1 - c1 * (ox * ox + oz * oz), -s * ox + c1 * oy * oz,
-                 -s * oy + c1 * ox * oz, s * ox + c1 * oy * oz, 1 - c1 * (ox * ox + oy * oy))
-            self._R = R = [
-                R[0] * E[0] + R[1] * E[3] + R[2] * E[6], R[0] * E[1] + R[1] * E[4] + R[2] * E[7],
-                R[0] * E[2] + R[1] * E[5] + R[2] * E[8],
-                R[3] * E[0] + R[4] * E[3] + R[5] * E[6], R[3] * E[1] + R[4] * E[4] + R[5] * E[7],
-                R[3] * E[2] + R[4] * E[5] + R[5] * E[8],
-                R[6] * E[0] + R[7] * E[3] + R[8] * E[6], R[6] * E[1] + R[7] * E[4] + R[8] * E[7],
-                R[6] * E[2] + R[7] * E[5] + R[8] * E[8]]
-            self._renorm += 1
-            if self._renorm >= 50:
-                self._renorm = 0
-                self._R = R = orthonormalise(R)
-        # ground: the body origin cannot go below z = 0 (home on the ground)
-        if v[2] >= 0.0 and p[2] - (R[6] * r[0] + R[7] * r[1] + R[8] * r[2]) >= 0.0:
-            yaw = self._yaw()
-            cy, sy = math.cos(yaw), math.sin(yaw)
-            self._R = [cy, -sy, 0.0, sy, cy, 0.0, 0.0, 0.0, 1.0]
-            self._pc[2] = self._r_cg[2]
-            bp = self._body_pos()
-            # keep the horizontal body position where it touched down
-            self._pc[0] += p[0] - (bp[0] + (self._R[0] * r[0] + self._R[1] * r[1]))
-            self._pc[1] += p[1] - (bp[1] + (self._R[3] * r[0] + self._R[4] * r[1]))
-            v[0] = v[1] = v[2] = 0.0
-            w[0] = w[1] = w[2] = 0.0
-            self._on_ground = True
+        R, r = self._xl, self._r_cg   # R 0-8, ω 9-11, v_c 15-17
+        cx = -(R[10] * r[2] - R[11] * r[1])
+        cy = -(R[11] * r[0] - R[9] * r[2])
+        cz = -(R[9] * r[1] - R[10] * r[0])
+        return (R[15] + R[0] * cx + R[1] * cy + R[2] * cz,
+                R[16] + R[3] * cx + R[4] * cy + R[5] * cz,
+                R[17] + R[6] * cx + R[7] * cy + R[8] * cz)
 
     def _publish(self) -> None:
         self._dirty = False
-        R = self._R
+        R = x = self._xl
         st = self._state
         st.t = self._t
         st.pos_ned = np.array(self._body_pos())
         st.vel_ned = np.array(self._body_vel())
-        st.acc_ned = np.array(self._acc)
+        st.acc_ned = np.array(x[36:39])
         st.rpy = np.array((math.atan2(R[7], R[8]),
                            -math.asin(max(-1.0, min(1.0, R[6]))),
                            math.atan2(R[3], R[0])))
-        st.omega_body = np.array(self._w)
-        st.motors = np.array(self._f) / self.f_max
+        st.omega_body = np.array(x[9:12])
+        st.motors = np.array(x[18:24]) / self.f_max
         b = self.battery
         st.battery_v = b.voltage_v
         st.battery_a = b.current_a
@@ -694,13 +558,13 @@ class Hexacopter:
     @property
     def rotation(self) -> tuple[float, ...]:
         """Body-to-NED rotation matrix R_B^E, row-major 9-tuple."""
-        return tuple(self._R)
+        return tuple(self._xl[0:9])
 
     @property
     def rotation_ref(self) -> Sequence[float]:
         """R_B^E as the plant's own row-major list, not a copy: for the arm plant's per-step
         read (valid until the next step; never to be written)."""
-        return self._R
+        return self._xl[0:9]
 
     @property
     def body_position(self) -> tuple[float, float, float]:
@@ -710,12 +574,13 @@ class Hexacopter:
     @property
     def acceleration_ned(self) -> tuple[float, float, float]:
         """Acceleration of the composite CoG, m/s², NED (zero while on the ground)."""
-        return self._acc
+        x = self._xl
+        return (x[36], x[37], x[38])
 
     @property
     def rotor_thrusts(self) -> tuple[float, ...]:
         """Actual rotor thrusts (N), ArduPilot motor order."""
-        return tuple(self._f)
+        return tuple(self._xl[18:24])
 
     @property
     def rotor_positions(self) -> tuple[tuple[float, float], ...]:
@@ -732,20 +597,22 @@ class Hexacopter:
         level, heading ``yaw`` (rad), at rest. ``airborne`` skips the ground contact state; an
         armed airborne vehicle starts with the rotors at hover thrust."""
         cy, sy = math.cos(yaw), math.sin(yaw)
-        self._R = [cy, -sy, 0.0, sy, cy, 0.0, 0.0, 0.0, 1.0]
+        x = self._x
+        x[0:9] = [cy, -sy, 0.0, sy, cy, 0.0, 0.0, 0.0, 1.0]
         r = self._r_cg
-        self._pc = [float(pos_ned[0]) + cy * r[0] - sy * r[1],
+        x[12:15] = [float(pos_ned[0]) + cy * r[0] - sy * r[1],
                     float(pos_ned[1]) + sy * r[0] + cy * r[1],
                     float(pos_ned[2]) + r[2]]
-        self._vc = [0.0, 0.0, 0.0]
-        self._w = [0.0, 0.0, 0.0]
-        self._on_ground = not airborne
+        x[15:18] = [0.0, 0.0, 0.0]
+        x[9:12] = [0.0, 0.0, 0.0]
+        x[39] = 0.0 if airborne else 1.0
+        self._sync()
         self._hold = self._nav_pos()
         self._yaw_hold = yaw
         if airborne:
             self._armed = True
+            self._u[6] = 1.0
             f = self.mass * G / 6
-            self._f = [f] * 6
-            self._f_cmd = [f] * 6
+            x[18:30] = [f] * 12   # rotor thrusts and commands at hover
             self._reset_integrators()
         self._publish()
