@@ -94,13 +94,14 @@ class IK:
     ``q`` (..., 4, 4): per configuration (axis -2, order :data:`IK_CONFIGS`) the link angles
     (q1..q4), rad, wrapped to (−π, π]; ``ok`` (..., 4) bool; ``branch`` (..., 4) the assembly
     branch (+1 paper, −1 other, 0 if not ok) each configuration lies on; ``reason`` (..., 4)
-    object array, '' where ok; ``labels`` the configuration names.
+    object array, '' where ok (None when solved with ``reasons=False``); ``labels`` the
+    configuration names.
     """
 
     q: np.ndarray
     ok: np.ndarray
     branch: np.ndarray
-    reason: np.ndarray
+    reason: np.ndarray | None
     labels: tuple[str, ...] = IK_LABELS
 
 
@@ -240,7 +241,7 @@ def brush_effective_link(af: Airframe) -> tuple[float, float]:
     return abs(z), math.atan2(z.imag, z.real)
 
 
-def inverse_kinematics(af: Airframe, p_brush: np.ndarray) -> IK:
+def inverse_kinematics(af: Airframe, p_brush: np.ndarray, *, reasons: bool = True) -> IK:
     """Every IK configuration of brush points p_n (..., 2) in F_M, m (eqs 9-10 corrected).
 
     Chain 2 carries the brush: p_n = J2 + L2 e^{jq2} + L_e e^{j(q4+δ)}
@@ -248,6 +249,9 @@ def inverse_kinematics(af: Airframe, p_brush: np.ndarray) -> IK:
     q2 = atan2(b', a') ± acos(L'/√(a'²+b'²)), and q4; the tip
     p_n − d_n e^{jψ_n} then gives q1 (± root) and q3 on chain 1. Four configurations, not eight
     (MODEL-NOTES typo 4): q3, q4 follow once the tip and q_a are fixed.
+
+    ``reasons=False`` leaves ``reason`` None: the why-not strings are most of a big batch's
+    cost (the planner's W_c grid), and a caller that reads only q, ok and branch needs none.
     """
     p = _check_points(p_brush)
     if p.shape == (2,):
@@ -259,9 +263,10 @@ def inverse_kinematics(af: Airframe, p_brush: np.ndarray) -> IK:
     shape = p.shape[:-1]
     q_out = np.full((*shape, 4, 4), np.nan)
     ok_out = np.zeros((*shape, 4), dtype=bool)
-    reason = np.full((*shape, 4), "", dtype=object)
+    reason = np.full((*shape, 4), "", dtype=object) if reasons else None
     for s2 in (1, -1):
-        q2, ok2, why2 = _two_link_ik(J[1], p, L[1], L_e, s2, "chain 2 (L2, L4 + brush)")
+        q2, ok2, why2 = _two_link_ik(J[1], p, L[1], L_e, s2, "chain 2 (L2, L4 + brush)",
+                                     reasons)
         el2 = J[1] + L[1] * _unit(q2)
         phi = _angle(p - el2)                    # = q4 + δ
         q4 = phi - delta
@@ -357,21 +362,24 @@ def inverse_kinematics_pose(af: Airframe, p_brush: np.ndarray, psi_n: np.ndarray
 
 
 def _close_chain1(J: np.ndarray, L: np.ndarray, tip: np.ndarray, s2: int, q2: np.ndarray,
-                  q4: np.ndarray, ok2: np.ndarray, why2: np.ndarray, q_out: np.ndarray,
-                  ok_out: np.ndarray, reason: np.ndarray) -> None:
+                  q4: np.ndarray, ok2: np.ndarray, why2: np.ndarray | None, q_out: np.ndarray,
+                  ok_out: np.ndarray, reason: np.ndarray | None) -> None:
     """Close the five-bar with both elbows s1 of chain 1 (L1, L3) to the tip (..., 2) m, given
     chain 2's solution (q2, q4 rad, ok2, why2) for elbow s2 (eq 10): writes configurations
-    (q1, q2, q3, q4), ok and the first failing chain's reason into slot (s1, s2) of the IK arrays.
+    (q1, q2, q3, q4), ok and the first failing chain's reason into slot (s1, s2) of the IK arrays
+    (no reason when ``reason`` is None).
     """
     for s1 in (1, -1):
         k = IK_CONFIGS.index((s1, s2))
-        q1, ok1, why1 = _two_link_ik(J[0], tip, L[0], L[2], s1, "chain 1 (L1, L3) to the tip")
+        q1, ok1, why1 = _two_link_ik(J[0], tip, L[0], L[2], s1, "chain 1 (L1, L3) to the tip",
+                                     reason is not None)
         q3 = _angle(tip - (J[0] + L[0] * _unit(q1)))
         ok = ok1 & ok2
         q_out[..., k, :] = wrap_angle(np.stack([q1, q2, q3, q4], axis=-1))
         q_out[..., k, :][~ok] = np.nan
         ok_out[..., k] = ok
-        reason[..., k] = np.where(ok2, why1, why2)
+        if reason is not None:
+            reason[..., k] = np.where(ok2, why1, why2)
 
 
 def _branch_labels(q: np.ndarray, ok: np.ndarray) -> np.ndarray:
@@ -466,11 +474,13 @@ def _passive(af: Airframe, q: np.ndarray, branch: int):
 
 
 def _two_link_ik(base: np.ndarray, target: np.ndarray, a: float, b: float, sign: int,
-                 what: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 what: str, reasons: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Angle q of link a (from ``base``) with target = base + a e^{jq} + b e^{jφ} (eq 10 robust).
 
     q = atan2(b', a') + sign·acos(L'/ρ), L' = (ρ² + a² − b²)/(2a), ρ = |target − base|.
-    Returns (q, ok, reason) where reason says why a point is out of the chain's reach.
+    Returns (q, ok, reason) where reason says why a point is out of the chain's reach (None
+    with ``reasons=False``).
     """
     r = target - base
     rho = np.hypot(r[..., 0], r[..., 1])
@@ -478,19 +488,24 @@ def _two_link_ik(base: np.ndarray, target: np.ndarray, a: float, b: float, sign:
         c = (rho ** 2 + a ** 2 - b ** 2) / (2.0 * a * rho)
     ok = (rho > 0) & (np.abs(c) <= 1.0)
     q = _angle(r) + sign * np.arccos(np.where(ok, c, np.nan))
+    if not reasons:
+        return q, ok, None
     if bool(np.all(ok)):
         # every point reached: no reason strings to build (the common case, and the costly part)
         return q, ok, np.full(np.shape(ok), "", dtype=object)
+    # the strings only where a point is out of reach: formatting a float per point is most of
+    # the cost of a batch (the planner's W_c grid is ~90 000 points, most of them unreachable)
     lo, hi = abs(a - b), a + b
-    rho_mm = np.round(rho * 1000, 1)
-    reason = np.where(
-        ok, "",
-        np.where(rho > hi,
-                 np.char.add(np.char.add(f"out of reach of {what}: distance ", rho_mm.astype(str)),
-                             f" mm > {hi * 1000:.1f} mm"),
-                 np.char.add(np.char.add(f"too close for {what}: distance ", rho_mm.astype(str)),
-                             f" mm < {lo * 1000:.1f} mm")))
-    return q, ok, np.asarray(reason, dtype=object)
+    reason = np.full(np.shape(ok), "", dtype=object)
+    bad = ~ok
+    rho_mm = np.round(rho[bad] * 1000, 1).astype(str)
+    reason[bad] = np.where(
+        rho[bad] > hi,
+        np.char.add(np.char.add(f"out of reach of {what}: distance ", rho_mm),
+                    f" mm > {hi * 1000:.1f} mm"),
+        np.char.add(np.char.add(f"too close for {what}: distance ", rho_mm),
+                    f" mm < {lo * 1000:.1f} mm"))
+    return q, ok, reason
 
 
 def _in_servo_range(af: Airframe, q_a: np.ndarray) -> bool:

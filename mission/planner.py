@@ -53,6 +53,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from mission import fieldcache
 from mission.airframe import Airframe
 from mission.cog import cog_shift_x, hexacopter_centre, static_law
 from mission.geodesy import ned_to_geodetic
@@ -184,7 +185,36 @@ class WorkspaceField:
 @lru_cache(maxsize=8)
 def _field_cached(af_json: str, bounds: tuple[float, float]) -> WorkspaceField:
     af = Airframe.model_validate_json(af_json)
-    return _build_field(af, bounds)
+    # per process the lru cache, across processes the disk (mission.fieldcache: keyed by the
+    # airframe, the bounds and the mission package's source, so a hit is the same arrays)
+    key = fieldcache.field_key(af_json, bounds)
+    stored = fieldcache.load(key)
+    if stored is not None:
+        try:
+            return _field_from_arrays(af, bounds, stored)
+        except (KeyError, ValueError):
+            pass                # an entry of another layout: build it again
+    fld = _build_field(af, bounds)
+    fieldcache.store(key, _field_arrays(fld))
+    return fld
+
+
+def _field_arrays(fld: WorkspaceField) -> dict[str, np.ndarray]:
+    return {"x0": np.array(fld.x0), "z0": np.array(fld.z0), "h": np.array(fld.h),
+            "inside": fld.inside, "sdf": fld.sdf, "psi": fld.psi, "why": fld.why,
+            "configs": np.array(fld.configs, dtype=np.int64)}
+
+
+def _field_from_arrays(af: Airframe, bounds: tuple[float, float],
+                       a: dict[str, np.ndarray]) -> WorkspaceField:
+    configs = tuple(int(c) for c in a["configs"])
+    n = len(configs)
+    if not (n and a["inside"].shape[0] == n and a["sdf"].shape == a["inside"].shape
+            and a["psi"].shape == a["inside"].shape and a["why"].shape == a["inside"].shape[1:]):
+        raise ValueError("workspace field entry with inconsistent shapes")
+    return WorkspaceField(af=_with_bounds(af, bounds), x0=float(a["x0"]), z0=float(a["z0"]),
+                          h=float(a["h"]), inside=a["inside"], sdf=a["sdf"], psi=a["psi"],
+                          why=a["why"], configs=configs)
 
 
 def workspace_field(af: Airframe, bounds: tuple[float, float] | None = None) -> WorkspaceField:
@@ -207,7 +237,7 @@ def _build_field(af: Airframe, bounds: tuple[float, float]) -> WorkspaceField:
     zs = np.arange(_GRID_Z[0], _GRID_Z[1] + h / 2, h)
     X, Z = np.meshgrid(xs, zs, indexing="ij")
     P = np.stack([X, Z], axis=-1)
-    ik = inverse_kinematics(afb, P)
+    ik = inverse_kinematics(afb, P, reasons=False)
     configs = tuple(k for k in range(4) if np.any(ik.ok[..., k] & (ik.branch[..., k] == 1)))
     inside, sdf, psi = [], [], []
     why = None
@@ -721,7 +751,7 @@ def _arm_paths(fld: WorkspaceField, cl: Cleaning, tilt: np.ndarray, ell: np.ndar
     s = np.linspace(0.0, 1.0, N)
     dvec = np.stack([np.cos(tilt), -np.sin(tilt)], axis=-1)             # (U, 2) up-slope in F_M
     line = p0[:, None, :] + (s[None, :, None] * ell[:, None, None]) * dvec[:, None, :]
-    ik = inverse_kinematics(af, line)                                    # (U, N, 4, 4)
+    ik = inverse_kinematics(af, line, reasons=False)                     # (U, N, 4, 4)
     cfg = np.array([fld.configs[c] for c in slot], dtype=int)
     qk = np.take_along_axis(ik.q, cfg[:, None, None, None], axis=2)[:, :, 0, :]
     okk = np.take_along_axis(ik.ok, cfg[:, None, None], axis=2)[:, :, 0]

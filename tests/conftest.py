@@ -59,6 +59,19 @@ def _longest_first(items: list[pytest.Item], groups: dict[str, str]) -> None:
                                first[k]))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _run_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The planner's W_c field cache (mission/fieldcache.py) in one directory per run, shared by
+    the xdist workers: the field is built once and every later `plan`/`fly` process of the run
+    loads it (~1.5 s of CPU each); never the user's ~/.cache, never a previous run's entry."""
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    mp = pytest.MonkeyPatch()
+    mp.setenv("PANELSWEEP_CACHE_DIR", str(root / "panelsweep-cache"))
+    yield
+    mp.undo()
+
+
 @pytest.fixture(autouse=True)
 def _private_state_dir(tmp_path_factory: pytest.TempPathFactory,
                        monkeypatch: pytest.MonkeyPatch) -> None:

@@ -196,6 +196,20 @@ def test_ik_chain1_reason_when_only_the_tip_is_out_of_reach():
     assert np.array_equal(np.isfinite(grid.q).all(axis=-1), grid.ok)
 
 
+def test_ik_without_reasons_is_the_same_solution():
+    """``reasons=False`` (the planner's W_c grid and brush lines) skips only the strings: q, ok
+    and branch are the full path's, bit for bit, on a grid with reachable, too-close and
+    out-of-reach points."""
+    g = np.stack(np.meshgrid(np.linspace(-0.8, 1.0, 37), np.linspace(-0.6, 1.0, 33)), -1)
+    full, fast = inverse_kinematics(AF, g), inverse_kinematics(AF, g, reasons=False)
+    assert fast.reason is None
+    assert np.array_equal(full.q, fast.q, equal_nan=True)
+    assert np.array_equal(full.ok, fast.ok) and np.array_equal(full.branch, fast.branch)
+    assert full.ok.any() and not full.ok.all()
+    assert any("too close" in r for r in full.reason.flat)
+    assert any("out of reach" in r for r in full.reason.flat)
+
+
 def test_ik_single_point_path_is_the_batch_path():
     """One brush point (the plain-float path the control loop uses) gives the batch path's
     configurations to rounding, the same ok, branch labels and reasons: reachable, one chain
