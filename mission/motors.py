@@ -6,10 +6,21 @@ becomes the actuator output a = MOT_SPIN_MIN + (MOT_SPIN_MAX − MOT_SPIN_MIN)·
 inverts the thrust curve t = (1 − e)·c + e·c² with e = MOT_THST_EXPO
 (``Thrust_Linearization::apply_thrust_curve_and_volt_scaling``, at full battery voltage), and the
 PWM is MOT_PWM_MIN + (MOT_PWM_MAX − MOT_PWM_MIN)·a (``output_to_pwm``), sent as servo1..6_raw of
-SERVO_OUTPUT_RAW in the motor numbering of AP_MotorsMatrix. PX4 streams the same PWM in
-SERVO_OUTPUT_RAW (its SERVO_OUTPUT_RAW_0 stream, from ``actuator_outputs``) and the actuator
-values in ACTUATOR_OUTPUT_STATUS; its thrust curve THR_MDL_FAC = 0 (the default) is linear, which
-is :data:`LINEAR` here.
+SERVO_OUTPUT_RAW. Which output channel drives which motor is a parameter: SERVOn_FUNCTION =
+33 + k - 1 for motor k (``SRV_Channel::k_motor1`` = 33), in the motor numbering of
+AP_MotorsMatrix for the frame (FRAME_CLASS / FRAME_TYPE).
+
+PX4 (control allocation, v1.13 and later) streams the output driver's values in SERVO_OUTPUT_RAW
+(``streams/SERVO_OUTPUT_RAW.hpp``, from ``actuator_outputs``) and in ACTUATOR_OUTPUT_STATUS. Its
+rotors are where CA_ROTORi_PX / CA_ROTORi_PY say (F_B, m), numbered from 0, and output channel n
+drives rotor i when PWM_MAIN_FUNCn = 101 + i (Motor 1 = 101, ``output_functions.yaml``). The
+numbering differs between airframes: the generic hexa-X (6001_hexa_x) numbers its rotors as
+ArduPilot does (right, left, front-left, rear-right, front-right, rear-left), the SIH hexa-X
+(10044_sihsim_hex) clockwise from front-right. So the layout is read, never assumed. PX4's thrust
+model (``FunctionMotors::updateValues``, THR_MDL_FAC) is rel_thrust = f·s² + (1 − f)·s of the
+relative signal s between PWM_MAIN_MINn and PWM_MAIN_MAXn (1000 / 2000 µs by default, and fixed at
+those in the SIH's pwm_out_sim): :class:`ThrustCurve` with spin_min 0, spin_max 1; THR_MDL_FAC = 0
+(the default) is :data:`LINEAR`.
 
 η = Σ x_i f_i / (R Σ f_i): rotor thrusts f_i at body x positions x_i (F_B, forward; m) over the
 arm length R, i.e. the rotors' pitch torque as a fraction of T·R, signed (+ = the front rotors
@@ -29,13 +40,19 @@ from mission.airframe import Airframe
 from mission.errors import PanelsweepError
 
 __all__ = [
+    "AP_MOTOR1_FUNCTION",
     "ARDUCOPTER_DEFAULT",
     "HEXA_X_MOTORS",
     "LINEAR",
+    "PX4_MOTOR1_FUNCTION",
     "MotorCurveError",
+    "MotorLayout",
+    "MotorLayoutError",
     "ThrustCurve",
+    "ardupilot_motor_layout",
     "front_rear_differential",
     "pitch_roll_gain_ratio",
+    "px4_motor_layout",
     "roll_pitch_authority",
     "rotor_x",
 ]
@@ -44,6 +61,12 @@ __all__ = [
 #: CW = −1, CCW = +1), in ArduPilot's motor numbering (SERVO_OUTPUT_RAW servo1..servo6)
 HEXA_X_MOTORS: tuple[tuple[float, int], ...] = (
     (90.0, -1), (-90.0, 1), (-30.0, -1), (150.0, 1), (30.0, 1), (-150.0, -1))
+
+
+#: ArduPilot SERVOn_FUNCTION of motor 1 (motor k: 33 + k - 1; SRV_Channel::k_motor1)
+AP_MOTOR1_FUNCTION = 33
+#: PX4 PWM_MAIN_FUNCn of motor 1, i.e. of CA rotor 0 (rotor i: 101 + i; OutputFunction::Motor1)
+PX4_MOTOR1_FUNCTION = 101
 
 
 def rotor_x(arm_length_m: float, layout: tuple[tuple[float, int], ...] = HEXA_X_MOTORS
@@ -131,3 +154,91 @@ def front_rear_differential(thrust: np.ndarray, x_m: np.ndarray, arm_m: float) -
     tot = f.sum(axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(tot > 1e-6, (f @ x) / (float(arm_m) * tot), np.nan)
+
+
+class MotorLayoutError(PanelsweepError, ValueError):
+    """The autopilot's motor layout (frame, rotor positions, output functions) cannot be used."""
+
+
+@dataclass(frozen=True)
+class MotorLayout:
+    """Which SERVO_OUTPUT_RAW channel drives each motor, and where that motor sits.
+
+    ``channels``: 0-based channel (servo1_raw is 0) of each motor; ``x``: each motor's body x
+    (F_B, forward), in the unit of ``radius``, the largest rotor distance from the body axis,
+    which η is normalised by (so PX4's CA_ROTOR positions in any scale give the same η);
+    ``source`` says where the layout came from."""
+
+    channels: tuple[int, ...]
+    x: tuple[float, ...]
+    radius: float
+    source: str
+
+    def __post_init__(self) -> None:
+        if len(self.channels) != len(self.x) or not self.channels:
+            raise MotorLayoutError(f"motor layout: {len(self.channels)} channels for "
+                                   f"{len(self.x)} rotors")
+        if len(set(self.channels)) != len(self.channels) or min(self.channels) < 0:
+            raise MotorLayoutError(f"motor layout: channels {self.channels} not distinct "
+                                   f"and >= 0")
+        if not (math.isfinite(self.radius) and self.radius > 0.0):
+            raise MotorLayoutError(f"motor layout: rotor radius {self.radius!r} not > 0")
+
+    def eta(self, thrust: np.ndarray) -> float:
+        """η (module docstring) of motor thrusts ``thrust`` (n,) in this layout's motor order;
+        NaN with the rotors off."""
+        return float(front_rear_differential(thrust, np.asarray(self.x), self.radius))
+
+
+def _motor_channels(functions: list[int | None] | tuple[int | None, ...], first: int, n: int,
+                    what: str) -> tuple[int, ...]:
+    """The 0-based channel of each of ``n`` motors whose output function is ``first`` + index,
+    from the per-channel function values ``functions`` (None = not read)."""
+    known = [f for f in functions if f is not None]
+    if not known:                       # none read: the firmware's default wiring
+        return tuple(range(n))
+    out = []
+    for i in range(n):
+        chans = [c for c, f in enumerate(functions) if f == first + i]
+        if len(chans) != 1:
+            raise MotorLayoutError(
+                f"{what}: motor {i + 1} (function {first + i}) is on "
+                f"{'no' if not chans else str(len(chans))} output channel(s) of "
+                f"{len(functions)} read ({list(functions)})")
+        out.append(chans[0])
+    return tuple(out)
+
+
+def ardupilot_motor_layout(frame_class: int, frame_type: int,
+                           servo_functions: list[int | None] | tuple[int | None, ...],
+                           arm_length_m: float) -> MotorLayout:
+    """ArduCopter's layout: AP_MotorsMatrix's motors for FRAME_CLASS / FRAME_TYPE (hexa-X,
+    2 / 1, is the one this airframe flies: :data:`HEXA_X_MOTORS`; other frames raise
+    :class:`MotorLayoutError`) on the channels whose SERVOn_FUNCTION names them
+    (``servo_functions[n - 1]``; all None: motor k on channel k)."""
+    if (int(frame_class), int(frame_type)) != (2, 1):
+        raise MotorLayoutError(f"FRAME_CLASS {frame_class:g} / FRAME_TYPE {frame_type:g}: only "
+                               f"the hexa-X (2 / 1) motor layout is known here")
+    chans = _motor_channels(servo_functions, AP_MOTOR1_FUNCTION, len(HEXA_X_MOTORS),
+                            "SERVOn_FUNCTION")
+    return MotorLayout(chans, tuple(float(v) for v in rotor_x(arm_length_m)),
+                       float(arm_length_m), "ardupilot")
+
+
+def px4_motor_layout(px: list[float] | tuple[float, ...], py: list[float] | tuple[float, ...],
+                     output_functions: list[int | None] | tuple[int | None, ...],
+                     arm_length_m: float) -> MotorLayout:
+    """PX4's layout: rotor i on the bearing of (CA_ROTORi_PX, CA_ROTORi_PY) (F_B) at the
+    airframe's arm length ``arm_length_m`` (m), on the channel whose PWM_MAIN_FUNCn is 101 + i
+    (``output_functions[n - 1]``; all None: rotor i on channel i + 1). Only the bearings are
+    taken: PX4's stock airframes give the positions in their own scale and rounded (6001_hexa_x:
+    0.43 for 0.5·cos 30° = 0.433, a 0.7 % error in η), while the airframe file knows the arm."""
+    if len(px) != len(py) or not px:
+        raise MotorLayoutError(f"CA_ROTOR positions: {len(px)} PX for {len(py)} PY")
+    if any(math.hypot(float(a), float(b)) < 1e-6 for a, b in zip(px, py)):
+        raise MotorLayoutError(f"CA_ROTOR positions: a rotor at the centre ({list(px)}, "
+                               f"{list(py)})")
+    chans = _motor_channels(output_functions, PX4_MOTOR1_FUNCTION, len(px), "PWM_MAIN_FUNCn")
+    x = tuple(float(arm_length_m) * math.cos(math.atan2(float(b), float(a)))
+              for a, b in zip(px, py))
+    return MotorLayout(chans, x, float(arm_length_m), "px4")

@@ -24,6 +24,7 @@ __all__ = [
     "MAV_PARAM_TYPE_INT16",
     "MAV_PARAM_TYPE_INT32",
     "MAV_PARAM_TYPE_REAL32",
+    "PX4_HEXA_X_ROTORS",
     "Param",
     "ParamStore",
     "arducopter_params",
@@ -160,6 +161,8 @@ def arducopter_params(*, battery_cells: int = 4, capacity_mah: float = 5000.0,
         Param("SYSID_MYGCS", 255, I16),
         Param("FRAME_CLASS", 2, I8),          # 2 = hexa
         Param("FRAME_TYPE", 1, I8),           # 1 = X
+        # outputs 1-6 drive motors 1-6 (SRV_Channel k_motor1 = 33), 7-8 disabled
+        *(Param(f"SERVO{n}_FUNCTION", 32 + n if n <= 6 else 0, I16) for n in range(1, 9)),
         Param("ARMING_CHECK", 1, I32),        # 1 = all checks
         Param("ARMING_REQUIRE", 1, I8),
         Param("DISARM_DELAY", 10, I8),        # s: auto-disarm on the ground
@@ -243,6 +246,26 @@ def arducopter_params(*, battery_cells: int = 4, capacity_mah: float = 5000.0,
     ]
 
 
+#: PX4's generic hexa-X (ROMFS airframes/6001_hexa_x): CA_ROTORi (PX, PY, KM), rotor i on
+#: output i + 1; the same numbering as ArduPilot's hexa-X (right, left, front-left,
+#: rear-right, front-right, rear-left), which is the plant's
+PX4_HEXA_X_ROTORS: tuple[tuple[float, float, float], ...] = (
+    (0.0, 0.5, -0.05), (0.0, -0.5, 0.05), (0.43, -0.25, -0.05), (-0.43, 0.25, 0.05),
+    (0.43, 0.25, 0.05), (-0.43, -0.25, -0.05))
+
+
+def _px4_hexa_x_rotors() -> list[Param]:
+    out = [Param("CA_ROTOR_COUNT", len(PX4_HEXA_X_ROTORS), I32)]
+    for i, (px, py, km) in enumerate(PX4_HEXA_X_ROTORS):
+        out += [Param(f"CA_ROTOR{i}_PX", px, F), Param(f"CA_ROTOR{i}_PY", py, F),
+                Param(f"CA_ROTOR{i}_KM", km, F)]
+    for n in range(1, 9):   # pwm_out: Motor 1-6 (101-106) on MAIN 1-6; its PWM defaults
+        out += [Param(f"PWM_MAIN_FUNC{n}", 100 + n if n <= 6 else 0, I32),
+                Param(f"PWM_MAIN_MIN{n}", 1000, I32), Param(f"PWM_MAIN_MAX{n}", 2000, I32),
+                Param(f"PWM_MAIN_DIS{n}", 1000, I32)]
+    return out
+
+
 def px4_params(*, battery_cells: int = 4, capacity_mah: float = 5000.0,
                sysid: int = 1, pitch_roll_ratio: float = 1.0) -> list[Param]:
     """PX4 (v1.14 class) parameter subset with its defaults. Units: m, m/s, s, V, mAh. The
@@ -253,6 +276,8 @@ def px4_params(*, battery_cells: int = 4, capacity_mah: float = 5000.0,
         Param("MAV_COMP_ID", 1, I32),
         Param("MAV_TYPE", 13, I32),           # MAV_TYPE_HEXAROTOR
         Param("SYS_AUTOSTART", 6001, I32),    # generic hexa X
+        *_px4_hexa_x_rotors(),
+        Param("THR_MDL_FAC", 0.0, F),         # linear thrust model
         Param("MIS_TAKEOFF_ALT", 2.5, F),     # m above home
         Param("MPC_XY_VEL_MAX", 12.0, F),
         Param("MPC_XY_CRUISE", 5.0, F),

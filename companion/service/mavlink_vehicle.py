@@ -4,6 +4,7 @@ MAVLink facade :class:`companion.vehicle.Autopilot` and its link."""
 from __future__ import annotations
 
 import asyncio
+import logging
 import math
 from collections.abc import Awaitable, Callable
 
@@ -17,14 +18,19 @@ from companion.vehicle import Autopilot, NotInControlError, VehicleError
 from mission.geodesy import mission_ned_to_autopilot_ned
 from mission.motors import (
     ARDUCOPTER_DEFAULT,
-    LINEAR,
+    HEXA_X_MOTORS,
     MotorCurveError,
+    MotorLayout,
+    MotorLayoutError,
     ThrustCurve,
-    front_rear_differential,
+    ardupilot_motor_layout,
+    px4_motor_layout,
     rotor_x,
 )
 
 __all__ = ["AutopilotVehicle"]
+
+log = logging.getLogger(__name__)
 
 
 class AutopilotVehicle:
@@ -33,10 +39,12 @@ class AutopilotVehicle:
     Adds what the service needs beyond the facade: the mission-to-autopilot frame mapping
     (through the autopilot's GPS_GLOBAL_ORIGIN, else HOME_POSITION), the motor outputs from
     SERVO_OUTPUT_RAW for the motor metrics — the front-rear thrust differential η
-    (:meth:`motor_eta`, the feedback law's witness) through the airframe's motor layout and the
-    autopilot's thrust curve (ArduCopter's MOT_THST_EXPO, MOT_SPIN_MIN/MAX, MOT_PWM_MIN/MAX read
-    at start; ``mission.motors``) — and STATUSTEXT / NAMED_VALUE_FLOAT out (through the
-    ground-station sender when there is one, else straight on the link).
+    (:meth:`motor_eta`, the feedback law's witness) through the autopilot's motor layout and
+    thrust curve, both read from its parameters at start (``mission.motors``; ArduCopter:
+    FRAME_CLASS / FRAME_TYPE, SERVOn_FUNCTION, MOT_THST_EXPO, MOT_SPIN_MIN/MAX, MOT_PWM_MIN/MAX;
+    PX4: CA_ROTOR_COUNT, CA_ROTORi_PX, PWM_MAIN_FUNCn, THR_MDL_FAC, PWM_MAIN_MINn/MAXn) — and
+    STATUSTEXT / NAMED_VALUE_FLOAT out (through the ground-station sender when there is one,
+    else straight on the link).
     """
 
     def __init__(self, ap: Autopilot, mission_origin: tuple[float, float, float], *,
@@ -55,7 +63,11 @@ class AutopilotVehicle:
         self._imbalance_of: tuple[np.ndarray, float] | None = None
         self._eta_of: tuple[np.ndarray, float] | None = None
         self.arm_length_m = float(arm_length_m)
-        self._rotor_x = rotor_x(self.arm_length_m)[:self.rotors]
+        #: which SERVO_OUTPUT_RAW channel drives which rotor, where it sits (None: unknown,
+        #: so no η); until read, ArduPilot's hexa-X on channels 1-6
+        self.motor_layout: MotorLayout | None = MotorLayout(
+            tuple(range(len(HEXA_X_MOTORS))), tuple(float(v) for v in rotor_x(arm_length_m)),
+            self.arm_length_m, "defaults")
         #: the PWM -> thrust map in use and where it came from ("autopilot" / "defaults")
         self.thrust_curve: ThrustCurve = ARDUCOPTER_DEFAULT
         self.thrust_curve_source = "defaults"
@@ -74,9 +86,9 @@ class AutopilotVehicle:
     MOTOR_STALE_S = 0.5
 
     async def start(self) -> None:
-        """Subscribe to SERVO_OUTPUT_RAW and ask for it at 10 Hz (best effort); read the
-        thrust curve's parameters (ArduCopter; PX4's default THR_MDL_FAC = 0 is linear)."""
-        await self.read_thrust_curve()
+        """Read the motor layout and thrust curve (:meth:`read_motor_model`), subscribe to
+        SERVO_OUTPUT_RAW and ask for it at 10 Hz (best effort)."""
+        await self.read_motor_model()
         sub = self.link.subscribe("SERVO_OUTPUT_RAW", maxsize=64)
         self._sub = sub
         self._task = asyncio.create_task(self._motor_reader(sub), name="motor-outputs")
@@ -97,30 +109,111 @@ class AutopilotVehicle:
         if self._sub is not None:
             self._sub.close()
 
-    async def read_thrust_curve(self, timeout: float = 1.0) -> ThrustCurve:
-        """The autopilot's thrust curve (ArduCopter's MOT_* parameters, each read with a
-        ``timeout``); PX4: linear over 1000-2000 µs; any parameter unanswered or out of range:
-        ArduCopter's defaults (``thrust_curve_source`` says which)."""
+    async def _params(self, names: list[str], timeout: float) -> dict[str, float | None]:
+        """The values of ``names``, read at once (None: not answered)."""
+        async def one(n: str) -> float | None:
+            try:
+                return await self.ap.get_param(n, timeout=timeout, retries=1)
+            except (TimeoutError, VehicleError, LinkError):
+                return None
+        vals = await asyncio.gather(*(one(n) for n in names))
+        return dict(zip(names, vals))
+
+    async def read_motor_model(self, timeout: float = 1.0) -> None:
+        """Read the autopilot's motor layout and thrust curve (class docstring; each parameter
+        read with a ``timeout``, all at once). ``thrust_curve_source`` says "autopilot" or
+        "defaults" (ArduCopter's, any curve parameter unanswered or out of range);
+        ``motor_layout`` is None when the layout cannot be known (a frame other than hexa-X,
+        a PX4 without control allocation's CA_ROTOR_*, a motor count other than the
+        airframe's): then η is NaN, said once in the log."""
         from companion.vehicle.modes import Flavor
 
-        if self.ap.flavor is Flavor.PX4:
-            self.thrust_curve, self.thrust_curve_source = LINEAR, "px4-linear"
-            return self.thrust_curve
         try:
-            vals = [await self.ap.get_param(n, timeout=timeout, retries=1)
-                    for n in self.CURVE_PARAMS]
-            self.thrust_curve = ThrustCurve(*vals)
-            self.thrust_curve_source = "autopilot"
-        except (TimeoutError, VehicleError, LinkError, MotorCurveError):
-            self.thrust_curve, self.thrust_curve_source = ARDUCOPTER_DEFAULT, "defaults"
+            if self.ap.flavor is Flavor.PX4:
+                await self._read_px4_motors(timeout)
+            else:
+                await self._read_ardupilot_motors(timeout)
+        except MotorLayoutError as exc:
+            self.motor_layout = None
+            log.warning("no motor witness (η): %s", exc)
+            return
+        lay = self.motor_layout
+        if lay is not None and len(lay.channels) != self.rotors:
+            log.warning("no motor witness (η): the autopilot drives %d rotors, the airframe "
+                        "has %d", len(lay.channels), self.rotors)
+            self.motor_layout = None
+
+    async def read_thrust_curve(self, timeout: float = 1.0) -> ThrustCurve:
+        """The thrust curve alone (:meth:`read_motor_model`)."""
+        await self.read_motor_model(timeout)
         return self.thrust_curve
+
+    async def _read_ardupilot_motors(self, timeout: float) -> None:
+        funcs = [f"SERVO{n}_FUNCTION" for n in range(1, 9)]
+        v = await self._params([*self.CURVE_PARAMS, "FRAME_CLASS", "FRAME_TYPE", *funcs],
+                               timeout)
+        curve = [v[n] for n in self.CURVE_PARAMS]
+        try:
+            if any(c is None for c in curve):
+                raise MotorCurveError("not all answered")
+            self.thrust_curve = ThrustCurve(*(float(c) for c in curve if c is not None))
+            self.thrust_curve_source = "autopilot"
+        except MotorCurveError:
+            self.thrust_curve, self.thrust_curve_source = ARDUCOPTER_DEFAULT, "defaults"
+        fc, ft = v["FRAME_CLASS"], v["FRAME_TYPE"]
+        if fc is None or ft is None:
+            return                      # not answered: keep the hexa-X default
+        self.motor_layout = ardupilot_motor_layout(
+            int(fc), int(ft), [None if v[n] is None else int(v[n] or 0) for n in funcs],
+            self.arm_length_m)
+
+    async def _read_px4_motors(self, timeout: float) -> None:
+        funcs = [f"PWM_MAIN_FUNC{n}" for n in range(1, 9)]
+        v = await self._params(["CA_ROTOR_COUNT", "THR_MDL_FAC", *funcs], timeout)
+        count = v["CA_ROTOR_COUNT"]
+        if count is None:
+            raise MotorLayoutError("PX4 answered no CA_ROTOR_COUNT (control allocation, "
+                                   "v1.13 and later, says where its rotors are)")
+        n = int(count)
+        pos = [f"CA_ROTOR{i}_P{a}" for i in range(n) for a in "XY"]
+        p = await self._params(pos, timeout)
+        if any(p[k] is None for k in pos):
+            raise MotorLayoutError(f"PX4 did not answer {[k for k in pos if p[k] is None]}")
+        lay = px4_motor_layout([float(p[f"CA_ROTOR{i}_PX"] or 0.0) for i in range(n)],
+                               [float(p[f"CA_ROTOR{i}_PY"] or 0.0) for i in range(n)],
+                               [None if v[k] is None else int(v[k] or 0) for k in funcs],
+                               self.arm_length_m)
+        self.motor_layout = lay
+        ch = lay.channels[0] + 1
+        pwm = await self._params([f"PWM_MAIN_MIN{ch}", f"PWM_MAIN_MAX{ch}"], timeout)
+        fac = v["THR_MDL_FAC"]
+        lo, hi = pwm[f"PWM_MAIN_MIN{ch}"], pwm[f"PWM_MAIN_MAX{ch}"]
+        try:
+            # no PWM_MAIN_MIN/MAX (SIH's pwm_out_sim): its fixed 1000 / 2000 µs
+            self.thrust_curve = ThrustCurve(0.0 if fac is None else float(fac), 0.0, 1.0,
+                                            1000.0 if lo is None else float(lo),
+                                            2000.0 if hi is None else float(hi))
+            self.thrust_curve_source = ("px4-linear" if not fac else "px4") + (
+                "" if lo is not None and hi is not None else "-sim-pwm")
+        except MotorCurveError as exc:
+            raise MotorLayoutError(f"PX4 thrust model out of range: {exc}") from exc
+
+    def motor_witness_info(self) -> dict[str, str | list[int] | list[float] | None]:
+        """Where the η witness's layout and thrust curve came from (for the summary)."""
+        lay = self.motor_layout
+        return {"layout": None if lay is None else lay.source,
+                "channels": None if lay is None else [c + 1 for c in lay.channels],
+                "x": None if lay is None else [round(x / lay.radius, 4) for x in lay.x],
+                "thrust_curve": self.thrust_curve_source}
 
     async def _motor_reader(self, sub: Subscription) -> None:
         loop = asyncio.get_running_loop()
         while True:
             fields = (await sub.get()).to_dict()
-            self._motors = np.asarray([fields.get(f"servo{i + 1}_raw", 0)
-                                       for i in range(self.rotors)], dtype=float)
+            lay = self.motor_layout
+            chans = lay.channels if lay is not None else range(self.rotors)
+            self._motors = np.asarray([fields.get(f"servo{c + 1}_raw", 0) for c in chans],
+                                      dtype=float)
             self._thrust = self.thrust_curve.thrust(self._motors)
             self._motors_t = loop.time()
 
@@ -201,16 +294,15 @@ class AutopilotVehicle:
         """η = Σ x_i f_i / (R Σ f_i), the signed front-rear thrust differential of the latest
         SERVO_OUTPUT_RAW (+ = front rotors harder: a nose-up torque, the CoG is forward);
         NaN without a fresh one or with the rotors idle."""
-        f = self._thrust
-        if f is None or f.size != self._rotor_x.size:
+        f, lay = self._thrust, self.motor_layout
+        if f is None or lay is None or f.size != len(lay.x):
             return math.nan
         if asyncio.get_running_loop().time() - self._motors_t > self.MOTOR_STALE_S:
             return math.nan
         c = self._eta_of
         if c is not None and c[0] is f:
             return c[1]
-        v = (math.nan if float(np.sum(f)) < 1e-3
-             else float(front_rear_differential(f, self._rotor_x, self.arm_length_m)))
+        v = math.nan if float(np.sum(f)) < 1e-3 else lay.eta(f)
         self._eta_of = (f, v)
         return v
 

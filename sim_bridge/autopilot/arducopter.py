@@ -311,6 +311,14 @@ class ArduCopter(Flavour):
         return int(self.ap._param("MOT_PWM_MIN", 1000.0)), int(self.ap._param("MOT_PWM_MAX",
                                                                                 2000.0))
 
+    def motor_channels(self) -> tuple[int | None, ...]:
+        # SERVOn_FUNCTION 33 + k drives motor k + 1, which is the plant's rotor k
+        out: list[int | None] = []
+        for n in range(1, 9):
+            k = int(self.ap._param(f"SERVO{n}_FUNCTION", 0.0)) - 33
+            out.append(k if 0 <= k < 6 else None)
+        return tuple(out)
+
     def thrust_curve(self) -> ThrustCurve:
         # AP_MotorsMulticopter: thrust -> MOT_THST_EXPO curve -> MOT_SPIN_MIN..MAX -> PWM
         p = self.ap._param

@@ -215,6 +215,12 @@ class Flavour(ABC):
     def pwm_range(self) -> tuple[int, int]:
         """Motor PWM (min, max) in µs for SERVO_OUTPUT_RAW."""
 
+    @abstractmethod
+    def motor_channels(self) -> tuple[int | None, ...]:
+        """For each of SERVO_OUTPUT_RAW's first 8 channels, the plant's rotor it drives (an
+        index into ``Hexacopter.rotor_positions``, ArduPilot's hexa-X order) or None, as the
+        firmware's output parameters say."""
+
     def thrust_curve(self) -> ThrustCurve:
         """How a rotor's thrust fraction becomes its PWM (mission.motors): linear over
         :meth:`pwm_range` unless the firmware linearises (ArduCopter's MOT_THST_EXPO)."""

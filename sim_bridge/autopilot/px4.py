@@ -318,7 +318,24 @@ class PX4(Flavour):
         return 0   # PX4's empty mission has no items
 
     def pwm_range(self) -> tuple[int, int]:
-        return 1000, 2000
+        return (int(self.ap._param("PWM_MAIN_MIN1", 1000.0)),
+                int(self.ap._param("PWM_MAIN_MAX1", 2000.0)))
+
+    def motor_channels(self) -> tuple[int | None, ...]:
+        # PWM_MAIN_FUNCn = 101 + i drives CA rotor i; the plant's rotor nearest its bearing
+        p = self.ap._param
+        rotors = self.ap.world.vehicle.rotor_positions
+        bearings = [math.atan2(y, x) for x, y in rotors]
+        out: list[int | None] = []
+        for n in range(1, 9):
+            i = int(p(f"PWM_MAIN_FUNC{n}", 0.0)) - 101
+            if not 0 <= i < int(p("CA_ROTOR_COUNT", 0.0)):
+                out.append(None)
+                continue
+            b = math.atan2(p(f"CA_ROTOR{i}_PY"), p(f"CA_ROTOR{i}_PX"))
+            out.append(min(range(len(bearings)), key=lambda k: abs(
+                math.remainder(bearings[k] - b, math.tau))))
+        return tuple(out)
 
     def version(self) -> tuple[int, int]:
         return (M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,

@@ -252,10 +252,12 @@ class Telemetry:
         pwm = [lo] * 8
         # the motors' PWM through the firmware's thrust curve (ArduCopter: MOT_THST_EXPO,
         # MOT_SPIN_MIN/MAX), disarmed at MOT_PWM_MIN
-        motors = np.asarray(st.motors, dtype=float)[:8]
+        # on the channels the firmware's output parameters give each rotor
+        motors = np.asarray(st.motors, dtype=float)
         out = curve.pwm(motors) if self.armed else np.full(motors.shape, float(lo))
-        for i, v in enumerate(out):
-            pwm[i] = round(float(v))
+        for ch, k in enumerate(self.fw.motor_channels()):
+            if k is not None and k < out.size:
+                pwm[ch] = round(float(out[k]))
         return M.MAVLink_servo_output_raw_message(
             int(self.time_boot_s * 1e6) & 0xFFFFFFFF, 0, *pwm)
 

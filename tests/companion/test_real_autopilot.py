@@ -21,6 +21,7 @@ when done, whatever happened. SITL's home is the mission's origin (ArduPilot's `
 from __future__ import annotations
 
 import json
+import math
 import os
 import shlex
 import shutil
@@ -232,6 +233,12 @@ def test_example_flight_on_arducopter_sitl(tmp_path: Path):
     assert s["contact_source"] == "estimate"
     assert s["panels"][0]["cleaned_fraction"] > 0.95
     assert any(t.startswith("PS tune pitch: PIT/RLL 1.00 want 3.50") for t in _companion_said(rec))
+    # the η witness's layout and thrust curve as ArduCopter's parameters give them: hexa-X
+    # (FRAME_CLASS 2, FRAME_TYPE 1), motors 1-6 on SERVO1-6 (SERVOn_FUNCTION 33-38)
+    c30 = round(math.cos(math.radians(30)), 4)
+    assert s["motor_witness"] == {"layout": "ardupilot", "channels": [1, 2, 3, 4, 5, 6],
+                                  "x": [0.0, 0.0, c30, -c30, c30, -c30],
+                                  "thrust_curve": "autopilot"}
 
 
 def test_example_flight_on_arducopter_sitl_flying_the_coupled_plant(tmp_path: Path):

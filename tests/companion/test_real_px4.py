@@ -15,6 +15,7 @@ own, and runs ``panelsweep fly MISSION --connect udpin://0.0.0.0:14540 --hardwar
 from __future__ import annotations
 
 import json
+import math
 import os
 import shlex
 import subprocess
@@ -104,6 +105,13 @@ def test_stock_sih_gps_is_refused_by_its_h_acc_not_its_hdop(tmp_path: Path):
     assert gps[-1].h_acc == 900 and gps[-1].eph == 70, (gps[-1].h_acc, gps[-1].eph)
     assert rec["rc"] == 4, tail
     assert rec["summary"]["flavor"] == "px4"     # from the HEARTBEAT: no --flavor given
+    # the η witness's layout as SIH numbers its rotors (CA_ROTORi, clockwise from
+    # front-right, PWM_MAIN_FUNCn 101-106), not ArduPilot's order; its PWM fixed at
+    # 1000-2000 (pwm_out_sim has no PWM_MAIN_MIN/MAX), THR_MDL_FAC 0
+    c30 = round(math.cos(math.radians(30)), 4)
+    assert rec["summary"]["motor_witness"] == {
+        "layout": "px4", "channels": [1, 2, 3, 4, 5, 6],
+        "x": [c30, 0.0, -c30, -c30, 0.0, c30], "thrust_curve": "px4-linear-sim-pwm"}, tail
     (p,) = rec["summary"]["panels"]
     assert p["status"] == "skipped", tail
     assert p["reason"] == "position accuracy 0.90 m (reported) > 0.10 m: refused to clean", tail

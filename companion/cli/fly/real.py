@@ -121,7 +121,8 @@ async def _fly_real(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
                                 contact_writer=None if contact is None else contact.flush,
                                 contact_source="estimate" if physics is None else "sim",
                                 meta={"flavor": str(ap.flavor), "sim": False,
-                                      "physics": "ardupilot-json" if physics else None},
+                                      "physics": "ardupilot-json" if physics else None,
+                                      "motor_witness": vehicle.motor_witness_info()},
                                 progress=_progress_task(plan) if show else None,
                                 resume_event=resume, operator=channel, t_offset=t_offset)
     finally:
