@@ -143,11 +143,6 @@ class AutopilotVehicle:
                         "has %d", len(lay.channels), self.rotors)
             self.motor_layout = None
 
-    async def read_thrust_curve(self, timeout: float = 1.0) -> ThrustCurve:
-        """The thrust curve alone (:meth:`read_motor_model`)."""
-        await self.read_motor_model(timeout)
-        return self.thrust_curve
-
     async def _read_ardupilot_motors(self, timeout: float) -> None:
         funcs = [f"SERVO{n}_FUNCTION" for n in range(1, 9)]
         v = await self._params([*self.CURVE_PARAMS, "FRAME_CLASS", "FRAME_TYPE", *funcs],
