@@ -96,17 +96,25 @@ class ServoPlant:
         if self.stalled:
             self.qd = 0.0
             return
-        e = self.cmd - self.q
-        if abs(self.load_torque) > self.stall_torque and e * self.load_torque < 0:
+        q, cmd = self.q, self.cmd
+        e = cmd - q
+        lt = self.load_torque
+        if abs(lt) > self.stall_torque and e * lt < 0:
             # moving against a load the servo cannot overcome: it holds
             self.qd = 0.0
             return
-        v = e / max(self.tau, dt)
-        v = min(max(v, -self.v_max), self.v_max)
-        q_new = self.q + v * dt
-        if (self.cmd - q_new) * e < 0:
-            q_new = self.cmd
-        self.qd = (q_new - self.q) / dt
+        # (the comparisons min/max make, written out: two servos every physics step)
+        tau = self.tau
+        v = e / (dt if dt > tau else tau)
+        vm = self.v_max
+        if -vm > v:
+            v = -vm
+        if vm < v:
+            v = vm
+        q_new = q + v * dt
+        if (cmd - q_new) * e < 0:
+            q_new = cmd
+        self.qd = (q_new - q) / dt
         self.q = q_new
 
 
@@ -404,7 +412,10 @@ class ArmPlant:
         gx, gy, gz = -acc[0], -acc[1], G - acc[2]
         gbx = R[0] * gx + R[3] * gy + R[6] * gz
         gbz = R[2] * gx + R[5] * gy + R[8] * gz
-        self.slider.step(dt, g_along=-gbx, g_normal=gbz)
+        sl = self.slider
+        sl._step(dt, -gbx, gbz)
+        if sl.guard is not None:
+            sl.guard()
         # brush point: the kinematic sample moved on by the joints since (J_b Δq, first order)
         J = self._Jb
         qk = self._q_kin
@@ -431,7 +442,10 @@ class ArmPlant:
             s1.load_torque = J[1] * fbx + J[3] * fbz
             self._loaded = self.in_contact
         if veh is not None:
-            veh.aux_power_w = self.electrical_power_w
+            # electrical_power_w inline (every physics step)
+            p_sl = sl.duty * sl.v_supply * sl.i
+            veh.aux_power_w = (2 * self.af.servo.power_w + (p_sl if p_sl > 0.0 else 0.0)
+                               + self.brush_duty * self.af.brush.motor_power_w)
 
     @property
     def electrical_power_w(self) -> float:
@@ -597,13 +611,15 @@ class ArmPlant:
 
     def _contact(self, t: float, bw: tuple[float, float, float],
                  vel: tuple[float, float, float], b_body: tuple[float, float, float]) -> None:
+        # every physics step: sums on scalars (the same additions, from 0.0, as on the lists
+        # they replaced), Panel.local inline, height first (most panels are far from the brush)
         fn_total = 0.0
-        F = [0.0, 0.0, 0.0]
-        Fs = [0.0, 0.0, 0.0]
+        F0 = F1 = F2 = 0.0
+        S0 = S1 = S2 = 0.0
         hit: str | None = None
         b0, b1, b2 = bw
+        v0, v1, v2 = vel
         for pan in self.panels:
-            # Panel.local inline, height first: most panels are far from the brush
             c = pan.corner_ned
             d0, d1, d2 = b0 - c[0], b1 - c[1], b2 - c[2]
             X, U, N = pan._axes
@@ -614,17 +630,21 @@ class ArmPlant:
             u = d0 * U[0] + d1 * U[1] + d2 * U[2]
             if not (-self._half_w <= x <= pan.width_m + self._half_w and 0.0 <= u <= pan.length_m):
                 continue
-            n = pan.normal_ned
-            vn = vel[0] * n[0] + vel[1] * n[1] + vel[2] * n[2]
+            n0, n1, n2 = N   # the outward normal (Panel.normal_ned)
+            vn = v0 * n0 + v1 * n1 + v2 * n2
             f_static = self._press_force(-h)
-            fn = max(f_static - self._c_c * vn, 0.0)
-            for k in range(3):
-                Fs[k] += f_static * n[k]
-            vt = (vel[0] - vn * n[0], vel[1] - vn * n[1], vel[2] - vn * n[2])
-            vtn = math.sqrt(vt[0] ** 2 + vt[1] ** 2 + vt[2] ** 2)
-            ff = self._mu_c * fn / max(vtn, 0.02)  # regularised Coulomb friction
-            for k in range(3):
-                F[k] += fn * n[k] - ff * vt[k]
+            fn = f_static - self._c_c * vn
+            if fn < 0.0:   # max(fn, 0.0)
+                fn = 0.0
+            S0 += f_static * n0
+            S1 += f_static * n1
+            S2 += f_static * n2
+            vt0, vt1, vt2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
+            vtn = math.sqrt(vt0 ** 2 + vt1 ** 2 + vt2 ** 2)
+            ff = self._mu_c * fn / (0.02 if 0.02 > vtn else vtn)  # regularised Coulomb friction
+            F0 += fn * n0 - ff * vt0
+            F1 += fn * n1 - ff * vt1
+            F2 += fn * n2 - ff * vt2
             fn_total += fn
             hit = pan.id
             if fn > 0:
@@ -639,8 +659,8 @@ class ArmPlant:
                 path.append((t, last[1], last[2], 0.0, self.brush_duty))
         self.contact_panel = hit if self.in_contact else None
         self.normal_force = fn_total
-        self.contact_force_ned = (F[0], F[1], F[2])
-        self._spring_force = (Fs[0], Fs[1], Fs[2])
+        self.contact_force_ned = (F0, F1, F2)
+        self._spring_force = (S0, S1, S2)
         if self.vehicle is not None and (self.in_contact or self._force_applied):
             self.vehicle.set_external_force(self.contact_force_ned, b_body)
             self._force_applied = self.in_contact
