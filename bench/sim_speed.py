@@ -256,7 +256,8 @@ def _print(now: dict[str, Any], base: dict[str, Any] | None, label: str) -> None
               + ", ".join(f"{k} {r.get('rtf_cpu_rounds')}" for k, r in now["runs"].items()
                           if k != "kernel")
               + f"; {label} "
-              + ", ".join(f"{k} {r.get('rtf_cpu_rounds')}" for k, r in base["runs"].items())
+              + ", ".join(f"{k} {r.get('rtf_cpu_rounds')}" for k, r in base["runs"].items()
+                          if k != "kernel")
               + ")")
     kr = now["runs"].get("kernel")
     if kr:
