@@ -271,9 +271,11 @@ class ArmController:
             if self.press is not None:
                 self.press.end_stroke()
 
-    def _pose_corrected(self, q_plan: np.ndarray, in_control: bool) -> np.ndarray:
+    def _pose_corrected(self, q_plan: np.ndarray, in_control: bool,
+                        measure: bool = True) -> np.ndarray:
         """q_a to command for the planned ``q_plan`` (2,) rad: the pose-corrected IK solution
-        (companion.pose_correction.corrected_qa), low-passed and rate-limited, or q_plan."""
+        (companion.pose_correction.corrected_qa), low-passed and rate-limited, or q_plan.
+        ``measure``: the press loop counts this tick in the stroke's holder figures."""
         from companion.pose_correction import brush_point_ned, corrected_qa, panel_inward_normal
 
         st = self._station
@@ -288,7 +290,7 @@ class ArmController:
         p_target = brush_point_ned(self.af, q_plan, target_hover, (0.0, 0.0, yaw_plan))
         if self.press is not None:   # the holder at mid travel: the brush point on the normal
             p_target = p_target + panel_inward_normal(yaw_plan, st.tilt_rad) * self.press.step(
-                self.snap.t, self._ctx.panel, self._ctx.stroke, self.dt)
+                self.snap.t, self._ctx.panel, self._ctx.stroke, self.dt, measure=measure)
         if not self.correct_position:
             if self.correct_along_track:
                 fwd = heading_vector(yaw_plan)
@@ -301,9 +303,15 @@ class ArmController:
         pc = corrected_qa(self.af, p_target, pos, (att.roll, att.pitch, att.yaw), q_plan,
                           max_shift_m=self.max_correction_m)
         want = pc.q_a - q_plan if pc.ok else np.zeros(2)
-        if float(np.max(np.abs(want))) > self.max_joint_correction:
-            want = np.zeros(2)   # near the workspace edge: a small shift asks a big swing
-            pc = type(pc)(q_plan, False, pc.shift_m, pc.lateral_m, "joint correction")
+        big = float(np.max(np.abs(want)))
+        if big > self.max_joint_correction:
+            # near the workspace edge a small shift asks a big swing. On a press-controlled
+            # panel it is scaled back to the bound (press.py: dropped, the arm swung by the
+            # whole bound at once and the holder left mid travel over 30-90 % of a stroke);
+            # elsewhere dropped as the reference flight was recorded
+            keep = self.press is not None and self.press.controls(self._ctx.panel)
+            want = want * (self.max_joint_correction / big) if keep else np.zeros(2)
+            pc = type(pc)(q_plan + want, False, pc.shift_m, pc.lateral_m, "joint correction")
         if pc.ok:
             self.corr_ok += 1
         else:
@@ -385,6 +393,13 @@ class ArmController:
     def _servo_targets(self, now: float, in_control: bool) -> None:
         m = self._motion
         if m is None:
+            st = self._station
+            if (st is not None and in_control and self.press is not None
+                    and self.press.controls(self._ctx.panel)):
+                # settling on a press-controlled stroke's start: the holder to mid travel
+                # before the stroke (started off the surface, it was out of contact 0.5-2 s)
+                self.q_cmd = self._pose_corrected(np.asarray(st.q_anchor, float), in_control,
+                                                  measure=False)
             return
         if not in_control and not m.uncontrolled_ok:
             # the pilot has the vehicle: stop right here, this tick

@@ -116,11 +116,12 @@ class PressLoop:
         self.panels = set(panels)
         self.event = event
         self.strokes: list[dict[str, float | str]] = []
-        self.reach_m = 0.04
+        self.reach_m = 0.05
         #: False: measure only (the fixed press), for comparisons
         self.enabled = True
-        self.kp = 0.3
-        self.ki_per_s = 0.6
+        self.kp = 0.5
+        self.ki_per_s = 2.0
+        self.max_rate_m_s = 0.08
         self._ctl: PressController | None = None
         self._panel = ""
         self._stroke = ""
@@ -129,9 +130,15 @@ class PressLoop:
         self._sum = 0.0
         self._t = 0.0
 
-    def step(self, t: float, panel: str, stroke: str, dt_s: float) -> float:
-        """One tick of a followed stroke on ``panel``: the brush point's shift along the
-        inward normal (m; 0 on a panel not press-controlled or with a bad reading)."""
+    def controls(self, panel: str) -> bool:
+        """Whether ``panel``'s strokes are press-controlled (it was scanned at the approach)."""
+        return self.enabled and panel in self.panels
+
+    def step(self, t: float, panel: str, stroke: str, dt_s: float,
+             measure: bool = True) -> float:
+        """One tick of a followed stroke on ``panel`` (``measure`` False: of the settle at
+        its start, not counted in its figures): the brush point's shift along the inward
+        normal (m; 0 on a panel not press-controlled or with a bad reading)."""
         if panel not in self.panels:
             return 0.0
         if panel != self._panel or self._ctl is None:
@@ -143,13 +150,14 @@ class PressLoop:
             self._ctl = PressController(travel_m=float(self.holder.travel_m), initial_offset_m=p0,
                                         min_offset_m=max(0.0, p0 - self.reach_m),
                                         max_offset_m=p0 + self.reach_m, kp=self.kp,
-                                        ki_per_s=self.ki_per_s, max_rate_m_s=0.03)
+                                        ki_per_s=self.ki_per_s,
+                                        max_rate_m_s=self.max_rate_m_s)
         if stroke != self._stroke:
             self.end_stroke()
             self._stroke = stroke
         s = self.holder.read()
         off = self._ctl.update(s, dt_s) if self.enabled else float(self.press_of(panel))
-        if s.valid:
+        if s.valid and measure:
             self._n += 1
             self._inside += self._ctl.in_middle_half(s)
             self._sum += s.compression_m

@@ -6,40 +6,20 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from companion.press import PressController, PressError
 from hardware.interfaces import HolderSample
-from sim_bridge.sim_hw import standalone_sim_hardware
 from sim_bridge.world import Panel
-
-
-class _Clock:
-    t = 0.0
-
-    def __call__(self):
-        return self.t
-
-
-def _rig():
-    clock = _Clock()
-    hw = standalone_sim_hardware(clock=clock)
-    sa = hw.holder.standalone
-    level = (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)
-    sa.arm.base_pose = ((0.0, 0.0, -1.0), level)
-    sa.sync()
-    clock.t = 0.5
-    sa.sync()
-    b = sa.arm.brush_ned
-    # a level panel exactly at the brush point (the plan's surface), big enough
-    sa.arm.add_panel(Panel("P", (b[0] - 1.0, b[1] - 1.0, b[2]), math.pi, 0.0, 2.0, 2.0))
-    return hw, sa, clock, level
+from tests.helpers.holder_rig import LEVEL as level
+from tests.helpers.holder_rig import holder_rig
 
 
 @pytest.mark.parametrize("panel_error_m", [0.0, 0.03, -0.03])
 def test_holder_held_in_the_middle_half_against_a_misplaced_panel_and_a_wandering_vehicle(
         panel_error_m):
-    hw, sa, clock, level = _rig()
+    hw, sa, clock = holder_rig()
     af = sa.arm.af
     ctl = PressController(travel_m=hw.holder.travel_m, initial_offset_m=af.brush.nominal_press_m)
     p = sa.arm.panels[0]
@@ -83,3 +63,77 @@ def test_settings_are_checked():
         PressController(travel_m=0.0)
     with pytest.raises(PressError):
         PressController(travel_m=0.1, target_m=0.2)
+
+
+class _MidTravel:
+    """A holder that reads mid travel: the press loop's shift stays 0 (the tests below are
+    about the arm's correction, not the press)."""
+
+    travel_m = 0.1
+
+    def read(self) -> HolderSample:
+        return HolderSample(0.0, 0.05, 1.0)
+
+
+def _arm_with_offset(offset_along_m: float, press_panels: set[str]):
+    """An ArmController on the f550 whose vehicle is measured ``offset_along_m`` ahead of its
+    station along the stroke, a press loop on ``press_panels``, the context on panel P."""
+    from companion.contracts import ArmContext, Phase, Station
+    from companion.laws import make_law
+    from companion.loops import ArmController
+    from companion.press import PressLoop
+    from mission.kinematics import inverse_kinematics
+    from sim_bridge.sim_hw import standalone_sim_hardware
+    from tests.helpers.port_fakes import OffsetVehicle
+
+    hw = standalone_sim_hardware()
+    af = hw.holder.standalone.arm.af
+    target = np.array([5.0, 3.0, -1.0])
+    arm = ArmController(af, hw, OffsetVehicle(np.array([offset_along_m, 0.0, 0.0])),
+                        law=make_law("static", af))
+    arm.press = PressLoop(_MidTravel(), lambda pid: 0.05, press_panels)
+    arm.set_context(ArmContext(Phase.CLEAN, "P", "1/1", True))
+    ik = inverse_kinematics(af, np.array([0.45, 0.20]))
+    q_plan = np.asarray(ik.q[int(np.argmax(ik.ok)), :2], float)
+    arm.set_station(Station(target, 0.0, math.radians(20), q_plan))
+    arm.vehicle.sp = target.copy()    # on the station's set-point, measured bias off it
+    return arm, hw, q_plan
+
+
+def test_a_correction_over_the_joint_bound_is_held_at_the_bound_on_a_press_controlled_panel():
+    """A measured error asking more than max_joint_correction: on a press-controlled panel the
+    arm goes as far as the bound allows (it used to drop the whole correction: the holder then
+    left mid travel over 30-90 % of the tiny flight's strokes); elsewhere dropped as before."""
+    for panels, want_at_bound in (({"P"}, True), (set(), False)):
+        arm, hw, q_plan = _arm_with_offset(0.07, panels)
+        for _ in range(600):    # 12 s at 50 Hz: the along-track low-pass has settled
+            q = arm._pose_corrected(q_plan, True)
+        big = float(np.max(np.abs(q - q_plan)))
+        if want_at_bound:
+            assert big == pytest.approx(arm.max_joint_correction, abs=2e-3), big
+        else:
+            assert big < 1e-3, big
+        hw.close()
+    # the premise: this error asks more than the bound
+    arm, hw, q_plan = _arm_with_offset(0.07, {"P"})
+    arm.max_joint_correction = 10.0
+    for _ in range(600):
+        q = arm._pose_corrected(q_plan, True)
+    assert float(np.max(np.abs(q - q_plan))) > 0.17
+    hw.close()
+
+
+def test_the_arm_settles_onto_the_corrected_start_of_a_press_controlled_stroke():
+    """With the station set and the arm holding (the settle before a stroke), a
+    press-controlled panel's start point is held against the measured error; the holder's
+    figures count only the stroke itself; an unscanned panel's hold is left alone."""
+    for panels, moves in (({"P"}, True), (set(), False)):
+        arm, hw, q_plan = _arm_with_offset(0.03, panels)
+        arm.q_cmd = q_plan.copy()
+        for k in range(300):
+            arm._servo_targets(k * 0.02, True)
+        moved = float(np.max(np.abs(arm.q_cmd - q_plan)))
+        assert (moved > 0.02) == moves, moved
+        arm.press.end_stroke()
+        assert arm.press.strokes == []     # the settle is not the stroke
+        hw.close()
