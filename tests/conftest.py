@@ -13,7 +13,7 @@ os.environ.setdefault("MAVLINK20", "1")
 _SHARED_FIXTURES = {"rooftop": "rooftop", "by_law": "by_law", "flown": "flown",
                     "table": "table", "metrics": "table", "row": "row", "fig8": "fig8",
                     "flights": "flights", "two_panels": "two_panels", "one_panel": "one_panel",
-                    "exhausting": "exhausting"}
+                    "exhausting": "exhausting", "px4_takeover": "px4_takeover"}
 
 
 #: seconds each test took in a whole-suite run (`bench/suite.py --durations-json`, from pytest's

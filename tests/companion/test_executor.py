@@ -196,17 +196,3 @@ def test_kill_and_the_same_command_resumes_and_reports_the_whole_flight(tmp_path
     assert s2["flight_time_s"] > ref["flight_time_s"]
     log = read_control_csv(flight / "control.csv")
     assert np.all(np.diff(log["t"]) > 0)
-
-
-@pytest.mark.slow
-def test_px4_flavour_flies_offboard(tmp_path: Path):
-    s = fly(tmp_path, flavor="px4", narrow=True)      # two strokes show offboard cleaning
-    assert s["flavor"] == "px4"
-    assert s["panels"][0]["status"] == "cleaned"
-    from companion.link import read_tlog
-    from companion.vehicle import decode_mode
-
-    modes = {decode_mode("px4", m.base_mode, m.custom_mode) for m in
-             read_tlog(tmp_path / "f" / "flight.tlog")
-             if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1}
-    assert "OFFBOARD" in modes

@@ -28,12 +28,37 @@ def _ap_modes(tmp: Path) -> list[tuple[float, str]]:
             if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1]
 
 
-@pytest.mark.slow
-def test_px4_pilot_takeover_stops_arm_in_one_period_and_auto_resumes(tmp_path: Path):
+@pytest.fixture(scope="module")
+def px4_takeover(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, OnBrush, Path]:
+    """One PX4 flight for the two tests below (grouped on one xdist worker, tests/conftest.py):
+    the two-stroke panel, the pilot takes over (POSCTL) 2 s into the first stroke and hands
+    back (OFFBOARD) 10 s later, --auto-resume."""
+    d = tmp_path_factory.mktemp("px4-takeover")
     hook = OnBrush("pilot_mode_change", "POSCTL", delay=2.0,
                    then=("pilot_mode_change", ("OFFBOARD",)), then_after=10.0)
     # two strokes: the takeover comes during the first, the resume must finish both
-    s = fly(tmp_path, hook=hook, auto_resume=True, flavor="px4", max_sim_s=400.0, narrow=True)
+    s = fly(d, hook=hook, auto_resume=True, flavor="px4", max_sim_s=400.0, narrow=True)
+    return s, hook, d
+
+
+@pytest.mark.slow
+def test_px4_flavour_flies_offboard(px4_takeover) -> None:
+    """PX4 cleans a panel in OFFBOARD (the flight below: it enters OFFBOARD for the transit and
+    the first stroke, before the takeover; this test flew a flight of its own, without the
+    takeover, until issue 12's suite work: every assertion is the same)."""
+    s, _, tmp = px4_takeover
+    assert s["flavor"] == "px4"
+    assert s["panels"][0]["status"] == "cleaned"
+    modes = {m for _, m in _ap_modes(tmp)}
+    assert "OFFBOARD" in modes
+    # OFFBOARD before the pilot's switch, not only after the hand-back
+    seq = [m for _, m in _ap_modes(tmp)]
+    assert "OFFBOARD" in seq[:seq.index("POSCTL")]
+
+
+@pytest.mark.slow
+def test_px4_pilot_takeover_stops_arm_in_one_period_and_auto_resumes(px4_takeover) -> None:
+    s, hook, tmp_path = px4_takeover
     assert hook.t is not None and hook.t_then is not None
     r = [x for x in reactions(tmp_path) if x["fault"] == "pilot_takeover"]
     assert r and r[0]["action"] == "stow_wait"
