@@ -80,8 +80,9 @@ def write_mission(d: Path, panels: int, narrow: bool = False) -> Path:
 
 def command(mission: Path) -> list[str]:
     exe = str(Path(sys.executable).with_name("panelsweep"))
-    return ["nice", "-n", "10", exe, "fly", "--sim", str(mission), "--quiet", "--takeoff-alt",
-            "2", "--summary", "summary.json"]
+    # --no-plots: the trials check the journal, the events and the summary, not the PNGs
+    return ["nice", "-n", "10", exe, "fly", "--sim", str(mission), "--quiet", "--no-plots",
+            "--takeoff-alt", "2", "--summary", "summary.json"]
 
 
 def env_for(d: Path) -> dict[str, str]:

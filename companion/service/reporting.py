@@ -56,7 +56,7 @@ def write_report(svc: Service, outcome: SortieOutcome, *,
     return report(svc.plan, svc.mission, svc.journal, svc.flight_dir, law=svc.cfg.law,
                   result=outcome.result, strokes_this_run=outcome.strokes_run,
                   sorties=outcome.sorties, faults=dict(sup.counts), reactions=this_run,
-                  t_start=svc.t_start, contact_writer=contact_writer,
+                  t_start=svc.t_start, contact_writer=contact_writer, plots=svc.cfg.plots,
                   contact_source=contact_source,
                   # the law's learnt trim: what this run started with and what it ends with
                   meta={**(meta or {}), "learnt_at_start": dict(svc.trim_loaded),
@@ -69,13 +69,13 @@ def report(plan: Plan, mission: Mission, journal: Journal, flight_dir: Path, *, 
            reactions: list[dict[str, object]] | None = None, t_start: float = math.inf,
            contact_writer: Callable[[Path], None] | None = None,
            contact_source: str = "estimate",
-           meta: dict[str, object] | None = None) -> dict[str, object]:
+           meta: dict[str, object] | None = None, plots: bool = True) -> dict[str, object]:
     """The flight's report from its files (every run) and this run's own counts: ``faults``
     and ``reactions`` of this run (its supervisor's), added to those the events before
     ``t_start`` (s, the flight's time axis) record. Without a ``result`` (a resumed flight
     whose strokes were all done already: nothing flew this run) the statuses are the
     journal's. Writes contact.csv (``contact_writer`` or the estimate), the CoG column,
-    summary.json and the plots; returns the summary."""
+    summary.json and (``plots``) the plots; returns the summary."""
     af = mission.airframe
     if contact_writer is None:
         _estimate_contact(plan, flight_dir, journal)
@@ -117,7 +117,8 @@ def report(plan: Plan, mission: Mission, journal: Journal, flight_dir: Path, *, 
         reactions=[*prior, *(reactions or [])])
     atomic_write_text(flight_dir / "summary.json", json.dumps(summary, indent=1) + "\n")
     try:
-        plot_flight(flight_dir)
+        if plots:
+            plot_flight(flight_dir)
     except Exception as exc:  # plots are a convenience; never lose the summary over them
         summary["plot_error"] = str(exc)
     return summary

@@ -39,7 +39,8 @@ __all__ = ["Service", "ServiceConfig", "bind_params", "wire"]
 
 @dataclass
 class ServiceConfig:
-    """Settings of one run of the service (SI). ``law``: a registered law's name."""
+    """Settings of one run of the service (SI). ``law``: a registered law's name; ``plots``:
+    draw the flight's PNGs with the summary (False: `panelsweep report` draws them later)."""
 
     law: str = "dynamic"
     rate_hz: float = 50.0
@@ -49,6 +50,7 @@ class ServiceConfig:
     home_slider: bool = True
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     limits: Limits | None = None
+    plots: bool = True
 
 
 @dataclass

@@ -41,7 +41,7 @@ LONG = pytest.mark.skipif(
 def test_example_flies_and_every_panel_is_cleaned(tmp_path: Path, example: str,
                                                   extra: list[str], panels: int) -> None:
     out = tmp_path / "summary.json"
-    rc = main(["fly", "--sim", str(ROOT / "examples" / example), "--quiet", *extra,
+    rc = main(["fly", "--sim", str(ROOT / "examples" / example), "--quiet", "--no-plots", *extra,
                "--flight-dir", str(tmp_path / "flight"), "--summary", str(out)])
     s = json.loads(out.read_text())
     assert rc == 0 and s["completed"] is True

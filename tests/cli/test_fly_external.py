@@ -65,7 +65,8 @@ def test_fly_against_an_external_simulator_process(tmp_path: Path):
     try:
         port = _bound_port(sim_err, sim)
         fly = _cli("fly", str(mission), "--connect", f"udpout://127.0.0.1:{port}",
-                   "--hardware", "sim", "--takeoff-alt", "2", "--quiet", "--flight-dir",
+                   "--hardware", "sim", "--takeoff-alt", "2", "--quiet", "--no-plots",
+                   "--flight-dir",
                    str(fd), "--journal", str(fd / "journal.json"), "--summary", str(out),
                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:

@@ -236,8 +236,9 @@ def test_fault_option_injects_into_the_simulator(tmp_path: Path):
 
     mission = tiny_mission(tmp_path, panels=1)
     out = tmp_path / "s.json"
-    rc = main(["fly", "--sim", str(mission), "--quiet", "--takeoff-alt", "2", "--flight-dir",
-               str(tmp_path / "f"), "--summary", str(out), "--fault", "60:low_battery:0.1",
+    rc = main(["fly", "--sim", str(mission), "--quiet", "--no-plots", "--takeoff-alt", "2",
+               "--flight-dir", str(tmp_path / "f"), "--summary", str(out), "--fault",
+               "60:low_battery:0.1",
                "--sorties", "1"])
     s = json.loads(out.read_text())
     # the panel was left partial by the low-battery RTL: nothing cleaned, exit 4

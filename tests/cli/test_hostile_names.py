@@ -126,7 +126,8 @@ def test_fly_sim_with_a_markup_name_writes_its_summary_inside_flights(tmp_path, 
     path.write_text(path.read_text().replace("transit_alt_m: 8", "transit_alt_m: 3")
                     .replace("width_m: 0.30", "width_m: 0.20"))
     out_json = tmp_path / "s.json"
-    code = main(["fly", "--sim", str(path), "--quiet", "--summary", str(out_json)])
+    code = main(["fly", "--sim", str(path), "--quiet", "--no-plots", "--summary",
+                 str(out_json)])
     out, err = capsys.readouterr()
     assert code == 0, err[-2000:]
     s = json.loads(out_json.read_text())

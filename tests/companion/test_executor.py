@@ -134,8 +134,8 @@ def test_kill_and_the_same_command_resumes_and_reports_the_whole_flight(tmp_path
     work = tmp_path / "run"
     mission = tiny_mission(work, panels=2)
     exe = str(Path(sys.executable).with_name("panelsweep"))
-    cmd = [exe, "fly", "--sim", str(mission), "--quiet", "--takeoff-alt", "2", "--summary",
-           str(work / "s.json")]
+    cmd = [exe, "fly", "--sim", str(mission), "--quiet", "--no-plots", "--takeoff-alt", "2",
+           "--summary", str(work / "s.json")]
     state = Path(os.environ["XDG_STATE_HOME"]) / "panelsweep" / "flights"
     p1 = subprocess.Popen(cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     t_end = time.monotonic() + 1800      # a hang guard: a loaded machine is slow, not wrong

@@ -124,7 +124,7 @@ def test_sigterm_stows_returns_and_writes_the_summary(tmp_path: Path):
     fdir = tmp_path / "f"
     proc = subprocess.Popen(
         [sys.executable, "-m", "companion", "fly", "--sim", str(mission), "--takeoff-alt", "2",
-         "--flight-dir", str(fdir)],
+         "--no-plots", "--flight-dir", str(fdir)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
     try:

@@ -31,10 +31,10 @@ def one_panel(tmp_path_factory: pytest.TempPathFactory):
 
 
 def _fly(mission, plan, tmp: Path, vehicle: TeleportVehicle, *, law: str = "static",
-         **kw: object) -> FlightResult:
+         plots: bool = True, **kw: object) -> FlightResult:
     journal = Journal.open(tmp / "journal.json", plan, mission.name, fresh=True)
     hw = standalone_sim_hardware(mission.airframe, prehomed=True)
-    cfg = ServiceConfig(law=law, home_slider=False,
+    cfg = ServiceConfig(law=law, home_slider=False, plots=plots,
                         executor=ExecutorConfig(takeoff_alt_m=3.0))
     return run_lockstep(run_service(plan=plan, mission=mission, vehicle=vehicle, hw=hw,
                                     journal=journal, flight_dir=tmp / "f", cfg=cfg, **kw))
@@ -50,6 +50,10 @@ def test_a_flight_wired_without_mavlink_writes_the_whole_report(one_panel, tmp_p
     flight = tmp_path / "f"
     for name in ("control.csv", "events.jsonl", "contact.csv", "summary.json"):
         assert (flight / name).stat().st_size > 0, name
+    # the plots by default (ServiceConfig.plots; `fly --no-plots` turns them off)
+    for name in ("timeseries.png", "brush_paths.png"):
+        assert (flight / name).stat().st_size > 10_000, name
+    assert "plot_error" not in s
     assert json.loads((flight / "summary.json").read_text())["completed"] is True
     (p,) = s["panels"]
     n = len(strokes_of(plan))
@@ -92,9 +96,12 @@ def test_a_low_battery_ends_the_sortie_and_the_next_one_resumes(one_panel, tmp_p
         return True
 
     res = _fly(mission, plan, tmp_path, v, progress=progress, between_sorties=swap,
-               max_sorties=3)
+               max_sorties=3, plots=False)
     s = res.summary
     assert swaps == [0.2] and s["sorties"] == 2 and s["run"] == 2
+    # plots=False (fly --no-plots): the whole report but no PNG
+    assert (tmp_path / "f" / "summary.json").exists()
+    assert not list((tmp_path / "f").glob("*.png"))
     assert v.ended == ["rtl", "rtl"]
     assert s["completed"] is True and s["faults"].get("low_battery") == 1
     run = s["strokes_this_run"]

@@ -85,7 +85,10 @@ class OnBrush:
 def fly(tmp: Path, *, panels: int = 1, hook: Any = None, narrow: bool = False,
         **kw: Any) -> dict[str, Any]:
     """Fly the tiny mission in the simulator (``narrow``: two-stroke panels); returns the
-    summary (flight dir in tmp/f)."""
+    summary (flight dir in tmp/f). No PNGs unless ``plots=True`` (~2-4 s of CPU a flight that
+    no test of these flights looks at; test_fly_sim's rooftop flight and test_service_unit
+    check that a flight writes them)."""
+    kw.setdefault("plots", False)
     cfg = FlyConfig(mission=str(tiny_mission(tmp, panels, narrow)), sim=True, quiet=True,
                     takeoff_alt=2.0, flight_dir=str(tmp / "f"), **kw)
     return fly_mission(cfg, progress=False, world_hook=hook)

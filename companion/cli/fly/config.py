@@ -90,6 +90,7 @@ class FlyConfig:
     max_above_home_m: float = 60.0       # companion.altitude.MAX_ABOVE_HOME_M
     sim_home_alt_m: float | None = None  # --sim: home AMSL (None: the mission origin's)
     machine_error: tuple[str, ...] = ()  # --sim: sim_bridge.machine_error presets / overrides
+    plots: bool = True                   # False (--no-plots): no PNGs (`panelsweep report` draws)
 
     @classmethod
     def from_args(cls, a: argparse.Namespace) -> FlyConfig:
@@ -111,7 +112,7 @@ class FlyConfig:
                    autopilot_sysid=a.autopilot_sysid,
                    max_below_home_m=a.max_below_home, max_above_home_m=a.max_above_home,
                    sim_home_alt_m=a.sim_home_alt,
-                   machine_error=tuple(a.machine_error or ()))
+                   machine_error=tuple(a.machine_error or ()), plots=not a.no_plots)
 
 
 def parse_faults(cfg: FlyConfig) -> list[Any]:
@@ -169,11 +170,13 @@ def _service_config(cfg: FlyConfig, af: Any = None) -> Any:
     af = load_airframe(None) if af is None else af
     limits = Limits.for_airframe(af, max_tilt_rad=math.radians(cfg.max_tilt_deg),
                                  max_position_error_m=cfg.max_position_error_m)
-    return ServiceConfig(law=cfg.law, rate_hz=cfg.rate, limits=limits, executor=ExecutorConfig(
+    executor = ExecutorConfig(
         takeoff_alt_m=cfg.takeoff_alt, auto_resume=cfg.auto_resume, end_action=cfg.end,
         on_device_fault=cfg.on_device_fault,
         hover_trim_gain_1_s=0.0 if cfg.hover_trim == "off" else HOVER_TRIM_GAIN_1_S,
-        hover_trim_hold_s=HOVER_TRIM_HOLD_S.get(cfg.hover_trim, 1.0)))
+        hover_trim_hold_s=HOVER_TRIM_HOLD_S.get(cfg.hover_trim, 1.0))
+    return ServiceConfig(law=cfg.law, rate_hz=cfg.rate, limits=limits, executor=executor,
+                         plots=cfg.plots)
 
 
 def _link_options(cfg: FlyConfig) -> dict[str, Any]:
@@ -225,6 +228,7 @@ def _report_if_all_done(cfg: FlyConfig, mission: Any, plan: Any, flight_dir: Pat
     summary = report(plan, mission, journal, flight_dir, law=cfg.law,
                      contact_writer=(lambda _p: None) if contact_source == "sim" else None,
                      contact_source=contact_source,
-                     meta={"flavor": cfg.flavor, "sim": cfg.sim, "flown_this_run": False})
+                     meta={"flavor": cfg.flavor, "sim": cfg.sim, "flown_this_run": False},
+                     plots=cfg.plots)
     journal.mark_finished()
     return summary

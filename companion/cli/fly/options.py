@@ -53,6 +53,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "steady offset (companion/hover_trim.py; ArduCopter 4.7 SITL holds "
                         "GUIDED set-points ~25 mm off): auto (default) once a settle has held "
                         "still off the point for 5 s, on (the bare flag) after 1 s, off never")
+    p.add_argument("--no-plots", action="store_true",
+                   help="write the flight's files and summary without timeseries.png and "
+                        "brush_paths.png (~2-4 s of CPU); `panelsweep report DIR` draws them")
     p.add_argument("--end", choices=("rtl", "land"), default="rtl",
                    help="what to do after the last panel (default rtl)")
     p.add_argument("--on-device-fault", choices=("rtl", "land", "continue"), default="rtl",
