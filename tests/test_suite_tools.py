@@ -1,6 +1,6 @@
 """The suite's own machinery (issue 12): the longest-first order of tests/conftest.py, the
-durations bench/suite.py reads from pytest's JUnit XML, bench/resume.py's --quick mission and
-bench/demo.py's refusal of a flight that fails."""
+durations bench/suite.py reads from pytest's JUnit XML, bench/resume.py's --quick mission,
+bench/demo.py's refusal of a flight that fails and bench/plan_start.py's cache modes."""
 
 from __future__ import annotations
 
@@ -94,3 +94,27 @@ def test_demo_bench_says_why_a_flight_failed(tmp_path):
     with pytest.raises(SystemExit) as e:
         demo.measure(bad)
     assert "the flight failed (exit 2)" in str(e.value) and "bad.yaml" in str(e.value)
+
+
+def test_plan_start_bench_uses_the_cache_mode_it_names(tmp_path, monkeypatch):
+    """bench/plan_start.py's three modes: off = PANELSWEEP_CACHE_DIR empty, cold = the cache
+    emptied first, warm = as left; a plan that fails ends the bench with its reason."""
+    bench = _load(ROOT / "bench" / "plan_start.py", "plan_start_bench")
+    seen: list[tuple[str, list[str]]] = []
+
+    def run(cmd, **kw):
+        seen.append((kw["env"]["PANELSWEEP_CACHE_DIR"],
+                     sorted(p.name for p in (tmp_path / "workspace-field").glob("*"))))
+        return SimpleNamespace(returncode=0, stderr="")
+
+    (tmp_path / "workspace-field").mkdir()
+    (tmp_path / "workspace-field" / "k.npz").write_bytes(b"x")
+    monkeypatch.setattr(bench.subprocess, "run", run)
+    for mode in ("warm", "off", "cold"):
+        bench.measure(tmp_path / "m.yaml", mode, tmp_path)
+    assert seen == [(str(tmp_path), ["k.npz"]), ("", ["k.npz"]), (str(tmp_path), [])]
+    monkeypatch.undo()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\npanels: []\n")
+    with pytest.raises(SystemExit, match=r"plan_start: plan .*bad\.yaml exited 2"):
+        bench.measure(bad, "off", tmp_path)
