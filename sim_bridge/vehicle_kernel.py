@@ -277,10 +277,12 @@ ENABLED = os.environ.get("PANELSWEEP_NUMBA", "1") != "0"
 """Whether vehicles switch to the compiled kernel (tests switch it off to stay plain)."""
 COMPILE_AFTER_S = 30.0
 """Plant time (s) after which a vehicle switches to the compiled kernel. Importing numba and
-loading the cached machine code costs ~0.5-1 s CPU per process, and the kernel saves ~40 µs
-per physics step (bench/sim_speed.py), so it pays only beyond ~10^4 steps: a short test never
-imports numba, a flight switches once it has flown this long (the same bits, so the switch is
-invisible in the flight)."""
+loading the cached machine code costs ~1.1 s CPU per process (0.45 s + 0.65 s measured at load 5
+in a process that has numpy and the world imported; compiling it the first time on a machine,
+~10 s), and the kernel saves ~40 µs per physics step at that load (bench/sim_speed.py), so it
+pays back after ~3·10^4 steps (~70 s of flight): a short test never imports numba, a flight
+switches once it has flown this long (the same bits, so the switch is invisible in the flight),
+and a process that flies many flights (a pytest-xdist worker) pays the import once."""
 
 _compiled: list[Callable[[Any, Any, Any], None] | None] = []
 
