@@ -247,6 +247,11 @@ class Hexacopter:
         """The state list the Python side reads, after the kernel or a Python write."""
         self._xl = self._x.tolist() if self._compiled else self._x
 
+    def keep_kernel(self) -> None:
+        """Stay on the kernel in use now (no later switch to the compiled one): for runs that
+        must not pause (real time)."""
+        self._switch_at = math.inf
+
     def _use_compiled(self) -> None:
         """Switch to the compiled kernel (if numba is there): the same state as arrays."""
         self._switch_at = math.inf

@@ -282,6 +282,10 @@ class World:
         # lockstep: steps up to the next foreign event run in one go (nothing else could run
         # between them), which saves an event-loop round trip per physics step
         quiet = getattr(loop, "quiet_until", None)
+        if quiet is None:
+            # real time: no pause mid-run to load the compiled vehicle kernel (up to seconds
+            # the first time, which would drop steps); the plain one computes the same bits
+            self.vehicle.keep_kernel()
         self.running = True
         try:
             while until is None or self.t < until - 1e-9:

@@ -10,6 +10,7 @@ import pytest
 
 from mission.airframe import load_airframe
 from sim_bridge import vehicle_kernel as vk
+from sim_bridge.clock import run_lockstep, run_realtime
 from sim_bridge.contracts import PositionTarget
 from sim_bridge.sim_hw import sim_hardware
 from sim_bridge.world import Panel, World
@@ -91,3 +92,27 @@ def test_the_plain_kernel_runs_first_and_without_numba(monkeypatch: pytest.Monke
     w = World(load_airframe("f550"))
     w.advance(0.1)
     assert w.vehicle._core is vk.plain_core
+
+
+def test_a_real_time_run_never_switches_kernels_mid_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    """On a real-time loop the world keeps the kernel it started with (loading the compiled one
+    would pause the loop and drop steps); in lockstep it switches after COMPILE_AFTER_S."""
+    pytest.importorskip("numba")
+    if not vk.ENABLED:
+        pytest.skip("numba disabled (PANELSWEEP_NUMBA=0)")
+    monkeypatch.setattr(vk, "COMPILE_AFTER_S", 0.05)
+    vk.compiled_core()   # loaded before the run (its cost is not the test's subject)
+
+    async def fly(w: World, seconds: float) -> None:
+        import asyncio
+
+        task = asyncio.create_task(w.run())
+        await asyncio.sleep(seconds)
+        task.cancel()
+
+    w = World(load_airframe("f550"))
+    run_realtime(fly(w, 0.3), speedup=2.0)
+    assert w.t > 0.1 and not w.vehicle._compiled
+    w = World(load_airframe("f550"))
+    run_lockstep(fly(w, 0.3))
+    assert w.t > 0.1 and w.vehicle._compiled
