@@ -83,8 +83,10 @@ def fly_reference(tmp: Path) -> dict[str, Any]:
     m = tmp / "reference.yaml"
     m.write_text(MISSION)
     sampler = Sampler()
+    # no PNGs (~11 % of this flight's CPU, py-spy): nothing here reads them, and the summary
+    # and the trajectory do not depend on them
     cfg = FlyConfig(mission=str(m), sim=True, quiet=True, takeoff_alt=2.0, seed=0,
-                    flight_dir=str(tmp / "f"))
+                    flight_dir=str(tmp / "f"), plots=False)
     s = fly_mission(cfg, progress=False, world_hook=sampler)
     return {"summary": {k: s[k] for k in SUMMARY_KEYS},
             "panel": {k: s["panels"][0][k] for k in PANEL_KEYS},
