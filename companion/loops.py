@@ -151,6 +151,10 @@ class ArmController:
         # the static set-point may move at 80 % of the slider's no-load speed (section II-F)
         self.slider_follow_speed = 0.8 * af.slider.max_speed_m_s
         self.slider_tol = 0.004  # m: "arrived" for a move (a few PID tolerance bands)
+        # m: an unfold / stow waits while the slider is further than this from its set-point
+        # (1 cm of counterweight shifts the composite moment by m_c e / m_T = 0.5 % of L_x* on
+        # the f550)
+        self.follow_lag_m = 0.01
         self._motion: _Motion | None = None
         self._tau = 0.0
         self._stopped_tau = 0.0
@@ -426,12 +430,16 @@ class ArmController:
                 m.fut.set_result(float(t[-1]))
         else:
             # On-During for unfolding and stowing too: the joints move no faster than the
-            # counterweight can follow the static law's set-point, and the move is done only
-            # when the slider has arrived as well
+            # counterweight can follow the static law's set-point, wait while it is more than
+            # follow_lag_m behind (stowing after a panel starts with it at the contact-moment
+            # set-point (2c), ~7 cm off: the arm's moment would otherwise outrun it all the
+            # way in), and the move is done only when the slider has arrived as well
             step = self.servo_speed * self.dt
             d = m.target - self.q_cmd
             n = float(np.max(np.abs(d)))
-            if n > 1e-9:
+            if n > 1e-9 and self._slider_behind():
+                pass
+            elif n > 1e-9:
                 frac = min(1.0, step / n)
                 q_new = self.q_cmd + d * frac
                 d_new = self.static.setpoint(q_new)
@@ -447,6 +455,12 @@ class ArmController:
                 if (not self._slider_enabled or s.device_fault is not None
                         or not math.isfinite(s.d_c) or abs(s.d_c - s.d_sp) <= self.slider_tol):
                     m.fut.set_result(None)
+
+    def _slider_behind(self) -> bool:
+        """The counterweight (a working one) is more than ``follow_lag_m`` from its set-point."""
+        s = self.snap
+        return (self._slider_enabled and s.device_fault is None and math.isfinite(s.d_c)
+                and abs(s.d_c - s.d_sp) > self.follow_lag_m)
 
     def _static_of_cmd(self) -> float:
         """Static-law set-point (2)+(4) of the commanded q_a (m), cached while q_a holds."""
