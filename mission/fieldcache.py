@@ -53,16 +53,20 @@ def cache_dir() -> Path | None:
 
 
 def field_key(af_json: str, bounds: tuple[float, float],
-              sources: list[Path] | None = None) -> str:
+              sources: list[Path] | None = None) -> str | None:
     """SHA-256 (hex) of everything the field is computed from: the airframe's JSON, the CoG
     bounds (m, exact float reprs), the numpy and scipy versions and the bytes of ``sources``
-    (default every ``mission/*.py``)."""
+    (default every ``mission/*.py``). None when there is no source to read (an install of
+    compiled modules only): the code could change without the key, so nothing is cached."""
+    files = sorted(sources if sources is not None else _MISSION.glob("*.py"))
+    if not files:
+        return None
     h = hashlib.sha256()
     for part in (_FORMAT, af_json, repr((float(bounds[0]), float(bounds[1]))),
                  np.__version__, scipy.__version__):
         h.update(part.encode())
         h.update(b"\0")
-    for p in sorted(sources if sources is not None else _MISSION.glob("*.py")):
+    for p in files:
         h.update(p.name.encode())
         h.update(b"\0")
         h.update(p.read_bytes())

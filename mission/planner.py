@@ -188,14 +188,15 @@ def _field_cached(af_json: str, bounds: tuple[float, float]) -> WorkspaceField:
     # per process the lru cache, across processes the disk (mission.fieldcache: keyed by the
     # airframe, the bounds and the mission package's source, so a hit is the same arrays)
     key = fieldcache.field_key(af_json, bounds)
-    stored = fieldcache.load(key)
+    stored = fieldcache.load(key) if key is not None else None
     if stored is not None:
         try:
             return _field_from_arrays(af, bounds, stored)
         except (KeyError, ValueError):
             pass                # an entry of another layout: build it again
     fld = _build_field(af, bounds)
-    fieldcache.store(key, _field_arrays(fld))
+    if key is not None:
+        fieldcache.store(key, _field_arrays(fld))
     return fld
 
 

@@ -97,6 +97,20 @@ def test_a_changed_source_misses(builds, tmp_path: Path, monkeypatch: pytest.Mon
     assert fieldcache.field_key(af_json, BOUNDS) not in (k0, k1)
 
 
+def test_no_source_to_read_means_no_cache(builds, tmp_path: Path,
+                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """Compiled modules only (no mission/*.py): the key could not follow a change of the code,
+    so the field is built every time and nothing is written."""
+    empty = tmp_path / "compiled-only"
+    empty.mkdir()
+    monkeypatch.setattr(fieldcache, "_MISSION", empty)
+    assert fieldcache.field_key(AF.model_dump_json(), BOUNDS) is None
+    planner.workspace_field(AF)
+    planner._field_cached.cache_clear()
+    planner.workspace_field(AF)
+    assert builds == [BOUNDS, BOUNDS] and _entries(tmp_path) == []
+
+
 def test_a_corrupt_or_foreign_entry_is_built_again(builds, tmp_path: Path) -> None:
     good = planner.workspace_field(AF)
     (entry,) = _entries(tmp_path)
