@@ -8,7 +8,11 @@ true panel is the mission's moved by errors drawn up to 0.3 m (position, uniform
 3° (tilt) and 5° (azimuth); the companion's side is the mission's pose with that
 ``pose_uncertainty``. The pipeline run on it:
 
-1. the scan (``mission.alignment.scan_pattern``, 2 cm spacing) through the simulator's
+1. the scan (``mission.alignment.scan_pattern``, the flight's spacing; with
+   ``--coarse-fine`` as the scan step flies it with ``AlignConfig.coarse_fine``: the first
+   sweep of each direction at twice the speed over the whole window, each placing the other
+   direction's later sweeps onto the panel it saw, the later sweeps trimmed to what their
+   direction's coarse one saw) through the simulator's
    VL53L1X model (``sim_bridge.rangefinder``: beam, noise, range limits, dropouts, edges, a
    ground plane 0.3 m below the lowest corner), with the vehicle's own position error during
    the scan: the rays start where the vehicle believes it is, whose error wanders as a
@@ -54,10 +58,13 @@ from companion.align import AlignConfig  # noqa: E402
 from mission.alignment import (  # noqa: E402
     Beam,
     estimate_panel,
+    fine_samples,
     plane_errors,
     refusal,
     scan_duration_s,
     scan_pattern,
+    sweep_extent,
+    sweep_positions,
 )
 from mission.cog import hexacopter_centre  # noqa: E402
 from mission.kinematics import forward_kinematics  # noqa: E402
@@ -80,7 +87,56 @@ SPACING_M = min(_AC.speed_m_s, _AC.spacing_m * _AC.rate_hz) / RATE_HZ
 LINES = _AC.lines
 CROSS_LINES = _AC.cross_lines
 SERPENTINE = _AC.serpentine
+COARSE_FINE = _AC.coarse_fine   # --coarse-fine turns it on
 OFFSET_PRIOR = True     # the per-sweep offsets tied by the vehicle's expected wander
+
+
+def _coarse_then_fine(prior, O, D, sw, r, ranges_of):
+    """The samples a coarse-then-fine scan takes, as ``companion.align`` flies it: the first
+    sweep up the slope over the whole window (``coarse_speed`` x faster: every that-many-th
+    sample, ``AlignConfig.speed_up``), the sweeps across moved onto the extent it saw, the
+    first of them over the whole window (coarse), the later sweeps up moved onto the extent
+    across it saw; every later sweep trimmed to its direction's extent and
+    ``fine_margin_m``. ``ranges_of`` (indices, origins) -> ranges: the rangefinder read again
+    for moved samples. Returns (origins, ranges, keep, the flight's order of the samples)."""
+    O, r = O.copy(), r.copy()
+    keep = np.ones(len(O), bool)
+    standoff = 1.5 * prior.position_m + 0.15      # scan_pattern's (and the flight's)
+    X, U, _ = prior.axes()
+    ups, crosses = list(range(LINES)), list(range(LINES, LINES + CROSS_LINES))
+    height = None
+    for first, across in ((ups[0], False), (crosses[0], True)):
+        ii = np.flatnonzero(sw == first)
+        n = np.arange(ii.size)
+        # one reading per 1/rate_hz at speed_up x the speed: every that-many-th sample
+        fast = _AC.speed_up(prior.width_m if across else prior.length_m, standoff)
+        keep[ii] = np.floor(n / fast) != np.floor((n - 1) / fast)
+        P = O + r[:, None] * D
+        ext = sweep_extent(prior, P[ii[keep[ii]]], across, height_m=height)
+        if ext is None:
+            continue
+        height = ext[2]
+        mine, other = (crosses, ups) if across else (ups, crosses)
+        if mine[1:]:
+            keep &= fine_samples(prior, O, D, sw, mine[1:], ext, across,
+                                 margin_m=_AC.fine_margin_m)
+        axis, size = (X, prior.width_m) if across else (U, prior.length_m)
+        planned = size * (np.arange(len(other)) + 0.5) / len(other)
+        for i, (j, v) in enumerate(zip(other, sweep_positions(ext, len(other)), strict=True)):
+            if across and i == 0:
+                continue            # the coarse sweep up, flown already
+            jj = np.flatnonzero(sw == j)
+            O[jj] += (v - planned[i]) * axis
+            r[jj] = ranges_of(jj, O[jj])
+    flown = [ups[0], crosses[0], *ups[1:], *crosses[1:]]
+    order = np.concatenate([np.flatnonzero(sw == k) for k in flown])
+    return O, r, keep, order
+
+
+def _scan_s(sw, O) -> float:
+    """The scan's time as the scan step budgets it (moves at 0.5 m/s, 3 s to settle per
+    sweep); a coarse sweep's samples are fewer, each still 1/rate_hz."""
+    return scan_duration_s(sw, O, rate_hz=RATE_HZ, move_speed_m_s=0.5, settle_s=3.0)
 
 
 def _gauss_markov(rng, t: np.ndarray, case: str) -> np.ndarray:
@@ -147,7 +203,7 @@ def run_case(mission, case: str, seeds: int, exact: bool = False) -> dict:
             O, D, sw = scan_pattern(prior, spacing_m=SPACING_M, lines=LINES,
                                     cross_lines=CROSS_LINES, serpentine=SERPENTINE)
             # the budget the scan step plans with (moves at 0.5 m/s, 3 s to settle per sweep)
-            t_scan = scan_duration_s(sw, O, rate_hz=RATE_HZ, move_speed_m_s=0.5, settle_s=3.0)
+            t_scan = _scan_s(sw, O)
             plan_s = plan0[panel.id].duration_s
             # the vehicle's position error over the scan (samples spread over its duration)
             # and over the cleaning after it, one process
@@ -157,6 +213,18 @@ def run_case(mission, case: str, seeds: int, exact: bool = False) -> dict:
             walk = pos_err[:len(O)]
             ground = float(max(truth.corner_ned[2], panel.corner_ned_m[2])) + 0.3
             r = VL53L1X_SHORT.ranges(O - walk, D, [truth], ground, rng)   # true origins
+            if COARSE_FINE:
+                O, r, keep, order = _coarse_then_fine(
+                    prior, O, D, sw, r, lambda jj, Oj, walk=walk, D=D, truth=truth,
+                    ground=ground, rng=rng: VL53L1X_SHORT.ranges(Oj - walk[jj], D[jj], [truth],
+                                                                 ground, rng))
+                clean_t, clean_e = t_all[len(O):] - t_scan, pos_err[len(O):]
+                order = order[keep[order]]           # flown, in the order flown
+                t_sc = t_all[:len(O)][order]
+                O, D, sw, r, walk = O[order], D[order], sw[order], r[order], walk[order]
+                t_scan = _scan_s(sw, O)
+                t_all = np.concatenate([t_sc, t_scan + clean_t])
+                pos_err = np.concatenate([walk, clean_e])
             # the offsets' prior: the vehicle's vertical wander over the scan's duration
             sv, tau = GNSS[gnss][1], GNSS[gnss][2]
             wander = sv * math.sqrt(2 * (1 - math.exp(-t_scan / tau))) if OFFSET_PRIOR else None
@@ -212,12 +280,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--quick", action="store_true", help="rooftop-3 only, one seed")
+    ap.add_argument("--coarse-fine", action="store_true",
+                    help="the scan coarse-then-fine (AlignConfig.coarse_fine; off by default)")
     ap.add_argument("--missions", nargs="*", type=Path,
                     default=[ROOT / "examples" / "rooftop-3.yaml",
                              ROOT / "examples" / "row-12.yaml"])
     args = ap.parse_args(argv)
     if args.quick:
         args.seeds, args.missions = 1, [ROOT / "examples" / "rooftop-3.yaml"]
+    global COARSE_FINE
+    COARSE_FINE = COARSE_FINE or args.coarse_fine
     t0 = time.process_time()
     missions = [load_mission(p) for p in args.missions]
     result: dict[str, dict] = {}

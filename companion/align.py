@@ -52,11 +52,15 @@ from mission.alignment import (
     Beam,
     FitLimits,
     PanelEstimate,
+    PriorPose,
     estimate_panel,
+    fine_samples,
     refusal,
     scan_duration_s,
     scan_pattern,
     sensor_rays_ned,
+    sweep_extent,
+    sweep_positions,
 )
 from mission.cog import hexacopter_centre
 from mission.frames import body_to_ned
@@ -106,6 +110,18 @@ class AlignConfig:
     # gate); two and one way are what the flights tested (tests/companion/test_align.py)
     cross_lines: int = 2
     serpentine: bool = False
+    # coarse-then-fine (mission.alignment.sweep_extent / fine_samples / sweep_positions):
+    # the first sweep up the slope and the first across fly the whole search window
+    # coarse_speed x faster (speed_up), each placing the other direction's later sweeps onto
+    # the panel it saw; the later sweeps fly only the extent their direction's coarse sweep
+    # saw and fine_margin_m either side. Off by default: bench/alignment.py --coarse-fine
+    # (2 seeds) meets the time per panel with exact poses (1.195 -> 1.121) but one exact-pose
+    # panel (row-12 P02, 1.7 m long, seed 1) is then refused, no end edge agreeing, where the
+    # full scan cleans it; the tiny flight's scan with it was refused (no plane) until the
+    # fit dropped sweeps with few interior readings, and was not flown since
+    coarse_fine: bool = False
+    coarse_speed: float = 2.0
+    fine_margin_m: float = 0.12
     speed_m_s: float = 0.15
     rate_hz: float = 20.0
     max_scan_s: float = 150.0
@@ -114,6 +130,15 @@ class AlignConfig:
     fit: FitLimits = field(default_factory=FitLimits)
     beam: Beam = VL53L1X_BEAM
     mount: SensorMount = field(default_factory=SensorMount)
+
+    def speed_up(self, size_m: float, standoff_m: float) -> float:
+        """How much faster than ``speed_m_s`` a coarse sweep over a panel ``size_m`` long
+        in its direction flies: ``coarse_speed``, or 1 when the panel is shorter than four
+        footprint radii at ``standoff_m`` (the fit keeps only the readings a radius inside the
+        ends: on the tiny 0.30 x 0.25 m panel, 4-7 a coarse sweep, and no plane was found)."""
+        if not self.coarse_fine or size_m < 4.0 * float(self.beam.radius(standoff_m)):
+            return 1.0
+        return max(1.0, float(self.coarse_speed))
 
 
 @dataclass
@@ -281,35 +306,57 @@ class PanelAligner:
         N = prior.axes()[2]
         t_along = standoff / max(float(d @ -N), 0.3)
         shift = ex.v.to_local(np.zeros(3)) - np.zeros(3)   # mission NED -> local: a translation
-        lines = []
-        for k in dict.fromkeys(sw.tolist()):
-            ii = np.flatnonzero(sw == k)
-            ends = [O[i] + standoff * D[i] - t_along * d - m + shift for i in (ii[0], ii[-1])]
-            lines.append((k, ends[0], ends[1]))
+        def rays(got: list) -> tuple[np.ndarray, ...]:
+            P = np.array([s[0] for s in got]) - shift
+            rpy = np.array([s[1:4] for s in got])
+            Os, Ds = sensor_rays_ned(P, rpy[:, 0], rpy[:, 1], rpy[:, 2], mount_B, axis_B)
+            return P, rpy, Os, Ds, np.array([s[4] for s in got]), np.array([s[5] for s in got])
+
+        # every sweep as its planned samples (kept: a fine sweep flies only part of them) and a
+        # move (the sweeps across go where the coarse sweep up the slope found the panel)
+        keep = np.ones(len(O), bool)
+        moved = {k: np.zeros(3) for k in dict.fromkeys(sw.tolist())}
+        order = list(moved)
+        ups, crosses = order[:self.cfg.lines], order[self.cfg.lines:]
+        coarse = {ups[0], crosses[0]} if self.cfg.coarse_fine and crosses else set()
+        if coarse:   # the two coarse sweeps first: each places the other direction's sweeps
+            order = [ups[0], crosses[0], *ups[1:], *crosses[1:]]
+
+        def ends(k: int) -> tuple[np.ndarray, np.ndarray]:
+            ii = np.flatnonzero((sw == k) & keep)
+            if ii.size == 0:
+                ii = np.flatnonzero(sw == k)
+            return tuple(O[i] + standoff * D[i] - t_along * d - m + shift + moved[k]
+                         for i in (ii[0], ii[-1]))
+
         t0, c0 = ex._now(), _time.process_time()
         ex._phase(Phase.APPROACH, f"PS scan {pid}")
         samples: list[tuple[np.ndarray, float, float, float, float, int]] = []
-        first = lines[0][1].copy()
+        first = ends(order[0])[0].copy()
         first[2] = min(first[2], ex.v.to_local(
             np.array([0.0, 0.0, -float(ex.plan.transit_alt_m)]))[2])
         self.scanning = pid
+        height = None
         try:
             await ex._reach(first, yaw, ex.cfg.transit_tolerance_m, ex.cfg.goto_timeout_s)
             await ex.arm.move_to(q_scan, ex.cfg.arm_timeout_s)
-            for k, a, b in lines:
+            for k in order:
+                a, b = ends(k)
                 await ex._reach(a, yaw, 2 * ex.cfg.position_tolerance_m,
                                 ex.cfg.goto_timeout_s, settle_s=ex.cfg.settle_s)
-                await self._sweep(ex, k, a, b, yaw, speed, samples)
+                n0 = len(samples)
+                fast = (self.cfg.speed_up(panel.width_m if k in crosses else panel.length_m,
+                                          standoff) if k in coarse else 1.0)
+                await self._sweep(ex, k, a, b, yaw, speed * fast, samples)
+                if k in coarse and len(samples) - n0 >= 4:
+                    height = self._refine(prior, O, D, sw, keep, moved, k in crosses,
+                                          rays(samples[n0:]), ups, crosses, height)
         finally:
             self.scanning = None
         rec.scan_s = ex._now() - t0
         if len(samples) < 3:
             raise skip(f"only {len(samples)} rangefinder readings over the scan")
-        P = np.array([s[0] for s in samples]) - shift
-        rpy = np.array([s[1:4] for s in samples])
-        r = np.array([s[4] for s in samples])
-        swk = np.array([s[5] for s in samples])
-        Os, Ds = sensor_rays_ned(P, rpy[:, 0], rpy[:, 1], rpy[:, 2], mount_B, axis_B)
+        P, rpy, Os, Ds, r, swk = rays(samples)
         rec.origins, rec.dirs, rec.ranges, rec.sweep = Os, Ds, r, swk
         if self.out_dir is not None:
             np.savez_compressed(self.out_dir / f"scan-{file_stem(pid)}.npz", origins=Os,
@@ -345,6 +392,34 @@ class PanelAligner:
                    f"rms {est.rms_m * 1000:.1f}mm"[:50], Severity.INFO)
         return new
 
+    def _refine(self, prior: PriorPose, O: np.ndarray, D: np.ndarray, sw: np.ndarray,
+                keep: np.ndarray, moved: dict[int, np.ndarray], across: bool,
+                got: tuple[np.ndarray, ...], ups: list[int], crosses: list[int],
+                height: float | None) -> float | None:
+        """After a coarse sweep (its samples' rays ``got``; ``across`` the slope or up it):
+        where it saw the panel (:func:`mission.alignment.sweep_extent`) trims the other sweeps
+        of its direction (``keep``, :func:`fine_samples`) and moves the other direction's
+        sweeps still to fly onto it (``moved``, :func:`sweep_positions`: the first sweep up
+        the slope places those across at u, the first across those up at x). Returns the
+        surface's height it saw (m above the prior's plane: the next coarse sweep's check),
+        or ``height`` when it saw no panel."""
+        _P, _rpy, Os, Ds, r, _sw = got
+        ext = sweep_extent(prior, Os + r[:, None] * Ds, across, height_m=height)
+        if ext is None:
+            return height
+        mine, other = (crosses, ups) if across else (ups, crosses)
+        if mine[1:]:
+            keep &= fine_samples(prior, O, D, sw, mine[1:], ext, across,
+                                 margin_m=self.cfg.fine_margin_m)
+        X, U, _ = prior.axes()
+        axis, size = (X, prior.width_m) if across else (U, prior.length_m)
+        planned = size * (np.arange(len(other)) + 0.5) / len(other)
+        # the coarse sweep of the other direction, flown already, stays where it was
+        for i, (j, v) in enumerate(zip(other, sweep_positions(ext, len(other)), strict=True)):
+            if not (across and i == 0):
+                moved[j] = moved[j] + (v - planned[i]) * axis
+        return ext[2]
+
     async def _sweep(self, ex: MissionExecutor, k: int, a: np.ndarray, b: np.ndarray,
                      yaw: float, speed: float, out: list) -> None:
         """Fly from ``a`` to ``b`` (local NED) at ``speed`` on a set-point ramp, one ray per
@@ -357,10 +432,14 @@ class PanelAligner:
         t0 = ex._now()
         sent = -math.inf
         rf.read()     # drop a reading taken before the sweep
+        axis = (b - a) / length if length > 0 else np.zeros(3)
+        # the vehicle lags its set-point ramp (at 0.3 m/s by ~0.3 m): the sweep ends when the
+        # vehicle, not the ramp, is at its end (or the ramp's time again has passed)
+        tol = 2 * ex.cfg.position_tolerance_m
         while True:
             now = ex._now()
             s = min(1.0, (now - t0) / dur) if dur > 0 else 1.0
-            if now - sent >= 0.1 or s >= 1.0:
+            if now - sent >= 0.1:
                 await ex.v.goto(HoverSetpoint(a + s * (b - a), yaw))
                 sent = now
             got = rf.read()
@@ -369,7 +448,8 @@ class PanelAligner:
                 rng = math.nan if got.range_m is None else float(got.range_m)
                 out.append((np.asarray(pos, float).copy(), float(att.roll), float(att.pitch),
                             float(att.yaw), rng, int(k)))
-            if s >= 1.0:
+            if s >= 1.0 and (pos is None or float((np.asarray(pos, float) - a) @ axis)
+                             >= length - tol or now - t0 >= 2 * dur + 3.0):
                 return
             await asyncio.sleep(period)
 

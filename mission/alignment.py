@@ -49,6 +49,7 @@ __all__ = [
     "bloom",
     "estimate_panel",
     "find_edges",
+    "fine_samples",
     "fit_plane",
     "panel_runs",
     "plane_errors",
@@ -57,6 +58,8 @@ __all__ = [
     "scan_duration_s",
     "scan_pattern",
     "sensor_rays_ned",
+    "sweep_extent",
+    "sweep_positions",
 ]
 
 FLAT_TILT_RAD = math.radians(1.0)
@@ -293,6 +296,86 @@ def scan_pattern(prior: PriorPose, *, standoff_m: float | None = None, spacing_m
         sw.append(np.full(run_x.size, lines + j))
     P = np.concatenate(pts)
     return P + standoff_m * N, np.broadcast_to(-N, P.shape).copy(), np.concatenate(sw)
+
+
+def sweep_extent(prior: PriorPose, points: ArrayLike, across: bool, *,
+                 tol_m: float = 0.1, max_step_m: float = 0.02, max_slope: float = 0.15,
+                 max_gap: int = 2, height_m: float | None = None,
+                 height_tol_m: float = 0.05) -> tuple[float, float, float] | None:
+    """Where one sweep of a coarse-then-fine scan saw the panel: (lo, hi), m, the extent of
+    its run on the panel along the sweep, in the prior's panel frame (u up the slope for a
+    sweep up it, x along X_S for one ``across`` it), or None when no clean run was seen.
+
+    ``points`` (N, 3) NED: the sweep's readings as points (origin + range × direction; NaN
+    rows: no reading), in the order taken. The sweep is cut where the height above the
+    prior's plane jumps by ``max_step_m`` or more from one reading to the next, or more than
+    ``max_gap`` readings are missing in a row (a lone dropout is bridged). A piece is the
+    panel's when it runs nearly parallel to the prior's plane (its fitted height changes by at
+    most ``max_slope`` per m along the sweep: the stated tilt and azimuth uncertainty; the
+    ground under a tilted panel runs at the tilt's slope) and has at least 4 readings; the
+    longest such piece is taken when its extent is within ``tol_m`` of the panel's size along
+    the sweep (the beam blurs the ends by a few cm), else None (the next sweeps are then
+    flown in full: nothing is trimmed on a guess). ``height_m``: where an earlier sweep saw
+    the surface (m above the prior's plane): a piece farther than ``height_tol_m`` from it is
+    not the panel (the ground beside it can have the panel's size). Returns (lo, hi, the
+    piece's mean height above the prior's plane).
+    """
+    P = np.asarray(points, float).reshape(-1, 3)
+    X, U, N = prior.axes()
+    c = np.asarray(prior.corner_ned, float)
+    axis, size = (X, prior.width_m) if across else (U, prior.length_m)
+    idx = np.flatnonzero(np.isfinite(P).all(axis=1))
+    if idx.size < 4:
+        return None
+    h, s = (P[idx] - c) @ N, (P[idx] - c) @ axis
+    cut = np.flatnonzero((np.abs(np.diff(h)) >= max_step_m) | (np.diff(idx) > max_gap + 1))
+    best: tuple[float, float] | None = None
+    for piece in np.split(np.arange(idx.size), cut + 1):
+        if piece.size < 4:
+            continue
+        ss, hh = s[piece], h[piece]
+        slope = np.polyfit(ss - ss.mean(), hh, 1)[0] if np.ptp(ss) > 0 else math.inf
+        if abs(slope) > max_slope or (height_m is not None
+                                      and abs(float(hh.mean()) - height_m) > height_tol_m):
+            continue
+        lo, hi = float(ss.min()), float(ss.max())
+        if best is None or hi - lo > best[1] - best[0]:
+            best = (lo, hi, float(hh.mean()))
+    if best is None or abs((best[1] - best[0]) - size) > tol_m:
+        return None
+    return best
+
+
+def sweep_positions(extent: tuple[float, ...], n: int) -> np.ndarray:
+    """Where (m, in the prior's frame) ``n`` parallel sweeps go once a coarse sweep across
+    them found the panel at ``extent`` (:func:`sweep_extent`): spread over it as
+    :func:`scan_pattern` spreads them over the prior's size (sweeps across the slope at u
+    from a coarse sweep up it, sweeps up at x from a coarse one across), so that they cross
+    the panel wherever the prior's error put it."""
+    lo, hi = float(extent[0]), float(extent[1])
+    return lo + (hi - lo) * (np.arange(n) + 0.5) / n
+
+
+def fine_samples(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, sweep: ArrayLike,
+                 lines: list[int], extent: tuple[float, ...], across: bool, *,
+                 margin_m: float = 0.08) -> np.ndarray:
+    """Which of a scan's planned samples (``origins``, ``dirs`` (N, 3), ``sweep`` (N,) from
+    :func:`scan_pattern`) fine sweeps keep once a coarse one found the panel at ``extent``
+    (:func:`sweep_extent`, m along the sweeps' direction: ``across`` or up the slope):
+    (N,) bool, False for the samples of the sweeps ``lines`` farther than ``margin_m`` beyond
+    the found extent, every other sample True. The window the prior's uncertainty asks for
+    is then flown once, by the coarse sweep, not by every sweep."""
+    O = np.asarray(origins, float).reshape(-1, 3)
+    D = np.asarray(dirs, float).reshape(-1, 3)
+    X, U, N = prior.axes()
+    c = np.asarray(prior.corner_ned, float)
+    # each sample's planned point on the prior's plane, along the sweeps' direction
+    dn = D @ N
+    t = ((c - O) @ N) / np.where(np.abs(dn) > 1e-9, dn, np.nan)
+    along = (O + t[:, None] * D - c) @ (X if across else U)
+    lo, hi = extent[0], extent[1]
+    mine = np.isin(np.asarray(sweep).reshape(-1), lines)
+    return ~mine | ((along >= lo - margin_m) & (along <= hi + margin_m))
 
 
 def scan_duration_s(sweep: ArrayLike, origins: ArrayLike, *, rate_hz: float = 20.0,
@@ -563,17 +646,30 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
     on = panel_runs(sweep, plane.inliers)
     if on.sum() < 3:
         return None
-    inner = _interior(on, np.asarray(sweep).reshape(-1), P, bm.radius(np.nan_to_num(r)))
-    use = inner if inner.sum() >= 3 else on
     sw_all = np.asarray(sweep).reshape(-1)
-    got = (_with_sweep_offsets(P[use], sw_all[use], plane.normal, plane.point,
-                               sweep_offset_sigma_m) if sweep_offsets else None)
-    if got is not None:
-        normal, point, h = got
-    else:
-        normal, point = _svd_plane(P[use])
-        h = (P[use] - point) @ normal
-    if not _allowed(prior)(normal[None], point[None])[0]:
+    inner = _interior(on, sw_all, P, bm.radius(np.nan_to_num(r)))
+    # a sweep with a few readings inside the footprint's radius gets its own offset from
+    # them and tilts the plane (the tiny 0.30 x 0.25 m panel: 2 readings, tilt 29 deg for 22):
+    # such a sweep's interior is not used
+    for k in np.unique(sw_all[inner]):
+        if np.count_nonzero(inner & (sw_all == k)) < MIN_SWEEP_INTERIOR:
+            inner &= sw_all != k
+    allowed = _allowed(prior)
+    normal = point = h = None
+    # the interior's refit, or, when it has too few readings or leaves the prior's
+    # bounds, the panel runs' (the edges' blurred readings in it)
+    for use in ((inner, on) if inner.sum() >= 3 else (on,)):
+        got = (_with_sweep_offsets(P[use], sw_all[use], plane.normal, plane.point,
+                                   sweep_offset_sigma_m) if sweep_offsets else None)
+        if got is not None:
+            n_, c_, h_ = got
+        else:
+            n_, c_ = _svd_plane(P[use])
+            h_ = (P[use] - c_) @ n_
+        if allowed(n_[None], c_[None])[0]:
+            normal, point, h = n_, c_, h_
+            break
+    if normal is None or point is None or h is None:
         return None
     plane = PlaneFit(normal=normal, point=point, inliers=on,
                      rms_m=float(np.sqrt(np.mean(h ** 2))))
@@ -618,6 +714,10 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
                          length_m=length, points=int(plane.inliers.sum()), rms_m=plane.rms_m,
                          flat=flat)
 
+
+MIN_SWEEP_INTERIOR = 5
+"""Fewest readings inside the footprint's radius from its run's ends a sweep needs for its
+interior to enter the plane's refit (:func:`estimate_panel`)."""
 
 SWEEP_NOISE_M = 0.003
 """The range noise the per-sweep offsets' prior is weighed against (the VL53L1X at ~0.6 m)."""

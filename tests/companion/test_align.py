@@ -115,17 +115,19 @@ def test_a_moved_panel_is_found_replanned_and_cleaned_with_rtk(tmp_path):
     s, ev, truth = _fly_perturbed(tmp_path, 0.02)
     p = s["panels"][0]
     assert p["status"] == "cleaned", p
-    assert p["cleaned_fraction"] >= 0.95, p          # measured 0.999 (seed 0)
+    assert p["cleaned_fraction"] >= 0.98, p          # issue 17; measured 1.0 (seed 0)
     al = [e for e in ev if e["kind"] == "alignment"]
     assert len(al) == 1 and al[0]["refused"] is None
     # the summary's per-panel report: estimate vs mission and vs the truth (the sim knows it)
     rep = s["alignment"]
     assert [r["panel"] for r in rep] == ["T1"] and rep[0]["estimated"] is not None
     err = rep[0]["error_vs_truth"]
-    # measured at seed 0: offset 16 mm, tilt 2.4 deg, azimuth 11 deg, corner 30 mm (a 0.30 x
-    # 0.25 m panel: the simulator's RTK estimate noise within and between sweeps is most of
-    # it; the examples' panels reach 1 cm / 1 deg in bench/alignment.py)
-    assert abs(err["offset_m"]) < 0.03 and err["tilt_deg"] < 3.0 and err["corner_m"] < 0.06, err
+    # issue 17's bounds: the plane within 1 cm and 1 deg. Measured at seed 0: offset 5.5 mm,
+    # tilt 0.04 deg, azimuth 3.4 deg, corner 15 mm (before the sweeps ran to their ends and
+    # the fit left out sweeps with few interior readings: 16 mm, 2.4, 11 deg against the
+    # prior's 9.5 deg gate, 30 mm)
+    assert abs(err["offset_m"]) < 0.01 and err["tilt_deg"] < 1.0, err
+    assert err["azimuth_deg"] < 6.0 and err["corner_m"] < 0.04, err
     # the same error computed here from the world's panel, independently of the report
     m = load_mission(tmp_path / "tiny.yaml").panels[0]
     w = truth["world"]
@@ -136,12 +138,12 @@ def test_a_moved_panel_is_found_replanned_and_cleaned_with_rtk(tmp_path):
     assert mine["corner_m"] == pytest.approx(err["corner_m"], abs=1e-4)
     holder = [e for e in ev if e["kind"] == "holder"]
     assert len(holder) == p["strokes_done"] == p["strokes_planned"]
-    # the holder in the middle half of its travel (issue 17: >= 95 % of every stroke):
-    # measured 1.0 / 1.0 / 1.0 / 0.94 / 1.0 (seed 0; 0.67 / 0.73 / 0.99 / 0.85 / 0.07 before
-    # the arm held its correction at the joint bound and settled onto the stroke's start);
-    # stroke 4 starts 3 cm from the top edge the estimate's azimuth error (11 deg) moves
+    # the holder in the middle half of its travel over >= 95 % of every stroke (issue 17):
+    # measured 1.0 / 1.0 / 1.0 / 0.989 / 1.0 (seed 0; 0.67 / 0.73 / 0.99 / 0.85 / 0.07 before
+    # the arm held its correction at the joint bound and settled onto each stroke's start;
+    # 0.94 on stroke 4 with the 11 deg azimuth error, which started it off the top edge)
     fr = [e["mid_travel_fraction"] for e in holder]
-    assert min(fr) >= 0.9 and sum(fr) / len(fr) >= 0.95, fr
+    assert min(fr) >= 0.95, fr
     assert list((tmp_path / "f").glob("scan-*.npz")) and list((tmp_path / "f").glob("scan-*.png"))
     json.dumps(rep)
 
@@ -152,3 +154,36 @@ def test_plain_gps_is_refused_by_the_panel_relative_rule_with_its_reason(tmp_pat
     p = s["panels"][0]
     assert p["status"] == "skipped" and "search window" in p["reason"], p
     assert p["strokes_done"] == 0
+
+
+def test_a_coarse_sweep_up_the_slope_trims_the_next_and_moves_the_sweeps_across(tmp_path):
+    """The scan step's coarse-then-fine (AlignConfig.coarse_fine): the first sweep up the
+    slope finds the panel 0.2 m down-slope of the mission's pose; the second sweep up is
+    trimmed to that extent and the sweeps across go onto it (the mission's places would miss
+    the panel's lower part)."""
+    from mission.alignment import scan_pattern
+    from mission.replan import prior_pose
+    from sim_bridge.rangefinder import VL53L1X_SHORT
+
+    m = load_mission(_mission(tmp_path))
+    panel = m.panels[0]
+    prior = prior_pose(panel, 0.02)
+    X, U, _ = prior.axes()
+    truth = Panel("T1", tuple(np.asarray(panel.corner_ned_m) - 0.2 * U), panel.azimuth_rad,
+                  panel.tilt_rad, panel.width_m, panel.length_m)
+    O, D, sw = scan_pattern(prior, spacing_m=0.015, lines=2, cross_lines=2)
+    ii = sw == 0
+    r = VL53L1X_SHORT.ranges(O[ii], D[ii], [truth], ground_down_m=0.0,
+                             rng=np.random.default_rng(0))
+    al = PanelAligner(m, None)
+    keep = np.ones(len(O), bool)
+    moved = {k: np.zeros(3) for k in range(4)}
+    got = (None, None, O[ii], D[ii], r, sw[ii])
+    h = al._refine(prior, O, D, sw, keep, moved, False, got, [0, 1], [2, 3], None)
+    assert h is not None and abs(h) < 0.03              # the panel's surface, not the ground
+    assert keep[sw != 1].all() and 0 < keep[sw == 1].sum() < 0.7 * (sw == 1).sum()
+    # the sweeps across moved down-slope by about the panel's shift, along U
+    for j in (2, 3):
+        assert float(moved[j] @ U) == pytest.approx(-0.2, abs=0.04)
+        assert abs(float(moved[j] @ X)) < 1e-9
+    assert not moved[0].any() and not moved[1].any()

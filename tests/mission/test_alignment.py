@@ -20,10 +20,12 @@ from mission.alignment import (
     bloom,
     estimate_panel,
     find_edges,
+    fine_samples,
     plane_errors,
     refusal,
     scan_pattern,
     sensor_rays_ned,
+    sweep_extent,
 )
 from sim_bridge.rangefinder import VL53L1X_SHORT, RangefinderModel
 from sim_bridge.world import Panel
@@ -200,3 +202,67 @@ def test_edges_over_nothing_in_range_are_corrected_for_the_beams_bloom():
     # within the scan's 1 cm spacing and the 19-ray footprint's steps (the model's, not a disc)
     assert abs(fixed.width_m - W) < 0.02 and abs(fixed.length_m - L) < 0.02
     assert _errors(fixed, truth)["corner_m"] < 0.02
+
+
+@pytest.mark.parametrize("dpos", [(0.0, 0.0, 0.0), (0.1, -0.15, 0.05)])
+def test_a_coarse_sweep_says_where_the_panel_is_along_it(dpos):
+    """The first sweep of each direction (coarse) gives the panel's extent along it, to trim
+    the next ones (coarse-then-fine); the ground beyond the edges is not the panel."""
+    truth = _truth(dpos, 2.0, 4.0)
+    O, D, r, sw = _scan(truth, spacing_m=0.015, lines=2, cross_lines=2)   # as flown
+    P = O + r[:, None] * D
+    X, U, _ = PRIOR.axes()
+    tc = np.asarray(truth.corner_ned) - PRIOR.corner_ned
+    for k, across in ((0, False), (2, True)):
+        got = sweep_extent(PRIOR, P[sw == k], across)
+        assert got is not None
+        lo, hi, height = got
+        assert abs(height) < 0.12        # the panel's surface (moved 5-10 cm), not the ground
+        if across:    # the true left/right edges along the cross sweep, about
+            want = (tc @ X, tc @ X + W)
+        else:
+            want = (tc @ U, tc @ U + L)
+        # the beam's footprint (~8 cm across at this standoff) blurs the ends
+        assert abs(lo - want[0]) < 0.06 and abs(hi - want[1]) < 0.06, (k, got, want)
+        # the next sweep of that direction keeps the found extent and 8 cm either side
+        nxt = k + 1
+        keep = fine_samples(PRIOR, O, D, sw, [nxt], got, across)
+        assert keep[sw != nxt].all() and 0 < keep[sw == nxt].sum() < (sw == nxt).sum()
+        Pn = (O + r[:, None] * D)[(sw == nxt) & keep]
+        fine = sweep_extent(PRIOR, Pn, across)       # the trimmed sweep still sees it all
+        assert fine is not None and abs(fine[0] - lo) < 0.05 and abs(fine[1] - hi) < 0.05
+    # a coarse sweep across that saw only the ground beside the panel: not the panel when the
+    # sweep up the slope saw the surface 0.3 m higher
+    P = O + r[:, None] * D
+    assert sweep_extent(PRIOR, P[sw == 2], True, height_m=height + 0.3) is None
+    # a panel mostly outside the sweep: no clean run of its size, nothing to trim on
+    far = _truth((0.0, 0.0, 0.0), 0.0, 0.0)
+    O2, D2, sw2 = scan_pattern(replace(PRIOR, position_m=0.0), spacing_m=0.015, margin_m=0.0,
+                               lines=2, cross_lines=2)
+    half = (sw2 == 0) & (np.arange(sw2.size) < np.flatnonzero(sw2 == 0)[0] + 12)
+    r2 = VL53L1X_SHORT.ranges(O2[half], D2[half], [far], ground_down_m=0.0,
+                              rng=np.random.default_rng(1))
+    assert sweep_extent(PRIOR, O2[half] + r2[:, None] * D2[half], False) is None
+
+
+def test_a_sweep_with_few_readings_inside_the_footprint_does_not_tilt_a_small_panel_away():
+    """The tiny 0.30 x 0.25 m panel, moved 0.13 m up the slope: one sweep keeps only a couple
+    of readings a footprint radius inside its run's ends; with its own offset they tilted the
+    refit out of the prior's bounds ("no plane found", as a flight's scan was refused). The
+    fit leaves such a sweep's interior out (MIN_SWEEP_INTERIOR) and falls back to the runs."""
+    prior = PriorPose(np.array([2.0, 1.0, -0.3]), math.pi, math.radians(20), 0.30, 0.25, 0.3,
+                      math.radians(3), math.radians(5))
+    X, U, N = prior.axes()
+    rng = np.random.default_rng(1)
+    dx, du = rng.uniform(-0.15, 0.15), rng.uniform(-0.15, 0.15)
+    c = prior.corner_ned + dx * X + du * U + rng.uniform(-0.05, 0.05) * N
+    truth = Panel("A", tuple(c), math.pi + math.radians(rng.uniform(-4, 4)),
+                  math.radians(20 + rng.uniform(-2, 2)), 0.30, 0.25)
+    O, D, sw = scan_pattern(prior, spacing_m=0.0075, lines=2, cross_lines=2)
+    # the vehicle's estimate wandering 1 cm between sweeps, 3 mm within
+    walk = np.array([rng.normal(0, 0.01, 3) for _ in range(4)])[sw] + \
+        rng.normal(0, 0.003, (len(O), 3))
+    r = VL53L1X_SHORT.ranges(O - walk, D, [truth], ground_down_m=0.0, rng=rng)
+    est = estimate_panel(prior, O, D, r, sw, beam=BEAM, sweep_offset_sigma_m=0.03)
+    assert est is not None       # (refused, no plane, before)
+    assert abs(math.degrees(est.tilt_rad - truth.tilt_rad)) < 1.0
