@@ -115,10 +115,10 @@ class AlignConfig:
     # coarse_speed x faster (speed_up), each placing the other direction's later sweeps onto
     # the panel it saw; the later sweeps fly only the extent their direction's coarse sweep
     # saw and fine_margin_m either side. Off by default: bench/alignment.py --coarse-fine
-    # (2 seeds) meets the time per panel with exact poses (1.195 -> 1.121) but one exact-pose
-    # panel (row-12 P02, 1.7 m long, seed 1) is then refused, no end edge agreeing, where the
-    # full scan cleans it; the tiny flight's scan with it was refused (no plane) until the
-    # fit dropped sweeps with few interior readings, and was not flown since
+    # (2 seeds) takes the time per panel with exact poses from 1.195 to 1.12-1.15 (the
+    # target 1.15: met on one run, 1.154 on the next) but refuses 1 of 30 rtk panels that the
+    # full scan cleans (0 of 30); the tiny flight's scan with it was refused (no plane) until
+    # the fit dropped sweeps with few interior readings, and was not flown since
     coarse_fine: bool = False
     coarse_speed: float = 2.0
     fine_margin_m: float = 0.12

@@ -524,31 +524,41 @@ def fit_plane(points: ArrayLike, prior: PriorPose, *, inlier_tol_m: float = 0.01
 
 # ---- the edges ---------------------------------------------------------------------------------
 
-def panel_runs(sweep: ArrayLike, inliers: ArrayLike, *, min_run: int = 2) -> np.ndarray:
+def panel_runs(sweep: ArrayLike, inliers: ArrayLike, *, min_run: int = 2,
+               missing: ArrayLike | None = None, max_missing: int = 4) -> np.ndarray:
     """The samples on the panel itself (N,) bool: per sweep, the longest run of plane inliers,
     gaps shorter than ``min_run`` samples (dropouts) bridged. A sweep crosses a convex panel
     once; other inliers are surfaces that happen to touch the plane (the ground where the
-    plane, extended past the panel's bottom edge, meets it)."""
+    plane, extended past the panel's bottom edge, meets it). ``missing`` (N,) bool: samples
+    with no reading; a gap of nothing but those, between inliers, is bridged up to
+    ``max_missing`` long (a cluster of dropouts on the panel: two in a row cut row-12's
+    1.7 m panel at 1.49 m, a coarse sweep's samples 1.5 cm apart), a surface off the plane
+    still ends the run after ``min_run``."""
     s = np.asarray(sweep).reshape(-1)
     on = np.asarray(inliers, bool).reshape(-1)
+    miss = (np.zeros_like(on) if missing is None
+            else np.asarray(missing, bool).reshape(-1))
     out = np.zeros_like(on)
     for sw in np.unique(s):
         ii = np.flatnonzero(s == sw)
         best, best_len = None, 0
         start = None
         gap = 0
+        only_missing = True
         for k, v in enumerate(on[ii]):
             if v:
                 if start is None:
                     start = k
                 gap = 0
+                only_missing = True
                 end = k
             elif start is not None:
                 gap += 1
-                if gap >= min_run:
+                only_missing = only_missing and bool(miss[ii[k]])
+                if gap >= (max_missing + 1 if only_missing else min_run):
                     if end - start + 1 > best_len:
                         best, best_len = (start, end), end - start + 1
-                    start, gap = None, 0
+                    start, gap, only_missing = None, 0, True
         if start is not None and end - start + 1 > best_len:
             best, best_len = (start, end), end - start + 1
         if best is not None:
@@ -643,7 +653,7 @@ def estimate_panel(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, ranges
                       sweep=sweep if sweep_offsets else None)
     if plane is None:
         return None
-    on = panel_runs(sweep, plane.inliers)
+    on = panel_runs(sweep, plane.inliers, missing=~np.isfinite(r))
     if on.sum() < 3:
         return None
     sw_all = np.asarray(sweep).reshape(-1)

@@ -21,6 +21,7 @@ from mission.alignment import (
     estimate_panel,
     find_edges,
     fine_samples,
+    panel_runs,
     plane_errors,
     refusal,
     scan_pattern,
@@ -266,3 +267,24 @@ def test_a_sweep_with_few_readings_inside_the_footprint_does_not_tilt_a_small_pa
     est = estimate_panel(prior, O, D, r, sw, beam=BEAM, sweep_offset_sigma_m=0.03)
     assert est is not None       # (refused, no plane, before)
     assert abs(math.degrees(est.tilt_rad - truth.tilt_rad)) < 1.0
+
+
+def test_a_cluster_of_dropouts_on_the_panel_does_not_end_its_run():
+    """Up to four readings missing in a row between inliers are bridged (row-12's 1.7 m panel
+    was cut at 1.49 m by two: no end edge agreed, the panel refused); two readings off the
+    plane still end the run, and so do five missing ones."""
+    sw = np.zeros(30, int)
+    inl = np.ones(30, bool)
+    miss = np.zeros(30, bool)
+    inl[10:13] = False
+    miss[10:13] = True                      # three dropouts
+    assert panel_runs(sw, inl, missing=miss).sum() == 27
+    assert panel_runs(sw, inl).sum() == 17  # without knowing they are dropouts: cut
+    off = inl.copy()
+    off[20:22] = False                      # two readings off the plane (another surface)
+    assert panel_runs(sw, off, missing=miss).sum() == 20 - 3
+    inl5 = np.ones(30, bool)
+    miss5 = np.zeros(30, bool)
+    inl5[10:15] = False
+    miss5[10:15] = True
+    assert panel_runs(sw, inl5, missing=miss5).sum() == 15
