@@ -180,12 +180,15 @@ class Station:
 class ArmContext:
     """What the executor tells the control loop about where the mission is: the phase (None
     before the executor has said), panel id, stroke label ("3/8"), over a panel (the dynamic law
-    may run)."""
+    may run), and the direction the brush moves along the current (or next) stroke:
+    ``stroke_dir`` +1 forward, −1 backwards in F_B (the sign of the brush point's x travel
+    from the stroke's first to its last planned q_a), 0 outside a stroke's phases."""
 
     phase: Phase | None = None
     panel: str = ""
     stroke: str = ""
     over_panel: bool = False
+    stroke_dir: int = 0
 
 
 # ---- the slider law --------------------------------------------------------------------------
@@ -209,7 +212,10 @@ class LawInputs:
     ``over_panel`` the executor says the vehicle hovers over a panel; ``held`` the executor holds
     the machine static (tilt / CoG bound); ``in_control`` the companion flies the vehicle;
     ``eta`` the rotors' front-rear thrust differential η from the autopilot's motor outputs
-    (:meth:`VehicleState.motor_eta`; None when unknown or stale).
+    (:meth:`VehicleState.motor_eta`; None when unknown or stale); ``stroke_dir`` the brush's
+    direction along the current or next stroke (:attr:`ArmContext.stroke_dir`: +1 forward,
+    −1 backwards in F_B, 0 none); ``stroke_left_s`` the plan's time left (s) of the stroke
+    being followed, else None.
     """
 
     t: float
@@ -223,6 +229,8 @@ class LawInputs:
     held: bool = False
     in_control: bool = True
     eta: float | None = None
+    stroke_dir: int = 0
+    stroke_left_s: float | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -53,6 +53,7 @@ from companion.hover_trim import HOVER_TRIM_GAIN_1_S, HOVER_TRIM_HOLD_S, HoverTr
 from companion.journal import Journal, StrokeKey, route_panels
 from companion.pose_correction import brush_point_ned, cross_track_error, panel_inward_normal
 from companion.supervisor import Action, Fault, Reaction, Severity
+from mission.kinematics import stroke_direction
 from mission.plan_io import PanelPlan, Plan, Segment, Stroke
 
 if TYPE_CHECKING:
@@ -220,8 +221,11 @@ class MissionExecutor:
         if msg:
             self._notify(msg, sev)
 
-    def _ctx(self, phase: Phase, over_panel: bool) -> None:
-        self.arm.set_context(ArmContext(phase, self.status.panel, self.status.stroke, over_panel))
+    def _ctx(self, phase: Phase, over_panel: bool, stroke: Stroke | None = None) -> None:
+        sdir = 0 if stroke is None else stroke_direction(self.arm.af, stroke.q_a[0],
+                                                         stroke.q_a[-1])
+        s = self.status
+        self.arm.set_context(ArmContext(phase, s.panel, s.stroke, over_panel, sdir))
 
     async def _guard(self, aw: Awaitable[T], *, in_stroke: bool = False) -> T:
         """Await ``aw`` while handling supervisor reactions; returns its result.
@@ -577,7 +581,7 @@ class MissionExecutor:
             target += press * inward
             phase = Phase.SETTLE if n == 0 else Phase.REPOSITION
             self._phase(phase)
-            self._ctx(phase, False)
+            self._ctx(phase, False, st)
             if n > 0:
                 # lift the brush off the panel along its normal (by the press and a
                 # clearance), move across above the next stroke, then down again: dragged
@@ -652,7 +656,7 @@ class MissionExecutor:
         while True:
             self.arm.set_brush(True)
             self._phase(Phase.CLEAN)
-            self._ctx(Phase.CLEAN, True)
+            self._ctx(Phase.CLEAN, True, st)
             try:
                 await self._guard(self.arm.follow(st, offset), in_stroke=True)
                 break

@@ -10,8 +10,9 @@ law (25)), a law here decides which one applies when.
 The laws: ``off``; ``static`` (2)+(4) with the contact-moment feed-forward (2c); ``paper``, the
 dynamic law (25) fed the pitch error (``dynamic``, its old name, still accepted:
 :data:`LAW_ALIASES`); ``feedback``, the static law as feed-forward plus a slow integral trim that
-drives the rotors' front-rear thrust differential η (from the autopilot's motor outputs) to zero,
-learnt per airframe and kept between sorties (:class:`FeedbackSliderLaw`).
+drives the rotors' front-rear thrust differential η (from the autopilot's motor outputs) to zero
+(one common to both stroke directions, one that changes sign with the direction), learnt per
+airframe and kept between sorties (:class:`FeedbackSliderLaw`).
 
 Adding a law: one class (here or in its own module) and one line in :data:`LAWS`. The command
 line's ``--law`` choices (``panelsweep fly``, ``panelsweep rig``, ``bench/compensation.py``) are
@@ -43,6 +44,7 @@ __all__ = [
     "OffSliderLaw",
     "RegisteredLaw",
     "StaticSliderLaw",
+    "StrokeFeedbackSliderLaw",
     "bench_law_names",
     "law_choices",
     "law_names",
@@ -244,9 +246,23 @@ class FeedbackSliderLaw(RegisteredLaw):
     (the counterweight lagging the plan's d_c(t) by up to 9 mm at 13 mm/s, the brush's drag on
     the panel: ±0.02 on the nominal f550, measured), and a trim that followed it within the
     stroke (the first version: a continuous integrator at 7 s) learnt −2.6 cm on a machine
-    that needs none. The up and down strokes of a panel cancel that part; the CoG error stays.
-    Nor from settling, between strokes or retracting: there (2c) holds the counterweight for a
-    contact the brush does not (yet, any more) make, or the plan moves it faster than it goes.
+    that needs none. The up and down strokes of a panel cancel that part in their mean; the
+    CoG error stays. Nor from settling, between strokes or retracting: there (2c) holds the
+    counterweight for a contact the brush does not (yet, any more) make, or the plan moves it
+    faster than it goes.
+
+    The part that changes sign with the stroke is learnt too, as its own trim (not fitted to a
+    friction model: its size is what η shows): the executor says which way the brush moves
+    along each stroke (``LawInputs.stroke_dir``, +1 forward in F_B), the panel's mean η is
+    taken per direction, and their half-difference steps ``stroke_trim_m`` the same way their
+    mean steps the trim. It is applied as stroke_dir × ``stroke_trim_m`` while a stroke runs
+    only: it goes in as the stroke starts, as fast as the slider goes (the brush drags only
+    while it moves; held through the reposition, pressed on the panel and still, it cost η
+    +0.03-0.07 there, measured), and out again over the stroke's last seconds (the plan says
+    when it ends, ``stroke_left_s``) at the trim's rate bound, so that after the panel's last
+    stroke only the contact-moment step of (2c) is left for the slider. Samples while it goes
+    in (and SETTLE_S after) or out are not learnt from. A panel brushed one way only (less
+    than ``MIN_DIR_S`` the other way) cannot tell the two apart: its mean goes to the trim.
 
     The integral action: when the brush leaves the panel (no contact load any more) after at
     least ``MIN_WINDOW_S`` of such brushing, the trim takes the step the integrator
@@ -261,7 +277,7 @@ class FeedbackSliderLaw(RegisteredLaw):
     rail end (eq 4's [L_c/2, L_s − L_c/2]) with η asking further is not counted; the trim
     itself is bounded by the rail's length. The trim is kept through strokes and panels
     (``reset`` keeps it: it is the machine's, not the stroke's), reported by :meth:`learnt` and
-    restored from ``LawSettings.learnt`` at the start of the next sortie.
+    restored from ``LawSettings.learnt`` at the start of the next sortie (both trims).
 
     What it cannot do: the slider's 13.4 mm/s moves the CoG moment by at most
     m_c g v = 0.066 N·m/s on the f550 (0.5 kg counterweight); the brush's contact moment changes
@@ -283,6 +299,11 @@ class FeedbackSliderLaw(RegisteredLaw):
     SETTLE_S = 1.0
     #: a panel brushed for less than this (s) teaches nothing (too few strokes to cancel)
     MIN_WINDOW_S = 5.0
+    #: each direction brushed at least this long (s): the direction's part is learnt too
+    MIN_DIR_S = 2.0
+    #: learn and apply the part that changes sign with the stroke's direction
+    #: (``feedback-stroke``); off in ``feedback``, which learns the panel's mean only
+    BY_DIRECTION: ClassVar[bool] = False
 
     def __init__(self, af: Airframe, settings: LawSettings | None = None) -> None:
         super().__init__(af, settings)
@@ -295,15 +316,24 @@ class FeedbackSliderLaw(RegisteredLaw):
         self._d_lo, self._d_hi = af.slider.d_c_min_m, af.slider.d_c_max_m
         self._trim_max = self._d_hi - self._d_lo
         self._rate_max = 0.5 * af.slider.max_speed_m_s
-        trim = float(s.learnt.get("trim_d_c_m", 0.0))
-        #: the learnt trim (m, + = further back); ``_applied`` follows it at the rate bound
-        self.trim_m = min(max(trim if math.isfinite(trim) else 0.0, -self._trim_max),
-                          self._trim_max)
+        #: the learnt trim (m, + = further back) and its part per stroke direction (m, applied
+        #: as stroke_dir × it while a stroke runs); ``_applied`` / ``_applied_dir`` follow them
+        #: at the rates of the class docstring
+        self.trim_m = self._bounded(s.learnt.get("trim_d_c_m", 0.0), self._trim_max)
+        self.stroke_trim_m = (self._bounded(s.learnt.get("stroke_trim_d_c_m", 0.0),
+                                            0.5 * self._trim_max) if self.BY_DIRECTION else 0.0)
         self._applied = self.trim_m
+        self._applied_dir = 0.0
         self._t_prev: float | None = None
         self._stroke_t0: float | None = None     # when the current brushing stretch began
-        self._sum = 0.0                          # ∫ η dt over this panel's learnt samples
-        self._dur = 0.0                          # and their duration (s)
+        # ∫ η dt over this panel's learnt samples and their duration (s), per stroke direction
+        self._sum = {-1: 0.0, 0: 0.0, 1: 0.0}
+        self._dur = {-1: 0.0, 0: 0.0, 1: 0.0}
+
+    @staticmethod
+    def _bounded(v: float, lim: float) -> float:
+        v = float(v)
+        return min(max(v if math.isfinite(v) else 0.0, -lim), lim)
 
     def setpoint(self, inputs: LawInputs) -> LawSetpoint:
         """The static law's d_c (m) plus the trim, within the rail (class docstring)."""
@@ -317,31 +347,61 @@ class FeedbackSliderLaw(RegisteredLaw):
             self._stroke_t0 = None
         elif self._stroke_t0 is None:
             self._stroke_t0 = inputs.t
+        sdir = (max(-1, min(1, int(inputs.stroke_dir)))
+                if inputs.contact is not None and self.BY_DIRECTION else 0)
         if inputs.contact is None:
             self._commit()
-        # the counterweight goes to a new trim at the rate bound
+        # the counterweight goes to a new trim at the rate bound; to the stroke direction's
+        # part as fast as the slider goes, from the stroke's start and back to none at its
+        # end: the brush drags only while it moves along the panel (pressed on it between
+        # strokes, or settling, it does not; measured: a part held through the reposition
+        # cost η +0.03-0.07 there)
         step = self._rate_max * dt
         self._applied += min(max(self.trim_m - self._applied, -step), step)
-        d = ff.d_c_m + self._applied
-        learning = (brushing and inputs.eta is not None
+        target = sdir * self.stroke_trim_m if inputs.over_panel else 0.0
+        # and out again over the stroke's last seconds (the plan says when it ends): at its
+        # end the drag stops, and after the last one the contact-moment set-point (2c) goes
+        # too, a 7 cm step the slider needs 5 s for; the direction's part would add to it
+        t_out = abs(self.stroke_trim_m) / self._rate_max
+        ending = (inputs.stroke_left_s is not None and inputs.over_panel
+                  and inputs.stroke_left_s < t_out)
+        if ending:
+            target *= max(0.0, float(inputs.stroke_left_s)) / t_out  # type: ignore[arg-type]
+        step = 2.0 * self._rate_max * dt
+        self._applied_dir += min(max(target - self._applied_dir, -step), step)
+        if self._applied_dir != target and self._stroke_t0 is not None:
+            self._stroke_t0 = inputs.t   # learnt from once the slider has had SETTLE_S there
+        d = ff.d_c_m + self._applied + self._applied_dir
+        learning = (brushing and inputs.eta is not None and not ending
                     and inputs.t - self._stroke_t0 >= self.SETTLE_S)  # type: ignore[operator]
         if learning and dt > 0.0:
             eta = float(inputs.eta)  # type: ignore[arg-type]
             # anti-windup: a sample asking past a rail end is not counted
             if not ((d >= self._d_hi and eta > 0) or (d <= self._d_lo and eta < 0)):
-                self._sum += eta * dt
-                self._dur += dt
+                self._sum[sdir] += eta * dt
+                self._dur[sdir] += dt
         d = min(max(d, self._d_lo), self._d_hi)
-        named = learning or self._applied != 0.0
+        named = learning or self._applied != 0.0 or self._applied_dir != 0.0
         return LawSetpoint(d, self.name if named else ff.law, ff.cog_ref_m)
 
     def _commit(self) -> None:
-        """The brush left the panel: the integrator's step against the panel's mean η."""
-        if self._dur >= self.MIN_WINDOW_S:
-            mean = self._sum / self._dur
-            self.trim_m += (1.0 - math.exp(-self.omega * self._dur)) * self._gain_m * mean
-            self.trim_m = min(max(self.trim_m, -self._trim_max), self._trim_max)
-        self._sum = self._dur = 0.0
+        """The brush left the panel: the integrator's step against the panel's mean η, split
+        into the part common to both stroke directions and the part that changes sign with
+        the direction when the panel was brushed both ways (class docstring)."""
+        total = sum(self._dur.values())
+        if total >= self.MIN_WINDOW_S:
+            k = (1.0 - math.exp(-self.omega * total)) * self._gain_m
+            fwd, back = self._dur[1], self._dur[-1]
+            if min(fwd, back) >= self.MIN_DIR_S:
+                m_f, m_b = self._sum[1] / fwd, self._sum[-1] / back
+                self.trim_m += k * 0.5 * (m_f + m_b)
+                self.stroke_trim_m += k * 0.5 * (m_f - m_b)
+            else:   # one way only: the direction's part cannot be told from the CoG's
+                self.trim_m += k * sum(self._sum.values()) / total
+            self.trim_m = self._bounded(self.trim_m, self._trim_max)
+            self.stroke_trim_m = self._bounded(self.stroke_trim_m, 0.5 * self._trim_max)
+        for key in self._sum:
+            self._sum[key] = self._dur[key] = 0.0
 
     def tune(self, name: str, value: float) -> bool:
         """``trim_omega``: the trim's integral bandwidth (rad/s)."""
@@ -351,13 +411,36 @@ class FeedbackSliderLaw(RegisteredLaw):
         return True
 
     def learnt(self) -> dict[str, float]:
-        """``trim_d_c_m``: the learnt counterweight trim (m, + = further back)."""
-        return {"trim_d_c_m": self.trim_m}
+        """``trim_d_c_m``: the learnt counterweight trim (m, + = further back); with
+        ``BY_DIRECTION``, ``stroke_trim_d_c_m``: its part per stroke direction (m, further back
+        by it while the brush moves forward, further forward while it moves back)."""
+        if not self.BY_DIRECTION:
+            return {"trim_d_c_m": self.trim_m}
+        return {"trim_d_c_m": self.trim_m, "stroke_trim_d_c_m": self.stroke_trim_m}
+
+
+class StrokeFeedbackSliderLaw(FeedbackSliderLaw):
+    """:class:`FeedbackSliderLaw` with the part of η that changes sign with the stroke's
+    direction learnt and applied as its own trim (``BY_DIRECTION``; the class docstring there).
+
+    Measured (``bench/compensation.py --quick --law static --law feedback-stroke``, seed 0,
+    second flight against static): η brushing 0.75x on the nominal f550 (``feedback``: 1.00x),
+    0.28x on ``brush+60g``, 0.46x on ``pack-heavy``, 0.56x on ``body-cog+8mm``; but the pitch
+    error brushing 1.03-1.09x static's (0.96x on ``pack-heavy``), and on the nominal machine
+    η free 1.14x and the composite CoG shift 1.12x: the slider, already at 0.8 of its speed
+    along the strokes, falls up to 2 cm behind while the part goes in. Not the default
+    feedback law for that; kept under its own name for the bench."""
+
+    name: ClassVar[str] = "feedback-stroke"
+    help: ClassVar[str] = ("feedback, with the part of eta that changes sign with the stroke's "
+                           "direction (the brush's drag) learnt as its own trim")
+    BY_DIRECTION: ClassVar[bool] = True
 
 
 #: the registry: ``--law`` name -> the law's class (built as ``LAWS[name](af, settings)``)
 LAWS: dict[str, type[RegisteredLaw]] = {
     FeedbackSliderLaw.name: FeedbackSliderLaw,
+    StrokeFeedbackSliderLaw.name: StrokeFeedbackSliderLaw,
     DynamicSliderLaw.name: DynamicSliderLaw,
     StaticSliderLaw.name: StaticSliderLaw,
     OffSliderLaw.name: OffSliderLaw,

@@ -159,6 +159,7 @@ class ArmController:
         self._tau = 0.0
         self._stopped_tau = 0.0
         self._plan_dc: float | None = None
+        self._stroke_left: float | None = None
         self._static_cache: tuple[np.ndarray, float] | None = None
         self._brush_on = False
         self._force_static = False
@@ -424,6 +425,7 @@ class ArmController:
             self.q_cmd = self._pose_corrected(q_plan, in_control)
             # the plan's d_c(t) is the static law (2)+(4) along these very q_a(t)
             self._plan_dc = float(np.interp(tau_c, t, np.asarray(st.d_c, dtype=float)))
+            self._stroke_left = float(t[-1]) - tau_c
             self._tau = tau_c
             if tau >= float(t[-1]) and not m.fut.done():
                 self.set_station(None)  # the stroke's end: hold the last commanded angles
@@ -490,7 +492,7 @@ class ArmController:
         """One control period (see the module docstring)."""
         v = self.vehicle
         in_control = bool(v.in_control and v.link_ok)
-        self._plan_dc = None
+        self._plan_dc = self._stroke_left = None
         self._servo_targets(now, in_control)
         q = self.q_cmd
         for servo, qi in zip(self.hw.servos, q):
@@ -511,7 +513,8 @@ class ArmController:
             contact=(self.contact_loads.get(ctx.panel) if ctx.phase in CONTACT_PHASES
                      else None),
             over_panel=ctx.over_panel, held=self._force_static, in_control=in_control,
-            eta=eta if math.isfinite(eta) else None))
+            eta=eta if math.isfinite(eta) else None, stroke_dir=ctx.stroke_dir,
+            stroke_left_s=self._stroke_left))
         d_sp, name, cog_ref = out.d_c_m, out.law, out.cog_ref_m
         # slider PID on the encoder
         duty = 0.0

@@ -47,6 +47,7 @@ __all__ = [
     "passive_angles",
     "servo_to_link",
     "solve_ik",
+    "stroke_direction",
     "wrap_angle",
 ]
 
@@ -229,6 +230,20 @@ def fk_floats(af: Airframe, q1: float, q2: float, branch: int = PAPER_BRANCH
 def brush_position(af: Airframe, q_a: np.ndarray, branch: int = PAPER_BRANCH) -> np.ndarray:
     """Brush point p_n (..., 2) = (x, z) in F_M, m, for link angles q_a (..., 2) rad (eq 5)."""
     return forward_kinematics(af, q_a, branch).brush
+
+
+def stroke_direction(af: Airframe, q_start: np.ndarray, q_end: np.ndarray,
+                     min_travel_m: float = 0.01) -> int:
+    """+1 when the brush point p_n (eq 5) moves forward (+x of F_M, the body's forward axis)
+    from link angles ``q_start`` to ``q_end`` (2,) rad, −1 backwards, 0 when its x travel is
+    under ``min_travel_m`` (m) or either pose does not assemble. Used per stroke: the brush's
+    drag along the panel and the counterweight's lag behind the plan follow the direction."""
+    x0 = float(brush_position(af, _check_qa(q_start), branch=PAPER_BRANCH)[0])
+    x1 = float(brush_position(af, _check_qa(q_end), branch=PAPER_BRANCH)[0])
+    dx = x1 - x0
+    if not math.isfinite(dx) or abs(dx) < min_travel_m:
+        return 0
+    return 1 if dx > 0 else -1
 
 
 def brush_effective_link(af: Airframe) -> tuple[float, float]:

@@ -209,7 +209,7 @@ def test_dynamic_law_holds_on_a_missing_attitude():
 
 
 def test_the_law_registry_names_builds_and_refuses():
-    assert law_names() == ("feedback", "paper", "static", "off")
+    assert law_names() == ("feedback", "feedback-stroke", "paper", "static", "off")
     # the paper's law (25) keeps its old name as an alias; the bench has no rotors: no feedback
     assert bench_law_names() == ("paper", "static", "dynamic")
     assert isinstance(make_law("off", AF), OffSliderLaw)

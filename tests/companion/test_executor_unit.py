@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.contracts import Phase
+from companion.contracts import CONTACT_PHASES, Phase
 from companion.executor import (
     HOVER_TRIM_GAIN_1_S,
     HOVER_TRIM_HOLD_S,
@@ -116,6 +116,10 @@ def test_a_clean_mission_in_order_every_stroke_journalled_once(two_panels, tmp_p
     # context the loop got while brushing says "over the panel"
     assert all(x.station is not None for x in f.arm.follows)
     assert all(c.over_panel == (c.phase is Phase.CLEAN) for c in f.arm.contexts)
+    # and which way the brush goes along the stroke (the feedback law's trim per direction):
+    # both ways on a boustrophedon panel, none outside a stroke's phases
+    assert {c.stroke_dir for c in f.arm.contexts if c.phase is Phase.CLEAN} == {1, -1}
+    assert all(c.stroke_dir == 0 for c in f.arm.contexts if c.phase not in CONTACT_PHASES)
     assert f.ex is not None and f.ex.status.strokes_done == len(planned)
 
 

@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 
 from companion.contracts import ContactLoad, LawInputs
-from companion.laws import FeedbackSliderLaw, LawSettings, StaticSliderLaw, make_law
+from companion.laws import (
+    FeedbackSliderLaw,
+    LawSettings,
+    StaticSliderLaw,
+    StrokeFeedbackSliderLaw,
+    make_law,
+)
 from companion.trim import airframe_digest, load_learnt, save_learnt, trim_path
 from mission.airframe import load_airframe
 from mission.kinematics import servo_to_link
@@ -179,3 +185,112 @@ def test_a_trim_of_another_model_or_law_is_not_used(tmp_path):
                                 "learnt": {"trim_d_c_m": "nan"}}))
     assert "non-finite" in load_learnt(path, AF, "feedback")[1]
     assert not save_learnt(path, AF, "static", {})
+
+
+def _strokes(fb: FeedbackSliderLaw, t: float, eta, n: int = 4, seconds: float = 10.0,
+             d0: float | None = None, planned: bool = True):
+    """``n`` strokes of ``seconds`` each, forward and back in turn (``stroke_dir`` +1, −1),
+    each after 3 s of settling and until the slider is at its set-point (the executor waits
+    for it), then the brush off the panel. η = ``eta(time into the stroke, dir, d)`` with the
+    counterweight ``d`` following the set-point at the slider's speed from ``d0`` (or the
+    set-point itself); ``planned``: the law is told the time left of each stroke. Returns
+    (set-points per direction at each stroke's middle and end, t, d)."""
+    vmax = AF.slider.max_speed_m_s
+    d = d0
+    ends: dict[int, float] = {}
+    for k in range(n):
+        sdir = 1 if k % 2 == 0 else -1
+        for j in range(10**4):   # settle / reposition (3 s at least), then the stroke waits
+            sp = fb.setpoint(_in(t, 0.0, plan_d_c=0.2, contact=LOAD, over_panel=False,
+                                 stroke_dir=sdir)).d_c_m   # for the slider (On-During)
+            t += 0.02
+            if d is None or (j >= 150 and abs(sp - d) < 1e-3):
+                break
+            d += max(-vmax * 0.02, min(vmax * 0.02, sp - d))
+        n_p = round(seconds * 50)
+        for j in range(n_p):
+            e = eta(0.02 * j, sdir, d)
+            left = seconds - 0.02 * j if planned else None
+            sp = fb.setpoint(_in(t, e, plan_d_c=0.2, contact=LOAD, stroke_dir=sdir,
+                                 stroke_left_s=left)).d_c_m
+            d = sp if d is None else d + max(-vmax * 0.02, min(vmax * 0.02, sp - d))
+            t += 0.02
+            if j == n_p // 2:
+                ends[2 * sdir] = sp
+        ends[sdir] = sp
+    fb.setpoint(_in(t, 0.0, plan_d_c=0.2, over_panel=False))
+    return ends, t + 0.02, d
+
+
+def test_the_part_that_changes_sign_with_the_stroke_is_learnt_per_direction():
+    """η = 0.004 + 0.015 × stroke_dir (a CoG error plus the drag that follows the brush's
+    direction): the panel's mean per direction splits into the common trim and the
+    direction's part, each the integrator's step over the panel's brushing."""
+    fb = StrokeFeedbackSliderLaw(AF, LawSettings(trim_omega=0.15))
+    ff = StaticSliderLaw(AF).setpoint(_in(0.0, 0.0, contact=LOAD)).d_c_m
+    _strokes(fb, 0.0, lambda _t, s, _d: 0.004 + 0.015 * s)
+    k = (1 - math.exp(-0.15 * 4 * (10.0 - FeedbackSliderLaw.SETTLE_S))) * GAIN
+    assert fb.trim_m == pytest.approx(k * 0.004, rel=2e-3)
+    assert fb.stroke_trim_m == pytest.approx(k * 0.015, rel=2e-3)
+    assert fb.learnt() == {"trim_d_c_m": fb.trim_m, "stroke_trim_d_c_m": fb.stroke_trim_m}
+    # the next panel: the counterweight further back by the direction's part while the brush
+    # goes forward (its drag pitches the nose down), further forward while it goes back
+    trim, part = fb.trim_m, fb.stroke_trim_m
+    ends, _, _ = _strokes(fb, 100.0, lambda _t, _s, _d: 0.0, n=2, planned=False)
+    assert ends[1] == pytest.approx(ff + trim + part, abs=1e-9)
+    assert ends[-1] == pytest.approx(ff + trim - part, abs=1e-9)
+    # told when each stroke ends, the part goes out over its last seconds (at half the
+    # slider's speed): at the end of the panel's last stroke only the contact-moment step
+    # (2c) is left for the slider
+    ends, _, _ = _strokes(fb, 200.0, lambda _t, _s, _d: 0.0, n=2)
+    assert ends[2] == pytest.approx(ff + trim + part, abs=1e-9)
+    assert ends[-2] == pytest.approx(ff + trim - part, abs=1e-9)
+    assert ends[1] == pytest.approx(ff + trim, abs=2e-4)
+    assert ends[-1] == pytest.approx(ff + trim, abs=2e-4)
+
+
+def test_one_way_only_teaches_no_direction_part():
+    fb = StrokeFeedbackSliderLaw(AF)
+    for k in range(2):   # two panels brushed forward only
+        t0 = 100.0 * k
+        for j in range(500):
+            fb.setpoint(_in(t0 + 0.02 * j, 0.01, plan_d_c=0.2, contact=LOAD, stroke_dir=1))
+        fb.setpoint(_in(t0 + 10.0, 0.0, plan_d_c=0.2, over_panel=False))
+    assert fb.stroke_trim_m == 0.0 and fb.trim_m > 0.005
+
+
+def test_closed_loop_learns_the_cog_error_and_the_direction_part():
+    """A machine that needs the counterweight 3 cm further back than the model says, plus a
+    drag worth ±0.015 of η that follows the stroke's direction; the slider follows at its
+    speed (the direction's part goes in as each stroke starts: 2.4 cm take 1.8 s). Over four
+    panels of four strokes the trim converges to 3 cm and the direction part to
+    0.015 M R / m_c, each within 2 %, and the last panel's η while brushing (from each
+    stroke's 3rd second until its part goes out again) is under 0.002."""
+    fb = StrokeFeedbackSliderLaw(AF, LawSettings(trim_omega=0.15))
+    d_static = StaticSliderLaw(AF).setpoint(_in(0.0, 0.0, contact=LOAD)).d_c_m
+    seen: list[float] = []
+
+    def eta(tau, s, d):
+        e = (d_static + 0.03 + s * 0.015 * GAIN - d) / GAIN
+        if 3.0 < tau < 6.0:   # the part in (1.8 s) and before it goes out (the last 3.6 s)
+            seen.append(abs(e))
+        return e
+    d = d_static
+    for panel in range(4):
+        seen.clear()
+        _, _, d = _strokes(fb, 100.0 * panel, eta, d0=d)
+    assert fb.trim_m == pytest.approx(0.03, rel=0.02)
+    assert fb.stroke_trim_m == pytest.approx(0.015 * GAIN, rel=0.02)
+    assert max(seen) < 0.002
+
+
+def test_feedback_without_the_direction_part_ignores_the_strokes_direction():
+    """``feedback`` (not ``feedback-stroke``) learns the panel's mean only: the same η split by
+    direction gives the plain mean's step and no direction part, applied or learnt."""
+    fb = FeedbackSliderLaw(AF, LawSettings(trim_omega=0.15,
+                                           learnt={"stroke_trim_d_c_m": 0.02}))
+    ends, _, _ = _strokes(fb, 0.0, lambda _t, s, _d: 0.004 + 0.015 * s)
+    k = (1 - math.exp(-0.15 * 4 * (10.0 - FeedbackSliderLaw.SETTLE_S))) * GAIN
+    assert fb.trim_m == pytest.approx(k * 0.004, rel=2e-3)
+    assert fb.learnt() == {"trim_d_c_m": fb.trim_m}
+    assert ends[2] == ends[-2] == ends[1] == ends[-1]

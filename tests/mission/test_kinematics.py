@@ -232,3 +232,20 @@ def test_ik_single_point_path_is_the_batch_path():
         kinds |= {str(r).split(" for ")[0] + (" chain 1" if "chain 1" in str(r) else "")
                   for r in one.reason if r}
     assert len(kinds) >= 3, kinds   # out of reach (both chains) and too close were exercised
+
+
+def test_stroke_direction_is_the_sign_of_the_brush_points_x_travel():
+    """The two strokes of the one-panel test mission (their first and last planned q_a): the
+    brush goes 17 cm forward along the first, back along the second; a stroke across (no x
+    travel) has none."""
+    from mission.airframe import load_airframe
+    from mission.kinematics import brush_position, stroke_direction
+
+    f550 = load_airframe("f550")
+    a, b = np.array([1.994, 2.103]), np.array([1.014, 1.126])
+    assert brush_position(f550, b)[0] - brush_position(f550, a)[0] == pytest.approx(0.17,
+                                                                                    abs=0.01)
+    assert stroke_direction(f550, a, b) == 1
+    assert stroke_direction(f550, b, a) == -1
+    assert stroke_direction(f550, a, a) == 0
+    assert stroke_direction(f550, a, b, min_travel_m=0.2) == 0
