@@ -78,11 +78,11 @@ def test_the_companions_eta_agrees_with_the_simulators(flights):
 @pytest.mark.slow
 def test_feedback_beats_static_on_a_machine_that_is_not_its_model(flights):
     """Measured (seed 0, bench/compensation.py --quick --machine-error brush+60g): η brushing
-    0.0126 against static's 0.0353 (0.36x), free 0.39x; the composite CoG shift 2.9 % against
-    5.1 % of L_x*; learnt trim 5.1 cm. The pitch error while brushing is the contact force's
-    fast changes, which the 13 mm/s slider cannot follow whatever the law: 0.409 against
-    0.396 deg (1.03x; the nominal machine's static law: 0.417), so it is held to no worse than
-    1.05x, not to a win."""
+    0.0125 against static's 0.0353 (0.36x), free 0.0071 against 0.0319 (0.22x); the composite
+    CoG shift 2.9 % against 4.9 % of L_x*; learnt trim 5.1 cm. The pitch error while brushing
+    is the contact force's fast changes, which the 13 mm/s slider cannot follow whatever the
+    law: 0.409 against 0.396 deg (1.03x; the nominal machine's static law: 0.417), so it is
+    held to no worse than 1.05x, not to a win (the issue asks ≤ 1.0x: not met)."""
     st, fb = flights["static"][1], flights["feedback"][1]
     assert st["motor_imbalance_brushing_rms"] > 0.02        # the static law is really off
     assert fb["motor_imbalance_brushing_rms"] <= 0.5 * st["motor_imbalance_brushing_rms"]
