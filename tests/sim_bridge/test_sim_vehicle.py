@@ -345,3 +345,29 @@ def test_a_seven_newton_push_is_carried_by_the_integrator(af) -> None:
     _, err, v = _push_response(af, (7.0, 0.0, 0.0), seconds=25.0)
     assert 7.0 / v.mass > 2.0
     assert err[-1] < 0.01
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "known simulator bug (session 6 closing note): the outer loop takes AC_PosControl's "
+    "acceleration feed-forward as the raw difference of the whole velocity demand at 100 Hz, "
+    "so set-points that step at 50 Hz make the attitude target chatter (0.089 deg HF RMS "
+    "here); ArduCopter shapes the target (shape_pos_vel_accel_xy) and its nav_pitch is smooth "
+    "(0.004 deg in a 4.7 SITL tlog). Remove this mark when the shaping is in."))
+def test_attitude_target_is_smooth_under_50_hz_set_points(af) -> None:
+    """The companion moves its position set-point at 50 Hz (the strokes creep at ~1.5 cm/s):
+    ArduCopter 4.7 SITL's attitude target (NAV_CONTROLLER_OUTPUT.nav_pitch, what law (25) feeds
+    back) then carries 0.004 deg of high-frequency content; the simulated one must stay within
+    0.01 deg (RMS of the target less its 8-step moving mean, steady hover, 20 s)."""
+    v = hovering(af)
+    v.set_target(PositionTarget(pos_ned=np.array([0.0, 0.0, -5.0])))
+    fly(v, 10.0)
+    north, tgt = 0.0, []
+    for i in range(8000):
+        if i % 8 == 0:
+            north += 0.015 / 50
+            v.set_target(PositionTarget(pos_ned=np.array([north, 0.0, -5.0])))
+        v.step(DT)
+        tgt.append(v.att_target[1])
+    x = np.degrees(np.asarray(tgt))
+    hf = (x - np.convolve(x, np.ones(8) / 8, "same"))[8:-8]
+    assert float(np.sqrt(np.mean(hf * hf))) < 0.01
