@@ -26,13 +26,12 @@ import os
 import shlex
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from helpers.flights import PANEL, TINY
-from helpers.netns import read_or_empty, run_in_netns
+from helpers.netns import fly_beside_autopilot
 
 SITL = os.environ.get("PANELSWEEP_ARDUPILOT_SITL", "")
 FLIGHT_TIMEOUT_S = float(os.environ.get("PANELSWEEP_ARDUPILOT_TIMEOUT_S", "600"))
@@ -114,8 +113,6 @@ def _fly(tmp_path: Path, coupled: bool, params: dict[str, float] | None = None) 
     mission = tmp_path / "sitl.yaml"
     mission.write_text(MISSION)
     lat, lon, alt = load_mission(mission).origin
-    fd = tmp_path / "flight"
-    fd.mkdir()
     files = list(_defaults() or [])
     if params:
         extra = tmp_path / "extra.parm"
@@ -125,37 +122,10 @@ def _fly(tmp_path: Path, coupled: bool, params: dict[str, float] | None = None) 
     model = "JSON" if coupled else "hexax"
     sitl = [SITL, "--model", model, "--home", f"{lat},{lon},{alt},0", "--defaults", defaults,
             "-w", "--speedup", "1", "-I0"]
-    fly = [sys.executable, "-m", "companion", "fly", str(mission), "--connect",
-           "tcp://127.0.0.1:5760", "--hardware", "sim", "--takeoff-alt", "2", "--quiet",
-           "--auto-resume",
-           "--flight-dir", str(fd), "--journal", str(fd / "journal.json"), "--summary",
-           str(tmp_path / "summary.json")]
-    if coupled:
-        fly.append("--physics-for-ardupilot")
-    q = shlex.join
-    script = f"""
-set -u
-ip link set lo up
-cd {shlex.quote(str(tmp_path))}
-{q(sitl)} > sitl.log 2>&1 &
-SITL_PID=$!
-# SIGKILL: SITL waiting for JSON physics outlives a SIGTERM (two did, 2026-12-17)
-trap 'kill -KILL $SITL_PID 2>/dev/null; wait $SITL_PID 2>/dev/null' EXIT TERM INT
-for i in $(seq 300); do ss -ltn | grep -q ':5760 ' && break; sleep 0.1; done
-{q(fly)} > fly.out 2> fly.err
-echo $? > fly.rc
-"""
-    run_in_netns(script, tmp_path, FLIGHT_TIMEOUT_S)
-
-    def read(name: str) -> str:
-        return read_or_empty(tmp_path / name)
-
-    rc = read("fly.rc").strip()
-    rec = {"rc": int(rc) if rc else None, "out": read("fly.out"), "err": read("fly.err"),
-           "sitl": read("sitl.log"), "fd": fd}
-    summary = tmp_path / "summary.json"
-    rec["summary"] = json.loads(summary.read_text()) if summary.exists() else None
-    return rec
+    return fly_beside_autopilot(
+        tmp_path, mission, "tcp://127.0.0.1:5760", shlex.join(sitl), FLIGHT_TIMEOUT_S,
+        wait="for i in $(seq 300); do ss -ltn | grep -q ':5760 ' && break; sleep 0.1; done",
+        fly_args=("--physics-for-ardupilot",) if coupled else ())
 
 
 def observations(tlog: Path) -> dict:
@@ -192,7 +162,7 @@ def _check_flight(rec: dict) -> dict:
     tlog = rec["fd"] / "flight.tlog"
     if tlog.exists():
         print(json.dumps(observations(tlog), indent=1, default=str))
-    tail = f"\n--- fly stderr ---\n{rec['err'][-3000:]}\n--- sitl ---\n{rec['sitl'][-2000:]}"
+    tail = f"\n--- fly stderr ---\n{rec['err'][-3000:]}\n--- sitl ---\n{rec['autopilot'][-2000:]}"
     assert rec["rc"] == 0, f"fly exit {rec['rc']}{tail}"
     s = rec["summary"]
     assert s is not None, tail
@@ -251,6 +221,6 @@ def test_example_flight_on_arducopter_sitl_flying_the_coupled_plant(tmp_path: Pa
     rec = _fly(tmp_path, coupled=True, params={**RTK_GPS, **_pitch_tuned()})
     s = _check_flight(rec)
     assert not any(t.startswith("PS tune pitch") for t in _companion_said(rec))
-    assert "JSON received" in rec["sitl"]    # SIM_JSON read our replies
+    assert "JSON received" in rec["autopilot"]    # SIM_JSON read our replies
     assert s["contact_source"] == "sim"      # the plant's own brush contact record
     assert s["panels"][0]["cleaned_fraction"] > 0.9

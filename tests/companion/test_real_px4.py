@@ -14,18 +14,16 @@ own, and runs ``panelsweep fly MISSION --connect udpin://0.0.0.0:14540 --hardwar
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import shlex
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from helpers.flights import PANEL, TINY
-from helpers.netns import read_or_empty, run_in_netns
+from helpers.netns import fly_beside_autopilot
 
 PX4 = os.environ.get("PANELSWEEP_PX4_SITL", "")
 FLIGHT_TIMEOUT_S = float(os.environ.get("PANELSWEEP_PX4_TIMEOUT_S", "600"))
@@ -57,35 +55,11 @@ def _fly(tmp_path: Path) -> dict:
     mission = tmp_path / "px4.yaml"
     mission.write_text(MISSION)
     assert f"lat: {SIH_HOME[0]}" in MISSION
-    fd = tmp_path / "flight"
-    fd.mkdir()
     etc = Path(PX4).resolve().parents[1] / "etc"
-    fly = [sys.executable, "-m", "companion", "fly", str(mission), "--connect",
-           "udpin://0.0.0.0:14540", "--hardware", "sim", "--takeoff-alt", "2", "--quiet",
-           "--auto-resume", "--flight-dir", str(fd), "--journal", str(fd / "journal.json"),
-           "--summary", str(tmp_path / "summary.json")]
-    q = shlex.join
-    script = f"""
-set -u
-ip link set lo up
-mkdir -p {shlex.quote(str(tmp_path / "rootfs"))}
-cd {shlex.quote(str(tmp_path / "rootfs"))}
-PX4_SIM_MODEL=sihsim_hex PX4_SIMULATOR=sihsim {q([PX4, "-d", str(etc)])} > ../px4.log 2>&1 &
-PX4_PID=$!
-trap 'kill -KILL $PX4_PID 2>/dev/null; wait $PX4_PID 2>/dev/null' EXIT TERM INT
-cd ..
-{q(fly)} > fly.out 2> fly.err
-echo $? > fly.rc
-"""
-    run_in_netns(script, tmp_path, FLIGHT_TIMEOUT_S)
-
-    def read(name: str) -> str:
-        return read_or_empty(tmp_path / name)
-
-    rc = read("fly.rc").strip()
-    summary = tmp_path / "summary.json"
-    return {"rc": int(rc) if rc else None, "err": read("fly.err"), "px4": read("px4.log"),
-            "fd": fd, "summary": json.loads(summary.read_text()) if summary.exists() else None}
+    return fly_beside_autopilot(
+        tmp_path, mission, "udpin://0.0.0.0:14540",
+        "PX4_SIM_MODEL=sihsim_hex PX4_SIMULATOR=sihsim " + shlex.join([PX4, "-d", str(etc)]),
+        FLIGHT_TIMEOUT_S, cwd=tmp_path / "rootfs")
 
 
 def test_stock_sih_gps_is_refused_by_its_h_acc_not_its_hdop(tmp_path: Path):
@@ -99,7 +73,7 @@ def test_stock_sih_gps_is_refused_by_its_h_acc_not_its_hdop(tmp_path: Path):
     from companion.link import read_tlog
 
     rec = _fly(tmp_path)
-    tail = f"\n--- fly stderr ---\n{rec['err'][-3000:]}\n--- px4 ---\n{rec['px4'][-2000:]}"
+    tail = f"\n--- fly stderr ---\n{rec['err'][-3000:]}\n--- px4 ---\n{rec['autopilot'][-2000:]}"
     gps = [m for m in read_tlog(rec["fd"] / "flight.tlog") if m.get_type() == "GPS_RAW_INT"]
     assert gps, tail
     assert gps[-1].h_acc == 900 and gps[-1].eph == 70, (gps[-1].h_acc, gps[-1].eph)
