@@ -41,7 +41,11 @@ from sim_bridge.copter_control import (
     HEXA_X_MOTORS,
     ControllerGains,
     mixer_matrix,
+    shape_pos_vel_accel,
+    shape_pos_vel_accel_xy,
+    shape_vel_accel_xy,
     sqrt_controller,
+    update_pos_vel_accel_xy,
 )
 from sim_bridge.rigid import inv_sym3
 from sim_bridge.wind import Wind
@@ -342,6 +346,8 @@ class Hexacopter:
                                  f"{target.vel_ned!r}")
             self._tgt_pos = (None if target.pos_ned is None
                              else tuple(float(v) for v in target.pos_ned))
+            # GUIDED's copy of the target, which its velocity advances between set-points
+            self._pin = list(self._tgt_pos) if self._tgt_pos is not None else [0.0] * 3
             self._tgt_vel = (None if target.vel_ned is None
                              else tuple(float(v) for v in target.vel_ned))
             if target.yaw is not None:
@@ -390,11 +396,21 @@ class Hexacopter:
         self._core(self._x, self._p, u)
         self._xl = x = self._x.tolist() if self._compiled else self._x
         if x[42] != 0.0:
-            # the land detector (in the kernel) relaxes the velocity loop too
+            # the land detector (in the kernel) relaxes the velocity loop too, and the
+            # shaped path may neither slide sideways nor dig below the vehicle
             iv = self._i_vel
             iv[0] = iv[1] = 0.0
             if iv[2] > 0.0:
                 iv[2] = 0.0
+            if not self._shape_reset:
+                p = self._nav_pos()
+                pd, vdd, ad = self._pos_d, self._vel_d, self._acc_d
+                pd[0], pd[1] = p[0], p[1]
+                vdd[0] = vdd[1] = ad[0] = ad[1] = 0.0
+                if pd[2] > p[2]:
+                    pd[2] = p[2]
+                vdd[2] = min(vdd[2], 0.0)
+                ad[2] = min(ad[2], 0.0)
         # battery: rotors by momentum theory, plus avionics and the payload's loads
         p_rot = x[41] * self._pw_c
         self.battery.step(p_rot + self.avionics_power_w + self.aux_power_w, dt)
@@ -406,7 +422,15 @@ class Hexacopter:
         self._t_outer: float | None = None
         self._az_up = G
         self._climb = False
-        self._vd_prev: tuple[float, float, float] | None = None
+        # the shaped desired path (m, m/s, m/s² NED), set from the vehicle at the next tick
+        self._pos_d = [0.0, 0.0, 0.0]
+        self._vel_d = [0.0, 0.0, 0.0]
+        self._acc_d = [0.0, 0.0, 0.0]
+        self._shape_reset = True
+        self._pos_err = (0.0, 0.0)
+        self._vel_err = (0.0, 0.0)      # the velocity PID's filtered error (m/s)
+        self._vel_derr = [0.0, 0.0]     # its filtered rate (m/s²)
+        self._pid_reset = True
         self._i_vel = [0.0, 0.0, 0.0]
         self._acc_limit: tuple[float, float] | None = None  # saturated xy accel direction
         self._x[30:36] = [0.0] * 6   # rate integrators, previous rate errors
@@ -432,43 +456,90 @@ class Hexacopter:
         pos = self._nav_pos()
         vel = self._body_vel()
         tgt = self._target
-        # ---- position -> velocity (sqrt controller; xy on the error vector's norm) ----
+        # ---- the target shaped into a jerk-limited desired path (GUIDED's
+        # input_pos_vel_accel_NE / _U: the position loop never sees the raw target) ----
         tp = None if tgt is None else self._tgt_pos
         tv = None if tgt is None else self._tgt_vel
         if tgt is None or (tp is None and tv is None):
             hold = self._hold or pos
-            pt: list[float | None] = [hold[0], hold[1], hold[2]]
-            ff = [0.0, 0.0, 0.0]
+            pin: list[float | None] = [hold[0], hold[1], hold[2]]
+            vin = [0.0, 0.0, 0.0]
         else:
-            pt = [None if tp is None or math.isnan(tp[k]) else tp[k] for k in range(3)]
-            ff = [0.0 if tv is None or math.isnan(tv[k]) else tv[k] for k in range(3)]
-        ex = 0.0 if pt[0] is None else pt[0] - pos[0]
-        ey = 0.0 if pt[1] is None else pt[1] - pos[1]
-        en = math.hypot(ex, ey)
-        vs = sqrt_controller(en, g.pos_xy_p, g.accel_xy) / en if en > 1e-9 else 0.0
-        vd = [ff[0] + vs * ex, ff[1] + vs * ey,
-              ff[2] + (0.0 if pt[2] is None
-                       else sqrt_controller(pt[2] - pos[2], g.pos_z_p, g.accel_z))]
+            pin = [None if tp is None or math.isnan(tp[k]) else self._pin[k] for k in range(3)]
+            vin = [0.0 if tv is None or math.isnan(tv[k]) else tv[k] for k in range(3)]
         vmax_xy = 5.0 if tgt is None else tgt.max_speed_xy
         vmax_z = 1.5 if tgt is None else tgt.max_speed_z
+        pd, vdd, ad = self._pos_d, self._vel_d, self._acc_d
+        if self._shape_reset:
+            # init_NE_controller / init_U_controller: the path starts where the vehicle is
+            self._shape_reset = False
+            pd[:] = pos
+            vdd[:] = vel
+            ad[:] = (0.0, 0.0, 0.0)
+        lim = self._acc_limit
+        update_pos_vel_accel_xy(pd, vdd, ad, dt, lim, self._pos_err, self._vel_err)
+        pd[2] += vdd[2] * dt + ad[2] * 0.5 * dt * dt
+        vdd[2] += ad[2] * dt
+        if pin[0] is not None and pin[1] is not None:
+            shape_pos_vel_accel_xy((pin[0], pin[1]), vin, (0.0, 0.0), pd, vdd, ad,
+                                   vmax_xy, g.accel_xy, g.jerk_xy, dt)
+            pxy = True
+        else:
+            # velocity control: the path's position integrates its velocity (GUIDED keeps
+            # stabilising position on it unless told not to)
+            shape_vel_accel_xy(vin, (0.0, 0.0), vdd, ad, g.accel_xy, g.jerk_xy, dt)
+            pxy = False
+        if pin[2] is not None:
+            ad[2] = shape_pos_vel_accel(pin[2], vin[2], 0.0, pd[2], vdd[2], ad[2], vmax_z,
+                                        g.accel_z, g.jerk_z, dt)
+        else:
+            ad[2] = shape_pos_vel_accel(pd[2], vin[2], 0.0, pd[2], vdd[2], ad[2], vmax_z,
+                                        g.accel_z, g.jerk_z, dt)
+        # the input target moves on with its own velocity between set-points (the end of
+        # input_pos_vel_accel_NE advances guided_pos_target)
+        if tgt is not None and tp is not None:
+            pi = self._pin
+            for k in range(3):
+                pi[k] += vin[k] * dt
+        # ---- position -> velocity (sqrt controller on the path; xy on the error's norm) ----
+        ex, ey = pd[0] - pos[0], pd[1] - pos[1]
+        en = math.hypot(ex, ey)
+        vs = sqrt_controller(en, g.pos_xy_p, g.accel_xy) / en if en > 1e-9 else 0.0
+        vd = [vdd[0] + vs * ex, vdd[1] + vs * ey,
+              vdd[2] + sqrt_controller(pd[2] - pos[2], g.pos_z_p, g.accel_z)]
+        self._pos_err = (ex, ey) if pxy else (0.0, 0.0)
         vn = math.hypot(vd[0], vd[1])
         if vn > vmax_xy > 0:
             vd[0] *= vmax_xy / vn
             vd[1] *= vmax_xy / vn
         vd[2] = min(max(vd[2], -vmax_z), vmax_z)
-        # ---- velocity -> acceleration (PI, integrator clamped, plus the desired velocity's
-        # rate as acceleration feed-forward, as AC_PosControl does) ----
+        # ---- velocity -> acceleration (PI, integrator clamped, plus the path's acceleration
+        # as feed-forward, as AC_PosControl does) ----
         iv = self._i_vel
-        vp = self._vd_prev
         ax_ = [0.0, 0.0, 0.0]
+        # AC_PID_2D::update_all: the error is low-passed (PSC_VELXY_FLTE), D acts on the
+        # filtered error's rate, low-passed again (PSC_VELXY_FLTD)
+        e0, e1 = vd[0] - vel[0], vd[1] - vel[1]
+        fe = self._vel_err
+        if self._pid_reset:
+            self._pid_reset = False
+            fe0, fe1 = e0, e1
+            dd = self._vel_derr = [0.0, 0.0]
+        else:
+            ae = dt / (dt + 1.0 / (2.0 * math.pi * g.vel_xy_filt_e_hz))
+            fe0, fe1 = fe[0] + (e0 - fe[0]) * ae, fe[1] + (e1 - fe[1]) * ae
+            ad_ = dt / (dt + 1.0 / (2.0 * math.pi * g.vel_xy_filt_d_hz))
+            dd = self._vel_derr
+            dd[0] += ((fe0 - fe[0]) / dt - dd[0]) * ad_
+            dd[1] += ((fe1 - fe[1]) / dt - dd[1]) * ad_
+        self._vel_err = (fe0, fe1)
         # AC_PID_2D::update_i: the integrator may not grow along the direction in which the
         # output was saturated last time (the lean-angle limit), and its length is at most IMAX
-        d0 = g.vel_xy_i * (vd[0] - vel[0]) * dt
-        d1 = g.vel_xy_i * (vd[1] - vel[1]) * dt
+        d0 = g.vel_xy_i * fe0 * dt
+        d1 = g.vel_xy_i * fe1 * dt
         il = math.hypot(iv[0], iv[1])
         iv[0] += d0
         iv[1] += d1
-        lim = self._acc_limit
         if lim is not None and d0 * lim[0] + d1 * lim[1] > 0:
             nl = math.hypot(iv[0], iv[1])
             if nl > il:
@@ -478,15 +549,11 @@ class Hexacopter:
         if nl > g.vel_xy_imax:
             iv[0] *= g.vel_xy_imax / nl
             iv[1] *= g.vel_xy_imax / nl
-        for k in range(2):
-            e = vd[k] - vel[k]
-            aff = 0.0 if vp is None else min(max((vd[k] - vp[k]) / dt, -g.accel_xy), g.accel_xy)
-            ax_[k] = g.vel_xy_p * e + iv[k] + aff
+        ax_[0] = g.vel_xy_p * fe0 + iv[0] + g.vel_xy_d * dd[0] + ad[0]
+        ax_[1] = g.vel_xy_p * fe1 + iv[1] + g.vel_xy_d * dd[1] + ad[1]
         ez = vd[2] - vel[2]
         iv[2] = min(max(iv[2] + g.vel_z_i * ez * dt, -g.vel_z_imax), g.vel_z_imax)
-        aff = 0.0 if vp is None else min(max((vd[2] - vp[2]) / dt, -g.accel_z), g.accel_z)
-        ax_[2] = g.vel_z_p * ez + iv[2] + aff
-        self._vd_prev = (vd[0], vd[1], vd[2])
+        ax_[2] = g.vel_z_p * ez + iv[2] + ad[2]
         amax = G * math.tan(g.angle_max)
         an = math.hypot(ax_[0], ax_[1])
         self._acc_limit = None

@@ -292,12 +292,13 @@ def _push_response(af, force_ned, point_body=(0.0, 0.0, 0.0), seconds=20.0, **ga
     return np.array(t), np.array(err), v
 
 
-def _linear_psc_peak(a: float, kp: float, kv: float, ki: float) -> float:
+def _linear_psc_peak(a: float, kp: float, kv: float, ki: float, tau: float = 0.0) -> float:
     """Peak of x(t) for a step disturbance acceleration a (m/s²) through the linear PSC cascade
-    (position P -> velocity PI, perfect attitude): X = a / (s³ + kv s² + (kv kp + ki) s + ki kp)."""
+    (position P -> velocity PI) with the attitude loops as a first-order lag ``tau`` (s):
+    X = a (τs + 1) / (τ s⁴ + s³ + kv s² + (kv kp + ki) s + ki kp)."""
     from scipy import signal
 
-    sys = signal.lti([a], [1.0, kv, kv * kp + ki, ki * kp])
+    sys = signal.lti([a * tau, a], [tau, 1.0, kv, kv * kp + ki, ki * kp])
     tt = np.linspace(0, 20, 4001)
     _, y = signal.impulse(sys, T=tt)
     return float(np.max(np.abs(y)))
@@ -310,16 +311,21 @@ def _linear_psc_peak(a: float, kp: float, kv: float, ki: float) -> float:
 def test_steady_contact_size_push_is_bounded_and_removed_by_the_velocity_integrator(
         af, force, point) -> None:
     """A steady 2 N push (the brush's contact friction and normal force) on the ~2.9 kg vehicle:
-    ArduCopter's PSC cascade (POSXY_P 1, VELXY_P 2, I 1, D 0.5) gives way by the transient of
-    the linear loop (~16 cm: that is what the default gains do for a force that appears at
-    once) and the velocity integrator then removes it: under 1 cm within 12 s, under 5 mm at
-    20 s. Without the integrator the error would stay at a / (VELXY_P · POSXY_P)."""
+    ArduCopter 4.7's PSC cascade (POSXY_P 1, VELXY_P 2, I 1, D 0.25, 5 Hz error filter) gives
+    way by the transient of the linear loop with the attitude loops' lag (τ = 1/ATC_ANG_P +
+    1/ATC_RAT_P + the rotors' lag, ~0.32 s: ~30 cm, that is what the default gains do for a
+    force that appears at once; 22 cm with a perfect attitude) and the velocity integrator then
+    removes it: under 1 cm within 12 s, under 5 mm at 20 s. Without the integrator the error
+    would stay at a / (VELXY_P · POSXY_P). (Before the target shaping, the simulated loop
+    differentiated its own P output as an acceleration feed-forward, an extra velocity
+    feedback ArduCopter does not have, which held this peak at ~22 cm.)"""
     g = ControllerGains()
     t, err, v = _push_response(af, force, point)
     a = 2.0 / v.mass
-    peak = _linear_psc_peak(a, g.pos_xy_p, g.vel_xy_p, g.vel_xy_i)
-    assert err.max() == pytest.approx(peak, rel=0.35)         # attitude lag, D term, moment
-    assert err.max() < 0.25
+    tau = 1.0 / g.ang_rp_p + 1.0 / g.rate_rp_p + v.tau_motor
+    peak = _linear_psc_peak(a, g.pos_xy_p, g.vel_xy_p, g.vel_xy_i, tau)
+    assert err.max() == pytest.approx(peak, rel=0.15)         # D term, filter, moment
+    assert err.max() < 0.35
     assert err[t >= 12.0].max() < 0.01
     assert err[-1] < 0.005
     # the integrator is what removes it: P-only velocity loop keeps a / (Kv Kp)
@@ -347,25 +353,23 @@ def test_a_seven_newton_push_is_carried_by_the_integrator(af) -> None:
     assert err[-1] < 0.01
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known simulator bug (session 6 closing note): the outer loop takes AC_PosControl's "
-    "acceleration feed-forward as the raw difference of the whole velocity demand at 100 Hz, "
-    "so set-points that step at 50 Hz make the attitude target chatter (0.089 deg HF RMS "
-    "here); ArduCopter shapes the target (shape_pos_vel_accel_xy) and its nav_pitch is smooth "
-    "(0.004 deg in a 4.7 SITL tlog). Remove this mark when the shaping is in."))
-def test_attitude_target_is_smooth_under_50_hz_set_points(af) -> None:
-    """The companion moves its position set-point at 50 Hz (the strokes creep at ~1.5 cm/s):
-    ArduCopter 4.7 SITL's attitude target (NAV_CONTROLLER_OUTPUT.nav_pitch, what law (25) feeds
-    back) then carries 0.004 deg of high-frequency content; the simulated one must stay within
-    0.01 deg (RMS of the target less its 8-step moving mean, steady hover, 20 s)."""
+@pytest.mark.parametrize("with_velocity", [False, True])
+def test_attitude_target_is_smooth_under_50_hz_set_points(af, with_velocity) -> None:
+    """The companion moves its position set-point at 50 Hz (the strokes creep at ~1.5 cm/s,
+    with or without the velocity as feed-forward): ArduCopter 4.7 SITL's attitude target
+    (NAV_CONTROLLER_OUTPUT.nav_pitch, what law (25) feeds back) then carries 0.004 deg of
+    high-frequency content; the simulated one must stay within 0.01 deg (RMS of the target less
+    its 8-step moving mean, steady hover, 20 s). Before GUIDED's target shaping was simulated
+    (the outer loop differentiated its velocity demand instead) it was 0.089 deg."""
     v = hovering(af)
     v.set_target(PositionTarget(pos_ned=np.array([0.0, 0.0, -5.0])))
     fly(v, 10.0)
     north, tgt = 0.0, []
+    vel = np.array([0.015, 0.0, 0.0]) if with_velocity else None
     for i in range(8000):
         if i % 8 == 0:
             north += 0.015 / 50
-            v.set_target(PositionTarget(pos_ned=np.array([north, 0.0, -5.0])))
+            v.set_target(PositionTarget(pos_ned=np.array([north, 0.0, -5.0]), vel_ned=vel))
         v.step(DT)
         tgt.append(v.att_target[1])
     x = np.degrees(np.asarray(tgt))
