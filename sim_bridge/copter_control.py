@@ -38,13 +38,14 @@ class ControllerGains:
     saturated at the lean-angle limit (its anti-windup; AC_PID_2D has no integrator leak). A
     2 m/s² clamp here used to leave a steady error under a brush pressing harder than ~6 N
     (measured: a stroke's settle 6 cm off for 25 s, panel aborted), PSC_VELZ_P (1/s) and the
-    throttle integrator ``vel_z_i``. A steady push
-    is removed by the velocity integrator: 2 N on the f550 (~2.9 kg) peaks at ~16 cm, the
-    transient the linear cascade X = a/(s³ + K_v s² + (K_v K_p + K_i) s + K_i K_p) gives for a
-    force that appears at once, and is under 1 cm after ~8 s (tests/sim_bridge/test_sim_vehicle.py).
-    PSC_VELXY_D (0.5) is left out: with ArduPilot's 5 Hz error filter it changed neither number
-    (16.0 vs 15.7 cm) and, without ArduPilot's input shaping of position commands, it adds
-    overshoot to position steps. Attitude: ATC_ANG_*_P (1/s).
+    throttle integrator ``vel_z_i``. AC_PID_2D low-passes the velocity error at
+    ``vel_xy_filt_e_hz`` (PSC_VELXY_FLTE) and takes its D term (``vel_xy_d``, PSC_VELXY_D 0.25
+    in ArduCopter 4.7) from the filtered error's rate, low-passed at ``vel_xy_filt_d_hz``. A
+    steady push is removed by the velocity integrator: 2 N on the f550 (~2.9 kg) peaks at
+    ~30 cm, the transient the linear cascade X = a(τs + 1)/(τs⁴ + s³ + K_v s² + (K_v K_p + K_i) s
+    + K_i K_p) gives for a force that appears at once with the attitude loops' lag τ ≈ 0.32 s,
+    and is under 1 cm after ~12 s (tests/sim_bridge/test_sim_vehicle.py). Attitude:
+    ATC_ANG_*_P (1/s).
     Rate: desired angular acceleration = P·e + I·∫e (+ D·ė) (1/s, 1/s², -), times the nominal
     inertia; the integrator is limited to ``rate_imax`` of the mixer's torque authority
     (ATC_RAT_*_IMAX). ``angle_max`` (rad, ANGLE_MAX), ``rate_max_rp``/``_y`` (rad/s).
