@@ -46,6 +46,8 @@ from mission.airframe import Airframe
 from mission.cog import component_cogs, hexacopter_centre
 from mission.coverage import coverage_grid
 from mission.kinematics import servo_to_link
+from sim_bridge import arm_kernel as _ak
+from sim_bridge import vehicle_kernel as _vk
 
 __all__ = [
     "INITIAL_SERVO_DEG",
@@ -92,30 +94,11 @@ class ServoPlant:
         return self.cmd
 
     def step(self, dt: float) -> None:
-        """Advance by dt (s)."""
-        if self.stalled:
-            self.qd = 0.0
-            return
-        q, cmd = self.q, self.cmd
-        e = cmd - q
-        lt = self.load_torque
-        if abs(lt) > self.stall_torque and e * lt < 0:
-            # moving against a load the servo cannot overcome: it holds
-            self.qd = 0.0
-            return
-        # (the comparisons min/max make, written out: two servos every physics step)
-        tau = self.tau
-        v = e / (dt if dt > tau else tau)
-        vm = self.v_max
-        if -vm > v:
-            v = -vm
-        if vm < v:
-            v = vm
-        q_new = q + v * dt
-        if (cmd - q_new) * e < 0:
-            q_new = cmd
-        self.qd = (q_new - q) / dt
-        self.q = q_new
+        """Advance by dt (s) (``sim_bridge.arm_kernel.servo_step``, the arm plant's kernel's
+        own arithmetic)."""
+        self.q, self.qd = _ak.servo_step(self.q, self.cmd, 1.0 if self.stalled else 0.0,
+                                         self.load_torque, self.stall_torque, self.tau,
+                                         self.v_max, dt)
 
 
 class SliderPlant:
@@ -212,43 +195,17 @@ class SliderPlant:
         if self.guard is not None:
             self.guard()
 
-    def _step(self, dt: float, g_along: float, g_normal: float) -> None:
+    def kernel_params(self, dt: float) -> tuple[float, ...]:
+        """The slider's parameters for a step of dt (s) as ``sim_bridge.arm_kernel`` lays
+        them out (the discretisation, then the motor, rail and stops)."""
         p = self._disc.get(dt) or self._discretise(dt)
-        V = min(max(self.duty, -1.0), 1.0) * self.v_supply
-        w = self.v / self.r_p
-        i = self.i
-        tau_g = self.m_c * g_along * self.r_p
-        tau_f = self.mu * self.m_c * abs(g_normal) * self.r_p
-        if self.jammed:
-            self.v = 0.0
-            i_ss = V / self.R
-            self.i = i_ss + (i - i_ss) * p[8]
-            return
-        moving = abs(w) > 1e-9
-        if not moving:
-            # stuck: does the drive (stall torque at this voltage) plus gravity beat stiction?
-            drive = self.eta * self.K_t * V / self.R + tau_g
-            if abs(drive) <= tau_f:
-                i_ss = V / self.R
-                self.i = i_ss + (i - i_ss) * p[8]
-                self.v = 0.0
-                return
-            sgn = 1.0 if drive > 0 else -1.0
-        else:
-            sgn = 1.0 if w > 0 else -1.0
-        tau_ext = tau_g - sgn * tau_f
-        i_new = p[0] * i + p[1] * w + p[4] * V + p[5] * tau_ext
-        w_new = p[2] * i + p[3] * w + p[6] * V + p[7] * tau_ext
-        if w_new * sgn < 0:
-            w_new = 0.0  # friction stops it within the step
-        d_new = self.d + 0.5 * (w + w_new) * self.r_p * dt
-        if d_new <= self.stop_lo:
-            d_new, w_new = self.stop_lo, max(w_new, 0.0)
-        elif d_new >= self.stop_hi:
-            d_new, w_new = self.stop_hi, min(w_new, 0.0)
-        self.d = d_new
-        self.v = w_new * self.r_p
-        self.i = i_new
+        return (*p, self.r_p, self.m_c, self.mu, self.v_supply, self.R, self.eta, self.K_t,
+                self.stop_lo, self.stop_hi)
+
+    def _step(self, dt: float, g_along: float, g_normal: float) -> None:
+        self.d, self.v, self.i = _ak.slider_step(
+            self.kernel_params(dt), self.d, self.v, self.i, float(self.duty),
+            1.0 if self.jammed else 0.0, dt, g_along, g_normal)
 
     def zero_encoder_here(self, d_value: float) -> None:
         """Re-zero the encoder so that the current position reads ``d_value`` (homing)."""
@@ -304,12 +261,25 @@ class ArmPlant:
         self._m_T = af.m_T
         ipb = getattr(af.slider, "I_p_body_kgm2", None)
         self._I_p_body = af.slider.I_p_kgm2 if ipb is None else ipb
-        self._k_c = af.brush.contact_stiffness_n_m
-        self._press_force = (lambda d: self._k_c * d) if not af.brush.compliant else (
-            _compliant_force(af))
         self._c_c = float(contact_damping_ns_m)
-        self._mu_c = af.brush.contact_friction
-        self._half_w = af.brush.width_m / 2
+        # the contact's parameters in sim_bridge.arm_kernel's layout (the servos' part, 0-5,
+        # is added per step size: _kernel_params)
+        self._contact_params = (af.brush.width_m / 2, self._c_c, af.brush.contact_friction,
+                                *_press_params(af))
+        # the per-step core: sim_bridge.arm_kernel's, plain first, compiled after
+        # COMPILE_AFTER_S of plant time (the vehicle's rule; the same bits either way)
+        self._core: Callable[..., None] = _ak.plain_core
+        self._compiled = False
+        self._switch_at = _vk.COMPILE_AFTER_S if _vk.ENABLED else math.inf
+        self._run_s = 0.0   # plant time stepped (a standalone arm's clock may start anywhere)
+        self._kp: tuple[float, Any, Any] | None = None
+        self._pan_rows: Any = []
+        self._pan_list: Any = None
+        self._pan_n = -1
+        self._hits: Any = []
+        self._a: Any = [0.0] * _ak.A_LEN
+        self._al: Any = self._a   # the state as a list (a copy of the compiled kernel's)
+        self._in: tuple[Any, ...] = (None,) * 6
         self._rec_sp = float(record_spacing_m)
         self._attitude = (0.0, 0.0, 0.0)
         self.base_pose: tuple[tuple[float, float, float], tuple[float, ...]] = (
@@ -345,6 +315,7 @@ class ArmPlant:
         self._force_applied = False
         self._loaded = False
         self._update_kinematics(0.0, first=True)
+        self._write_kinematics()
 
     def set_airframe(self, af: Airframe) -> None:
         """The machine's masses changed in flight (``sim_bridge.machine_error.WetBrush``): the
@@ -353,6 +324,7 @@ class ArmPlant:
         self._m_T = af.m_T
         self._pred = []
         self._evaluate(self.q_a)
+        self._write_kinematics()
         self._d_last = math.nan   # the next sample recomputes the payload CoG with them
         self._h_prev = None       # and does not read the mass step as angular momentum
 
@@ -390,58 +362,170 @@ class ArmPlant:
         self.panels.append(panel)
 
     # ---- stepping ------------------------------------------------------------------------------
-    def step(self, t: float, dt: float) -> None:
-        """Advance the arm plant to time t (s) by dt (s) and load the vehicle with it."""
-        self.t = t
-        s0, s1 = self.servos
-        s0.step(dt)
-        s1.step(dt)
-        if t + 1e-12 >= self._kin_next:
-            self._update_kinematics(t)
+    def _press_force(self, d: float) -> float:
+        """The panel's static push on the brush (N) at penetration d (m)."""
+        return _ak.press_force(d, (0.0,) * 6 + self._contact_params)
 
-        # pose of the body
+    def keep_kernel(self) -> None:
+        """Stay on the kernel in use now (no later switch to the compiled one): for runs that
+        must not pause (real time). Coupled to a vehicle, the plant follows the vehicle's."""
+        self._switch_at = math.inf
+
+    def _use_compiled(self) -> None:
+        """Switch to the compiled kernel (if numba is there): the same state as an array."""
+        self._switch_at = math.inf
+        core = _ak.compiled_core()
+        if core is not None:
+            self._core = core
+            self._compiled = True
+            self._a = np.array(self._a, dtype=float)
+            self._al = self._a.tolist()
+            self._in = (None,) * 6
+            self._pan_list = None   # the panels and the parameters again, as arrays
+            self._kp = None
+
+    def _kernel_params(self, dt: float) -> tuple[Any, Any]:
+        kp = self._kp
+        if kp is None or kp[0] != dt:
+            s0, s1 = self.servos
+            c = (float(s0.stall_torque), float(s0.tau), float(s0.v_max),
+                 float(s1.stall_torque), float(s1.tau), float(s1.v_max), *self._contact_params)
+            sp = self.slider.kernel_params(dt)
+            if self._compiled:
+                # arrays: numba's dispatcher types a tuple argument element by element
+                c, sp = np.array(c), np.array(sp)
+            self._kp = kp = (dt, c, sp)
+            self._a[1] = dt
+        return kp[1], kp[2]
+
+    def _panel_rows(self) -> Any:
+        """The panels in the kernel's layout (a list of tuples for the plain kernel, an array
+        for the compiled one), rebuilt when the list of panels changes."""
+        if self._pan_list is not self.panels or self._pan_n != len(self.panels):
+            rows = []
+            for pan in self.panels:
+                X, U, N = pan._axes
+                rows.append((*pan.corner_ned, *X, *U, *N, float(pan.max_depth_m),
+                             float(pan.width_m), float(pan.length_m)))
+            n = max(len(rows), 1)
+            if self._compiled:
+                self._pan_rows = np.array(rows, dtype=float).reshape(-1, _ak.PANEL_LEN)
+                self._hits = np.zeros((n, 4))
+            else:
+                self._pan_rows = rows
+                self._hits = [[0.0] * 4 for _ in range(n)]
+            self._pan_list, self._pan_n = self.panels, len(self.panels)
+        return self._pan_rows
+
+    def _write_kinematics(self) -> None:
+        """The kinematic sample's brush Jacobian, joint angles and brush point into the
+        kernel's state (after each sample and each evaluation of A's model)."""
+        J, qk, bb = self._Jb, self._q_kin, self.brush_body
+        a = self._a
+        a[17], a[18], a[19], a[20] = J
+        a[21], a[22], a[23], a[24] = qk[0], qk[1], bb[0], bb[2]
+
+    def _vehicle_arrays(self) -> tuple[Any, Any]:
+        """The vehicle kernel's state and parameters (read by the arm's kernel for the body's
+        pose), or, standing alone, the same layout made from ``base_pose``."""
         veh = self.vehicle
         if veh is not None:
-            R = veh.rotation_ref
-            pos = veh.body_position
-            acc = veh.acceleration_ned
+            return veh._x, veh._p
+        pos, R = self.base_pose
+        vx = [*map(float, R), 0.0, 0.0, 0.0, *map(float, pos), *(0.0,) * 24]
+        vp = [0.0] * 57
+        if self._compiled:
+            return np.array(vx), np.array(vp)
+        return vx, vp
+
+    def step(self, t: float, dt: float) -> None:
+        """Advance the arm plant to time t (s) by dt (s) and load the vehicle with it: the
+        servos, then (when due) the kinematic sample, then the slider, the brush point and its
+        contact (``sim_bridge.arm_kernel``), then the limit-switch guard."""
+        self.t = t
+        veh = self.vehicle
+        self._run_s += dt
+        if not self._compiled and (veh._compiled if veh is not None
+                                   else self._run_s >= self._switch_at):
+            # coupled, the arm's kernel reads the vehicle's arrays: it follows its switch
+            self._use_compiled()
+        # (the parameters, panels and the vehicle's arrays are rebuilt only when they change:
+        # checked inline, every physics step)
+        kp = self._kp
+        if kp is not None and kp[0] == dt:
+            c, sp = kp[1], kp[2]
         else:
-            pos, R = self.base_pose
-            acc = (0.0, 0.0, 0.0)
-        # effective gravity (g − a) in the body frame; the rail runs along −x_B as d_c grows
-        gx, gy, gz = -acc[0], -acc[1], G - acc[2]
-        gbx = R[0] * gx + R[3] * gy + R[6] * gz
-        gbz = R[2] * gx + R[5] * gy + R[8] * gz
+            c, sp = self._kernel_params(dt)
+        pans = self._pan_rows
+        if self.panels is not self._pan_list or len(self.panels) != self._pan_n:
+            pans = self._panel_rows()
+        hits = self._hits
+        core = self._core
+        a = self._a
+        s0, s1 = self.servos
         sl = self.slider
-        sl._step(dt, -gbx, gbz)
+        al = self._al
+        if (s0.q is not al[2] or s1.q is not al[7] or sl.d is not al[12] or s0.qd is not al[4]
+                or s1.qd is not al[9] or sl.v is not al[13] or sl.i is not al[14]
+                or s0.load_torque is not al[6] or s1.load_torque is not al[11]):
+            # the state was written from outside since the last step (a test placing the
+            # joints, a reset): the kernel takes it from the objects (otherwise it keeps its
+            # own, which the objects mirror)
+            a[2], a[4], a[6] = s0.q, s0.qd, s0.load_torque
+            a[7], a[9], a[11] = s1.q, s1.qd, s1.load_torque
+            a[12], a[13], a[14] = sl.d, sl.v, sl.i
+        # the inputs the companion's hardware and the faults set (written when one of them
+        # is another object than the last time: numpy's item writes cost)
+        last = self._in
+        if (s0.cmd is not last[0] or s1.cmd is not last[1] or sl.duty is not last[2]
+                or s0.stalled is not last[3] or s1.stalled is not last[4]
+                or sl.jammed is not last[5]):
+            a[3], a[5] = s0.cmd, 1.0 if s0.stalled else 0.0
+            a[8], a[10] = s1.cmd, 1.0 if s1.stalled else 0.0
+            a[15], a[16] = float(sl.duty), 1.0 if sl.jammed else 0.0
+            self._in = (s0.cmd, s1.cmd, sl.duty, s0.stalled, s1.stalled, sl.jammed)
+        vx, vp = (veh._x, veh._p) if veh is not None else self._vehicle_arrays()
+        if t + 1e-12 >= self._kin_next:
+            # the sample reads the stepped joints and the slider before its step
+            a[0] = 1.0
+            core(a, c, sp, pans, hits, vx, vp)
+            al = a.tolist() if self._compiled else a
+            s0.q, s0.qd, s1.q, s1.qd = al[2], al[4], al[7], al[9]
+            self._update_kinematics(t)
+            self._write_kinematics()
+            a[0] = 2.0
+        else:
+            a[0] = 0.0
+        core(a, c, sp, pans, hits, vx, vp)
+        self._al = al = a.tolist() if self._compiled else a
+        s0.q, s0.qd, s0.load_torque = al[2], al[4], al[6]
+        s1.q, s1.qd, s1.load_torque = al[7], al[9], al[11]
+        sl.d, sl.v, sl.i = al[12], al[13], al[14]
+        # the guard after the contact, which does not read the motor duty it may cut
         if sl.guard is not None:
             sl.guard()
-        # brush point: the kinematic sample moved on by the joints since (J_b Δq, first order)
-        J = self._Jb
-        qk = self._q_kin
-        dq0 = s0.q - qk[0]
-        dq1 = s1.q - qk[1]
-        bx = self.brush_body[0] + J[0] * dq0 + J[1] * dq1
-        bz = self.brush_body[2] + J[2] * dq0 + J[3] * dq1
-        bw = (pos[0] + R[0] * bx + R[2] * bz, pos[1] + R[3] * bx + R[5] * bz,
-              pos[2] + R[6] * bx + R[8] * bz)
-        prev = self._brush_w_prev
-        vel = (0.0, 0.0, 0.0) if prev is None else (
-            (bw[0] - prev[0]) / dt, (bw[1] - prev[1]) / dt, (bw[2] - prev[2]) / dt)
-        self._brush_w_prev = bw
-        self.brush_ned = bw
-        self._contact(t, bw, vel, (bx, 0.0, bz))
-        if self.in_contact or self._loaded:
-            # the panel's load on the joints, J_bᵀ F (F in F_B = F_M axes), with the brush
-            # Jacobian of the last kinematic sample; the bristles' spring force only (the
-            # damping would make a velocity-driven servo chatter between moving and holding)
-            F = self._spring_force
-            fbx = R[0] * F[0] + R[3] * F[1] + R[6] * F[2]
-            fbz = R[2] * F[0] + R[5] * F[1] + R[8] * F[2]
-            s0.load_torque = J[0] * fbx + J[2] * fbz
-            s1.load_torque = J[1] * fbx + J[3] * fbz
-            self._loaded = self.in_contact
+        self._brush_w_prev = self.brush_ned = (al[26], al[27], al[28])
+        self._loaded = al[29] != 0.0
+        nh = int(al[39])
+        if nh:
+            for row in (hits.tolist() if self._compiled else hits)[:nh]:
+                self._record(self.panels[int(row[3])].id, t, row[0], row[1], row[2])
+        was = self.in_contact
+        self.in_contact = in_contact = al[30] != 0.0
+        if was and not in_contact and self.contact_panel is not None:
+            # a zero-force sample closes the contact segment
+            path = self._paths.get(self.contact_panel)
+            if path:
+                last = path[-1]
+                path.append((t, last[1], last[2], 0.0, self.brush_duty))
+        self.contact_panel = self.panels[int(al[38])].id if in_contact else None
+        self.normal_force = al[31]
+        self.contact_force_ned = (al[32], al[33], al[34])
+        self._spring_force = (al[35], al[36], al[37])
         if veh is not None:
+            if in_contact or self._force_applied:
+                veh.set_external_force(self.contact_force_ned, (al[40], 0.0, al[41]))
+                self._force_applied = in_contact
             # electrical_power_w inline (every physics step)
             p_sl = sl.duty * sl.v_supply * sl.i
             veh.aux_power_w = (2 * self.af.servo.power_w + (p_sl if p_sl > 0.0 else 0.0)
@@ -609,62 +693,6 @@ class ArmPlant:
         brush = (2 * bc[0] - tip[0], 2 * bc[1] - tip[1])
         return brush, math.atan2(brush[1] - bc[1], brush[0] - bc[0])
 
-    def _contact(self, t: float, bw: tuple[float, float, float],
-                 vel: tuple[float, float, float], b_body: tuple[float, float, float]) -> None:
-        # every physics step: sums on scalars (the same additions, from 0.0, as on the lists
-        # they replaced), Panel.local inline, height first (most panels are far from the brush)
-        fn_total = 0.0
-        F0 = F1 = F2 = 0.0
-        S0 = S1 = S2 = 0.0
-        hit: str | None = None
-        b0, b1, b2 = bw
-        v0, v1, v2 = vel
-        for pan in self.panels:
-            c = pan.corner_ned
-            d0, d1, d2 = b0 - c[0], b1 - c[1], b2 - c[2]
-            X, U, N = pan._axes
-            h = d0 * N[0] + d1 * N[1] + d2 * N[2]
-            if h >= 0.0 or h < -pan.max_depth_m:
-                continue
-            x = d0 * X[0] + d1 * X[1] + d2 * X[2]
-            u = d0 * U[0] + d1 * U[1] + d2 * U[2]
-            if not (-self._half_w <= x <= pan.width_m + self._half_w and 0.0 <= u <= pan.length_m):
-                continue
-            n0, n1, n2 = N   # the outward normal (Panel.normal_ned)
-            vn = v0 * n0 + v1 * n1 + v2 * n2
-            f_static = self._press_force(-h)
-            fn = f_static - self._c_c * vn
-            if fn < 0.0:   # max(fn, 0.0)
-                fn = 0.0
-            S0 += f_static * n0
-            S1 += f_static * n1
-            S2 += f_static * n2
-            vt0, vt1, vt2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
-            vtn = math.sqrt(vt0 ** 2 + vt1 ** 2 + vt2 ** 2)
-            ff = self._mu_c * fn / (0.02 if 0.02 > vtn else vtn)  # regularised Coulomb friction
-            F0 += fn * n0 - ff * vt0
-            F1 += fn * n1 - ff * vt1
-            F2 += fn * n2 - ff * vt2
-            fn_total += fn
-            hit = pan.id
-            if fn > 0:
-                self._record(pan.id, t, x, u, fn)
-        was = self.in_contact
-        self.in_contact = fn_total > 0
-        if was and not self.in_contact and self.contact_panel is not None:
-            # a zero-force sample closes the contact segment
-            path = self._paths.get(self.contact_panel)
-            if path:
-                last = path[-1]
-                path.append((t, last[1], last[2], 0.0, self.brush_duty))
-        self.contact_panel = hit if self.in_contact else None
-        self.normal_force = fn_total
-        self.contact_force_ned = (F0, F1, F2)
-        self._spring_force = (S0, S1, S2)
-        if self.vehicle is not None and (self.in_contact or self._force_applied):
-            self.vehicle.set_external_force(self.contact_force_ned, b_body)
-            self._force_applied = self.in_contact
-
     def _record(self, pid: str, t: float, x: float, u: float, fn: float) -> None:
         path = self._paths.setdefault(pid, [])
         if path:
@@ -719,25 +747,23 @@ class ArmPlant:
 
 
 # ---- pure numpy ------------------------------------------------------------------------------
-def _compliant_force(af: Airframe) -> Callable[[float], float]:
-    """``mission.compensation.brush_normal_force`` for one depth δ > 0 (m) in plain floats, the
-    same operations in the same order (the numpy version costs ~20 µs a call, every physics
-    step in contact); tests/sim_bridge/test_sim_arm_plant.py holds the two equal."""
+def _press_params(af: Airframe) -> tuple[float, ...]:
+    """The brush's contact spring in ``sim_bridge.arm_kernel.press_force``'s layout (flag,
+    k_b, then the holder's F_0, k_m, travel, F_0/k_b, 1 + k_m/k_b; zeros without one)."""
     b = af.brush
-    kb, f0, km, T = (b.contact_stiffness_n_m, b.mount_preload_n, b.mount_stiffness_n_m,
-                     b.mount_travel_m)
-    lo, gain = f0 / kb, 1.0 + km / kb
+    kb = b.contact_stiffness_n_m
+    if not b.compliant:
+        return (0.0, float(kb), 0.0, 0.0, 0.0, 0.0, 0.0)
+    f0, km, T = b.mount_preload_n, b.mount_stiffness_n_m, b.mount_travel_m
+    return (1.0, float(kb), float(f0), float(km), float(T), f0 / kb, 1.0 + km / kb)
 
-    def force(d: float) -> float:
-        s = (d - lo) / gain
-        s = T if s > T else s
-        if s <= 0.0:
-            return kb * (d if d > 0.0 else 0.0)
-        if s >= T:
-            return kb * (d - T)
-        return f0 + km * s
 
-    return force
+def _compliant_force(af: Airframe) -> Callable[[float], float]:
+    """``mission.compensation.brush_normal_force`` for one depth δ > 0 (m) in plain floats, as
+    the kernel computes it (the numpy version costs ~20 µs a call, every physics step in
+    contact); tests/sim_bridge/test_sim_arm_plant.py holds the two equal."""
+    c = (0.0,) * 9 + _press_params(af)
+    return lambda d: _ak.press_force(d, c)
 
 
 def coverage_fraction(points_s: np.ndarray, in_contact: np.ndarray, width_m: float,
