@@ -7,8 +7,12 @@ CPU / wall says how well the run used the cores. ``--quick``: only the tests not
 ``slow`` (no flight of a whole mission). Extra arguments after ``--`` go to pytest (e.g. a
 directory). ``--durations-json OUT`` writes every test's duration (from pytest's JUnit XML)
 in the form tests/conftest.py reads from tests/data/durations.json to start the longest first.
+Each test's CPU seconds (its worker's and the processes it started and waited for, setup to
+teardown: tests/conftest.py records them when PANELSWEEP_SUITE_CPU=1) are printed beside its
+wall time, with the CPU per file; ``--cpu-json OUT`` writes them.
 
-    nice -n 10 python bench/suite.py [--quick] [--top 25] [--durations-json OUT] [-- ARGS]
+    nice -n 10 python bench/suite.py [--quick] [--top 25] [--durations-json OUT]
+                                     [--cpu-json OUT] [-- ARGS]
 """
 
 from __future__ import annotations
@@ -28,13 +32,31 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 
-__all__ = ["junit_durations", "main"]
+__all__ = ["junit_cpu", "junit_durations", "main"]
 
 
 def junit_durations(xml: Path) -> dict[str, float]:
     """Seconds per test node id (``tests/x/test_y.py::test_z[param]``) from a JUnit XML, setup
     and teardown included (a module fixture's flight counts to the first test that needs it)."""
     out: dict[str, float] = {}
+    for nodeid, tc in _testcases(xml):
+        out[nodeid] = out.get(nodeid, 0.0) + float(tc.get("time", 0.0))
+    return out
+
+
+def junit_cpu(xml: Path) -> dict[str, float]:
+    """CPU seconds per test node id from the ``cpu_s`` property tests/conftest.py records (tests
+    without it, e.g. skipped at collection, are left out)."""
+    out: dict[str, float] = {}
+    for nodeid, tc in _testcases(xml):
+        for prop in tc.iter("property"):
+            if prop.get("name") == "cpu_s":
+                out[nodeid] = out.get(nodeid, 0.0) + float(prop.get("value", 0.0))
+    return out
+
+
+def _testcases(xml: Path) -> list[tuple[str, ET.Element]]:
+    out: list[tuple[str, ET.Element]] = []
     for tc in ET.parse(xml).getroot().iter("testcase"):
         cls, name = tc.get("classname", ""), tc.get("name", "")
         parts = cls.split(".")
@@ -46,7 +68,7 @@ def junit_durations(xml: Path) -> dict[str, float]:
                 break
         else:
             nodeid = f"{cls}::{name}"
-        out[nodeid] = out.get(nodeid, 0.0) + float(tc.get("time", 0.0))
+        out.append((nodeid, tc))
     return out
 
 
@@ -61,6 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--top", type=int, default=25, help="print this many slowest tests")
     ap.add_argument("--workers", default="auto", help="pytest-xdist -n (default auto)")
     ap.add_argument("--durations-json", type=Path, default=None, metavar="OUT")
+    ap.add_argument("--cpu-json", type=Path, default=None, metavar="OUT")
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-suite-") as d:
         xml = Path(d) / "junit.xml"
@@ -70,10 +93,12 @@ def main(argv: list[str] | None = None) -> int:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True,
-                           env={**os.environ, "PYTHONPATH": str(ROOT)})
+                           env={**os.environ, "PYTHONPATH": str(ROOT),
+                                "PANELSWEEP_SUITE_CPU": "1"})
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         durations = junit_durations(xml) if xml.exists() else {}
+        test_cpu = junit_cpu(xml) if xml.exists() else {}
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     tail = [ln for ln in r.stdout.strip().splitlines() if ln.strip()][-1:] or ["(no output)"]
     res: dict[str, Any] = {
@@ -86,9 +111,22 @@ def main(argv: list[str] | None = None) -> int:
     print(f"suite: {wall / 60:.1f} wall min, {cpu / 60:.1f} CPU min ({cpu / wall:.2f} cores busy), "
           f"{len(durations)} tests; machine {res['machine']}; load average "
           f"{res['load_average'][0]} at the start, {res['load_average'][1]} at the end")
+    in_tests = sum(test_cpu.values())
+    print(f"CPU in the tests {in_tests / 60:.1f} min (the rest: start-up, collection, xdist)")
     top = sorted(durations.items(), key=lambda kv: -kv[1])[:a.top]
+    print("    wall       CPU  test")
     for nodeid, s in top:
-        print(f"{s:8.1f} s  {nodeid}")
+        c = test_cpu.get(nodeid)
+        print(f"{s:8.1f} s {'' if c is None else f'{c:7.1f} s':>9}  {nodeid}")
+    per_file: dict[str, float] = {}
+    for nodeid, c in test_cpu.items():
+        per_file[nodeid.split("::")[0]] = per_file.get(nodeid.split("::")[0], 0.0) + c
+    print("CPU per file:")
+    for f, c in sorted(per_file.items(), key=lambda kv: -kv[1])[:a.top]:
+        print(f"{c:8.1f} s  {f}")
+    if a.cpu_json:
+        a.cpu_json.write_text(json.dumps(
+            {k: round(v, 2) for k, v in sorted(test_cpu.items())}, indent=0) + "\n")
     if a.durations_json:
         a.durations_json.write_text(json.dumps(
             {k: round(v, 1) for k, v in sorted(durations.items()) if v >= 1.0}, indent=0) + "\n")

@@ -1,5 +1,6 @@
 import json
 import os
+import resource
 from pathlib import Path
 
 import pytest
@@ -57,6 +58,33 @@ def _longest_first(items: list[pytest.Item], groups: dict[str, str]) -> None:
     # the short ones keep the collection's order (module by module)
     items.sort(key=lambda it: (-max(cost[k := groups.get(it.nodeid, it.nodeid)], _SHORT_S),
                                first[k]))
+
+
+#: bench/suite.py sets it: each test's CPU seconds (this process and the children it waited for,
+#: setup to teardown) go into the JUnit XML as the property ``cpu_s``
+_RECORD_CPU = os.environ.get("PANELSWEEP_SUITE_CPU") == "1"
+_CPU_START = pytest.StashKey[float]()
+
+
+def _cpu_now() -> float:
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
+    if _RECORD_CPU:
+        item.stash[_CPU_START] = _cpu_now()
+    return (yield)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
+    if _RECORD_CPU and call.when == "teardown" and _CPU_START in item.stash:
+        # the teardown report carries the properties into the JUnit XML
+        item.user_properties.append(("cpu_s", round(_cpu_now() - item.stash[_CPU_START], 2)))
+    return (yield)
 
 
 @pytest.fixture(scope="session", autouse=True)
