@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,15 +30,16 @@ ROOT = Path(__file__).resolve().parents[1]
 __all__ = ["main", "measure"]
 
 
-def measure(mission: Path, panels: str = "") -> dict[str, Any]:
-    """Fly ``mission`` with ``panelsweep fly --sim`` in a child process; its wall, CPU and
-    simulated seconds, and what it cleaned."""
+def measure(mission: Path, panels: str = "", extra: Sequence[str] = ()) -> dict[str, Any]:
+    """Fly ``mission`` with ``panelsweep fly --sim`` (and the options ``extra``) in a child
+    process; its wall, CPU and simulated seconds, and what it cleaned."""
     with tempfile.TemporaryDirectory(prefix="bench-demo-") as d:
         summary = Path(d) / "summary.json"
         cmd = [sys.executable, "-m", "companion", "fly", "--sim", str(mission), "--quiet",
                "--flight-dir", str(Path(d) / "flight"), "--summary", str(summary)]
         if panels:
             cmd += ["--panels", panels]
+        cmd += list(extra)
         env = {**os.environ, "PYTHONPATH": str(ROOT), "XDG_STATE_HOME": str(Path(d) / "state")}
         load0 = os.getloadavg()[0]
         before = resource.getrusage(resource.RUSAGE_CHILDREN)

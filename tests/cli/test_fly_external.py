@@ -27,7 +27,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from companion.link import read_tlog
 from companion.summary import read_events
-from helpers.flights import PANEL, TINY
+from helpers.flights import LOW_RTL, PANEL, TINY
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -60,8 +60,10 @@ def test_fly_against_an_external_simulator_process(tmp_path: Path):
     out = tmp_path / "summary.json"
     sim_err = tmp_path / "sim.err"
     with open(sim_err, "w") as err:
+        # the test flights' low RTL (helpers.flights.LOW_RTL) on the simulator's own --param
         sim = _cli("sim", "--world", str(mission), "--listen", "udpin:127.0.0.1:0",
-                   "--speedup", "3", stdout=subprocess.DEVNULL, stderr=err, text=True)
+                   "--speedup", "3", *(a for it in LOW_RTL["arducopter"] for a in ("--param", it)),
+                   stdout=subprocess.DEVNULL, stderr=err, text=True)
     try:
         port = _bound_port(sim_err, sim)
         fly = _cli("fly", str(mission), "--connect", f"udpout://127.0.0.1:{port}",

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from companion.summary import read_control_csv, read_events
-from helpers.flights import ROOT, fly, strokes_done, tiny_mission
+from helpers.flights import ROOT, fly, low_rtl_args, strokes_done, tiny_mission
 
 
 @pytest.fixture(scope="module")
@@ -237,7 +237,8 @@ def test_fault_option_injects_into_the_simulator(tmp_path: Path):
     mission = tiny_mission(tmp_path, panels=1)
     out = tmp_path / "s.json"
     rc = main(["fly", "--sim", str(mission), "--quiet", "--no-plots", "--takeoff-alt", "2",
-               "--flight-dir", str(tmp_path / "f"), "--summary", str(out), "--fault",
+               *low_rtl_args(), "--flight-dir", str(tmp_path / "f"), "--summary", str(out),
+               "--fault",
                "60:low_battery:0.1",
                "--sorties", "1"])
     s = json.loads(out.read_text())

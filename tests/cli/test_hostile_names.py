@@ -15,6 +15,7 @@ from companion.cli import main
 from companion.cli.fly import print_summary
 from companion.flightdir import locate_flight
 from companion.naming import file_stem, shown
+from helpers.flights import low_rtl_args
 from helpers.journal import small_plan
 from mission.loader import load_mission
 
@@ -123,11 +124,13 @@ def test_fly_sim_with_a_markup_name_writes_its_summary_inside_flights(tmp_path, 
                                                                      capsys):
     monkeypatch.chdir(tmp_path)
     path = _mission(tmp_path, "../../[/x]")
+    # two strokes (the narrowest panel a 0.10 m brush cleans) and the test flights' low RTL:
+    # what is checked is where the flight's files go, which any flight shows
     path.write_text(path.read_text().replace("transit_alt_m: 8", "transit_alt_m: 3")
-                    .replace("width_m: 0.30", "width_m: 0.20"))
+                    .replace("width_m: 0.30", "width_m: 0.10"))
     out_json = tmp_path / "s.json"
-    code = main(["fly", "--sim", str(path), "--quiet", "--no-plots", "--summary",
-                 str(out_json)])
+    code = main(["fly", "--sim", str(path), "--quiet", "--no-plots", *low_rtl_args(),
+                 "--summary", str(out_json)])
     out, err = capsys.readouterr()
     assert code == 0, err[-2000:]
     s = json.loads(out_json.read_text())

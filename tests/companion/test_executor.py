@@ -15,7 +15,15 @@ import pytest
 
 from companion.journal import iter_plan_strokes
 from companion.summary import read_control_csv, read_events
-from helpers.flights import OnBrush, events, fly, reactions, strokes_done, tiny_mission
+from helpers.flights import (
+    OnBrush,
+    events,
+    fly,
+    low_rtl_args,
+    reactions,
+    strokes_done,
+    tiny_mission,
+)
 
 
 def _phases(tmp: Path) -> list[str]:
@@ -51,9 +59,14 @@ def test_phases_of_a_clean_mission(two_panels):
     # STATUSTEXT with the phase went to the ground station
     from companion.link import read_tlog
 
-    texts = [m.text for m in read_tlog(tmp_path / "f" / "flight.tlog")
-             if m.get_type() == "STATUSTEXT"]
+    tlog = read_tlog(tmp_path / "f" / "flight.tlog")
+    texts = [m.text for m in tlog if m.get_type() == "STATUSTEXT"]
     assert any("panel T1 stroke 1/" in t for t in texts)
+    # the simulated autopilot flew the test flights' low RTL (fly --sim-param, LOW_RTL): back
+    # at the 3 m transit height, not ArduCopter's default 15 m, and landed
+    alts = [m.relative_alt / 1000 for m in tlog if m.get_type() == "GLOBAL_POSITION_INT"
+            and m.get_srcComponent() == 1]
+    assert 2.5 < max(alts) < 3.5 and alts[-1] < 0.3
 
 
 @pytest.mark.slow
@@ -135,7 +148,7 @@ def test_kill_and_the_same_command_resumes_and_reports_the_whole_flight(tmp_path
     mission = tiny_mission(work, panels=2)
     exe = str(Path(sys.executable).with_name("panelsweep"))
     cmd = [exe, "fly", "--sim", str(mission), "--quiet", "--no-plots", "--takeoff-alt", "2",
-           "--summary", str(work / "s.json")]
+           *low_rtl_args(), "--summary", str(work / "s.json")]
     state = Path(os.environ["XDG_STATE_HOME"]) / "panelsweep" / "flights"
     p1 = subprocess.Popen(cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     t_end = time.monotonic() + 1800      # a hang guard: a loaded machine is slow, not wrong

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from helpers.flights import events, fly, tiny_mission
+from helpers.flights import events, fly, low_rtl_args, tiny_mission
 from helpers.link_peer import Peer
 
 A, T, D = mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_TEMPORARILY_REJECTED, mav.MAV_RESULT_DENIED
@@ -124,7 +124,7 @@ def test_sigterm_stows_returns_and_writes_the_summary(tmp_path: Path):
     fdir = tmp_path / "f"
     proc = subprocess.Popen(
         [sys.executable, "-m", "companion", "fly", "--sim", str(mission), "--takeoff-alt", "2",
-         "--no-plots", "--flight-dir", str(fdir)],
+         "--no-plots", *low_rtl_args(), "--flight-dir", str(fdir)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
     try:

@@ -33,6 +33,21 @@ PANEL = """\
 """
 
 
+#: The simulated autopilot's return for the test flights (``fly --sim-param``): RTL at the
+#: tiny mission's 3 m transit height and no loiter over home before the descent, as a
+#: low-rooftop site would set them, instead of ArduCopter's default climb to 15 m and 5 s loiter
+#: (PX4: 30 m). It shortens a two-stroke flight from 150 to 123 simulated s, 0.75x its CPU
+#: (``python bench/test_flight.py``), all of it after the "done" phase, which the metrics leave
+#: out; the RTL with the defaults is still flown by the rooftop demo (test_fly_sim), the
+#: reference flight, the example flights and test_vehicle_facade.
+LOW_RTL = {"arducopter": ("RTL_ALT=300", "RTL_LOIT_TIME=0"), "px4": ("RTL_RETURN_ALT=3",)}
+
+
+def low_rtl_args(flavor: str = "arducopter") -> list[str]:
+    """:data:`LOW_RTL` as ``fly --sim`` options (``["--sim-param", "RTL_ALT=300", ...]``)."""
+    return [a for item in LOW_RTL[flavor] for a in ("--sim-param", item)]
+
+
 def tiny_mission(d: Path, panels: int = 1, narrow: bool = False) -> Path:
     """A mission of ``panels`` small panels (0.30 × 0.25 m, then 0.20 × 0.25 m) in a row;
     ``narrow``: every panel 0.10 m wide, two strokes (for tests of a reaction on the first
@@ -87,8 +102,10 @@ def fly(tmp: Path, *, panels: int = 1, hook: Any = None, narrow: bool = False,
     """Fly the tiny mission in the simulator (``narrow``: two-stroke panels); returns the
     summary (flight dir in tmp/f). No PNGs unless ``plots=True`` (~2-4 s of CPU a flight that
     no test of these flights looks at; test_fly_sim's rooftop flight and test_service_unit
-    check that a flight writes them)."""
+    check that a flight writes them); the low RTL of :data:`LOW_RTL` unless ``sim_params``
+    says otherwise."""
     kw.setdefault("plots", False)
+    kw.setdefault("sim_params", LOW_RTL[kw.get("flavor", "arducopter")])
     cfg = FlyConfig(mission=str(tiny_mission(tmp, panels, narrow)), sim=True, quiet=True,
                     takeoff_alt=2.0, flight_dir=str(tmp / "f"), **kw)
     return fly_mission(cfg, progress=False, world_hook=hook)

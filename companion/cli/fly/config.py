@@ -18,6 +18,7 @@ __all__ = [
     "exit_code",
     "parse_faults",
     "parse_machine_error",
+    "parse_sim_params",
     "refuse_nothing_to_clean",
 ]
 
@@ -91,6 +92,7 @@ class FlyConfig:
     sim_home_alt_m: float | None = None  # --sim: home AMSL (None: the mission origin's)
     machine_error: tuple[str, ...] = ()  # --sim: sim_bridge.machine_error presets / overrides
     plots: bool = True                   # False (--no-plots): no PNGs (`panelsweep report` draws)
+    sim_params: tuple[str, ...] = ()     # --sim: the simulated autopilot's NAME=VALUE overrides
 
     @classmethod
     def from_args(cls, a: argparse.Namespace) -> FlyConfig:
@@ -112,7 +114,8 @@ class FlyConfig:
                    autopilot_sysid=a.autopilot_sysid,
                    max_below_home_m=a.max_below_home, max_above_home_m=a.max_above_home,
                    sim_home_alt_m=a.sim_home_alt,
-                   machine_error=tuple(a.machine_error or ()), plots=not a.no_plots)
+                   machine_error=tuple(a.machine_error or ()), plots=not a.no_plots,
+                   sim_params=tuple(a.sim_param or ()))
 
 
 def parse_faults(cfg: FlyConfig) -> list[Any]:
@@ -130,6 +133,40 @@ def parse_faults(cfg: FlyConfig) -> list[Any]:
             out.append(parse_fault_spec(spec))
         except ValueError as exc:
             raise PanelsweepError(f"--fault {exc}") from None
+    return out
+
+
+def parse_sim_params(cfg: FlyConfig) -> dict[str, float]:
+    """``--sim-param`` of ``cfg`` as {NAME: value} for the simulated autopilot (the firmware's
+    units, as a ground station shows them); a malformed item, a name the simulated ``flavor``
+    does not have, a value that is not a finite number or any item without ``--sim`` raises
+    PanelsweepError before anything is planned or flown."""
+    import math
+
+    from mission.errors import PanelsweepError
+    from sim_bridge.params import arducopter_params, px4_params
+
+    if cfg.sim_params and not cfg.sim:
+        raise PanelsweepError(f"--sim-param = {cfg.sim_params[0]!r}: the simulated autopilot's "
+                              "parameters exist with --sim only")
+    names = {p.name for p in (px4_params() if cfg.flavor == "px4" else arducopter_params())}
+    out: dict[str, float] = {}
+    for item in cfg.sim_params:
+        name, sep, value = item.partition("=")
+        name = name.strip().upper()
+        if not sep or not name:
+            raise PanelsweepError(f"--sim-param {item!r}: expected NAME=VALUE")
+        if name not in names:
+            raise PanelsweepError(f"--sim-param {item!r}: the simulated {cfg.flavor} has no "
+                                  f"parameter {name}")
+        try:
+            v = float(value)
+        except ValueError:
+            v = math.nan
+        if not math.isfinite(v):
+            raise PanelsweepError(f"--sim-param {item!r}: the value {value.strip()!r} is not a "
+                                  "finite number")
+        out[name] = v
     return out
 
 

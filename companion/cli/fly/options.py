@@ -111,6 +111,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--sim-home-alt", type=finite("--sim-home-alt"), default=None, metavar="M",
                    help="--sim: the simulated vehicle's home at M m AMSL instead of the "
                         "mission origin's altitude (a home that disagrees with the mission)")
+    p.add_argument("--sim-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="--sim: a parameter of the simulated autopilot set before it boots, "
+                        "repeatable, as `panelsweep sim --param` (e.g. RTL_ALT=300: return "
+                        "at 3 m instead of ArduCopter's default 15 m)")
     p.add_argument("--quiet", action="store_true", help="no live progress display")
     add_airframe_path_flag(p)
     p.add_argument("--connect-timeout", type=finite("--connect-timeout", positive=True),

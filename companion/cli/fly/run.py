@@ -10,6 +10,7 @@ from companion.cli.fly.config import (
     _link_options,
     parse_faults,
     parse_machine_error,
+    parse_sim_params,
     refuse_nothing_to_clean,
 )
 from companion.cli.fly.real import _fly_real
@@ -37,6 +38,7 @@ def fly_mission(cfg: FlyConfig, *, progress: bool | None = None,
                               "SITL (--model JSON)")
     faults = parse_faults(cfg)   # refused before anything is planned, connected or written
     parse_machine_error(cfg)
+    parse_sim_params(cfg)
     link_kw = _link_options(cfg)
     mission = select_panels(load_mission(cfg.mission,
                                          allow_airframe_path=cfg.allow_airframe_path),

@@ -13,6 +13,7 @@ from companion.cli.fly.config import (
     _run_offset,
     _service_config,
     parse_machine_error,
+    parse_sim_params,
 )
 from companion.cli.fly.progress import _progress_task
 from companion.cli.fly.wiring import _altitude_check, _connect, _ground_control, _operator, _Stop
@@ -64,7 +65,8 @@ async def _fly_sim(cfg: FlyConfig, mission: Any, plan: Any, show: bool,
     stop = _Stop(channel, cfg.end)
     link_kw = link_kw or {}
     async with start_sim(cfg.flavor, endpoints=cfg.sim_endpoints or ["udpin:127.0.0.1:0"],
-                         world=world, signing_key=link_kw.get("signing_key")) as sim:
+                         world=world, params=parse_sim_params(cfg),
+                         signing_key=link_kw.get("signing_key")) as sim:
         port = sim.endpoints[0].address[1]
         link, ap, ground = await _connect(f"udpout://127.0.0.1:{port}", flight_dir, cfg.flavor,
                                           **link_kw)
