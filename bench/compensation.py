@@ -71,6 +71,7 @@ METRICS = (("rms_pitch_err_brushing_deg", "RMS pitch-target err, brushing (deg)"
            ("old_motor_imbalance_free_rms", "old: (max-min)/mean PWM, free phases"),
            ("old_motor_imbalance_brushing_rms", "old: (max-min)/mean PWM, clean"),
            ("max_cog_shift_pct", "max composite CoG shift (% L_x*)"),
+           ("max_lift_off_shift_pct", "  over the lift-off (% L_x*)"),
            ("model_max_cog_shift_pct", "max eq-1 CoG shift, model (% L_x*)"),
            ("trim_d_c_cm", "learnt trim (cm)"),
            ("energy_j", "energy at the panels (J)"),

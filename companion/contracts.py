@@ -252,6 +252,10 @@ class SliderLaw(Protocol):
     #: the law keeps the CoG within its bounds (the supervisor's CoG rule applies); False for
     #: a law that lets it shift on purpose (``off``)
     holds_cog: ClassVar[bool]
+    #: the law holds the counterweight at the contact-moment reference (2c) while the brush
+    #: is on a panel (``LawInputs.contact``): the lift-off is then released over the time the
+    #: counterweight needs (companion/liftoff.py); False: the brush lifts off at once
+    contact_feed_forward: ClassVar[bool]
 
     def setpoint(self, inputs: LawInputs) -> LawSetpoint:
         """The slider set-point for this period."""
@@ -433,4 +437,15 @@ class ArmPort(SafetyPort, Protocol):
 
     def set_context(self, ctx: ArmContext) -> None:
         """Where the mission is (phase, panel, stroke, over a panel)."""
+        ...
+
+    def release_contact(self, hold_force_n: float) -> float:
+        """A planned lift-off starts: the contact load the slider law is given falls to none
+        over the time the counterweight needs to follow, through ``hold_force_n`` (N, where the
+        brush is held before it is lifted); returns that time (s, 0: none)."""
+        ...
+
+    def lift_ready(self) -> bool:
+        """The lift-off under way has released the law's force to half of what the brush
+        presses with: lift it now (True with none under way)."""
         ...

@@ -51,6 +51,7 @@ from companion.contracts import (
 from companion.gcs import OperatorCommand, Request
 from companion.hover_trim import HOVER_TRIM_GAIN_1_S, HOVER_TRIM_HOLD_S, HoverTrim
 from companion.journal import Journal, StrokeKey, route_panels
+from companion.liftoff import lift_off
 from companion.pose_correction import brush_point_ned, cross_track_error, panel_inward_normal
 from companion.supervisor import Action, Fault, Reaction, Severity
 from mission.kinematics import stroke_direction
@@ -521,10 +522,10 @@ class MissionExecutor:
         return latched or seen or not arrived
 
     async def _retract(self, pp: PanelPlan | None) -> None:
-        """Brush off, climb clear of the panel, stow. Never raises (best effort)."""
+        """Brush off, released (after a stroke: companion/liftoff.py), climb clear, stow. Never
+        raises (best effort)."""
         self.arm.set_brush(False)
-        self._phase(Phase.RETRACT)
-        self._ctx(Phase.RETRACT, False)
+        await lift_off(self, pp)
         p = self.v.position()
         if p is not None and self.v.in_control and self.v.link_ok:
             up = p.copy()

@@ -90,6 +90,7 @@ class RegisteredLaw:
     help: ClassVar[str] = ""
     on_bench: ClassVar[bool] = False
     holds_cog: ClassVar[bool] = True
+    contact_feed_forward: ClassVar[bool] = False
 
     def __init__(self, af: Airframe, settings: LawSettings | None = None) -> None:
         self.af = af
@@ -139,6 +140,7 @@ class StaticSliderLaw(RegisteredLaw):
 
     name: ClassVar[str] = "static"
     help: ClassVar[str] = "static law (2)+(4), contact-moment feed-forward (2c) on a panel"
+    contact_feed_forward: ClassVar[bool] = True
     on_bench: ClassVar[bool] = True
 
     def __init__(self, af: Airframe, settings: LawSettings | None = None) -> None:
@@ -292,6 +294,7 @@ class FeedbackSliderLaw(RegisteredLaw):
     help: ClassVar[str] = ("static (2)+(4)+(2c) feed-forward plus a slow integral trim driving "
                            "the rotors' front-rear thrust differential (SERVO_OUTPUT_RAW) to 0")
     on_bench: ClassVar[bool] = False   # the hook bench has no rotors: no witness
+    contact_feed_forward: ClassVar[bool] = True
 
     #: a gap in the control periods longer than this (s) is not integrated over
     MAX_DT_S = 0.1

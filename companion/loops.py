@@ -106,6 +106,50 @@ class TickStats:
     cpu_s: list[float]
 
 
+@dataclass
+class _Release:
+    """A planned lift-off under way (:meth:`ArmController.release_contact`): started at ``t0``
+    (loop time, s), ``duration`` T (s), releasing ``load`` (F_n) at F_n / T per second; the
+    brush held at ``hold_n`` (F_h) before it is lifted."""
+
+    t0: float
+    duration: float
+    load: ContactLoad
+    hold_n: float
+    force: float = math.nan     # the law's force now (N)
+    t: float = math.nan
+    last_measured: float = math.nan
+    #: the law's force is down to half the brush's: the brush may leave (it then falls to 0)
+    ready: bool = False
+
+    def step(self, now: float, measured: float | None) -> float:
+        """The law's force (N) at loop time ``now`` given the holder's ``measured`` force."""
+        f_n, T = self.load.force_n, self.duration
+        if not math.isfinite(self.force):
+            self.force, self.t = f_n, now
+        dt, self.t = max(0.0, now - self.t), now
+        if T <= 0:
+            self.ready = True
+            return 0.0
+        plan = f_n * max(0.0, 1.0 - (now - self.t0) / T)
+        if measured is not None:
+            self.last_measured = measured
+        # the brush's force: measured, else the plan's (held at F_h)
+        real = (self.last_measured if math.isfinite(self.last_measured)
+                else max(plan, self.hold_n))
+        if self.ready:
+            want = 0.0
+        elif plan > self.hold_n:
+            want = real
+        else:
+            want = 0.5 * real
+        rate = f_n / T * dt
+        self.force = max(0.0, self.force + min(max(want - self.force, -rate), rate))
+        if not self.ready and plan <= self.hold_n and self.force <= 0.5 * real + 1e-9:
+            self.ready = True
+        return self.force
+
+
 #: a motion's completion: a stroke's duration (s) when followed to its end, None for a move
 _Done = asyncio.Future[float | None]
 
@@ -169,6 +213,8 @@ class ArmController:
         #: (CONTACT_PHASES: from the first stroke's settle to the retract), for the
         #: contact-moment reference (2c) (mission.compensation); empty = none
         self.contact_loads: dict[str, ContactLoad] = {}
+        #: a planned lift-off under way (:meth:`release_contact`)
+        self._release: _Release | None = None
         #: closed-loop brush placement (companion/pose_correction.py) against the station the
         #: executor holds over a stroke
         self.pose_correction = True
@@ -336,7 +382,63 @@ class ArmController:
         self._brush_on = bool(on)
 
     def set_context(self, ctx: ArmContext) -> None:
+        if ctx.phase in CONTACT_PHASES:
+            self._release = None    # on a panel again: its own load
         self._ctx = ctx
+
+    def release_contact(self, hold_force_n: float) -> float:
+        """A planned lift-off starts (companion/liftoff.py, its module docstring): the contact
+        load the law is given (the panel's nominal F_n, for the contact-moment reference (2c))
+        falls to none, whatever the phase, at the rate F_n / T the counterweight can follow:
+        T, returned (s; 0: no load on the current panel or a law without the contact-moment
+        feed-forward, ``SliderLaw.contact_feed_forward``: nothing to release), is the set-point's
+        change at the commanded q_a over ``slider_follow_speed``. Along the way the
+        law's force follows the holder's measured force (the planned one without a sensor) down
+        to ``hold_force_n`` (N, where the executor holds the brush) and, once the plan's force
+        F_n (1 − τ/T) is below that, to half of it (:meth:`lift_ready`: the brush is lifted
+        then), and on to none (:meth:`_contact`)."""
+        load = self.contact_loads.get(self._ctx.panel)
+        if load is None or not load.force_n > 0 or not self.law.contact_feed_forward:
+            self._release = None   # nothing the counterweight was moved for
+            return 0.0
+        q = self.q_cmd
+        step = abs(self.static.setpoint_contact(q, load.force_n, load.tilt_rad)
+                   - self.static.setpoint(q))
+        duration = step / self.slider_follow_speed
+        self._release = _Release(asyncio.get_running_loop().time(), duration, load,
+                                 min(max(float(hold_force_n), 0.0), load.force_n))
+        return duration
+
+    def lift_ready(self) -> bool:
+        """The lift-off under way has the law's force down to half the brush's (its module
+        docstring): the brush may leave the panel now. True with none under way."""
+        return self._release is None or self._release.ready
+
+    def _contact(self, now: float) -> ContactLoad | None:
+        """The contact load the law gets this tick: the panel's nominal one in the contact
+        phases, the falling one of a lift-off under way (:meth:`release_contact`), else none."""
+        rel = self._release
+        if rel is None:
+            return (self.contact_loads.get(self._ctx.panel) if self._ctx.phase in CONTACT_PHASES
+                    else None)
+        f = rel.step(now, self._holder_force())
+        if f <= 0.0:
+            self._release = None
+            return None
+        return ContactLoad(f, rel.load.tilt_rad)
+
+    def _holder_force(self) -> float | None:
+        """The contact force the holder's travel sensor reads (N), None without a sensor, a
+        valid reading or any compression (off the holder's spring the force is unknown)."""
+        h = self.hw.holder
+        if h is None:
+            return None
+        try:
+            s = h.read()
+        except Exception:   # a sensor fault: the plan's force instead
+            return None
+        return s.force_n if s.valid and s.compression_m > 0 and math.isfinite(s.force_n) \
+            else None
 
     def force_static(self, on: bool) -> None:
         self._force_static = bool(on)
@@ -510,8 +612,7 @@ class ArmController:
         out = self.law.setpoint(LawInputs(
             t=now, q_a=q, pitch=pitch, pitch_rate=rate or 0.0,
             pitch_target=None if tgt is None else tgt.pitch, plan_d_c=self._plan_dc,
-            contact=(self.contact_loads.get(ctx.panel) if ctx.phase in CONTACT_PHASES
-                     else None),
+            contact=self._contact(now),
             over_panel=ctx.over_panel, held=self._force_static, in_control=in_control,
             eta=eta if math.isfinite(eta) else None, stroke_dir=ctx.stroke_dir,
             stroke_left_s=self._stroke_left))

@@ -21,7 +21,9 @@ every law (``off``, ``static``, ``dynamic``):
   hover it balances the weight moment of everything *and* the brush's contact moment, so it is
   the CoG shift that counts when the CoG is moved on purpose against the contact moment ((2c):
   there the model CoG of eq 1 is off by design while this is ~0). Reported as its max over the
-  brushing and free windows in % of L_x* (``max_cog_shift_pct``).
+  brushing and free windows in % of L_x* (``max_cog_shift_pct``); and over the lift-off
+  (``max_lift_off_shift_pct``: retracting, from the press's release, companion/liftoff.py,
+  to ``quiet_before_s`` after the brush left, which the free window leaves out).
 
 Windows (per physics sample, from the plant's contact force and the companion's phase log):
 *brushing* = the brush touches a panel (normal force > 0); *free* = near a panel (a panel in the
@@ -41,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.contracts import TRAVEL_PHASES, phase_values
+from companion.contracts import TRAVEL_PHASES, Phase, phase_values
 
 __all__ = ["TruthRecorder", "compensation_metrics", "composite_shift", "motor_imbalance",
            "window_masks"]
@@ -138,9 +140,10 @@ def compensation_metrics(truth: dict[str, np.ndarray], rotor_x: np.ndarray, arm_
     """RMS pitch error e_θ = θ − θ_t (deg) and RMS motor imbalance η while brushing and free,
     plus the mean η (signed) of each window and the sample counts; with ``m_T`` (kg) and
     ``lx_star_m`` (m) also ``max_cog_shift_pct``, the composite moment shift's max over both
-    windows in % of L_x* (module docstring). ``truth`` from
-    :meth:`TruthRecorder.arrays`; ``log_t``/``log_panel``/``log_phase`` the control log's time
-    (s), panel and phase columns (same clock), which say when the vehicle is at a panel."""
+    windows in % of L_x* (module docstring), and ``max_lift_off_shift_pct`` over the lift-off.
+    ``truth`` from :meth:`TruthRecorder.arrays`; ``log_t``/``log_panel``/``log_phase`` the
+    control log's time (s), panel and phase columns (same clock), which say when the vehicle is
+    at a panel."""
     t = truth["t"]
     k = np.clip(np.searchsorted(log_t, t, side="right") - 1, 0, max(0, log_t.size - 1))
     in_log = (t >= log_t[0]) & (t <= log_t[-1]) if log_t.size else np.zeros(t.shape, bool)
@@ -158,9 +161,19 @@ def compensation_metrics(truth: dict[str, np.ndarray], rotor_x: np.ndarray, arm_
         out[f"motor_imbalance_{name}_mean"] = float(hh.mean()) if hh.size else 0.0
         out[f"samples_{name}"] = float(m.sum())
     if m_T is not None and lx_star_m is not None:
-        c = composite_shift(t, truth["thrust"], rotor_x, m_T)[brush | free]
+        c_all = composite_shift(t, truth["thrust"], rotor_x, m_T)
+        c = c_all[brush | free]
         c = c[np.isfinite(c)]
         out["max_cog_shift_pct"] = float(np.max(np.abs(c))) / lx_star_m * 100 if c.size else 0.0
+        # the lift-off: retracting, from the release to quiet_before_s after the brush left
+        # (the part of it the free window leaves out)
+        ct = t[truth["force"] > 0]
+        i = np.searchsorted(ct, t, side="right")
+        since = np.where(i > 0, t - ct[np.maximum(i - 1, 0)], np.inf)
+        lift = (near & (log_phase[k] == Phase.RETRACT.value) & (since <= quiet_before_s)
+                & np.isfinite(c_all))
+        out["max_lift_off_shift_pct"] = (float(np.max(np.abs(c_all[lift]))) / lx_star_m * 100
+                                         if lift.any() else 0.0)
     return out
 
 

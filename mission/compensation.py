@@ -35,7 +35,7 @@ import numpy as np
 from mission.airframe import Airframe
 
 __all__ = ["G", "brush_normal_force", "contact_cog_offset_x", "contact_force_body",
-           "contact_reference_x"]
+           "contact_reference_x", "press_depth"]
 
 G = 9.80665
 
@@ -103,3 +103,21 @@ def brush_normal_force(af: Airframe, depth_m: np.ndarray | float
                  np.where(s >= T, kb * (d - T), f0 + km * s))
     return f, s
 
+
+
+def press_depth(af: Airframe, force_n: np.ndarray | float) -> np.ndarray:
+    """The brush point's depth (m) below the panel surface along its normal at which the
+    static normal force is ``force_n`` (N, any shape): the inverse of
+    :func:`brush_normal_force`. Bristles k_b in series with the holder (preload F_0, rate k_m,
+    travel T): δ = F/k_b below the preload, δ = F/k_b + (F − F_0)/k_m on the holder's travel,
+    and past it (F > F_0 + k_m T) δ = T + F/k_b; a rigid brush δ = F/k_b. A force ≤ 0 is the
+    surface (0)."""
+    b = af.brush
+    f = np.maximum(np.asarray(force_n, dtype=float), 0.0)
+    kb = b.contact_stiffness_n_m
+    if not b.compliant:
+        return f / kb
+    f0, km, T = b.mount_preload_n, b.mount_stiffness_n_m, b.mount_travel_m
+    f_stop = f0 + km * T
+    on_travel = f / kb + (np.maximum(f - f0, 0.0) / km if km > 0 else 0.0)
+    return np.where(f > f_stop, T + f / kb, np.where(f <= f0, f / kb, on_travel))

@@ -2,8 +2,9 @@
 that is not its own model (``brush+60g``) the feedback law, flying with the trim it learnt on
 the first flight, halves the static law's motor imbalance η while brushing without a worse
 pitch error; the companion's η (SERVO_OUTPUT_RAW) agrees with the simulator's; the learnt trim
-is kept and used by the next flight. The one-panel test mission narrowed to two strokes (as
-``bench/compensation.py --quick``); three flights, about two CPU minutes."""
+is kept and used by the next flight; the planned lift-off keeps the composite CoG shift small.
+The one-panel test mission narrowed to two strokes (as ``bench/compensation.py --quick``);
+three flights, about two CPU minutes."""
 
 from __future__ import annotations
 
@@ -93,6 +94,20 @@ def test_feedback_beats_static_on_a_machine_that_is_not_its_model(flights):
     # and cleans as well
     assert flights["feedback"][0]["panels"][0]["cleaned_fraction"] >= \
         flights["static"][0]["panels"][0]["cleaned_fraction"] - 0.02
+
+
+@pytest.mark.slow
+def test_the_planned_lift_off_keeps_the_composite_shift_small(flights):
+    """After the last stroke the press is released over the time the counterweight needs, the
+    contact-moment set-point (2c) following the falling force (companion/liftoff.py). Max
+    composite CoG shift over the lift-off (from the release to 3 s after the brush left,
+    companion/sim_metrics.py), the flight with the learnt trim: 1.19 % of L_x* (seed 0);
+    3.05 % with the brush lifted at once as before (the same two flights, the lift-off
+    replaced by the old phase change: the 7 cm step of (2c)). Held to 1.5 %."""
+    assert flights["feedback"][1]["max_lift_off_shift_pct"] <= 1.5
+    # the release happened (and told its plan) once per panel segment
+    lifts = [e for e in read_events(flights["dir"] / "events.jsonl") if e["kind"] == "lift_off"]
+    assert lifts and all(4.0 < e["duration_s"] < 10.0 for e in lifts)
 
 
 def test_the_faster_slider_what_if_is_the_f550_but_its_slider_motor(tmp_path):

@@ -179,7 +179,8 @@ class Follow:
 class RecordingArm:
     """A :class:`companion.contracts.ArmPort`: moves take 0.5 s, a stroke its duration; while
     the vehicle is not under the companion's control a follow stops at once (ArmStopped), as
-    the control loop does. Records the follows, stations, contexts, brush and static holds."""
+    the control loop does. Records the follows, stations, contexts, brush, static holds and
+    lift-offs."""
 
     af: Airframe
     vehicle: TeleportVehicle
@@ -187,6 +188,9 @@ class RecordingArm:
     contexts: list[ArmContext] = field(default_factory=list)
     forced_static: list[bool] = field(default_factory=list)
     slider_on: list[bool] = field(default_factory=list)
+    #: the lift-offs started (loop time, hold force N) and the release time each is told (s)
+    releases: list[tuple[float, float]] = field(default_factory=list)
+    release_s: float = 0.0
     stows: int = 0
     brush: bool = False
     station: Station | None = None
@@ -246,6 +250,14 @@ class RecordingArm:
 
     def force_static(self, on: bool) -> None:
         self.forced_static.append(on)
+
+    def release_contact(self, hold_force_n: float) -> float:
+        self.releases.append((asyncio.get_running_loop().time(), hold_force_n))
+        return self.release_s
+
+    def lift_ready(self) -> bool:
+        t = asyncio.get_running_loop().time()
+        return not self.releases or t >= self.releases[-1][0] + self.release_s
 
 
 def strokes_of(plan: Plan) -> list[Stroke]:
