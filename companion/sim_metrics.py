@@ -52,9 +52,16 @@ __all__ = ["TruthRecorder", "compensation_metrics", "composite_shift", "motor_im
 class TruthRecorder:
     """World hook recording, every ``every`` physics steps: t (s), pitch and its target (rad),
     the six rotor thrusts (N) and the brush normal force (N). ``rotor_x`` (6,) m and the arm
-    length ``arm_m`` (m) after the first sample."""
+    length ``arm_m`` (m) after the first sample.
 
-    def __init__(self, every: int = 8) -> None:
+    Every 2 steps (5 ms at the 400 Hz physics) by default: with the simulated autopilot's
+    attitude target shaped (no 50 Hz chatter any more) every 1 and every 2 give the same
+    figures (static law, bench --quick flight, seed 0: RMS pitch error brushing 0.3583 against
+    0.3580 / 0.3586 on either phase of 2, free 0.2756 against 0.2743 / 0.2769; η and the CoG
+    shifts within 0.1 %); every 8, the old default, moved the free pitch error by ±1.4 % with
+    its phase (and before the shaping aliased it: 0.417° where every 1-4 gave 0.536°)."""
+
+    def __init__(self, every: int = 2) -> None:
         self.every = int(every)
         self.rows: list[tuple[float, ...]] = []
         self.rotor_x: np.ndarray | None = None

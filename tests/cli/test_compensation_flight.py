@@ -67,7 +67,7 @@ def test_the_learnt_trim_is_kept_and_used_by_the_next_flight(flights):
 @pytest.mark.slow
 def test_the_companions_eta_agrees_with_the_simulators(flights):
     """The summary's η (from SERVO_OUTPUT_RAW through ArduCopter's thrust curve, at the
-    control loop's ticks) against the truth's (the plant's rotor thrusts, every 20 ms), RMS
+    control loop's ticks) against the truth's (the plant's rotor thrusts, every 5 ms), RMS
     while brushing: within 10 % (or 0.003) for every law flown."""
     for law in ("static", "feedback-1st", "feedback"):
         s, m = flights[law]
