@@ -109,11 +109,16 @@ def _row(sim: float, wall: float, cpu: float, **extra: Any) -> dict[str, Any]:
             "rtf_wall": round(sim / wall, 2), "rtf_cpu": round(sim / cpu, 2), **extra}
 
 
+_AS_FLOWN: dict[str, float] = {}
+"""The kernels' switch times as a flight has them (the plant rows switch from the first step)."""
+
+
 def _kernel_load() -> dict[str, Any] | None:
-    """The vehicle kernel's fixed cost in this process (importing numba, loading its cached
-    machine code or compiling it): the plant rows then run the compiled kernel from their first
-    step; the flight row switches to it after ``COMPILE_AFTER_S`` as every flight does, paying
-    this cost inside its own time. None on a tree without the kernel (a baseline)."""
+    """The vehicle's and the arm plant's kernels' fixed cost in this process (importing numba,
+    loading their cached machine code or compiling it): the plant rows then run the compiled
+    kernels from their first step; the flight row switches after ``COMPILE_AFTER_S`` as every
+    flight does, paying this cost inside its own time. None on a tree without the kernel (a
+    baseline)."""
     try:
         from sim_bridge import vehicle_kernel as vk
     except ImportError:
@@ -121,6 +126,28 @@ def _kernel_load() -> dict[str, Any] | None:
     wall, cpu = _timed(vk.compiled_core)
     compiled = vk.compiled_core() is not None
     vk.COMPILE_AFTER_S = 0.0
+    try:
+        from sim_bridge import arm_kernel as ak
+    except ImportError:
+        ak = None
+    if ak is not None:
+        _AS_FLOWN["arm"] = ak.COMPILE_AFTER_S
+        ak.COMPILE_AFTER_S = 0.0
+    if compiled and ak is not None:
+        # the arm plant's kernel too (it follows the vehicle's switch): numba loads its
+        # machine code at the first call, so one call of the servo part with the flight's types
+        import numpy as np
+
+        def load_arm() -> None:
+            core = ak.compiled_core()
+            if core is not None:
+                a = np.zeros(ak.A_LEN)
+                a[0], a[1] = 1.0, 0.0025
+                core(a, np.zeros(ak.C_LEN), np.zeros(ak.S_LEN), np.zeros((1, ak.PANEL_LEN)),
+                     np.zeros((1, 4)), np.zeros(vk.X_LEN), np.zeros(vk.P_LEN))
+
+        w2, c2 = _timed(load_arm)
+        wall, cpu = wall + w2, cpu + c2
     return {"compiled": compiled, "load_wall_s": round(wall, 3), "load_cpu_s": round(cpu, 3)}
 
 
@@ -158,6 +185,10 @@ def measure(seconds: float, physics_hz: float, flight: bool) -> dict[str, Any]:
             vk.COMPILE_AFTER_S = 30.0   # the flight as flown (this process has the kernel
         except ImportError:             # loaded already: its load is in the kernel row)
             pass
+        if "arm" in _AS_FLOWN:
+            from sim_bridge import arm_kernel as ak
+
+            ak.COMPILE_AFTER_S = _AS_FLOWN["arm"]
         with tempfile.TemporaryDirectory() as d:
             m = Path(d) / "reference.yaml"
             m.write_text(MISSION)
@@ -261,8 +292,8 @@ def _print(now: dict[str, Any], base: dict[str, Any] | None, label: str) -> None
               + ")")
     kr = now["runs"].get("kernel")
     if kr:
-        print(f"vehicle kernel: {'numba-compiled' if kr['compiled'] else 'plain Python'}; "
-              f"its fixed cost (import numba, load or compile the machine code) "
+        print(f"vehicle and arm kernels: {'numba-compiled' if kr['compiled'] else 'plain Python'}; "
+              f"their fixed cost (import numba, load or compile the machine code) "
               f"{kr['load_cpu_s']:.2f} s CPU in this process, not in the plant rows")
     p = now["runs"]["plant"]
     print(f"per physics step: {p['us_cpu_per_step']:.1f} µs CPU (plant, lockstep), "

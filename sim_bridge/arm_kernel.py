@@ -1,12 +1,13 @@
-"""The arm plant's per-physics-step core as plain functions over floats and flat tuples: the two
+"""The arm plant's per-physics-step core as plain functions over floats and flat arrays: the two
 joint servos, the slider's motor and counterweight, the brush point in the world and its contact
 with the panels (bristle and holder force, damping, regularised Coulomb friction), and the
 panel's load on the joints. Compiled by numba when it is installed (``cache=True``) and run as
 plain Python otherwise, with the same rules as ``sim_bridge.vehicle_kernel`` (whose
-:data:`~sim_bridge.vehicle_kernel.ENABLED` and :data:`~sim_bridge.vehicle_kernel.COMPILE_AFTER_S`
-it shares): ``sim_bridge.arm_plant.ArmPlant`` calls :func:`plain_core` first and the compiled
-one after that much plant time; the kinematic samples (``mission.cog.component_cogs``, 50 Hz),
-the contact path's recording, the limit-switch guard and the faults stay in Python.
+:data:`~sim_bridge.vehicle_kernel.ENABLED` it shares): ``sim_bridge.arm_plant.ArmPlant`` calls
+:func:`plain_core` first and the compiled one after :data:`COMPILE_AFTER_S` of plant time
+(coupled, not before its vehicle's kernel is compiled); the kinematic samples
+(``mission.cog.component_cogs``, 50 Hz), the contact path's recording, the limit-switch guard
+and the faults stay in Python.
 
 One source: :class:`~sim_bridge.arm_plant.ServoPlant` and
 :class:`~sim_bridge.arm_plant.SliderPlant` step through :func:`servo_step` and
@@ -49,8 +50,8 @@ from typing import Any
 
 from sim_bridge import vehicle_kernel as _vk
 
-__all__ = ["A_LEN", "C_LEN", "PANEL_LEN", "S_LEN", "compiled_core", "plain_core",
-           "press_force", "servo_step", "slider_step"]
+__all__ = ["A_LEN", "COMPILE_AFTER_S", "C_LEN", "PANEL_LEN", "S_LEN", "compiled_core",
+           "plain_core", "press_force", "servo_step", "slider_step"]
 
 G = 9.80665
 A_LEN, C_LEN, S_LEN, PANEL_LEN = 42, 16, 18, 15
@@ -229,6 +230,15 @@ def plain_core(a: Any, c: Any, s: Any, pans: Any, hits: Any, vx: Any, vp: Any) -
     a[39] = float(nh)
     a[40], a[41] = bx, bz
 
+
+COMPILE_AFTER_S = 240.0
+"""Plant time (s) after which an arm plant switches to the compiled kernel (coupled: not before
+its vehicle has switched). Loading the arm kernel's cached machine code costs 0.9-1.2 s CPU in a
+process at load 10 (the first compile on a machine ~7 s), and the compiled kernel saves ~10 µs
+a physics step (bench/sim_speed.py's ``advance`` row: 1.11x on a world step), so it pays back
+after ~10^5 steps (~250 s of flight): a flight's arm switches later than its vehicle (30 s),
+the test suite's one-panel flights (~220 s) never load it, and long flights (the demo's 28
+simulated minutes) gain ~0.4 s CPU per 100 s flown beyond the break-even."""
 
 _compiled: list[Callable[..., None] | None] = []
 

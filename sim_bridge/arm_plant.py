@@ -270,7 +270,9 @@ class ArmPlant:
         # COMPILE_AFTER_S of plant time (the vehicle's rule; the same bits either way)
         self._core: Callable[..., None] = _ak.plain_core
         self._compiled = False
-        self._switch_at = _vk.COMPILE_AFTER_S if _vk.ENABLED else math.inf
+        self._switch_at = _ak.COMPILE_AFTER_S if _vk.ENABLED else math.inf
+        self._vp: list[float] = [0.0] * 57   # the vehicle's CoG offset for a plain arm kernel
+        self._vp_src: Any = None
         self._run_s = 0.0   # plant time stepped (a standalone arm's clock may start anywhere)
         self._kp: tuple[float, Any, Any] | None = None
         self._pan_rows: Any = []
@@ -430,7 +432,15 @@ class ArmPlant:
         pose), or, standing alone, the same layout made from ``base_pose``."""
         veh = self.vehicle
         if veh is not None:
-            return veh._x, veh._p
+            if self._compiled or not veh._compiled:
+                return veh._x, veh._p
+            # a plain arm kernel beside a compiled vehicle: the vehicle's list copy of its
+            # state and its composite CoG offset (the same floats as its arrays hold)
+            vp = self._vp
+            if veh._r_cg is not self._vp_src:
+                self._vp_src = veh._r_cg
+                vp[54], vp[55], vp[56] = veh._r_cg
+            return veh._xl, vp
         pos, R = self.base_pose
         vx = [*map(float, R), 0.0, 0.0, 0.0, *map(float, pos), *(0.0,) * 24]
         vp = [0.0] * 57
@@ -445,9 +455,9 @@ class ArmPlant:
         self.t = t
         veh = self.vehicle
         self._run_s += dt
-        if not self._compiled and (veh._compiled if veh is not None
-                                   else self._run_s >= self._switch_at):
-            # coupled, the arm's kernel reads the vehicle's arrays: it follows its switch
+        if (not self._compiled and self._run_s >= self._switch_at
+                and (veh is None or veh._compiled)):
+            # coupled, the compiled kernel reads the vehicle's arrays: not before the vehicle's
             self._use_compiled()
         # (the parameters, panels and the vehicle's arrays are rebuilt only when they change:
         # checked inline, every physics step)
@@ -484,7 +494,8 @@ class ArmPlant:
             a[8], a[10] = s1.cmd, 1.0 if s1.stalled else 0.0
             a[15], a[16] = float(sl.duty), 1.0 if sl.jammed else 0.0
             self._in = (s0.cmd, s1.cmd, sl.duty, s0.stalled, s1.stalled, sl.jammed)
-        vx, vp = (veh._x, veh._p) if veh is not None else self._vehicle_arrays()
+        vx, vp = ((veh._x, veh._p) if veh is not None and (self._compiled or not veh._compiled)
+                  else self._vehicle_arrays())
         if t + 1e-12 >= self._kin_next:
             # the sample reads the stepped joints and the slider before its step
             a[0] = 1.0
@@ -493,6 +504,8 @@ class ArmPlant:
             s0.q, s0.qd, s1.q, s1.qd = al[2], al[4], al[7], al[9]
             self._update_kinematics(t)
             self._write_kinematics()
+            if veh is None or (veh._compiled and not self._compiled):
+                vx, vp = self._vehicle_arrays()   # (a copy: the sample moved the body's CoG)
             a[0] = 2.0
         else:
             a[0] = 0.0

@@ -17,17 +17,20 @@ from sim_bridge.sim_hw import sim_hardware, standalone_sim_hardware
 from sim_bridge.world import Panel, World
 
 
-def _segment(compiled: bool, monkeypatch: pytest.MonkeyPatch) -> list[list[float]]:
+def _segment(compiled: bool, monkeypatch: pytest.MonkeyPatch, arm_compiled: bool | None = None
+             ) -> list[list[float]]:
     """On station at 2 m, the brush pressed where two panels meet, the arm swinging, the
     slider driven both ways, a servo stalled for a while, the slider jammed for a while and
     moved from outside once, and the brush lifted off: the kernel's branches (servo stalled,
     the slider's stiction and jam, contact on two panels at once, the loads' release, a state
     written by others) run. The arm's state every 5 steps, then the contact paths."""
+    arm_compiled = compiled if arm_compiled is None else arm_compiled
     monkeypatch.setattr(vk, "ENABLED", compiled)
     monkeypatch.setattr(vk, "COMPILE_AFTER_S", 0.0)   # from the first step
+    monkeypatch.setattr(ak, "COMPILE_AFTER_S", 0.0 if arm_compiled else math.inf)
     w = World(load_airframe("f550"), gps_error_m=0.02, turbulence_m_s=0.3, seed=5)
     w.advance(w.sensors.ekf_delay_s)
-    assert w.arm._compiled is compiled and w.vehicle._compiled is compiled
+    assert w.arm._compiled is arm_compiled and w.vehicle._compiled is compiled
     w.vehicle.set_armed(True)
     w.vehicle.set_target(PositionTarget(pos_ned=np.array([0.0, 0.0, -2.0])))
     w.advance(5.0)
@@ -80,6 +83,8 @@ def test_compiled_and_plain_arm_kernels_give_the_same_plant(monkeypatch: pytest.
         pytest.skip("numba disabled (PANELSWEEP_NUMBA=0)")
     plain = _segment(False, monkeypatch)
     comp = _segment(True, monkeypatch)
+    # a plain arm beside a compiled vehicle (the arm switches later): reads its list copy
+    assert _segment(True, monkeypatch, arm_compiled=False) == plain
     assert len(plain) == len(comp) > 801
     P, C = np.array(plain[:800]), np.array(comp[:800])
     # the segment does what it says: contact on both panels, the stop, the jam, the lift-off
@@ -95,10 +100,11 @@ def test_compiled_and_plain_arm_kernels_give_the_same_plant(monkeypatch: pytest.
 def test_the_arm_runs_the_plain_kernel_first_and_follows_its_vehicle(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """A coupled arm starts on the plain kernel (its state a list), stays there while its
-    vehicle does (numba absent, disabled, or a real-time run's kept kernel), and switches in the
-    step after the vehicle switches; an arm on its own switches after COMPILE_AFTER_S of its
-    time, and stays plain without numba."""
+    vehicle does (numba absent, disabled, or a real-time run's kept kernel) and until its own
+    COMPILE_AFTER_S, and switches in the step after both; an arm on its own switches after
+    COMPILE_AFTER_S of its time, and stays plain without numba."""
     monkeypatch.setattr(vk, "COMPILE_AFTER_S", 0.05)
+    monkeypatch.setattr(ak, "COMPILE_AFTER_S", 0.05)
     monkeypatch.setattr(ak, "_compiled", [None])        # as if numba were not installed
     monkeypatch.setattr(vk, "_compiled", [None])
     w = World(load_airframe("f550"))
@@ -123,6 +129,13 @@ def test_the_arm_runs_the_plain_kernel_first_and_follows_its_vehicle(
     assert w.vehicle._compiled and not w.arm._compiled   # the vehicle steps after the arm
     w.advance(0.0025)
     assert w.arm._compiled and isinstance(w.arm._a, np.ndarray)
+    monkeypatch.setattr(ak, "COMPILE_AFTER_S", 0.2)
+    w = World(load_airframe("f550"))
+    w.advance(0.1)
+    assert w.vehicle._compiled and not w.arm._compiled   # the arm's own, later switch
+    w.advance(0.11)
+    assert w.arm._compiled
+    monkeypatch.setattr(ak, "COMPILE_AFTER_S", 0.05)
     arm = standalone_sim_hardware("f550").holder.standalone.arm
     for k in range(1, 20):        # a clock far from zero: the plant time stepped counts
         arm.step(5000.0 + 0.0025 * k, 0.0025)
