@@ -312,13 +312,15 @@ def sweep_extent(prior: PriorPose, points: ArrayLike, across: bool, *,
     ``max_gap`` readings are missing in a row (a lone dropout is bridged). A piece is the
     panel's when it runs nearly parallel to the prior's plane (its fitted height changes by at
     most ``max_slope`` per m along the sweep: the stated tilt and azimuth uncertainty; the
-    ground under a tilted panel runs at the tilt's slope) and has at least 4 readings; the
-    longest such piece is taken when its extent is within ``tol_m`` of the panel's size along
-    the sweep (the beam blurs the ends by a few cm), else None (the next sweeps are then
-    flown in full: nothing is trimmed on a guess). ``height_m``: where an earlier sweep saw
-    the surface (m above the prior's plane): a piece farther than ``height_tol_m`` from it is
-    not the panel (the ground beside it can have the panel's size). Returns (lo, hi, the
-    piece's mean height above the prior's plane).
+    ground under a tilted panel runs at the tilt's slope) and has at least 4 readings; such a
+    piece is taken when its extent is within ``tol_m`` of the panel's size along the sweep
+    (the beam blurs the ends by a few cm), else None (the next sweeps are then flown in full:
+    nothing is trimmed on a guess); of several such pieces, the one nearest the sensor (the
+    panel stands above the ground, which across the slope runs level too; within
+    ``height_tol_m`` of it, the longest). ``height_m``: where an earlier sweep saw the surface
+    (m above the prior's plane): a piece farther than ``height_tol_m`` from it is not the
+    panel (the ground beside it can have the panel's size). Returns (lo, hi, the piece's mean
+    height above the prior's plane).
     """
     P = np.asarray(points, float).reshape(-1, 3)
     X, U, N = prior.axes()
@@ -329,7 +331,7 @@ def sweep_extent(prior: PriorPose, points: ArrayLike, across: bool, *,
         return None
     h, s = (P[idx] - c) @ N, (P[idx] - c) @ axis
     cut = np.flatnonzero((np.abs(np.diff(h)) >= max_step_m) | (np.diff(idx) > max_gap + 1))
-    best: tuple[float, float] | None = None
+    pieces: list[tuple[float, float, float]] = []
     for piece in np.split(np.arange(idx.size), cut + 1):
         if piece.size < 4:
             continue
@@ -339,11 +341,16 @@ def sweep_extent(prior: PriorPose, points: ArrayLike, across: bool, *,
                                       and abs(float(hh.mean()) - height_m) > height_tol_m):
             continue
         lo, hi = float(ss.min()), float(ss.max())
-        if best is None or hi - lo > best[1] - best[0]:
-            best = (lo, hi, float(hh.mean()))
-    if best is None or abs((best[1] - best[0]) - size) > tol_m:
+        if abs((hi - lo) - size) <= tol_m:
+            pieces.append((lo, hi, float(hh.mean())))
+    if not pieces:
         return None
-    return best
+    # the panel stands above what lies under it: of the pieces of its size, the nearest the
+    # sensor (across the slope the ground under a tilted panel runs level too, and beside a
+    # panel displaced along the sweep it can be as long as the panel: taken by length, it
+    # placed the later sweeps off the panel: rooftop-3 R1, bench seed 0, refused)
+    top = max(p[2] for p in pieces)
+    return max((p for p in pieces if p[2] >= top - height_tol_m), key=lambda p: p[1] - p[0])
 
 
 def sweep_positions(extent: tuple[float, ...], n: int) -> np.ndarray:

@@ -246,6 +246,23 @@ def test_a_coarse_sweep_says_where_the_panel_is_along_it(dpos):
     assert sweep_extent(PRIOR, O2[half] + r2[:, None] * D2[half], False) is None
 
 
+def test_a_coarse_sweep_across_takes_the_panel_not_the_ground_of_its_size_beside_it():
+    """Across the slope the ground under a tilted panel runs level too: with the panel moved
+    0.28 m along the sweep the ground before it is as long as the panel (0.66 m against
+    0.65), and taken by length it placed the later sweeps off the panel (rooftop-3 R1 in
+    bench/alignment.py --coarse-fine, refused). The piece nearest the sensor is the panel."""
+    X, _U, _N = PRIOR.axes()
+    truth = _truth(tuple(0.28 * X), 1.0, 2.0)
+    O, D, sw = scan_pattern(PRIOR, spacing_m=0.0075, lines=2, cross_lines=2)
+    ground = float(truth.corner_ned[2]) + 0.3
+    r = VL53L1X_SHORT.ranges(O, D, [truth], ground, np.random.default_rng(0))
+    P = O + r[:, None] * D
+    got = sweep_extent(PRIOR, P[sw == 2], True)
+    assert got is not None
+    lo, hi, height = got
+    assert abs(height) < 0.05 and abs(lo - 0.28) < 0.06 and abs(hi - 0.28 - W) < 0.06, got
+
+
 def test_a_sweep_with_few_readings_inside_the_footprint_does_not_tilt_a_small_panel_away():
     """The tiny 0.30 x 0.25 m panel, moved 0.13 m up the slope: one sweep keeps only a couple
     of readings a footprint radius inside its run's ends; with its own offset they tilted the
