@@ -1,15 +1,15 @@
 """Panels whose poses are only roughly known (issue 17): scan, fit, re-plan, over seeds.
 
     /work/venv/bin/python bench/alignment.py [--seeds N] [--json OUT] [--missions A.yaml ...]
-                                             [--quick]   (rooftop-3, one seed)
+                                             [--quick]   (rooftop-3, one seed) [--full-scan]
 
 For every panel of the example missions (rooftop-3, row-12 by default) and every seed, the
 true panel is the mission's moved by errors drawn up to 0.3 m (position, uniform in a ball),
 3° (tilt) and 5° (azimuth); the companion's side is the mission's pose with that
 ``pose_uncertainty``. The pipeline run on it:
 
-1. the scan (``mission.alignment.scan_pattern``, the flight's spacing; with
-   ``--coarse-fine`` as the scan step flies it with ``AlignConfig.coarse_fine``: the first
+1. the scan (``mission.alignment.scan_pattern``, the flight's spacing; as the scan step
+   flies it with ``AlignConfig.coarse_fine`` (on; ``--full-scan``: off): the first
    sweep of each direction at twice the speed over the whole window, each placing the other
    direction's later sweeps onto the panel it saw, the later sweeps trimmed to what their
    direction's coarse one saw) through the simulator's
@@ -32,10 +32,14 @@ true panel is the mission's moved by errors drawn up to 0.3 m (position, uniform
    along-track part.
 
 The ``exact_poses`` case: the true pose is the mission's (the uncertainty still stated, so the
-scan runs): cleaned fraction and time per panel (plan + scan) / plan. Prints the table and
-with ``--json`` writes the issue's keys; ``holder_mid_travel_fraction`` is null: this bench
-flies nothing (the press control runs in the flight's loop, ``companion.press.PressLoop``, and
-is measured per stroke by the flights of tests/companion/test_align.py, ``holder`` events).
+scan runs): cleaned fraction and time per panel (plan + scan) / plan, the scan's time as the
+scan step budgets what it adds to the panel (``AlignConfig.budget_s``, fitted to the flights:
+the sweeps, the moves between them, the climb to transit altitude after them and the descent
+to the first stroke's approach point).
+Prints the table and with ``--json`` writes the issue's keys; ``holder_mid_travel_fraction``
+is null: this bench flies nothing (the press control runs in the flight's loop,
+``companion.press.PressLoop``, and is measured per stroke by the flights of
+tests/companion/test_align.py, ``holder`` events).
 """
 
 from __future__ import annotations
@@ -54,14 +58,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from companion.align import AlignConfig  # noqa: E402
+from companion.align import AlignConfig, scan_geometry  # noqa: E402
+from companion.executor import ExecutorConfig  # noqa: E402
 from mission.alignment import (  # noqa: E402
     Beam,
     estimate_panel,
     fine_samples,
     plane_errors,
     refusal,
-    scan_duration_s,
     scan_pattern,
     sweep_extent,
     sweep_positions,
@@ -87,7 +91,8 @@ SPACING_M = min(_AC.speed_m_s, _AC.spacing_m * _AC.rate_hz) / RATE_HZ
 LINES = _AC.lines
 CROSS_LINES = _AC.cross_lines
 SERPENTINE = _AC.serpentine
-COARSE_FINE = _AC.coarse_fine   # --coarse-fine turns it on
+COARSE_FINE = _AC.coarse_fine   # --full-scan turns it off
+APPROACH_CLEARANCE_M = ExecutorConfig().approach_clearance_m
 OFFSET_PRIOR = True     # the per-sweep offsets tied by the vehicle's expected wander
 
 
@@ -133,10 +138,28 @@ def _coarse_then_fine(prior, O, D, sw, r, ranges_of):
     return O, r, keep, order
 
 
-def _scan_s(sw, O) -> float:
-    """The scan's time as the scan step budgets it (moves at 0.5 m/s, 3 s to settle per
-    sweep); a coarse sweep's samples are fewer, each still 1/rate_hz."""
-    return scan_duration_s(sw, O, rate_hz=RATE_HZ, move_speed_m_s=0.5, settle_s=3.0)
+def _scan_s(sw, O, end=None) -> float:
+    """The scan's time as the scan step budgets it (``AlignConfig.budget_s``: what the
+    flights fly, the sweeps, the moves between them and, through ``end``, on to the first
+    stroke's approach point); a coarse sweep's samples are fewer, each still 1/rate_hz."""
+    return _AC.budget_s(sw, O, end, spacing_m=SPACING_M)
+
+
+def _approach(mission, pp, prior) -> np.ndarray:
+    """Where the vehicle goes after the scan, in the scan's origins' frame
+    (``companion.align.scan_geometry``): up to transit altitude over the first stroke's hover
+    point and down to its approach point (the executor's: ``approach_clearance_m`` above it).
+    An unscanned panel flies that descent too, from its transit; the scan's own descent to the
+    first sweep is the one not counted."""
+    seg = pp.segments[0]
+    q = np.asarray(seg.strokes[0].q_a[0], float)
+    standoff = 1.5 * prior.position_m + 0.15
+    *_, to_vehicle = scan_geometry(mission.airframe, q, float(seg.yaw_rad), prior, standoff,
+                                   _AC.mount)
+    above = np.asarray(seg.strokes[0].hover_ned_m, float) - [0.0, 0.0, APPROACH_CLEARANCE_M]
+    transit = above.copy()
+    transit[2] = min(above[2], -float(mission.cleaning.transit_alt_m))
+    return np.array([transit, above]) - to_vehicle
 
 
 def _gauss_markov(rng, t: np.ndarray, case: str) -> np.ndarray:
@@ -202,7 +225,8 @@ def run_case(mission, case: str, seeds: int, exact: bool = False) -> dict:
                               panel.width_m, panel.length_m)
             O, D, sw = scan_pattern(prior, spacing_m=SPACING_M, lines=LINES,
                                     cross_lines=CROSS_LINES, serpentine=SERPENTINE)
-            # the budget the scan step plans with (moves at 0.5 m/s, 3 s to settle per sweep)
+            # the budget the scan step plans with (AlignConfig.budget_s; the move on to the
+            # first approach point is added to the time once the re-plan is known)
             t_scan = _scan_s(sw, O)
             plan_s = plan0[panel.id].duration_s
             # the vehicle's position error over the scan (samples spread over its duration)
@@ -213,7 +237,8 @@ def run_case(mission, case: str, seeds: int, exact: bool = False) -> dict:
             walk = pos_err[:len(O)]
             ground = float(max(truth.corner_ned[2], panel.corner_ned_m[2])) + 0.3
             r = VL53L1X_SHORT.ranges(O - walk, D, [truth], ground, rng)   # true origins
-            if COARSE_FINE:
+            standoff = 1.5 * prior.position_m + 0.15
+            if COARSE_FINE and _AC.coarse_for(prior.width_m, prior.length_m, standoff):
                 O, r, keep, order = _coarse_then_fine(
                     prior, O, D, sw, r, lambda jj, Oj, walk=walk, D=D, truth=truth,
                     ground=ground, rng=rng: VL53L1X_SHORT.ranges(Oj - walk[jj], D[jj], [truth],
@@ -248,6 +273,7 @@ def run_case(mission, case: str, seeds: int, exact: bool = False) -> dict:
 
                     row["cleaned"] = _cleaned(mission, pp, truth, drift_at)
                     row["plan_s"] = pp.duration_s
+                    row["scan_s"] = _scan_s(sw, O, _approach(mission, pp, prior))
                     if exact:   # today: the mission's own plan, no scan, the same drift
                         row["cleaned_today"] = _cleaned(
                             mission, plan0[panel.id], truth,
@@ -280,8 +306,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--quick", action="store_true", help="rooftop-3 only, one seed")
-    ap.add_argument("--coarse-fine", action="store_true",
-                    help="the scan coarse-then-fine (AlignConfig.coarse_fine; off by default)")
+    ap.add_argument("--full-scan", action="store_true",
+                    help="every sweep over the whole window (AlignConfig.coarse_fine off; on by "
+                         "default)")
     ap.add_argument("--missions", nargs="*", type=Path,
                     default=[ROOT / "examples" / "rooftop-3.yaml",
                              ROOT / "examples" / "row-12.yaml"])
@@ -289,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         args.seeds, args.missions = 1, [ROOT / "examples" / "rooftop-3.yaml"]
     global COARSE_FINE
-    COARSE_FINE = COARSE_FINE or args.coarse_fine
+    COARSE_FINE = COARSE_FINE and not args.full_scan
     t0 = time.process_time()
     missions = [load_mission(p) for p in args.missions]
     result: dict[str, dict] = {}

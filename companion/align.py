@@ -48,6 +48,7 @@ from companion.contracts import HoverSetpoint, Phase
 from companion.naming import file_stem
 from companion.supervisor import Severity
 from hardware.interfaces import Rangefinder
+from mission.airframe import Airframe
 from mission.alignment import (
     Beam,
     FitLimits,
@@ -73,7 +74,7 @@ if TYPE_CHECKING:
     from companion.executor import MissionExecutor
 
 __all__ = ["VL53L1X_BEAM", "AlignConfig", "AlignRecord", "PanelAligner", "SensorMount",
-           "plot_scan", "truth_report"]
+           "plot_scan", "scan_geometry", "truth_report"]
 
 VL53L1X_BEAM = Beam(math.radians(7.5), 0.2)
 """The arm's VL53L1X with its ROI narrowed to about a 15° cone (the simulator's model,
@@ -114,22 +115,59 @@ class AlignConfig:
     # the first sweep up the slope and the first across fly the whole search window
     # coarse_speed x faster (speed_up), each placing the other direction's later sweeps onto
     # the panel it saw; the later sweeps fly only the extent their direction's coarse sweep
-    # saw and fine_margin_m either side. Off by default: bench/alignment.py --coarse-fine
-    # (2 seeds) takes the time per panel with exact poses from 1.195 to 1.12-1.15 (the
-    # target 1.15: met on one run, 1.154 on the next) but refuses 1 of 30 rtk panels that the
-    # full scan cleans (0 of 30); the tiny flight's scan with it was refused (no plane) until
-    # the fit dropped sweeps with few interior readings, and was not flown since
-    coarse_fine: bool = False
+    # saw and fine_margin_m either side; not on a panel under four footprint radii either way
+    # (coarse_for). bench/alignment.py --seeds 2 against --full-scan: time per panel with
+    # exact poses 1.198 -> 1.130 (the budget of the flights' scans), rtk 0/30 refused either
+    # way, max tilt error 0.92 -> 0.67 deg, min cleaned 0.984 either way. A margin of 0.12 m:
+    # 1.125 but exact poses' min cleaned 0.977 (the edges less well seen, corner 12 mm off)
+    coarse_fine: bool = True
     coarse_speed: float = 2.0
-    fine_margin_m: float = 0.12
+    fine_margin_m: float = 0.16
     speed_m_s: float = 0.15
     rate_hz: float = 20.0
     max_scan_s: float = 150.0
+    # the scan's time (mission.alignment.scan_duration_s) as the simulated flights fly it:
+    # between sweeps the vehicle moves at move_speed_m_s plus move_settle_s (accelerating,
+    # braking, closing in to 2 x position_tolerance_m), and each sweep ends sweep_lag_s after
+    # its ramp (the vehicle lags it). Fitted to the tiny panel's RTK flight (AlignRecord's
+    # flown_s against budget_s; tests/companion/test_align.py holds them within 10 %): moves
+    # of 0.78-0.99 m took 3.0-3.1 s, sweeps 0.6 s more than their ramps
+    move_speed_m_s: float = 0.7
+    move_settle_s: float = 2.0
+    sweep_lag_s: float = 0.6
+    # after the scan the executor climbs to transit altitude and comes down to the first
+    # stroke's approach point: at the planner's 1 m/s climb (tiny flight: 2.0 m up, 1.6 m
+    # down, 5.8 s with the approach's settle)
+    transit_speed_m_s: float = 1.0
     drift_tau_s: float = 60.0
     range_margin: float = 0.85
     fit: FitLimits = field(default_factory=FitLimits)
     beam: Beam = VL53L1X_BEAM
     mount: SensorMount = field(default_factory=SensorMount)
+
+    def budget_s(self, sweep: np.ndarray, origins: np.ndarray, end: np.ndarray | None = None,
+                 spacing_m: float | None = None) -> float:
+        """The scan's time (s) over the samples ``origins`` (N, 3) of ``sweep`` (N,) as flown,
+        in that order (a coarse sweep: every ``speed_up``-th sample), ``spacing_m`` apart on
+        the plane (default ``spacing_m``; a sweep flies at ``speed_m_s``, at most one
+        ``spacing_m`` a reading), then the moves through ``end`` (the origins' frame), if
+        given (:func:`mission.alignment.scan_duration_s`)."""
+        spacing = self.spacing_m if spacing_m is None else float(spacing_m)
+        speed = min(self.speed_m_s, self.spacing_m * self.rate_hz)
+        return scan_duration_s(sweep, origins, rate_hz=speed / spacing,
+                               move_speed_m_s=self.move_speed_m_s, settle_s=self.move_settle_s,
+                               sweep_lag_s=self.sweep_lag_s, end=end,
+                               end_speed_m_s=self.transit_speed_m_s)
+
+    def coarse_for(self, width_m: float, length_m: float, standoff_m: float) -> bool:
+        """Whether a panel ``width_m`` x ``length_m`` is scanned coarse-then-fine: with
+        ``coarse_fine`` on and the panel at least four footprint radii at ``standoff_m`` both
+        ways. A smaller one (the tiny mission's 0.30 x 0.25 m) flies the whole window on every
+        sweep: trimmed, its short runs up the slope left the tilt to a few readings per sweep
+        (the tiny RTK flight: 2.6 deg off, the holder out of its middle half on two strokes;
+        0.04 deg scanned in full)."""
+        return self.coarse_fine and min(width_m, length_m) >= \
+            4.0 * float(self.beam.radius(standoff_m))
 
     def speed_up(self, size_m: float, standoff_m: float) -> float:
         """How much faster than ``speed_m_s`` a coarse sweep over a panel ``size_m`` long
@@ -145,7 +183,10 @@ class AlignConfig:
 class AlignRecord:
     """What the scan found on one panel (the report's row): the mission's and the estimated
     pose (corner NED m, azimuth and tilt rad), the fit's residual and points, the refusal (or
-    None), the scan's duration (simulated s) and the samples (for the plots)."""
+    None), the scan's duration (simulated s: from the approach's start to the last reading),
+    the budget of its sweeps and the moves between them (``budget_s``, ``AlignConfig.budget_s``)
+    and that part as flown (``flown_s``: from the first sweep's start), and the samples (for
+    the plots)."""
 
     panel: str
     mission_corner: np.ndarray
@@ -160,6 +201,8 @@ class AlignRecord:
     points: int = 0
     refused: str | None = None
     scan_s: float = 0.0
+    budget_s: float | None = None
+    flown_s: float | None = None
     relative_accuracy_m: float | None = None
     origins: np.ndarray | None = None
     dirs: np.ndarray | None = None
@@ -172,7 +215,10 @@ class AlignRecord:
         """JSON-ready (degrees for angles, m for lengths)."""
         def deg(v: float | None) -> float | None:
             return None if v is None else round(math.degrees(v), 3)
+        def r2(v: float | None) -> float | None:
+            return None if v is None else round(v, 2)
         return {"panel": self.panel, "refused": self.refused, "scan_s": round(self.scan_s, 2),
+                "budget_s": r2(self.budget_s), "flown_s": r2(self.flown_s),
                 "points": self.points,
                 "rms_mm": None if self.rms_m is None else round(self.rms_m * 1000, 2),
                 "mission": {"corner_ned_m": [round(float(v), 4) for v in self.mission_corner],
@@ -182,6 +228,27 @@ class AlignRecord:
                     "corner_ned_m": [round(float(v), 4) for v in self.corner],
                     "azimuth_deg": deg(self.azimuth_rad), "tilt_deg": deg(self.tilt_rad)},
                 "relative_accuracy_m": self.relative_accuracy_m}
+
+
+def scan_geometry(af: Airframe, q_scan: np.ndarray, yaw: float, prior: PriorPose,
+                  standoff_m: float, mount: SensorMount) -> tuple[np.ndarray, ...]:
+    """The rangefinder's mount on the arm held at ``q_scan`` (rad) with the vehicle at
+    heading ``yaw`` (rad): (its offset from the vehicle's centre, F_B m; its axis, F_B unit;
+    the vector (NED m) from a planned sample's origin (:func:`mission.alignment.scan_pattern`
+    at ``standoff_m`` over ``prior``'s plane) to where the vehicle is when the sensor, looking
+    along its axis, sees that sample's point on the plane)."""
+    p_M = np.asarray(forward_kinematics(af, q_scan).brush, float)
+    hc = hexacopter_centre(af)
+    mount_B = np.array([p_M[0] - hc[0], 0.0, p_M[1] - hc[1]]) + \
+        np.asarray(mount.offset_B, float)
+    axis_B = np.asarray(mount.axis_B, float)
+    axis_B = axis_B / np.linalg.norm(axis_B)
+    R = body_to_ned(0.0, 0.0, yaw)
+    d, m = R @ axis_B, R @ mount_B
+    N = prior.axes()[2]
+    t_along = standoff_m / max(float(d @ -N), 0.3)
+    # the sample's point is standoff along -N from its origin; the sensor t_along before it
+    return mount_B, axis_B, -standoff_m * N - t_along * d - m
 
 
 class PanelAligner:
@@ -287,24 +354,14 @@ class PanelAligner:
                                 lines=self.cfg.lines, cross_lines=self.cfg.cross_lines,
                                 serpentine=self.cfg.serpentine)
         speed = min(self.cfg.speed_m_s, self.cfg.spacing_m * self.cfg.rate_hz)
-        budget = scan_duration_s(sw, O, rate_hz=speed / self.cfg.spacing_m,
-                                 move_speed_m_s=0.5, settle_s=3.0)
+        budget = self.cfg.budget_s(sw, O)
         if budget > self.cfg.max_scan_s:
             raise skip(f"the scan would take {budget:.0f} s (budget {self.cfg.max_scan_s:.0f} s)")
         seg = pp.segments[0]
         yaw = float(seg.yaw_rad)
         q_scan = np.asarray(seg.strokes[0].q_a[0], float)
-        af = ex.arm.af
-        p_M = np.asarray(forward_kinematics(af, q_scan).brush, float)
-        hc = hexacopter_centre(af)
-        mount_B = np.array([p_M[0] - hc[0], 0.0, p_M[1] - hc[1]]) + \
-            np.asarray(self.cfg.mount.offset_B, float)
-        axis_B = np.asarray(self.cfg.mount.axis_B, float)
-        axis_B = axis_B / np.linalg.norm(axis_B)
-        R = body_to_ned(0.0, 0.0, yaw)
-        d, m = R @ axis_B, R @ mount_B
-        N = prior.axes()[2]
-        t_along = standoff / max(float(d @ -N), 0.3)
+        mount_B, axis_B, origin_to_vehicle = scan_geometry(ex.arm.af, q_scan, yaw, prior,
+                                                           standoff, self.cfg.mount)
         shift = ex.v.to_local(np.zeros(3)) - np.zeros(3)   # mission NED -> local: a translation
         def rays(got: list) -> tuple[np.ndarray, ...]:
             P = np.array([s[0] for s in got]) - shift
@@ -318,16 +375,18 @@ class PanelAligner:
         moved = {k: np.zeros(3) for k in dict.fromkeys(sw.tolist())}
         order = list(moved)
         ups, crosses = order[:self.cfg.lines], order[self.cfg.lines:]
-        coarse = {ups[0], crosses[0]} if self.cfg.coarse_fine and crosses else set()
+        coarse = ({ups[0], crosses[0]} if crosses and self.cfg.coarse_for(
+            panel.width_m, panel.length_m, standoff) else set())
         if coarse:   # the two coarse sweeps first: each places the other direction's sweeps
             order = [ups[0], crosses[0], *ups[1:], *crosses[1:]]
+
+        to_vehicle = origin_to_vehicle + shift      # a sample's origin -> the vehicle (local)
 
         def ends(k: int) -> tuple[np.ndarray, np.ndarray]:
             ii = np.flatnonzero((sw == k) & keep)
             if ii.size == 0:
                 ii = np.flatnonzero(sw == k)
-            return tuple(O[i] + standoff * D[i] - t_along * d - m + shift + moved[k]
-                         for i in (ii[0], ii[-1]))
+            return tuple(O[i] + to_vehicle + moved[k] for i in (ii[0], ii[-1]))
 
         t0, c0 = ex._now(), _time.process_time()
         ex._phase(Phase.APPROACH, f"PS scan {pid}")
@@ -337,13 +396,17 @@ class PanelAligner:
             np.array([0.0, 0.0, -float(ex.plan.transit_alt_m)]))[2])
         self.scanning = pid
         height = None
+        t_first: float | None = None
         try:
             await ex._reach(first, yaw, ex.cfg.transit_tolerance_m, ex.cfg.goto_timeout_s)
             await ex.arm.move_to(q_scan, ex.cfg.arm_timeout_s)
             for k in order:
                 a, b = ends(k)
+                # from a standstill: started on the move (no settle), the tiny panel's sweeps
+                # wandered 3 cm in height and its fit 1.8 deg in tilt (0.04 settled)
                 await ex._reach(a, yaw, 2 * ex.cfg.position_tolerance_m,
                                 ex.cfg.goto_timeout_s, settle_s=ex.cfg.settle_s)
+                t_first = ex._now() if t_first is None else t_first
                 n0 = len(samples)
                 fast = (self.cfg.speed_up(panel.width_m if k in crosses else panel.length_m,
                                           standoff) if k in coarse else 1.0)
@@ -354,6 +417,10 @@ class PanelAligner:
         finally:
             self.scanning = None
         rec.scan_s = ex._now() - t0
+        rec.flown_s = None if t_first is None else ex._now() - t_first
+        rec.budget_s = self.cfg.budget_s(
+            np.concatenate([sw[(sw == k) & keep] for k in order]),
+            np.concatenate([O[(sw == k) & keep] + moved[k] for k in order]))
         if len(samples) < 3:
             raise skip(f"only {len(samples)} rangefinder readings over the scan")
         P, rpy, Os, Ds, r, swk = rays(samples)

@@ -386,21 +386,36 @@ def fine_samples(prior: PriorPose, origins: ArrayLike, dirs: ArrayLike, sweep: A
 
 
 def scan_duration_s(sweep: ArrayLike, origins: ArrayLike, *, rate_hz: float = 20.0,
-                    move_speed_m_s: float = 0.2, settle_s: float = 1.0) -> float:
+                    move_speed_m_s: float = 0.2, settle_s: float = 1.0, sweep_lag_s: float = 0.0,
+                    end: ArrayLike | None = None, end_speed_m_s: float | None = None) -> float:
     """The time a scan takes, s: its samples at the rangefinder's ``rate_hz`` (the VL53L1X at
-    a 50 ms timing budget: 20 Hz), plus, between sweeps, the move from one sweep's end to the
-    next one's start at ``move_speed_m_s`` (the planner's lateral speed) and ``settle_s``."""
+    a 50 ms timing budget: 20 Hz) and ``sweep_lag_s`` per sweep (the vehicle lags its sweep's
+    set-point ramp and the sweep ends when the vehicle is at its end), plus, between sweeps
+    (in the order of ``sweep``'s first appearances), the move from one sweep's end to the
+    next one's start at ``move_speed_m_s`` and ``settle_s`` (accelerating, braking and
+    closing in on the start); ``end``: the points ((3,) or (K, 3), the origins' frame) the
+    vehicle moves through after the last sweep (up to transit altitude and down to the first
+    stroke's approach point) at ``end_speed_m_s`` (default ``move_speed_m_s``; a transit's
+    climb and descent are faster than the short moves between sweeps) and ``settle_s`` once,
+    at the last."""
     s = np.asarray(sweep).reshape(-1)
     O = np.asarray(origins, float).reshape(-1, 3)
-    if not (rate_hz > 0 and move_speed_m_s > 0 and settle_s >= 0) or s.shape[0] != O.shape[0]:
-        raise AlignmentError("scan_duration_s: rate and speed > 0, settle >= 0, one origin "
-                             "per sample")
-    t = s.size / rate_hz
+    end_speed = move_speed_m_s if end_speed_m_s is None else end_speed_m_s
+    if not (rate_hz > 0 and move_speed_m_s > 0 and end_speed > 0 and settle_s >= 0
+            and sweep_lag_s >= 0) \
+            or s.shape[0] != O.shape[0]:
+        raise AlignmentError("scan_duration_s: rate and speed > 0, settle and lag >= 0, one "
+                             "origin per sample")
     ids = list(dict.fromkeys(s.tolist()))
+    t = s.size / rate_hz + sweep_lag_s * len(ids)
     for a, b in itertools.pairwise(ids):
-        end = O[np.flatnonzero(s == a)[-1]]
+        end_a = O[np.flatnonzero(s == a)[-1]]
         start = O[np.flatnonzero(s == b)[0]]
-        t += float(np.linalg.norm(start - end)) / move_speed_m_s + settle_s
+        t += float(np.linalg.norm(start - end_a)) / move_speed_m_s + settle_s
+    if end is not None and s.size:
+        path = np.vstack([O[np.flatnonzero(s == ids[-1])[-1]],
+                          np.asarray(end, float).reshape(-1, 3)])
+        t += float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) / end_speed + settle_s
     return t
 
 

@@ -64,6 +64,16 @@ def test_only_panels_with_an_uncertain_pose_are_scanned_and_get_the_relative_rul
     assert not plain.wants("T1")
 
 
+def test_coarse_then_fine_only_on_a_panel_four_footprint_radii_both_ways():
+    from companion.align import AlignConfig
+    cfg = AlignConfig()
+    rho = float(cfg.beam.radius(0.6))                    # ~8 cm at the RTK scan's standoff
+    assert cfg.coarse_for(0.65, 0.42, 0.6)               # rooftop-3's panels
+    assert not cfg.coarse_for(0.30, 0.25, 0.6)           # the tiny mission's
+    assert cfg.coarse_for(4 * rho, 1.0, 0.6) and not cfg.coarse_for(4 * rho - 1e-3, 1.0, 0.6)
+    assert not AlignConfig(coarse_fine=False).coarse_for(0.65, 0.42, 0.6)
+
+
 def test_press_loop_brings_the_holder_back_to_mid_travel_on_a_panel_3cm_high():
     """The loop's shift along the normal moves the brush (here: the plant's base, as the
     arm's pose correction does), the holder read back through the simulated sensor."""
@@ -146,6 +156,10 @@ def test_a_moved_panel_is_found_replanned_and_cleaned_with_rtk(tmp_path):
     assert min(fr) >= 0.95, fr
     assert list((tmp_path / "f").glob("scan-*.npz")) and list((tmp_path / "f").glob("scan-*.png"))
     json.dumps(rep)
+    # the scan's budget (AlignConfig.budget_s) predicts its sweeps and the moves between them
+    # as flown (from the first sweep's start; the old budget, 0.5 m/s and 3 s a move, said
+    # 42.5 s for 39.9 s flown before the shaped position target)
+    assert al[0]["flown_s"] == pytest.approx(al[0]["budget_s"], rel=0.10), al[0]
 
 
 @pytest.mark.slow

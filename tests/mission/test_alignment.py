@@ -179,6 +179,14 @@ def test_scan_duration_counts_samples_moves_and_settling():
     sw = np.array([0, 0, 0, 1, 1])
     # 5 samples at 20 Hz, one move of 0.2 m at 0.2 m/s, one settle of 1 s
     assert scan_duration_s(sw, O) == pytest.approx(0.25 + 1.0 + 1.0)
+    # each sweep's lag behind its ramp, and the moves after the last (up, then across)
+    end = O[-1] + np.array([[0.0, 0.0, -0.4], [0.2, 0.0, -0.4]])
+    assert scan_duration_s(sw, O, sweep_lag_s=0.5, end=end) == pytest.approx(
+        0.25 + 2 * 0.5 + 1.0 + 1.0 + 3.0 + 1.0)
+    assert scan_duration_s(sw, O, end=end, end_speed_m_s=0.6) == pytest.approx(
+        0.25 + 1.0 + 1.0 + 1.0 + 1.0)
+    with pytest.raises(AlignmentError):
+        scan_duration_s(sw, O, sweep_lag_s=-1)
     with pytest.raises(AlignmentError):
         scan_duration_s(sw, O, rate_hz=0)
 
