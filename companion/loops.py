@@ -356,12 +356,11 @@ class ArmController:
         want = pc.q_a - q_plan if pc.ok else np.zeros(2)
         big = float(np.max(np.abs(want)))
         if big > self.max_joint_correction:
-            # near the workspace edge a small shift asks a big swing. On a press-controlled
-            # panel it is scaled back to the bound (press.py: dropped, the arm swung by the
-            # whole bound at once and the holder left mid travel over 30-90 % of a stroke);
-            # elsewhere dropped as the reference flight was recorded
-            keep = self.press is not None and self.press.controls(self._ctx.panel)
-            want = want * (self.max_joint_correction / big) if keep else np.zeros(2)
+            # near the workspace edge a small shift asks a big swing: scaled back to the bound.
+            # Dropped (as until issue 17), the arm swung by the whole bound at once when it
+            # came back and the correction had no effect meanwhile (the holder left mid travel
+            # over 30-90 % of a scanned panel's strokes; the reference flight hit it too)
+            want = want * (self.max_joint_correction / big)
             pc = type(pc)(q_plan + want, False, pc.shift_m, pc.lateral_m, "joint correction")
         if pc.ok:
             self.corr_ok += 1

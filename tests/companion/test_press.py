@@ -100,19 +100,17 @@ def _arm_with_offset(offset_along_m: float, press_panels: set[str]):
     return arm, hw, q_plan
 
 
-def test_a_correction_over_the_joint_bound_is_held_at_the_bound_on_a_press_controlled_panel():
-    """A measured error asking more than max_joint_correction: on a press-controlled panel the
-    arm goes as far as the bound allows (it used to drop the whole correction: the holder then
-    left mid travel over 30-90 % of the tiny flight's strokes); elsewhere dropped as before."""
-    for panels, want_at_bound in (({"P"}, True), (set(), False)):
+def test_a_correction_over_the_joint_bound_is_held_at_the_bound():
+    """A measured error asking more than max_joint_correction: the arm goes as far as the
+    bound allows, on a press-controlled (scanned) panel and on any other (it used to drop the
+    whole correction: the holder then left mid travel over 30-90 % of the tiny flight's
+    strokes, and unscanned panels and the reference flight hit the same cliff)."""
+    for panels in ({"P"}, set()):
         arm, hw, q_plan = _arm_with_offset(0.07, panels)
         for _ in range(600):    # 12 s at 50 Hz: the along-track low-pass has settled
             q = arm._pose_corrected(q_plan, True)
         big = float(np.max(np.abs(q - q_plan)))
-        if want_at_bound:
-            assert big == pytest.approx(arm.max_joint_correction, abs=2e-3), big
-        else:
-            assert big < 1e-3, big
+        assert big == pytest.approx(arm.max_joint_correction, abs=2e-3), (panels, big)
         hw.close()
     # the premise: this error asks more than the bound
     arm, hw, q_plan = _arm_with_offset(0.07, {"P"})
