@@ -267,7 +267,9 @@ class FeedbackSliderLaw(RegisteredLaw):
     than ``MIN_DIR_S`` the other way) cannot tell the two apart: its mean goes to the trim.
 
     The integral action: when the brush leaves the panel (no contact load any more) after at
-    least ``MIN_WINDOW_S`` of such brushing, the trim takes the step the integrator
+    least ``MIN_WINDOW_S`` of such brushing, and that window's mean η is more than
+    ``ETA_RESOLUTION`` (0.001, what the witness resolves) from zero, the trim takes the step the
+    integrator
     d(Δd)/dt = ω_i M R η / m_c would take over the window's T seconds against that window's
     mean η̄ with its loop closed:  Δd += (1 − e^(−ω_i T)) M R η̄ / m_c  (ω_i = ``trim_omega``,
     0.15 rad/s: 1/ω_i ≈ 7 s, so one panel's 30 s of brushing takes ~99 % of the step). Its
@@ -304,6 +306,11 @@ class FeedbackSliderLaw(RegisteredLaw):
     MIN_WINDOW_S = 5.0
     #: each direction brushed at least this long (s): the direction's part is learnt too
     MIN_DIR_S = 2.0
+    #: a panel's mean η within this is no CoG error: what the witness resolves (the
+    #: companion's η against the simulator's truth, tests/companion/test_motor_witness.py:
+    #: means within 0.001), and more than the brushing's own bias on the model's machine
+    #: (nominal f550: −0.0006, which a trim of −1.6 mm followed, raising η free by 12 %)
+    ETA_RESOLUTION = 0.001
     #: learn and apply the part that changes sign with the stroke's direction
     #: (``feedback-stroke``); off in ``feedback``, which learns the panel's mean only
     BY_DIRECTION: ClassVar[bool] = False
@@ -397,10 +404,12 @@ class FeedbackSliderLaw(RegisteredLaw):
             fwd, back = self._dur[1], self._dur[-1]
             if min(fwd, back) >= self.MIN_DIR_S:
                 m_f, m_b = self._sum[1] / fwd, self._sum[-1] / back
-                self.trim_m += k * 0.5 * (m_f + m_b)
+                mean = 0.5 * (m_f + m_b)
                 self.stroke_trim_m += k * 0.5 * (m_f - m_b)
             else:   # one way only: the direction's part cannot be told from the CoG's
-                self.trim_m += k * sum(self._sum.values()) / total
+                mean = sum(self._sum.values()) / total
+            if abs(mean) > self.ETA_RESOLUTION:
+                self.trim_m += k * mean
             self.trim_m = self._bounded(self.trim_m, self._trim_max)
             self.stroke_trim_m = self._bounded(self.stroke_trim_m, 0.5 * self._trim_max)
         for key in self._sum:

@@ -294,3 +294,14 @@ def test_feedback_without_the_direction_part_ignores_the_strokes_direction():
     assert fb.trim_m == pytest.approx(k * 0.004, rel=2e-3)
     assert fb.learnt() == {"trim_d_c_m": fb.trim_m}
     assert ends[2] == ends[-2] == ends[1] == ends[-1]
+
+
+def test_a_mean_eta_below_the_witness_resolution_teaches_nothing():
+    """The model's own machine brushes with a small bias of η (nominal f550: −0.0006, its
+    drag); a trim following it (−1.6 mm) raised η free 12 % over static's. Within
+    ETA_RESOLUTION the law stays the static law; just above it, it steps."""
+    fb = FeedbackSliderLaw(AF)
+    _brush(fb, 0.0, 20.0, -0.0006)
+    assert fb.trim_m == 0.0
+    _brush(fb, 0.0, 20.0, 1.5 * FeedbackSliderLaw.ETA_RESOLUTION)
+    assert fb.trim_m > 0.0
