@@ -201,3 +201,32 @@ def test_a_coarse_sweep_up_the_slope_trims_the_next_and_moves_the_sweeps_across(
         assert float(moved[j] @ U) == pytest.approx(-0.2, abs=0.04)
         assert abs(float(moved[j] @ X)) < 1e-9
     assert not moved[0].any() and not moved[1].any()
+
+
+def test_the_scan_of_rooftop_3_is_shorter_coarse_then_fine_and_finds_every_panel():
+    """bench/alignment.py's pipeline (the flight's scan, fit, re-plan and budget) on
+    rooftop-3, one seed: coarse-then-fine (the default) budgets its worst panel's time at
+    1.18x the plan's with exact poses (the full scan: 1.25x), and with the poses moved it
+    refuses none (R1 was refused when the coarse sweep across took the ground beside the
+    panel for it)."""
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[2]
+    spec = importlib.util.spec_from_file_location("alignment_bench_t", root / "bench" /
+                                                  "alignment.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    m = load_mission(root / "examples" / "rooftop-3.yaml")
+
+    def worst(coarse: bool) -> float:
+        bench.COARSE_FINE = coarse
+        rows = bench.run_case(m, "rtk", 1, exact=True)["rows"]
+        assert all(r["refused"] is None for r in rows), rows
+        return max((r["plan_s"] + r["scan_s"]) / r["plan_s"] for r in rows)
+
+    fine, full = worst(True), worst(False)
+    assert fine < 1.20 < 1.23 < full, (fine, full)      # measured 1.184, 1.249
+    bench.COARSE_FINE = True
+    moved = bench.run_case(m, "rtk", 1)["rows"]
+    assert [r["refused"] for r in moved] == [None] * 3, moved
+    assert max(r["tilt_deg"] for r in moved) < 1.0
