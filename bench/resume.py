@@ -1,7 +1,8 @@
 """Kill -9 at random moments: `panelsweep fly --sim` resumed until the mission is done.
 
 Each trial flies a small mission (one or more 0.30 × 0.25 m panels, the tests' tiny mission;
-``--quick``: one trial with one kill, the panels 0.10 m wide, two strokes each)
+``--quick``: one trial with one kill, the panels 0.10 m wide, two strokes each, and the test
+flights' low RTL, ``--sim-param RTL_ALT=300 --sim-param RTL_LOIT_TIME=0``)
 with the same command line every time, in its own working and state directory: the process is
 sent SIGKILL at a random wall-clock moment, started again with the same command (which resumes
 the mission: companion/flightdir.py), killed again, and so on up to ``--kills`` times, then left
@@ -78,11 +79,17 @@ def write_mission(d: Path, panels: int, narrow: bool = False) -> Path:
     return p
 
 
-def command(mission: Path) -> list[str]:
+#: --quick: the test flights' low RTL (tests/helpers/flights.py LOW_RTL): return at the
+#: mission's 3 m, no loiter over home, instead of ArduCopter's 15 m and 5 s
+LOW_RTL_ARGS = ["--sim-param", "RTL_ALT=300", "--sim-param", "RTL_LOIT_TIME=0"]
+
+
+def command(mission: Path, quick: bool = False) -> list[str]:
     exe = str(Path(sys.executable).with_name("panelsweep"))
     # --no-plots: the trials check the journal, the events and the summary, not the PNGs
     return ["nice", "-n", "10", exe, "fly", "--sim", str(mission), "--quiet", "--no-plots",
-            "--takeoff-alt", "2", "--summary", "summary.json"]
+            "--takeoff-alt", "2", *(LOW_RTL_ARGS if quick else []), "--summary",
+            "summary.json"]
 
 
 def env_for(d: Path) -> dict[str, str]:
@@ -94,7 +101,7 @@ def reference(d: Path, panels: int, narrow: bool = False) -> tuple[dict[str, flo
     """One uninterrupted flight: cleaned fraction per panel, wall seconds."""
     m = write_mission(d, panels, narrow)
     t0 = time.monotonic()
-    r = subprocess.run(command(m), cwd=d, env=env_for(d), capture_output=True, text=True,
+    r = subprocess.run(command(m, narrow), cwd=d, env=env_for(d), capture_output=True, text=True,
                        timeout=1800)
     wall = time.monotonic() - t0
     if r.returncode != 0:
@@ -106,7 +113,7 @@ def reference(d: Path, panels: int, narrow: bool = False) -> tuple[dict[str, flo
 def trial(d: Path, panels: int, kills: int, wall_ref: float, rng: random.Random,
           ref: dict[str, float], tol: float, narrow: bool = False) -> dict[str, object]:
     m = write_mission(d, panels, narrow)
-    cmd, env = command(m), env_for(d)
+    cmd, env = command(m, narrow), env_for(d)
     killed_at: list[float] = []
     resumed_said: list[bool] = []
     t0 = time.monotonic()
@@ -222,7 +229,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--budget-s", type=float, default=None, metavar="S",
                     help="start no trial after S wall seconds (the count run is printed)")
     ap.add_argument("--quick", action="store_true",
-                    help="two-stroke panels, one trial, one kill (unless given)")
+                    help="two-stroke panels, the tests' low RTL, one trial, one kill (unless "
+                         "given)")
     a = ap.parse_args(argv)
     if a.trials is None:
         a.trials = 1 if a.quick else 3

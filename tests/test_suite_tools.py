@@ -85,6 +85,12 @@ def test_resume_bench_quick_mission_is_two_strokes_a_panel(tmp_path):
     bench = _load(ROOT / "bench" / "resume.py", "resume_bench_quick")
     assert strokes(bench.write_mission(tmp_path / "q", 2, narrow=True)) == {"T1": 2, "T2": 2}
     assert strokes(bench.write_mission(tmp_path / "f", 1))["T1"] > 2
+    # and the test flights' low RTL, which only --quick flies
+    from helpers.flights import low_rtl_args
+
+    m = tmp_path / "m.yaml"
+    assert bench.command(m, quick=True) == [*bench.command(m)[:-2], *low_rtl_args(),
+                                            *bench.command(m)[-2:]]
 
 
 def test_demo_bench_says_why_a_flight_failed(tmp_path):
@@ -118,3 +124,21 @@ def test_plan_start_bench_uses_the_cache_mode_it_names(tmp_path, monkeypatch):
     bad.write_text("name: x\npanels: []\n")
     with pytest.raises(SystemExit, match=r"plan_start: plan .*bad\.yaml exited 2"):
         bench.measure(bad, "off", tmp_path)
+
+
+def test_tiny_panels_have_the_strokes_the_flight_tests_count_on(tmp_path):
+    """helpers.flights.STROKES_BY_WIDTH, which the shortened flight tests rely on (a stroke
+    before and after a reaction), is what the planner makes of the tiny mission's panels."""
+    from collections import Counter
+
+    from companion.journal import iter_plan_strokes
+    from helpers.flights import STROKES_BY_WIDTH, tiny_mission
+    from mission.loader import load_mission
+    from mission.planner import plan_mission
+
+    widths = sorted(STROKES_BY_WIDTH)
+    plan = plan_mission(load_mission(tiny_mission(tmp_path, len(widths), widths=widths)))
+    got = Counter(k.panel_id for k, *_ in iter_plan_strokes(plan))
+    assert {w: got[f"T{i + 1}"] for i, w in enumerate(widths)} == STROKES_BY_WIDTH
+    with pytest.raises(ValueError, match="2 panels but 1 widths"):
+        tiny_mission(tmp_path, 2, widths=(0.10,))

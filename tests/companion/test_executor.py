@@ -30,13 +30,20 @@ def _phases(tmp: Path) -> list[str]:
     return [e["phase"] for e in events(tmp) if e["kind"] == "phase"]
 
 
+#: the widths (m) of the two-panel mission: 3 and 2 strokes (helpers.flights.STROKES_BY_WIDTH)
+TWO_PANELS = (0.20, 0.10)
+
+
 @pytest.fixture(scope="module")
 def two_panels(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
     """The two-panel tiny mission flown once, with nothing injected: the phases test reads
     it, and the kill-and-resume test compares its resumed flight with it (one flight for both:
-    each asserts different things about the same uninterrupted flight)."""
+    each asserts different things about the same uninterrupted flight). Three strokes and two
+    (:data:`TWO_PANELS`; they were five and three): the phases need a reposition between
+    strokes and two panels, the kill after two strokes still falls inside the first panel, so
+    the resumed run finishes a panel begun by the killed one and then flies another."""
     d = tmp_path_factory.mktemp("two_panels")
-    return fly(d, panels=2), d
+    return fly(d, panels=2, widths=TWO_PANELS), d
 
 
 @pytest.mark.slow
@@ -145,7 +152,7 @@ def test_kill_and_the_same_command_resumes_and_reports_the_whole_flight(tmp_path
     stroke counted once, each panel's cleaned fraction that of an uninterrupted flight."""
     ref = two_panels[0]                           # the same mission, no break
     work = tmp_path / "run"
-    mission = tiny_mission(work, panels=2)
+    mission = tiny_mission(work, panels=2, widths=TWO_PANELS)
     exe = str(Path(sys.executable).with_name("panelsweep"))
     cmd = [exe, "fly", "--sim", str(mission), "--quiet", "--no-plots", "--takeoff-alt", "2",
            *low_rtl_args(), "--summary", str(work / "s.json")]

@@ -3,6 +3,7 @@ what a flight wrote (events, reactions, strokes done)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -48,14 +49,24 @@ def low_rtl_args(flavor: str = "arducopter") -> list[str]:
     return [a for item in LOW_RTL[flavor] for a in ("--sim-param", item)]
 
 
-def tiny_mission(d: Path, panels: int = 1, narrow: bool = False) -> Path:
+#: strokes of a tiny panel by its width (m), the 0.10 m brush's lanes: 0.10 -> 2, 0.20 -> 3,
+#: 0.30 -> 5 (the planner's overlap and end overrun)
+STROKES_BY_WIDTH = {0.10: 2, 0.20: 3, 0.30: 5}
+
+
+def tiny_mission(d: Path, panels: int = 1, narrow: bool = False,
+                 widths: Sequence[float] | None = None) -> Path:
     """A mission of ``panels`` small panels (0.30 × 0.25 m, then 0.20 × 0.25 m) in a row;
     ``narrow``: every panel 0.10 m wide, two strokes (for tests of a reaction on the first
-    stroke, which need a stroke after it but not five)."""
-    text = TINY + "".join(PANEL.format(pid=f"T{i + 1}", east=1.0 + 0.6 * i,
-                                       w=0.10 if narrow else (0.30 if i == 0 else 0.20),
-                                       length=0.25)
-                         for i in range(panels))
+    stroke, which need a stroke after it but not five); ``widths``: each panel's width (m)
+    instead (:data:`STROKES_BY_WIDTH`: a test that needs a stroke before and after a
+    reaction on the second flies 0.20 m, three strokes)."""
+    if widths is None:
+        widths = [0.10 if narrow else (0.30 if i == 0 else 0.20) for i in range(panels)]
+    if len(widths) != panels:
+        raise ValueError(f"{panels} panels but {len(widths)} widths")
+    text = TINY + "".join(PANEL.format(pid=f"T{i + 1}", east=1.0 + 0.6 * i, w=w, length=0.25)
+                          for i, w in enumerate(widths))
     d.mkdir(parents=True, exist_ok=True)
     p = d / "tiny.yaml"
     p.write_text(text)
@@ -98,15 +109,15 @@ class OnBrush:
 
 
 def fly(tmp: Path, *, panels: int = 1, hook: Any = None, narrow: bool = False,
-        **kw: Any) -> dict[str, Any]:
-    """Fly the tiny mission in the simulator (``narrow``: two-stroke panels); returns the
-    summary (flight dir in tmp/f). No PNGs unless ``plots=True`` (~2-4 s of CPU a flight that
-    no test of these flights looks at; test_fly_sim's rooftop flight and test_service_unit
-    check that a flight writes them); the low RTL of :data:`LOW_RTL` unless ``sim_params``
-    says otherwise."""
+        widths: Sequence[float] | None = None, **kw: Any) -> dict[str, Any]:
+    """Fly the tiny mission in the simulator (``narrow``: two-stroke panels; ``widths``: see
+    :func:`tiny_mission`); returns the summary (flight dir in tmp/f). No PNGs unless
+    ``plots=True`` (~2-4 s of CPU a flight that no test of these flights looks at;
+    test_fly_sim's rooftop flight and test_service_unit check that a flight writes them); the
+    low RTL of :data:`LOW_RTL` unless ``sim_params`` says otherwise."""
     kw.setdefault("plots", False)
     kw.setdefault("sim_params", LOW_RTL[kw.get("flavor", "arducopter")])
-    cfg = FlyConfig(mission=str(tiny_mission(tmp, panels, narrow)), sim=True, quiet=True,
+    cfg = FlyConfig(mission=str(tiny_mission(tmp, panels, narrow, widths)), sim=True, quiet=True,
                     takeoff_alt=2.0, flight_dir=str(tmp / "f"), **kw)
     return fly_mission(cfg, progress=False, world_hook=hook)
 

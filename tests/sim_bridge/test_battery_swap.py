@@ -164,8 +164,10 @@ def test_second_sortie_after_swap_resumes_from_the_journal(tmp_path):
     # low battery on the 2nd stroke: finish it, RTL, land; the pack is swapped, the autopilot
     # rebooted through MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN; the second sortie must arm (it could
     # not with the battery failsafe latched) and clean the strokes not yet done, none twice
+    # a three-stroke panel (0.20 m; it was the five-stroke one): a stroke before the low
+    # battery's, its own, and one left for the second sortie
     hook = OnBrush("low_battery", 0.15, delay=2.0, nth_brush=2)
-    s = fly(tmp_path, panels=1, hook=hook, sorties=2)
+    s = fly(tmp_path, panels=1, widths=(0.20,), hook=hook, sorties=2)
     ev = events(tmp_path)
     kinds = [e["kind"] for e in ev]
     assert kinds.count("sortie_end") == 1 and kinds.count("sortie_start") == 1
