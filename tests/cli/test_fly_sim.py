@@ -123,11 +123,16 @@ def test_control_csv_at_control_rate(rooftop):
 
 
 def fly_measured(tmp: Path, law: str) -> tuple[dict[str, Any], dict[str, float]]:
-    """Fly the tiny mission with ``law``; the summary and companion.sim_metrics' metrics."""
+    """Fly the tiny mission's panel 0.20 m wide (three strokes) with ``law``; the summary and
+    companion.sim_metrics' metrics. Three strokes, not the 0.30 m panel's five: each stroke
+    is flown the same way, so the RMS and mean figures below are per-sample and hold on three
+    (every bound below passes with the margins its docstring gives); two are not enough
+    (measured before 342ff89: dynamic's brushing pitch error 1.15x off's, bound 1.1x). The
+    figures quoted are of these flights (main 342ff89 + the low RTL, seed 0)."""
     from companion.sim_metrics import TruthRecorder, compensation_metrics
 
     rec = TruthRecorder()
-    s = fly(tmp, law=law, hook=rec)
+    s = fly(tmp, law=law, hook=rec, widths=(0.20,))
     log = read_control_csv(tmp / "f" / "control.csv")
     m = compensation_metrics(rec.arrays(), rec.rotor_x, rec.arm_m, log["t"], log["panel"],
                              log["phase"])
@@ -143,10 +148,10 @@ def by_law(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[dict, di
 @pytest.mark.slow
 def test_compensation_lowers_cog_shift(by_law):
     """The summary's CoG shift (from the hexacopter centre, % of L_x*, while brushing). The
-    dynamic law keeps the CoG at the centre; the static law, with the contact-moment reference
-    (2c), puts it ahead of the centre *on purpose* while brushing (measured mean 4.8 % of L_x*
-    for the holder's 1.0 N on a 20 deg panel; off 11.5 %, max 15.8 %), so its shift is smaller
-    than off's but not small."""
+    dynamic law keeps the CoG at the centre (measured max 1.9 %, mean 0.7 %); the static law,
+    with the contact-moment reference (2c), puts it ahead of the centre *on purpose* while
+    brushing (measured mean 4.7 % of L_x* for the holder's 1.0 N on a 20 deg panel, max 5.6 %;
+    off mean 11.2 %, max 16.1 %), so its shift is smaller than off's but not small."""
     s_off, s_st, s_dy = by_law["off"][0], by_law["static"][0], by_law["dynamic"][0]
     p_off, p_st, p_dy = s_off["panels"][0], s_st["panels"][0], s_dy["panels"][0]
     assert p_off["max_cog_shift_pct"] > 10.0  # off really lets the CoG go
@@ -160,8 +165,8 @@ def test_compensation_lowers_cog_shift(by_law):
 def test_compensation_lowers_motor_imbalance(by_law):
     """The issue's "clearly lower than off" on the metrics of companion/sim_metrics.py, as
     measured on this tiny mission (seed 0; rooftop-3: bench/compensation.py): RMS front-rear
-    rotor differential η free (off 0.135, static 0.009, dynamic 0.007) and while brushing (off
-    0.100, static with the contact-moment reference (2c) 0.012, dynamic 0.056)."""
+    rotor differential η free (off 0.133, static 0.003, dynamic 0.002) and while brushing (off
+    0.100, static with the contact-moment reference (2c) 0.015, dynamic 0.051)."""
     off, st, dy = by_law["off"][1], by_law["static"][1], by_law["dynamic"][1]
     assert off["samples_free"] > 500 and off["samples_brushing"] > 500
     for law in (st, dy):
@@ -177,17 +182,17 @@ def test_compensation_lowers_motor_imbalance(by_law):
 @pytest.mark.slow
 def test_compensation_and_pitch_error(by_law):
     """Pitch error against the autopilot's own target. The summary's per-panel RMS (the
-    companion's ATTITUDE against NAV_CONTROLLER_OUTPUT over the panel): off 0.47, static 0.32
-    (0.67x), dynamic 0.40 deg (0.86x). On the simulator's truth (sim_metrics), free (at a panel,
-    no contact: the arm moving between strokes) off 0.88, static 0.54 (0.62x), dynamic 0.46 deg
-    (0.52x); while brushing the attitude loop's integrator takes up the steady moment whatever
+    companion's ATTITUDE against NAV_CONTROLLER_OUTPUT over the panel): off 0.46, static 0.29
+    (0.62x), dynamic 0.38 deg (0.81x). On the simulator's truth (sim_metrics), free (at a panel,
+    no contact: the arm moving between strokes) off 0.61, static 0.30 (0.50x), dynamic 0.30 deg
+    (0.49x); while brushing the attitude loop's integrator takes up the steady moment whatever
     the law, and what is left comes from the contact force's fast changes, which a 13 mm/s
-    counterweight cannot follow: static 0.43 vs off 0.50 deg (0.85x), dynamic 0.48 (0.95x)."""
+    counterweight cannot follow: static 0.43 vs off 0.60 deg (0.72x), dynamic 0.49 (0.81x)."""
     s_off, s_st, s_dy = (by_law[k][0]["panels"][0] for k in ("off", "static", "dynamic"))
     assert s_st["rms_pitch_err_deg"] < 0.75 * s_off["rms_pitch_err_deg"]
     # with the brush pressed along the panel normal (issue 10's tilt fix) the summary's RMS over
-    # the panel measured off 0.496, dynamic 0.500 deg: (25) no longer beats off there (issue 11
-    # is the law that should); it stays within 5 % of off
+    # the panel measured off 0.496, dynamic 0.500 deg: (25) no longer beat off there (issue 11
+    # is the law that should); it stays within 5 % of off (with the shaped target 0.38 vs 0.46)
     assert s_dy["rms_pitch_err_deg"] < 1.05 * s_off["rms_pitch_err_deg"]
     off, st, dy = by_law["off"][1], by_law["static"][1], by_law["dynamic"][1]
     assert st["rms_pitch_err_free_deg"] < 0.75 * off["rms_pitch_err_free_deg"]
