@@ -268,7 +268,7 @@ class FeedbackSliderLaw(RegisteredLaw):
 
     The integral action: when the brush leaves the panel (no contact load any more) after at
     least ``MIN_WINDOW_S`` of such brushing, and that window's mean η is more than
-    ``ETA_RESOLUTION`` (0.001, what the witness resolves) from zero, the trim takes the step the
+    ``ETA_RESOLUTION`` (0.002, what the witness resolves) from zero, the trim takes the step the
     integrator
     d(Δd)/dt = ω_i M R η / m_c would take over the window's T seconds against that window's
     mean η̄ with its loop closed:  Δd += (1 − e^(−ω_i T)) M R η̄ / m_c  (ω_i = ``trim_omega``,
@@ -306,11 +306,14 @@ class FeedbackSliderLaw(RegisteredLaw):
     MIN_WINDOW_S = 5.0
     #: each direction brushed at least this long (s): the direction's part is learnt too
     MIN_DIR_S = 2.0
-    #: a panel's mean η within this is no CoG error: what the witness resolves (the
-    #: companion's η against the simulator's truth, tests/companion/test_motor_witness.py:
-    #: means within 0.001), and more than the brushing's own bias on the model's machine
-    #: (nominal f550: −0.0006, which a trim of −1.6 mm followed, raising η free by 12 %)
-    ETA_RESOLUTION = 0.001
+    #: a panel's mean η within this is no CoG error: what the witness resolves while brushing.
+    #: In hover the companion's η and the simulator's truth agree in the mean within 0.001
+    #: (tests/companion/test_motor_witness.py); while brushing, on the model's own machine, the
+    #: truth's mean over the contact is −0.0006 and the companion's over the learning window
+    #: (phase clean, after each stroke's first second) −0.0010: a trim of −1.6 mm followed it
+    #: and raised η free 12 % over static's (bench --quick, nominal f550). The presets' CoG
+    #: errors are 0.006-0.03 of η
+    ETA_RESOLUTION = 0.002
     #: learn and apply the part that changes sign with the stroke's direction
     #: (``feedback-stroke``); off in ``feedback``, which learns the panel's mean only
     BY_DIRECTION: ClassVar[bool] = False
