@@ -78,12 +78,14 @@ def test_the_companions_eta_agrees_with_the_simulators(flights):
 
 @pytest.mark.slow
 def test_feedback_beats_static_on_a_machine_that_is_not_its_model(flights):
-    """Measured (seed 0, bench/compensation.py --quick --machine-error brush+60g): η brushing
-    0.0125 against static's 0.0353 (0.36x), free 0.0071 against 0.0319 (0.22x); the composite
-    CoG shift 2.9 % against 4.9 % of L_x*; learnt trim 5.1 cm. The pitch error while brushing
-    is the contact force's fast changes, which the 13 mm/s slider cannot follow whatever the
-    law: 0.409 against 0.396 deg (1.03x; the nominal machine's static law: 0.417), so it is
-    held to no worse than 1.05x, not to a win (the issue asks ≤ 1.0x: not met)."""
+    """Measured (seed 0, bench/compensation.py --quick --law static --law feedback
+    --machine-error brush+60g, main 8e3b943): η brushing 0.0129 against static's 0.0353
+    (0.37x), free 0.0037 against 0.0305 (0.12x); the composite CoG shift 2.9 % against 5.8 % of
+    L_x*; learnt trim 5.1 cm. The pitch error while brushing is mostly the contact force's fast
+    changes, which the 13 mm/s slider cannot follow whatever the law: 0.335 against 0.356 deg
+    (0.94x), but 1.01x one landing earlier (before cedb24c's pose correction) and 1.03x on the
+    simulator before the shaped target: a few per cent either way from flight to flight, so it
+    is held to no worse than 1.05x, not to a win."""
     st, fb = flights["static"][1], flights["feedback"][1]
     assert st["motor_imbalance_brushing_rms"] > 0.02        # the static law is really off
     assert fb["motor_imbalance_brushing_rms"] <= 0.5 * st["motor_imbalance_brushing_rms"]
@@ -101,9 +103,10 @@ def test_the_planned_lift_off_keeps_the_composite_shift_small(flights):
     """After the last stroke the press is released over the time the counterweight needs, the
     contact-moment set-point (2c) following the falling force (companion/liftoff.py). Max
     composite CoG shift over the lift-off (from the release to 3 s after the brush left,
-    companion/sim_metrics.py), the flight with the learnt trim: 1.19 % of L_x* (seed 0);
-    3.05 % with the brush lifted at once as before (the same two flights, the lift-off
-    replaced by the old phase change: the 7 cm step of (2c)). Held to 1.5 %."""
+    companion/sim_metrics.py), the flight with the learnt trim: 1.17 % of L_x* (seed 0, main
+    8e3b943; 1.19 % before the shaped target); 3.05 % with the brush lifted at once as before
+    (the same two flights, the lift-off replaced by the old phase change: the 7 cm step of
+    (2c)). Held to 1.5 %."""
     assert flights["feedback"][1]["max_lift_off_shift_pct"] <= 1.5
     # the release happened (and told its plan) once per panel segment
     lifts = [e for e in read_events(flights["dir"] / "events.jsonl") if e["kind"] == "lift_off"]
