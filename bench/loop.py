@@ -110,17 +110,7 @@ def _physics_thread(world, stop: threading.Event, max_catchup_s: float = 0.25) -
     max_burst = max(1, int(max_catchup_s * world.physics_hz))
     try:
         while not stop.is_set():
-            now = time.monotonic() - t0
-            n = 0
-            while world.t + 0.5 * world.dt <= now:
-                world.step()
-                n += 1
-                if n >= max_burst:
-                    lag = int((now - world.t) * world.physics_hz)
-                    if lag > 0:
-                        world.late_steps_dropped += lag
-                        t0 += lag * world.dt
-                    break
+            t0 += world.step_due(time.monotonic() - t0, max_burst)
             time.sleep(max(0.0, t0 + world.t + world.dt - time.monotonic()))
     finally:
         world.running = False

@@ -271,6 +271,23 @@ class World:
         for _ in range(n):
             self.step()
 
+    def step_due(self, now: float, max_burst: int, until: float | None = None) -> float:
+        """Real-time pacing's one round: the steps due by world time ``now`` (s), at most
+        ``max_burst`` of them (and none past ``until``). A lag beyond the burst is dropped, not
+        run (counted in ``late_steps_dropped``); returns the seconds the caller's clock origin
+        moves by for it (0 when nothing was dropped)."""
+        n = 0
+        while self.t + 0.5 * self.dt <= now and (until is None or self.t < until - 1e-9):
+            self.step()
+            n += 1
+            if n >= max_burst:
+                lag = int((now - self.t) * self.physics_hz)
+                if lag > 0:
+                    self.late_steps_dropped += lag
+                    return lag * self.dt
+                break
+        return 0.0
+
     async def run(self, until: float | None = None, max_catchup_s: float = 0.25) -> None:
         """Step the physics on the running loop's clock until world time ``until`` (s) or
         cancellation. World time = loop time − loop time at start + the world time then. If the
@@ -297,16 +314,7 @@ class World:
                            and (until is None or self.t < until - 1e-9)):
                         self.step()
                     now = max(now, self.t)
-                n = 0
-                while self.t + 0.5 * self.dt <= now and (until is None or self.t < until - 1e-9):
-                    self.step()
-                    n += 1
-                    if n >= max_burst:
-                        lag = int((now - self.t) * self.physics_hz)
-                        if lag > 0:
-                            self.late_steps_dropped += lag
-                            t0 += lag * self.dt
-                        break
+                t0 += self.step_due(now, max_burst, until)
                 await asyncio.sleep(max(0.0, t0 + self.t + self.dt - loop.time()))
         finally:
             self.running = False
