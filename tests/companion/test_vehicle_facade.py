@@ -315,9 +315,15 @@ async def test_chunked_statustext_from_the_autopilot_is_reassembled():
 @lockstep
 async def test_target_property_and_close_stops_streaming():
     async with Flight("px4") as f:
-        ap = await f.fly_to_hover()
+        ap = await f.start()
+        await ap.takeoff(3.0, timeout=60)
+        # the hold is where the vehicle was when the companion took control (the take-off is
+        # "reached" within 0.3 m while still climbing, and GUIDED-like shaping overshoots it,
+        # so the position after take_control is not the reference)
+        p0 = ap.position_ned()
+        await ap.take_control()
         pos, yaw, vel = ap.target
-        assert np.allclose(pos, ap.position_ned(), atol=0.3) and vel is None
+        assert np.allclose(pos, p0, atol=0.1) and vel is None
         assert yaw == pytest.approx(ap.yaw(), abs=0.05)
         await ap.close()
         n = ap.setpoints_sent
