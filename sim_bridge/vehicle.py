@@ -489,12 +489,9 @@ class Hexacopter:
             # stabilising position on it unless told not to)
             shape_vel_accel_xy(vin, (0.0, 0.0), vdd, ad, g.accel_xy, g.jerk_xy, dt)
             pxy = False
-        if pin[2] is not None:
-            ad[2] = shape_pos_vel_accel(pin[2], vin[2], 0.0, pd[2], vdd[2], ad[2], vmax_z,
-                                        g.accel_z, g.jerk_z, dt)
-        else:
-            ad[2] = shape_pos_vel_accel(pd[2], vin[2], 0.0, pd[2], vdd[2], ad[2], vmax_z,
-                                        g.accel_z, g.jerk_z, dt)
+        # a vertical velocity target shapes the path's own position (no position correction)
+        ad[2] = shape_pos_vel_accel(pd[2] if pin[2] is None else pin[2], vin[2], 0.0, pd[2],
+                                    vdd[2], ad[2], vmax_z, g.accel_z, g.jerk_z, dt)
         # the input target moves on with its own velocity between set-points (the end of
         # input_pos_vel_accel_NE advances guided_pos_target)
         if tgt is not None and tp is not None:
